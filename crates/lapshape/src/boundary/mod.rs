@@ -1,0 +1,1 @@
+//! Boundary search along vertex normals.

@@ -1,0 +1,1 @@
+//! The fit loop (Eq. 2–3).

@@ -1,0 +1,1 @@
+//! Label selection and label statistics (filled by the image-core work).

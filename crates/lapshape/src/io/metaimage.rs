@@ -1,0 +1,1 @@
+//! metaimage (being written).

@@ -1,0 +1,1 @@
+//! nrrd (being written).

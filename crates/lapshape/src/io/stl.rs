@@ -1,0 +1,1 @@
+//! stl (being written).

@@ -1,0 +1,1 @@
+//! vtk (being written).

@@ -1,0 +1,1 @@
+//! The discrete Laplacian of Eq. (1).

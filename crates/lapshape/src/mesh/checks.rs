@@ -1,0 +1,1 @@
+//! Mesh validity checks (filled by the mesh-core work).

@@ -1,0 +1,1 @@
+//! Edge-length and point-distribution statistics (filled by the mesh-core work).

@@ -1,0 +1,1 @@
+//! The progressive weighting schedule (Eq. 4–5).
