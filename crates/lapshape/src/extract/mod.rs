@@ -1,1 +1,3 @@
-//! Label to surface extraction.
+//! Label → surface extraction.
+
+pub mod marching_cubes;

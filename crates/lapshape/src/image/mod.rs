@@ -10,6 +10,7 @@
 //! `data[i + nx * (j + ny * k)]` holds voxel (i, j, k) — the first index varies fastest, as NIfTI,
 //! NRRD and MetaImage store it. The affine maps the *centre* of voxel (i, j, k) to world.
 
+pub mod distance;
 pub mod label;
 pub mod orientation;
 

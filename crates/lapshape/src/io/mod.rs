@@ -34,9 +34,7 @@ pub struct ReadLimits {
 
 impl Default for ReadLimits {
     fn default() -> Self {
-        ReadLimits {
-            max_bytes: 8 << 30,
-        }
+        ReadLimits { max_bytes: 8 << 30 }
     }
 }
 
@@ -155,10 +153,7 @@ pub fn read_file(path: &Path) -> Result<Vec<u8>> {
 /// Write `path` atomically: `fill` writes into a temporary file in the same folder, which is
 /// flushed, synced and renamed over `path` only if `fill` succeeds. On any error the temporary
 /// file is removed and `path` is untouched.
-pub fn write_atomic(
-    path: &Path,
-    fill: impl FnOnce(&mut dyn Write) -> Result<()>,
-) -> Result<()> {
+pub fn write_atomic(path: &Path, fill: impl FnOnce(&mut dyn Write) -> Result<()>) -> Result<()> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),

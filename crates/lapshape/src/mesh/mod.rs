@@ -10,6 +10,7 @@
 pub mod checks;
 pub mod moments;
 pub mod quality;
+pub mod self_intersections;
 pub mod topology;
 
 use std::sync::OnceLock;
