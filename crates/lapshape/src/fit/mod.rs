@@ -1,1 +1,296 @@
-//! The fit loop (Eq. 2–3).
+//! The fit loop (Section II, Eq. 2–5): place the template (II.A), then iterate
+//!
+//! 1. vertex normals of the current mesh;
+//! 2. boundary search along ±nᵢ within t_boundary(α) ([`crate::boundary`]) → cᵢ;
+//! 3. self-intersection guard ([`crate::intersect`]): drop cᵢ whose search segment crosses the
+//!    current mesh;
+//! 4. solve the normal equations of Eq. (3) ([`solver`]) for V';
+//! 5. E_deform (Eq. 4) and the progressive weighting schedule (Eq. 5, [`crate::schedule`]);
+//!
+//! until the α_min stage converges or the iteration cap is reached. The fitted mesh keeps the
+//! template's vertex order and faces, so results are in vertex correspondence.
+//!
+//! Determinism: every per-vertex step writes its own output slot (parallel maps collected in
+//! index order) and every reduction runs sequentially in index order, so results are bitwise
+//! identical for any number of rayon threads.
+
+pub mod config;
+pub mod report;
+pub mod solver;
+
+use std::time::Instant;
+
+use glam::DVec3;
+
+pub use config::{FitConfig, GuardMode, LaplacianReference, Length, ResolvedConfig};
+pub use report::{ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord};
+pub use solver::{NormalSystem, SolveStrategy, SolverStats};
+
+use crate::align::{place, Placement};
+use crate::boundary::{search_all, MaskField, SearchParams};
+use crate::error::{Error, ErrorKind, Result};
+use crate::image::Volume;
+use crate::intersect::TriangleBvh;
+use crate::io::landmarks::Landmark;
+use crate::laplacian::Laplacian;
+use crate::mesh::Mesh;
+use crate::schedule::{e_deform, ScheduleState, Step};
+
+/// Receives the fit's progress (e.g. for a progress bar).
+pub trait FitObserver {
+    /// Called after every iteration with its record.
+    fn iteration(&mut self, record: &IterationRecord);
+}
+
+/// An observer that ignores everything.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct NoObserver;
+
+impl FitObserver for NoObserver {
+    fn iteration(&mut self, _record: &IterationRecord) {}
+}
+
+/// Everything a fit produces.
+#[derive(Debug, Clone)]
+pub struct FitResult {
+    /// The template after placement (II.A), before deformation.
+    pub placed: Mesh,
+    /// The fitted mesh: template vertex order and faces.
+    pub fitted: Mesh,
+    /// The constraint state of every vertex at the last iteration.
+    pub constraints: Vec<ConstraintState>,
+    /// Placement details.
+    pub placement: Placement,
+    /// The report (parameters, trace, QC).
+    pub report: FitReport,
+}
+
+fn mean_edge_and_size(mesh: &Mesh) -> (f64, f64) {
+    let e = mesh.edge_lengths();
+    let mean_edge = if e.is_empty() {
+        0.0
+    } else {
+        e.iter().sum::<f64>() / e.len() as f64
+    };
+    let n = mesh.n_vertices().max(1) as f64;
+    let c = mesh.positions().iter().fold(DVec3::ZERO, |a, p| a + *p) / n;
+    let size = (mesh
+        .positions()
+        .iter()
+        .map(|p| (*p - c).length_squared())
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    (mean_edge, size)
+}
+
+/// Fit `template` to the object of the binary `mask` (voxels > 0) by `config`. `landmarks`
+/// (template vertices) are reported at their fitted positions. Errors: template not a closed
+/// manifold (InvalidMesh), empty mask (InvalidImage), template not overlapping the image after
+/// placement (FitFailed), a numerical failure (Numerical); never a partial result.
+pub fn fit(
+    template: &Mesh,
+    mask: &Volume<u8>,
+    config: &FitConfig,
+    landmarks: Option<&[Landmark]>,
+    observer: &mut dyn FitObserver,
+) -> Result<FitResult> {
+    let t_start = Instant::now();
+    config.check()?;
+    if template.n_vertices() < 4 || template.n_faces() < 4 {
+        return Err(Error::invalid_mesh(format!(
+            "the template has {} vertices and {} faces; a closed surface needs at least 4 of each",
+            template.n_vertices(),
+            template.n_faces()
+        )));
+    }
+    if let Some(lms) = landmarks {
+        if let Some(l) = lms
+            .iter()
+            .find(|l| l.vertex as usize >= template.n_vertices())
+        {
+            return Err(Error::invalid_input(format!(
+                "landmark \"{}\" refers to vertex {}, but the template has {} vertices",
+                l.name,
+                l.vertex,
+                template.n_vertices()
+            )));
+        }
+    }
+    if !mask.data().iter().any(|&v| v > 0) {
+        return Err(Error::invalid_image(
+            "the target mask is empty: no voxel is set (wrong label?), nothing to fit",
+        ));
+    }
+    let min_spacing = mask.spacing().min_element();
+    let (mean_edge0, _) = mean_edge_and_size(template);
+    // The overlap probe of the placement score: about one edge, at least a voxel.
+    let probe = mean_edge0.max(min_spacing);
+    let (placed, placement) = place(template, mask, config.init, probe)?;
+    let (mean_edge, size) = mean_edge_and_size(&placed);
+    let cfg = config.resolve(min_spacing, mean_edge, size)?;
+    let field = MaskField::new(mask);
+    if !placed.positions().iter().any(|&p| field.value(p) > 0.0) {
+        return Err(Error::new(
+            ErrorKind::FitFailed,
+            "after placement no template vertex lies on or near the target object; the \
+             template and the image do not overlap (check the world frames or the init mode)",
+        ));
+    }
+
+    let n = placed.n_vertices();
+    let lap = Laplacian::uniform(&placed, cfg.rings);
+    let mut sys = NormalSystem::new(&lap, cfg.solver)?;
+    let template_ltl = match cfg.laplacian_reference {
+        LaplacianReference::Template => Some(sys.ltl_apply(placed.positions())),
+        LaplacianReference::Current => None,
+    };
+    let mut mesh = placed.clone();
+    let mut bvh = TriangleBvh::new(&mesh);
+    let mut state = ScheduleState::new(cfg.schedule);
+    let mut trace = Vec::new();
+    let mut constraints = vec![ConstraintState::NoBoundary; n];
+    let mut converged = false;
+    let mut s = vec![0.0f64; n];
+    let mut targets = vec![DVec3::ZERO; n];
+    loop {
+        let t_iter = Instant::now();
+        let alpha = state.alpha();
+        let kappa = state.kappa();
+        let t_boundary = cfg.t_boundary(alpha);
+        let params = SearchParams {
+            t_sampling: cfg.t_sampling,
+            t_boundary,
+            tolerance: 1e-3 * min_spacing,
+        };
+        let normals = mesh.vertex_normals();
+        let positions = mesh.positions().to_vec();
+        let hits = search_all(&field, &positions, &normals, &params);
+        let guard_hits: Vec<bool> = match cfg.guard {
+            GuardMode::Off => vec![false; n],
+            mode => {
+                bvh.refit(&positions);
+                let segs: Vec<(DVec3, DVec3, u32)> = hits
+                    .iter()
+                    .enumerate()
+                    .map(|(i, h)| match h {
+                        Some(h) => {
+                            let dir = normals[i] * h.t.signum();
+                            let end = match mode {
+                                GuardMode::ToBoundary => h.t.abs().max(cfg.t_sampling),
+                                _ => t_boundary,
+                            };
+                            (
+                                positions[i] + dir * cfg.t_sampling,
+                                positions[i] + dir * end,
+                                i as u32,
+                            )
+                        }
+                        None => (positions[i], positions[i], u32::MAX - 1),
+                    })
+                    .collect();
+                let hit_flags = bvh.segments_hit(&segs);
+                hits.iter()
+                    .zip(hit_flags)
+                    .map(|(h, f)| h.is_some() && f)
+                    .collect()
+            }
+        };
+        let mut m = 0usize;
+        let mut dropped = 0usize;
+        for i in 0..n {
+            match hits[i] {
+                Some(h) if !guard_hits[i] => {
+                    s[i] = 1.0;
+                    targets[i] = positions[i] + h.c * cfg.beta;
+                    constraints[i] = ConstraintState::Constrained;
+                    m += 1;
+                }
+                Some(_) => {
+                    s[i] = 0.0;
+                    constraints[i] = ConstraintState::DroppedByGuard;
+                    dropped += 1;
+                }
+                None => {
+                    s[i] = 0.0;
+                    constraints[i] = ConstraintState::NoBoundary;
+                }
+            }
+        }
+        let ltl_vref = match &template_ltl {
+            Some(t) => t.clone(),
+            None => sys.ltl_apply(&positions),
+        };
+        let next = sys.solve(alpha, &s, &targets, &ltl_vref, &positions)?;
+        let e = e_deform(&positions, &next);
+        mesh.set_positions(next)?;
+        let record = IterationRecord {
+            iteration: state.iterations() + 1,
+            alpha,
+            kappa,
+            e_deform: e,
+            m,
+            dropped_by_guard: dropped,
+            t_boundary,
+            seconds: t_iter.elapsed().as_secs_f64(),
+        };
+        observer.iteration(&record);
+        trace.push(record);
+        match state.record(e) {
+            Step::Continue => {}
+            Step::NextStage { .. } => sys.invalidate(),
+            Step::Converged => {
+                converged = true;
+                break;
+            }
+            Step::IterationCap => break,
+        }
+    }
+    let stats = sys.stats();
+    let final_constraints = [
+        constraints
+            .iter()
+            .filter(|c| **c == ConstraintState::Constrained)
+            .count(),
+        constraints
+            .iter()
+            .filter(|c| **c == ConstraintState::DroppedByGuard)
+            .count(),
+        constraints
+            .iter()
+            .filter(|c| **c == ConstraintState::NoBoundary)
+            .count(),
+    ];
+    let qc = None;
+    let landmarks_out = landmarks
+        .unwrap_or(&[])
+        .iter()
+        .map(|l| {
+            (
+                l.name.clone(),
+                l.vertex,
+                mesh.positions()[l.vertex as usize].to_array(),
+            )
+        })
+        .collect();
+    let report = FitReport {
+        config: cfg,
+        placement: placement.clone(),
+        iterations: state.iterations(),
+        converged,
+        numeric_factorizations: stats.numeric_factorizations,
+        solver: stats,
+        final_constraints,
+        trace,
+        qc,
+        landmarks: landmarks_out,
+        wall_seconds: t_start.elapsed().as_secs_f64(),
+    };
+    Ok(FitResult {
+        placed,
+        fitted: mesh,
+        constraints,
+        placement,
+        report,
+    })
+}

@@ -1,0 +1,553 @@
+//! The linear system of Eq. (2)–(3) and its sparse Cholesky solver.
+//!
+//! Eq. (3) stacks A = [αL; I_m] and B = [αL·V_ref; C] with Cᵢ = vᵢ + β cᵢ for the m constrained
+//! vertices. Its least-squares solution satisfies the normal equations (AᵀA)V' = AᵀB:
+//!
+//! ```text
+//! (α² LᵀL + S + μI) V' = α² LᵀL V_ref + S C + μ V_current
+//! ```
+//!
+//! with S the n×n diagonal that is 1 on constrained vertices and 0 elsewhere, and three right-hand
+//! side columns (x, y, z). The term μI (μ = [`TIKHONOV_MU`], always present) pulls towards the
+//! current positions: it keeps the matrix positive definite when no vertex (or no vertex of some
+//! connected component) is constrained, where LᵀL alone is singular (constants are in the null
+//! space of L); with any constraint its effect on the solution is of relative order μ.
+//!
+//! The sparsity pattern — that of LᵀL, which contains the diagonal — never changes, so the
+//! symbolic analysis (fill-reducing ordering, elimination tree) runs once per fit. The numeric
+//! matrix changes with α and with the constrained set. [`SolveStrategy::PerLevel`] factors once
+//! per α level and solves the other iterations of the level by conjugate gradients
+//! preconditioned with that factor (exact up to a tight relative residual, so the iterate is the
+//! normal-equation solution the paper prescribes), refactoring if CG needs too many iterations;
+//! [`SolveStrategy::Refactor`] factors every iteration (the naive reference).
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, SymbolicCholesky};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par, Side};
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, ErrorKind, Result};
+use crate::laplacian::Laplacian;
+
+/// The Tikhonov weight μ toward the current positions (see the module documentation).
+pub const TIKHONOV_MU: f64 = 1e-6;
+
+/// How the normal equations are solved across iterations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SolveStrategy {
+    /// One numeric factorization per α level (or when CG stalls); other iterations by
+    /// preconditioned conjugate gradients with that factor.
+    #[default]
+    PerLevel,
+    /// A fresh numeric factorization at every iteration (reference; slower).
+    Refactor,
+}
+
+/// Counters of the work the solver did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct SolverStats {
+    /// Numeric Cholesky factorizations.
+    pub numeric_factorizations: usize,
+    /// Solves answered directly by a factorization of the current matrix.
+    pub direct_solves: usize,
+    /// Solves answered by preconditioned conjugate gradients.
+    pub pcg_solves: usize,
+    /// Total preconditioned CG iterations (over all solves, counting the three columns together).
+    pub pcg_iterations: usize,
+}
+
+/// The normal-equation matrix of Eq. (3) for one mesh, with its symbolic factorization.
+pub struct NormalSystem {
+    n: usize,
+    /// Full symmetric CSC pattern of LᵀL (rows sorted in each column, diagonal included).
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    /// Values of LᵀL in that pattern.
+    ltl: Vec<f64>,
+    /// Position of the diagonal entry of each column in `row_idx`.
+    diag_pos: Vec<usize>,
+    symbolic: SymbolicCholesky<usize>,
+    /// Values of the current matrix M = α² LᵀL + S + μI.
+    m_vals: Vec<f64>,
+    /// The factored matrix: its L values, α and diagonal S.
+    factor: Option<Factor>,
+    strategy: SolveStrategy,
+    /// Relative residual at which CG stops.
+    pub pcg_tolerance: f64,
+    /// CG iterations after which the solver refactors instead.
+    pub pcg_max_iterations: usize,
+    stats: SolverStats,
+}
+
+struct Factor {
+    l_vals: Vec<f64>,
+    alpha: f64,
+    s: Vec<f64>,
+}
+
+impl NormalSystem {
+    /// Build LᵀL of `lap` and its symbolic Cholesky analysis.
+    pub fn new(lap: &Laplacian, strategy: SolveStrategy) -> Result<NormalSystem> {
+        let n = lap.n();
+        // Columns of L: for a symmetric ring relation the pattern of column j equals that of row
+        // j, but the values differ (1/dᵢ), so transpose explicitly.
+        let mut lt_rows: Vec<Vec<(u32, f64)>> = vec![Vec::new(); n];
+        for i in 0..n {
+            let (c, v) = lap.row(i);
+            for (&j, &w) in c.iter().zip(v) {
+                lt_rows[j as usize].push((i as u32, w));
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::new();
+        let mut ltl = Vec::new();
+        let mut diag_pos = Vec::with_capacity(n);
+        let mut acc = vec![0.0f64; n];
+        let mut mark = vec![usize::MAX; n];
+        let mut touched: Vec<usize> = Vec::new();
+        col_ptr.push(0);
+        for j in 0..n {
+            touched.clear();
+            // (LᵀL)_kj = Σᵢ L_ik L_ij over the rows i where L_ij ≠ 0.
+            for &(i, lij) in &lt_rows[j] {
+                let (c, v) = lap.row(i as usize);
+                for (&k, &lik) in c.iter().zip(v) {
+                    let k = k as usize;
+                    if mark[k] != j {
+                        mark[k] = j;
+                        acc[k] = 0.0;
+                        touched.push(k);
+                    }
+                    acc[k] += lik * lij;
+                }
+            }
+            if mark[j] != j {
+                mark[j] = j;
+                acc[j] = 0.0;
+                touched.push(j);
+            }
+            touched.sort_unstable();
+            for &k in &touched {
+                if k == j {
+                    diag_pos.push(row_idx.len());
+                }
+                row_idx.push(k);
+                ltl.push(acc[k]);
+            }
+            col_ptr.push(row_idx.len());
+        }
+        let sym = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+        let symbolic =
+            factorize_symbolic_cholesky(sym, Side::Lower, Default::default(), Default::default())
+                .map_err(|e| {
+                Error::new(
+                    ErrorKind::Numerical,
+                    format!("symbolic Cholesky analysis of the {n}×{n} system failed: {e:?}"),
+                )
+            })?;
+        let nnz = row_idx.len();
+        Ok(NormalSystem {
+            n,
+            col_ptr,
+            row_idx,
+            ltl,
+            diag_pos,
+            symbolic,
+            m_vals: vec![0.0; nnz],
+            factor: None,
+            strategy,
+            pcg_tolerance: 1e-12,
+            pcg_max_iterations: 60,
+            stats: SolverStats::default(),
+        })
+    }
+
+    /// Number of unknown vertices.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Stored entries of the (full, symmetric) LᵀL pattern.
+    pub fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+
+    /// Work counters so far.
+    pub fn stats(&self) -> SolverStats {
+        self.stats
+    }
+
+    /// Forget the current factorization, so the next solve factors (e.g. at a new α level).
+    pub fn invalidate(&mut self) {
+        self.factor = None;
+    }
+
+    /// LᵀL·X for one vector per vertex.
+    pub fn ltl_apply(&self, x: &[DVec3]) -> Vec<DVec3> {
+        (0..self.n)
+            .map(|j| {
+                let r = self.col_ptr[j]..self.col_ptr[j + 1];
+                self.row_idx[r.clone()]
+                    .iter()
+                    .zip(&self.ltl[r])
+                    .fold(DVec3::ZERO, |a, (&k, &v)| a + x[k] * v)
+            })
+            .collect()
+    }
+
+    /// Solve (α² LᵀL + S + μI) X = α² LᵀL V_ref + S C + μ V_cur, given `ltl_vref` = LᵀL·V_ref,
+    /// the diagonal `s` (1 for a constrained vertex, 0 otherwise), the targets `c` (read only where
+    /// `s` is non-zero) and the current positions `v_cur` (also the CG start).
+    pub fn solve(
+        &mut self,
+        alpha: f64,
+        s: &[f64],
+        c: &[DVec3],
+        ltl_vref: &[DVec3],
+        v_cur: &[DVec3],
+    ) -> Result<Vec<DVec3>> {
+        let n = self.n;
+        let a2 = alpha * alpha;
+        let mut b = vec![0.0f64; 3 * n];
+        for i in 0..n {
+            let r = ltl_vref[i] * a2 + c[i] * s[i] + v_cur[i] * TIKHONOV_MU;
+            b[i] = r.x;
+            b[n + i] = r.y;
+            b[2 * n + i] = r.z;
+        }
+        let reuse = match (&self.factor, self.strategy) {
+            (Some(f), SolveStrategy::PerLevel) => f.alpha == alpha,
+            _ => false,
+        };
+        let exact_factor = matches!(&self.factor, Some(f) if f.alpha == alpha && f.s == s);
+        let x = if exact_factor {
+            self.stats.direct_solves += 1;
+            self.factor_solve(b)
+        } else if reuse {
+            match self.pcg(a2, s, &b, v_cur) {
+                Some(x) => {
+                    self.stats.pcg_solves += 1;
+                    x
+                }
+                None => {
+                    self.refactor(alpha, s)?;
+                    self.stats.direct_solves += 1;
+                    self.factor_solve(b)
+                }
+            }
+        } else {
+            self.refactor(alpha, s)?;
+            self.stats.direct_solves += 1;
+            self.factor_solve(b)
+        };
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(Error::new(
+                ErrorKind::Numerical,
+                "the Laplacian system produced non-finite vertex positions",
+            ));
+        }
+        Ok((0..n)
+            .map(|i| DVec3::new(x[i], x[n + i], x[2 * n + i]))
+            .collect())
+    }
+
+    fn fill_matrix(&mut self, a2: f64, s: &[f64]) {
+        for (m, l) in self.m_vals.iter_mut().zip(&self.ltl) {
+            *m = a2 * l;
+        }
+        for j in 0..self.n {
+            self.m_vals[self.diag_pos[j]] += s[j] + TIKHONOV_MU;
+        }
+    }
+
+    fn refactor(&mut self, alpha: f64, s: &[f64]) -> Result<()> {
+        self.fill_matrix(alpha * alpha, s);
+        let n = self.n;
+        let mut l_vals = match self.factor.take() {
+            Some(f) => f.l_vals,
+            None => vec![0.0f64; self.symbolic.len_val()],
+        };
+        let sym = SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
+        let a = SparseColMatRef::new(sym, &self.m_vals);
+        let mut mem = MemBuffer::try_new(
+            self.symbolic
+                .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+        )
+        .map_err(|_| {
+            Error::new(
+                ErrorKind::Numerical,
+                "out of memory for the Cholesky factor",
+            )
+        })?;
+        self.symbolic
+            .factorize_numeric_llt(
+                &mut l_vals,
+                a,
+                Side::Lower,
+                Default::default(),
+                Par::Seq,
+                MemStack::new(&mut mem),
+                Default::default(),
+            )
+            .map_err(|e| {
+                Error::new(
+                    ErrorKind::Numerical,
+                    format!("the normal-equation matrix is not positive definite: {e:?}"),
+                )
+            })?;
+        self.stats.numeric_factorizations += 1;
+        self.factor = Some(Factor {
+            l_vals,
+            alpha,
+            s: s.to_vec(),
+        });
+        Ok(())
+    }
+
+    /// Solve with the stored factor, in place on a column-major n×k buffer.
+    fn factor_apply(&self, b: &mut [f64], k: usize) {
+        let f = self.factor.as_ref().expect("factor present");
+        let llt = LltRef::new(&self.symbolic, &f.l_vals);
+        let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(k, Par::Seq));
+        let rhs = MatMut::from_column_major_slice_mut(b, self.n, k);
+        llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut mem));
+    }
+
+    fn factor_solve(&self, mut b: Vec<f64>) -> Vec<f64> {
+        self.factor_apply(&mut b, 3);
+        b
+    }
+
+    /// y = M x for the current matrix values `a2`, `s` (three columns).
+    fn matvec(&self, a2: f64, s: &[f64], x: &[f64], y: &mut [f64]) {
+        let n = self.n;
+        for c in 0..3 {
+            let xc = &x[c * n..(c + 1) * n];
+            let yc = &mut y[c * n..(c + 1) * n];
+            for j in 0..n {
+                let r = self.col_ptr[j]..self.col_ptr[j + 1];
+                let mut acc = 0.0;
+                for (&k, &v) in self.row_idx[r.clone()].iter().zip(&self.ltl[r]) {
+                    acc += v * xc[k];
+                }
+                yc[j] = a2 * acc + (s[j] + TIKHONOV_MU) * xc[j];
+            }
+        }
+    }
+
+    /// Conjugate gradients on the three columns, preconditioned by the stored factor, started at
+    /// `x0`. `None` if they did not reach the tolerance within the iteration cap.
+    fn pcg(&mut self, a2: f64, s: &[f64], b: &[f64], x0: &[DVec3]) -> Option<Vec<f64>> {
+        let n = self.n;
+        let mut x = vec![0.0f64; 3 * n];
+        for i in 0..n {
+            x[i] = x0[i].x;
+            x[n + i] = x0[i].y;
+            x[2 * n + i] = x0[i].z;
+        }
+        let mut r = vec![0.0f64; 3 * n];
+        self.matvec(a2, s, &x, &mut r);
+        for (ri, bi) in r.iter_mut().zip(b) {
+            *ri = bi - *ri;
+        }
+        let col = |v: &[f64], c: usize| -> f64 {
+            v[c * n..(c + 1) * n].iter().map(|a| a * a).sum::<f64>()
+        };
+        let bnorm: [f64; 3] = std::array::from_fn(|c| col(b, c).sqrt().max(f64::MIN_POSITIVE));
+        let mut z = r.clone();
+        self.factor_apply(&mut z, 3);
+        let mut p = z.clone();
+        let dot = |u: &[f64], v: &[f64], c: usize| -> f64 {
+            u[c * n..(c + 1) * n]
+                .iter()
+                .zip(&v[c * n..(c + 1) * n])
+                .map(|(a, b)| a * b)
+                .sum::<f64>()
+        };
+        let mut rz: [f64; 3] = std::array::from_fn(|c| dot(&r, &z, c));
+        let mut done: [bool; 3] =
+            std::array::from_fn(|c| col(&r, c).sqrt() <= self.pcg_tolerance * bnorm[c]);
+        let mut q = vec![0.0f64; 3 * n];
+        let mut it = 0;
+        while !done.iter().all(|&d| d) {
+            if it >= self.pcg_max_iterations {
+                self.stats.pcg_iterations += it;
+                return None;
+            }
+            it += 1;
+            self.matvec(a2, s, &p, &mut q);
+            for c in 0..3 {
+                if done[c] {
+                    continue;
+                }
+                let pq = dot(&p, &q, c);
+                if !(pq > 0.0) {
+                    done[c] = true;
+                    continue;
+                }
+                let a = rz[c] / pq;
+                for i in c * n..(c + 1) * n {
+                    x[i] += a * p[i];
+                    r[i] -= a * q[i];
+                }
+            }
+            z.copy_from_slice(&r);
+            self.factor_apply(&mut z, 3);
+            for c in 0..3 {
+                if done[c] {
+                    continue;
+                }
+                if col(&r, c).sqrt() <= self.pcg_tolerance * bnorm[c] {
+                    done[c] = true;
+                    continue;
+                }
+                let rz_new = dot(&r, &z, c);
+                let beta = rz_new / rz[c];
+                rz[c] = rz_new;
+                for i in c * n..(c + 1) * n {
+                    p[i] = z[i] + beta * p[i];
+                }
+            }
+        }
+        self.stats.pcg_iterations += it;
+        Some(x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fixtures::{icosphere, torus};
+
+    /// Dense reference: assemble AᵀA and AᵀB of Eq. (3) explicitly and solve by Gaussian
+    /// elimination.
+    fn dense_solve(
+        lap: &Laplacian,
+        alpha: f64,
+        s: &[f64],
+        c: &[DVec3],
+        vref: &[DVec3],
+        vcur: &[DVec3],
+    ) -> Vec<DVec3> {
+        let n = lap.n();
+        let mut l = vec![vec![0.0; n]; n];
+        for i in 0..n {
+            let (cc, v) = lap.row(i);
+            for (&j, &w) in cc.iter().zip(v) {
+                l[i][j as usize] = w;
+            }
+        }
+        let mut m = vec![vec![0.0; n]; n];
+        for j in 0..n {
+            for k in 0..n {
+                let mut a = 0.0;
+                for i in 0..n {
+                    a += l[i][j] * l[i][k];
+                }
+                m[j][k] = alpha * alpha * a;
+            }
+            m[j][j] += s[j] + TIKHONOV_MU;
+        }
+        let lv = lap.apply(vref);
+        let ltlv = lap.apply_transpose(&lv);
+        let mut out = vec![DVec3::ZERO; n];
+        for comp in 0..3 {
+            let mut a = m.clone();
+            let mut b: Vec<f64> = (0..n)
+                .map(|i| {
+                    alpha * alpha * ltlv[i][comp] + s[i] * c[i][comp] + TIKHONOV_MU * vcur[i][comp]
+                })
+                .collect();
+            for p in 0..n {
+                let piv = (p..n)
+                    .max_by(|&x, &y| a[x][p].abs().total_cmp(&a[y][p].abs()))
+                    .unwrap();
+                a.swap(p, piv);
+                b.swap(p, piv);
+                for r in p + 1..n {
+                    let f = a[r][p] / a[p][p];
+                    for k in p..n {
+                        a[r][k] -= f * a[p][k];
+                    }
+                    b[r] -= f * b[p];
+                }
+            }
+            for p in (0..n).rev() {
+                let mut acc = b[p];
+                for k in p + 1..n {
+                    acc -= a[p][k] * out[k][comp];
+                }
+                out[p][comp] = acc / a[p][p];
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn sparse_solution_matches_dense_normal_equations() {
+        let mesh = torus(6.0, 2.0, 10, 6, DVec3::new(1.0, -2.0, 0.5));
+        let n = mesh.n_vertices();
+        let lap = Laplacian::uniform(&mesh, 1);
+        let vref: Vec<DVec3> = mesh.positions().to_vec();
+        let vcur: Vec<DVec3> = vref.iter().map(|p| *p * 1.1).collect();
+        let s: Vec<f64> = (0..n).map(|i| if i % 3 == 0 { 1.0 } else { 0.0 }).collect();
+        let c: Vec<DVec3> = vref.iter().map(|p| *p * 1.3 + DVec3::X).collect();
+        for strat in [SolveStrategy::Refactor, SolveStrategy::PerLevel] {
+            let mut sys = NormalSystem::new(&lap, strat).unwrap();
+            let ltlv = sys.ltl_apply(&vref);
+            let x = sys.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
+            let want = dense_solve(&lap, 3.0, &s, &c, &vref, &vcur);
+            for (a, b) in x.iter().zip(&want) {
+                assert!((*a - *b).length() < 1e-8, "{a:?} vs {b:?}");
+            }
+            // A different constrained set at the same α: PerLevel answers by PCG.
+            let s2: Vec<f64> = (0..n).map(|i| if i % 4 == 1 { 1.0 } else { 0.0 }).collect();
+            let x2 = sys.solve(3.0, &s2, &c, &ltlv, &x).unwrap();
+            let want2 = dense_solve(&lap, 3.0, &s2, &c, &vref, &x);
+            for (a, b) in x2.iter().zip(&want2) {
+                assert!((*a - *b).length() < 1e-7, "{a:?} vs {b:?}");
+            }
+            let st = sys.stats();
+            match strat {
+                SolveStrategy::Refactor => assert_eq!(st.numeric_factorizations, 2),
+                SolveStrategy::PerLevel => {
+                    assert_eq!(st.numeric_factorizations, 1);
+                    assert_eq!(st.pcg_solves, 1);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn ltl_pattern_and_values_match_explicit_product() {
+        let mesh = icosphere(1, 3.0, DVec3::ZERO);
+        let lap = Laplacian::uniform(&mesh, 1);
+        let sys = NormalSystem::new(&lap, SolveStrategy::PerLevel).unwrap();
+        let x: Vec<DVec3> = (0..mesh.n_vertices())
+            .map(|i| DVec3::new(i as f64, (i * i) as f64 * 0.01, (i as f64).cos()))
+            .collect();
+        let want = lap.apply_transpose(&lap.apply(&x));
+        let got = sys.ltl_apply(&x);
+        for (a, b) in got.iter().zip(&want) {
+            assert!((*a - *b).length() < 1e-10);
+        }
+    }
+
+    #[test]
+    fn unconstrained_system_stays_at_current_positions() {
+        // No constraint: with V_ref = V_cur the Tikhonov term keeps the solution there.
+        let mesh = icosphere(2, 4.0, DVec3::new(3.0, 0.0, 0.0));
+        let lap = Laplacian::uniform(&mesh, 1);
+        let mut sys = NormalSystem::new(&lap, SolveStrategy::PerLevel).unwrap();
+        let v = mesh.positions().to_vec();
+        let ltlv = sys.ltl_apply(&v);
+        let s = vec![0.0; v.len()];
+        let x = sys.solve(10.0, &s, &v, &ltlv, &v).unwrap();
+        for (a, b) in x.iter().zip(&v) {
+            assert!((*a - *b).length() < 1e-6);
+        }
+    }
+}

@@ -1,0 +1,91 @@
+//! Early acceptance tests of the fit on analytic targets: a sphere template on an ellipsoid, a
+//! torus template on a scaled torus.
+
+mod fit_support;
+
+use fit_support::{coord_sd, implicit_mask, mean_edge};
+use glam::DVec3;
+use lapshape::fit::{fit, FitConfig, NoObserver};
+use lapshape::fixtures::{icosphere, torus};
+
+#[test]
+fn icosphere_fits_an_ellipsoid() {
+    let center = DVec3::new(12.0, -30.0, 5.0);
+    let ax = DVec3::new(14.0, 10.0, 7.0);
+    let template = icosphere(4, 10.0, DVec3::ZERO);
+    let mask = implicit_mask(center - ax, center + ax, 0.5, |p| {
+        ((p - center) / ax).length_squared() <= 1.0
+    });
+    let r = fit(
+        &template,
+        &mask,
+        &FitConfig::default(),
+        None,
+        &mut NoObserver,
+    )
+    .unwrap();
+    let rep = &r.report;
+    eprintln!(
+        "iterations {} converged {} factorizations {} pcg {:?} wall {:.3}s",
+        rep.iterations, rep.converged, rep.numeric_factorizations, rep.solver, rep.wall_seconds
+    );
+    for t in rep.trace.iter().step_by(5) {
+        eprintln!("{t:?}");
+    }
+    assert!(rep.converged);
+    // Every vertex on the ellipsoid: |q/ax| = 1 within about half a voxel.
+    let mut worst = 0.0f64;
+    for p in r.fitted.positions() {
+        let q = (*p - center) / ax;
+        let d = (q.length() - 1.0) * ax.min_element();
+        worst = worst.max(d.abs());
+    }
+    eprintln!("worst radial deviation {worst:.3} mm");
+    assert!(worst < 0.5, "{worst}");
+    let rel = coord_sd(&r.fitted) / coord_sd(&template);
+    let want = ax / 10.0;
+    eprintln!("relative SD {rel:?} want {want:?}");
+    assert!((rel - want).abs().max_element() < 0.03, "{rel:?}");
+    // The fitted mesh keeps the template's connectivity.
+    assert_eq!(r.fitted.faces(), template.faces());
+    eprintln!("edge {} -> {}", mean_edge(&template), mean_edge(&r.fitted));
+}
+
+#[test]
+fn torus_fits_a_scaled_torus() {
+    let (big, small) = (12.0, 4.0);
+    let template = torus(10.0, 3.0, 48, 16, DVec3::ZERO);
+    let s = DVec3::new(1.2, 1.2, 1.3);
+    let c = DVec3::new(-3.0, 4.0, 20.0);
+    let lo = c - DVec3::new(big + small, big + small, small);
+    let hi = c + DVec3::new(big + small, big + small, small);
+    let _ = s;
+    let mask = implicit_mask(lo, hi, 0.5, |p| {
+        let q = p - c;
+        let rho = (q.x * q.x + q.y * q.y).sqrt() - big;
+        rho * rho + q.z * q.z <= small * small
+    });
+    let r = fit(
+        &template,
+        &mask,
+        &FitConfig::default(),
+        None,
+        &mut NoObserver,
+    )
+    .unwrap();
+    let rep = &r.report;
+    eprintln!(
+        "iterations {} converged {} factorizations {} wall {:.3}s placement {:?}",
+        rep.iterations, rep.converged, rep.numeric_factorizations, rep.wall_seconds, rep.placement
+    );
+    assert!(rep.converged);
+    let mut worst = 0.0f64;
+    for p in r.fitted.positions() {
+        let q = *p - c;
+        let rho = (q.x * q.x + q.y * q.y).sqrt() - big;
+        let d = (rho * rho + q.z * q.z).sqrt() - small;
+        worst = worst.max(d.abs());
+    }
+    eprintln!("worst tube deviation {worst:.3} mm");
+    assert!(worst < 0.5, "{worst}");
+}

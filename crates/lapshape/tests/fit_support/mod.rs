@@ -1,0 +1,55 @@
+//! Test-only helpers for the fit tests: an analytic implicit-function voxeliser and small
+//! statistics. Not a mesh voxeliser: targets here are defined by implicit functions.
+#![allow(dead_code)]
+
+use glam::{DMat4, DVec3, DVec4};
+use lapshape::{Mesh, Volume};
+
+/// Voxelise the implicit solid `inside(p)` over the box [lo, hi] (padded by 3 voxels) at
+/// isotropic spacing `h`; a voxel is set when its centre is inside.
+pub fn implicit_mask(lo: DVec3, hi: DVec3, h: f64, inside: impl Fn(DVec3) -> bool) -> Volume<u8> {
+    let lo = lo - DVec3::splat(3.0 * h);
+    let hi = hi + DVec3::splat(3.0 * h);
+    let dims = ((hi - lo) / h).ceil();
+    let dims = [
+        dims.x as usize + 1,
+        dims.y as usize + 1,
+        dims.z as usize + 1,
+    ];
+    let aff = DMat4::from_cols(
+        DVec4::new(h, 0.0, 0.0, 0.0),
+        DVec4::new(0.0, h, 0.0, 0.0),
+        DVec4::new(0.0, 0.0, h, 0.0),
+        lo.extend(1.0),
+    );
+    let mut data = vec![0u8; dims[0] * dims[1] * dims[2]];
+    for k in 0..dims[2] {
+        for j in 0..dims[1] {
+            for i in 0..dims[0] {
+                let p = aff.transform_point3(DVec3::new(i as f64, j as f64, k as f64));
+                if inside(p) {
+                    data[i + dims[0] * (j + dims[1] * k)] = 1;
+                }
+            }
+        }
+    }
+    Volume::new(dims, data, aff).unwrap()
+}
+
+/// Per-axis standard deviation of the vertex coordinates.
+pub fn coord_sd(m: &Mesh) -> DVec3 {
+    let n = m.n_vertices() as f64;
+    let c = m.positions().iter().fold(DVec3::ZERO, |a, p| a + *p) / n;
+    let v = m
+        .positions()
+        .iter()
+        .fold(DVec3::ZERO, |a, p| a + (*p - c) * (*p - c))
+        / n;
+    DVec3::new(v.x.sqrt(), v.y.sqrt(), v.z.sqrt())
+}
+
+/// Mean edge length.
+pub fn mean_edge(m: &Mesh) -> f64 {
+    let e = m.edge_lengths();
+    e.iter().sum::<f64>() / e.len() as f64
+}
