@@ -166,6 +166,7 @@ pub fn fit(
         let normals = mesh.vertex_normals();
         let positions = mesh.positions().to_vec();
         let hits = search_all(&field, &positions, &normals, &params);
+        let search_seconds = t_iter.elapsed().as_secs_f64();
         let guard_hits: Vec<bool> = match cfg.guard {
             GuardMode::Off => vec![false; n],
             mode => {
@@ -196,6 +197,9 @@ pub fn fit(
                     .collect()
             }
         };
+        let guard_seconds = t_iter.elapsed().as_secs_f64() - search_seconds;
+        let t_solve = Instant::now();
+        let before = sys.stats();
         let mut m = 0usize;
         let mut dropped = 0usize;
         for i in 0..n {
@@ -222,6 +226,8 @@ pub fn fit(
             None => sys.ltl_apply(&positions),
         };
         let next = sys.solve(alpha, &s, &targets, &ltl_vref, &positions)?;
+        let after = sys.stats();
+        let solve_seconds = t_solve.elapsed().as_secs_f64();
         let e = e_deform(&positions, &next);
         mesh.set_positions(next)?;
         let record = IterationRecord {
@@ -232,7 +238,12 @@ pub fn fit(
             m,
             dropped_by_guard: dropped,
             t_boundary,
+            factorized: after.numeric_factorizations > before.numeric_factorizations,
+            pcg_iterations: after.pcg_iterations - before.pcg_iterations,
             seconds: t_iter.elapsed().as_secs_f64(),
+            search_seconds,
+            guard_seconds,
+            solve_seconds,
         };
         observer.iteration(&record);
         trace.push(record);

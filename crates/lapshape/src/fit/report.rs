@@ -24,8 +24,18 @@ pub struct IterationRecord {
     pub dropped_by_guard: usize,
     /// Search distance t_boundary used, mm.
     pub t_boundary: f64,
+    /// Whether this iteration's solve ran a numeric factorization.
+    pub factorized: bool,
+    /// Preconditioned CG iterations of this iteration's solve (0 for a direct solve).
+    pub pcg_iterations: usize,
     /// Wall time of this iteration, s.
     pub seconds: f64,
+    /// Of which: boundary search, s.
+    pub search_seconds: f64,
+    /// Of which: self-intersection guard, s.
+    pub guard_seconds: f64,
+    /// Of which: assembling and solving the normal equations, s.
+    pub solve_seconds: f64,
 }
 
 /// The state of one vertex's external reference after the last iteration.

@@ -75,6 +75,8 @@ pub struct NormalSystem {
     /// The factored matrix: its L values, α and diagonal S.
     factor: Option<Factor>,
     strategy: SolveStrategy,
+    /// Scratch memory of the triangular solves (three right-hand sides), allocated once.
+    solve_mem: MemBuffer,
     /// Relative residual at which CG stops.
     pub pcg_tolerance: f64,
     /// CG iterations after which the solver refactors instead.
@@ -149,7 +151,10 @@ impl NormalSystem {
                 )
             })?;
         let nnz = row_idx.len();
+        let solve_mem = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(3, Par::Seq))
+            .map_err(|_| Error::new(ErrorKind::Numerical, "out of memory for the solver"))?;
         Ok(NormalSystem {
+            solve_mem,
             n,
             col_ptr,
             row_idx,
@@ -308,16 +313,15 @@ impl NormalSystem {
     }
 
     /// Solve with the stored factor, in place on a column-major n×k buffer.
-    fn factor_apply(&self, b: &mut [f64], k: usize) {
+    fn factor_apply(&mut self, b: &mut [f64]) {
         let f = self.factor.as_ref().expect("factor present");
         let llt = LltRef::new(&self.symbolic, &f.l_vals);
-        let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(k, Par::Seq));
-        let rhs = MatMut::from_column_major_slice_mut(b, self.n, k);
-        llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut mem));
+        let rhs = MatMut::from_column_major_slice_mut(b, self.n, 3);
+        llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.solve_mem));
     }
 
-    fn factor_solve(&self, mut b: Vec<f64>) -> Vec<f64> {
-        self.factor_apply(&mut b, 3);
+    fn factor_solve(&mut self, mut b: Vec<f64>) -> Vec<f64> {
+        self.factor_apply(&mut b);
         b
     }
 
@@ -358,7 +362,7 @@ impl NormalSystem {
         };
         let bnorm: [f64; 3] = std::array::from_fn(|c| col(b, c).sqrt().max(f64::MIN_POSITIVE));
         let mut z = r.clone();
-        self.factor_apply(&mut z, 3);
+        self.factor_apply(&mut z);
         let mut p = z.clone();
         let dot = |u: &[f64], v: &[f64], c: usize| -> f64 {
             u[c * n..(c + 1) * n]
@@ -395,7 +399,7 @@ impl NormalSystem {
                 }
             }
             z.copy_from_slice(&r);
-            self.factor_apply(&mut z, 3);
+            self.factor_apply(&mut z);
             for c in 0..3 {
                 if done[c] {
                     continue;
