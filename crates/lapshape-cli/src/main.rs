@@ -1,5 +1,43 @@
 //! The `lapshape` command-line tool: a thin layer over the `lapshape` library.
+//!
+//! Arguments are parsed here (clap) and turned into library calls in `cmd/`; library code never
+//! sees clap types. Errors are printed as `lapshape: <file>: <problem>` with an exit code that
+//! tells the kind of failure (see [`exit`]).
+
+mod cmd;
+mod exit;
+mod outputs;
+
+use clap::{Parser, Subcommand};
+
+/// Template mesh fitting to segmented organs for surface-based morphometry (Laplacian deformation
+/// with progressive weighting, Kim & Park 2012).
+#[derive(Debug, Parser)]
+#[command(name = "lapshape", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Describe a mesh or an image: counts, topology, quality, geometry, labels.
+    Info(cmd::info::Args),
+    /// Write a generated shape (C2-like genus-3 phantom, sphere, snowman).
+    Phantom(cmd::phantom::Args),
+    /// Run the built-in demonstration on generated data.
+    Demo(cmd::demo::Args),
+}
 
 fn main() {
-    std::process::exit(0);
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Info(a) => cmd::info::run(a),
+        Command::Phantom(a) => cmd::phantom::run(a),
+        Command::Demo(a) => cmd::demo::run(a),
+    };
+    if let Err(err) = result {
+        eprintln!("lapshape: {err:#}");
+        std::process::exit(exit::code_for(&err));
+    }
 }

@@ -1,0 +1,6 @@
+//! One file per subcommand: argument struct (clap) and `run`, which resolves the arguments and
+//! calls the library.
+
+pub mod demo;
+pub mod info;
+pub mod phantom;

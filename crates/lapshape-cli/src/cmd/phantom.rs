@@ -1,0 +1,59 @@
+//! `lapshape phantom c2|sphere|snowman -o M.vtk [--vertices K]`: write a generated shape.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use lapshape::fixtures::phantom;
+use lapshape::io::mesh as mesh_io;
+
+use crate::outputs::check_output;
+
+/// Which generated shape.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum Shape {
+    /// Genus-3 solid shaped like the C2 vertebra: body, dens, arch, two transverse foramina.
+    C2,
+    /// A sphere (icosphere).
+    Sphere,
+    /// A snowman: stacked spheres joined smoothly (genus 0).
+    Snowman,
+}
+
+/// Arguments of `lapshape phantom`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The shape to generate.
+    pub shape: Shape,
+    /// Output mesh (format by extension).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Approximate number of vertices.
+    #[arg(long, default_value_t = 8000)]
+    pub vertices: usize,
+    /// Replace the output if it exists.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// Build the requested shape.
+pub fn build(shape: Shape, vertices: usize) -> lapshape::Mesh {
+    match shape {
+        Shape::C2 => phantom::c2(vertices),
+        Shape::Sphere => phantom::sphere(vertices),
+        Shape::Snowman => phantom::snowman(vertices),
+    }
+}
+
+/// Run `lapshape phantom`.
+pub fn run(args: Args) -> Result<()> {
+    check_output(&args.output, &[], args.force)?;
+    let mesh = build(args.shape, args.vertices);
+    mesh_io::write_mesh(&args.output, &mesh, &mesh_io::PointData::default())?;
+    eprintln!(
+        "wrote {} ({} vertices, {} faces)",
+        args.output.display(),
+        mesh.n_vertices(),
+        mesh.n_faces()
+    );
+    Ok(())
+}

@@ -1,0 +1,38 @@
+//! Exit codes, documented in the README.
+//!
+//! | code | meaning |
+//! |---|---|
+//! | 0 | success |
+//! | 1 | I/O or unexpected failure |
+//! | 2 | bad input: usage, unreadable/malformed file, invalid mesh or image, refused output |
+//! | 3 | the fit ran but failed (numerical failure, template outside the image, no convergence when required) |
+//! | 4 | a batch finished with some subjects failed |
+
+use lapshape::ErrorKind;
+
+/// Success.
+#[allow(dead_code)]
+pub const OK: i32 = 0;
+/// I/O or unexpected failure.
+pub const IO: i32 = 1;
+/// Bad input.
+pub const BAD_INPUT: i32 = 2;
+/// The fit failed.
+pub const FIT_FAILED: i32 = 3;
+/// A batch partially failed.
+#[allow(dead_code)]
+pub const PARTIAL: i32 = 4;
+
+/// The exit code for an error: the first `lapshape::Error` in the chain decides.
+pub fn code_for(err: &anyhow::Error) -> i32 {
+    for cause in err.chain() {
+        if let Some(e) = cause.downcast_ref::<lapshape::Error>() {
+            return match e.kind() {
+                ErrorKind::Io => IO,
+                ErrorKind::Numerical | ErrorKind::FitFailed => FIT_FAILED,
+                _ => BAD_INPUT,
+            };
+        }
+    }
+    IO
+}
