@@ -14,7 +14,11 @@ use lapshape::io::ReadLimits;
 use lapshape::{ErrorKind, Mesh};
 
 fn data(name: &str) -> PathBuf {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/statismo-femur")).join(name)
+    Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../data/statismo-femur"
+    ))
+    .join(name)
 }
 
 fn femur1() -> Mesh {
@@ -27,7 +31,11 @@ fn landmarks(name: &str) -> Vec<DVec3> {
         .lines()
         .filter(|l| !l.trim().is_empty())
         .map(|l| {
-            let v: Vec<f64> = l.split(',').skip(1).map(|s| s.trim().parse().unwrap()).collect();
+            let v: Vec<f64> = l
+                .split(',')
+                .skip(1)
+                .map(|s| s.trim().parse().unwrap())
+                .collect();
             DVec3::new(v[0], v[1], v[2])
         })
         .collect()
@@ -56,7 +64,10 @@ fn femur_counts_bbox_and_landmarks() {
                 .iter()
                 .map(|p| p.distance(l))
                 .fold(f64::INFINITY, f64::min);
-            assert!(d < 2.0, "{lm}: landmark {l:?} is {d} mm from the nearest vertex");
+            assert!(
+                d < 2.0,
+                "{lm}: landmark {l:?} is {d} mm from the nearest vertex"
+            );
         }
     }
     // The femur is a closed surface with outward winding: positive enclosed volume ~599 cm³.
@@ -67,7 +78,10 @@ fn femur_counts_bbox_and_landmarks() {
 fn shapes() -> Vec<(&'static str, Mesh)> {
     vec![
         ("icosphere", icosphere(3, 12.5, DVec3::new(1.25, -3.0, 7.1))),
-        ("torus", torus(20.0, 6.5, 24, 12, DVec3::new(-4.0, 0.3, 2.0))),
+        (
+            "torus",
+            torus(20.0, 6.5, 24, 12, DVec3::new(-4.0, 0.3, 2.0)),
+        ),
         ("femur", femur1()),
     ]
 }
@@ -119,7 +133,10 @@ fn exact_round_trips_keep_order_positions_and_faces() {
     // Binary formats are byte-identical when written twice (deterministic output).
     let m = icosphere(2, 1.0, DVec3::ZERO);
     for ext in ["vtk", "ply", "stl"] {
-        let (a, b) = (dir.path().join(format!("a.{ext}")), dir.path().join(format!("b.{ext}")));
+        let (a, b) = (
+            dir.path().join(format!("a.{ext}")),
+            dir.path().join(format!("b.{ext}")),
+        );
         write_mesh(&a, &m, &PointData::default()).unwrap();
         write_mesh(&b, &m, &PointData::default()).unwrap();
         assert_eq!(std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
@@ -180,7 +197,10 @@ fn point_data_round_trips_through_vtk_and_ply() {
     let mesh = torus(10.0, 3.0, 16, 8, DVec3::new(0.5, 0.25, -1.0));
     let pd = PointData::default()
         .with_scalars("height", mesh.positions().iter().map(|p| p.z).collect())
-        .with_scalars("index", (0..mesh.n_vertices()).map(|i| i as f64 / 3.0).collect())
+        .with_scalars(
+            "index",
+            (0..mesh.n_vertices()).map(|i| i as f64 / 3.0).collect(),
+        )
         .with_vectors("normal", mesh.vertex_normals());
     let opts = [
         ("vtk", MeshWriteOptions::default()),
@@ -217,7 +237,10 @@ fn point_data_round_trips_through_vtk_and_ply() {
     // Formats without point data ignore it.
     let p = dir.path().join("pd.obj");
     write_mesh(&p, &mesh, &pd).unwrap();
-    assert!(read_mesh_with(&p, &ReadLimits::default()).unwrap().point_data.is_empty());
+    assert!(read_mesh_with(&p, &ReadLimits::default())
+        .unwrap()
+        .point_data
+        .is_empty());
 }
 
 fn write_bytes(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
@@ -250,15 +273,25 @@ fn bad_input_gives_typed_errors_naming_the_file() {
     // Truncated text mid-record.
     let p = write_bytes(d, "trunc.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1");
     expect_err(&p, ErrorKind::Format);
-    let p = write_bytes(d, "trunc.stl", b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\n");
+    let p = write_bytes(
+        d,
+        "trunc.stl",
+        b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\n",
+    );
     expect_err(&p, ErrorKind::Format);
 
     // Wrong magic / header.
     let mut bad = femur.clone();
     bad[2] = b'x';
     expect_err(&write_bytes(d, "magic.vtk", &bad), ErrorKind::Format);
-    expect_err(&write_bytes(d, "magic.ply", b"plx\nformat ascii 1.0\nend_header\n"), ErrorKind::Format);
-    expect_err(&write_bytes(d, "magic.off", b"OFX\n0 0 0\n"), ErrorKind::Format);
+    expect_err(
+        &write_bytes(d, "magic.ply", b"plx\nformat ascii 1.0\nend_header\n"),
+        ErrorKind::Format,
+    );
+    expect_err(
+        &write_bytes(d, "magic.off", b"OFX\n0 0 0\n"),
+        ErrorKind::Format,
+    );
     expect_err(&write_bytes(d, "magic.stl", b"hello"), ErrorKind::Format);
     let p = write_bytes(
         d,
@@ -268,7 +301,11 @@ fn bad_input_gives_typed_errors_naming_the_file() {
     assert!(expect_err(&p, ErrorKind::Format).contains("POLYDATA"));
     // Non-UTF-8 header text.
     expect_err(
-        &write_bytes(d, "utf.ply", b"ply\nformat ascii 1.0\ncomment \xff\xfe\nend_header\n"),
+        &write_bytes(
+            d,
+            "utf.ply",
+            b"ply\nformat ascii 1.0\ncomment \xff\xfe\nend_header\n",
+        ),
         ErrorKind::Format,
     );
 
@@ -292,7 +329,11 @@ fn bad_input_gives_typed_errors_naming_the_file() {
     stl[80..84].copy_from_slice(&1000u32.to_le_bytes());
     expect_err(&write_bytes(d, "count.stl", &stl), ErrorKind::TooLarge);
     // The memory cap applies on its own.
-    let e = read_mesh_with(&data("VSD001_femur.vtk"), &ReadLimits { max_bytes: 100_000 }).unwrap_err();
+    let e = read_mesh_with(
+        &data("VSD001_femur.vtk"),
+        &ReadLimits { max_bytes: 100_000 },
+    )
+    .unwrap_err();
     assert_eq!(e.kind(), ErrorKind::TooLarge);
 
     // Out-of-range and negative face indices name the face.
@@ -303,9 +344,17 @@ fn bad_input_gives_typed_errors_naming_the_file() {
           POLYGONS 2 8\n3 0 1 2\n3 0 1 3\n",
     );
     assert!(expect_err(&p, ErrorKind::InvalidMesh).contains("face 1"));
-    let p = write_bytes(d, "index.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 -1 2\n");
+    let p = write_bytes(
+        d,
+        "index.off",
+        b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 -1 2\n",
+    );
     assert!(expect_err(&p, ErrorKind::InvalidMesh).contains("face 0"));
-    let p = write_bytes(d, "index.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 4\n");
+    let p = write_bytes(
+        d,
+        "index.obj",
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 4\n",
+    );
     assert!(expect_err(&p, ErrorKind::InvalidMesh).contains("face 1"));
     let p = write_bytes(d, "neg.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -4\n");
     assert!(expect_err(&p, ErrorKind::InvalidMesh).contains("face 0"));
@@ -315,14 +364,22 @@ fn bad_input_gives_typed_errors_naming_the_file() {
     // Non-finite coordinates.
     let p = write_bytes(d, "nan.obj", b"v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n");
     assert!(expect_err(&p, ErrorKind::InvalidMesh).contains("vertex 1"));
-    let p = write_bytes(d, "inf.off", b"OFF\n3 1 0\n0 0 0\n1 inf 0\n0 1 0\n3 0 1 2\n");
+    let p = write_bytes(
+        d,
+        "inf.off",
+        b"OFF\n3 1 0\n0 0 0\n1 inf 0\n0 1 0\n3 0 1 2\n",
+    );
     expect_err(&p, ErrorKind::InvalidMesh);
 
     // Unknown extension, on read and on write.
     let p = write_bytes(d, "mesh.xyz", b"whatever");
     expect_err(&p, ErrorKind::UnsupportedFormat);
-    let e = write_mesh(&d.join("out.xyz"), &icosphere(0, 1.0, DVec3::ZERO), &PointData::default())
-        .unwrap_err();
+    let e = write_mesh(
+        &d.join("out.xyz"),
+        &icosphere(0, 1.0, DVec3::ZERO),
+        &PointData::default(),
+    )
+    .unwrap_err();
     assert_eq!(e.kind(), ErrorKind::UnsupportedFormat);
     assert!(e.to_string().contains("out.xyz"));
 }
@@ -333,7 +390,12 @@ fn failed_writes_leave_no_file() {
     let mesh = icosphere(1, 1.0, DVec3::ZERO);
     let short = PointData::default().with_scalars("s", vec![1.0; 3]);
     let spaced = PointData::default().with_scalars("a b", vec![1.0; mesh.n_vertices()]);
-    for (name, pd) in [("a.vtk", &short), ("b.ply", &short), ("c.vtk", &spaced), ("d.ply", &spaced)] {
+    for (name, pd) in [
+        ("a.vtk", &short),
+        ("b.ply", &short),
+        ("c.vtk", &spaced),
+        ("d.ply", &spaced),
+    ] {
         let p = dir.path().join(name);
         let e = write_mesh(&p, &mesh, pd).unwrap_err();
         assert_eq!(e.kind(), ErrorKind::InvalidInput);
@@ -343,7 +405,12 @@ fn failed_writes_leave_no_file() {
     assert_eq!(e.kind(), ErrorKind::UnsupportedFormat);
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     // A write into a missing folder fails with Io and creates nothing.
-    let e = write_mesh(&dir.path().join("no/such/dir.vtk"), &mesh, &PointData::default()).unwrap_err();
+    let e = write_mesh(
+        &dir.path().join("no/such/dir.vtk"),
+        &mesh,
+        &PointData::default(),
+    )
+    .unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Io);
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
@@ -353,18 +420,35 @@ fn polygon_files_are_fan_triangulated_with_a_warning() {
     let dir = tempfile::tempdir().unwrap();
     // A cube of 6 quads in OBJ and OFF: 12 triangles, closed, volume 8.
     let v = "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n";
-    let quads = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [2, 3, 7, 6], [1, 2, 6, 5], [0, 4, 7, 3]];
+    let quads = [
+        [0, 3, 2, 1],
+        [4, 5, 6, 7],
+        [0, 1, 5, 4],
+        [2, 3, 7, 6],
+        [1, 2, 6, 5],
+        [0, 4, 7, 3],
+    ];
     let mut obj = v.to_string();
     let mut off = format!("OFF\n8 6 12\n{}", v.replace("v ", ""));
     for q in quads {
-        obj.push_str(&format!("f {} {} {} {}\n", q[0] + 1, q[1] + 1, q[2] + 1, q[3] + 1));
+        obj.push_str(&format!(
+            "f {} {} {} {}\n",
+            q[0] + 1,
+            q[1] + 1,
+            q[2] + 1,
+            q[3] + 1
+        ));
         off.push_str(&format!("4 {} {} {} {}\n", q[0], q[1], q[2], q[3]));
     }
     for (name, text) in [("cube.obj", obj), ("cube.off", off)] {
         let p = write_bytes(dir.path(), name, text.as_bytes());
         let f = read_mesh_with(&p, &ReadLimits::default()).unwrap();
         assert_eq!(f.mesh.n_faces(), 12);
-        assert!(f.warnings.iter().any(|w| w.contains("6 polygon")), "{:?}", f.warnings);
+        assert!(
+            f.warnings.iter().any(|w| w.contains("6 polygon")),
+            "{:?}",
+            f.warnings
+        );
         let vol = lapshape::mesh::moments::signed_volume(&f.mesh);
         assert!((vol - 8.0).abs() < 1e-12, "{name}: volume {vol}");
     }

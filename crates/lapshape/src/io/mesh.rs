@@ -93,7 +93,9 @@ impl PointData {
         for (name, len) in lens {
             if name.is_empty()
                 || !name.is_ascii()
-                || name.bytes().any(|b| b.is_ascii_whitespace() || b.is_ascii_control())
+                || name
+                    .bytes()
+                    .any(|b| b.is_ascii_whitespace() || b.is_ascii_control())
             {
                 return Err(Error::invalid_input(format!(
                     "point data name {name:?} must be non-empty ASCII without whitespace"
@@ -290,7 +292,10 @@ pub(crate) fn check_count(
 ) -> Result<()> {
     limits.check(count, alloc_bytes, what)?;
     let need = count.checked_mul(min_bytes).ok_or_else(|| {
-        Error::new(ErrorKind::TooLarge, format!("{what}: declared size overflows"))
+        Error::new(
+            ErrorKind::TooLarge,
+            format!("{what}: declared size overflows"),
+        )
     })?;
     if need > available as u64 {
         return Err(Error::new(

@@ -37,9 +37,9 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
                 let what = format!("line {}: vertex", ln + 1);
                 let mut xyz = [0.0; 3];
                 for x in &mut xyz {
-                    let t = w.next().ok_or_else(|| {
-                        Error::format(format!("{what} needs three coordinates"))
-                    })?;
+                    let t = w
+                        .next()
+                        .ok_or_else(|| Error::format(format!("{what} needs three coordinates")))?;
                     *x = parse_f64(t.as_bytes(), &what)?;
                 }
                 let i = positions.len();

@@ -45,7 +45,9 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
         head = words(&mut c, "the OFF counts line")?;
     }
     if head.len() < 2 {
-        return Err(Error::format("OFF counts line needs `#vertices #faces [#edges]`"));
+        return Err(Error::format(
+            "OFF counts line needs `#vertices #faces [#edges]`",
+        ));
     }
     let nv = parse_count(head[0].as_bytes(), "OFF vertex count")?;
     let nf = parse_count(head[1].as_bytes(), "OFF face count")?;
@@ -97,7 +99,11 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
 /// Write `mesh` as OFF.
 pub fn write(w: &mut dyn Write, mesh: &Mesh) -> Result<()> {
     let mut s = String::with_capacity(40 * mesh.n_vertices() + 30 * mesh.n_faces());
-    s.push_str(&format!("OFF\n{} {} 0\n", mesh.n_vertices(), mesh.n_faces()));
+    s.push_str(&format!(
+        "OFF\n{} {} 0\n",
+        mesh.n_vertices(),
+        mesh.n_faces()
+    ));
     for p in mesh.positions() {
         s.push_str(&format!("{:?} {:?} {:?}\n", p.x, p.y, p.z));
     }

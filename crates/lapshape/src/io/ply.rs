@@ -13,8 +13,8 @@ use std::io::Write;
 use glam::DVec3;
 
 use super::mesh::{
-    check_count, fan, fan_warning, finite_point, parse_count, parse_f64, put, vertex_index,
-    Cursor, MeshFile, PointData,
+    check_count, fan, fan_warning, finite_point, parse_count, parse_f64, put, vertex_index, Cursor,
+    MeshFile, PointData,
 };
 use crate::error::{Error, Result};
 use crate::io::ReadLimits;
@@ -138,7 +138,9 @@ impl Body<'_> {
 pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
     let mut c = Cursor::new(bytes);
     if c.text_line("the PLY magic line")?.map(str::trim_end) != Some("ply") {
-        return Err(Error::format("not a PLY file: the first line must be `ply`"));
+        return Err(Error::format(
+            "not a PLY file: the first line must be `ply`",
+        ));
     }
     let mut fmt = None;
     let mut elements: Vec<Element> = Vec::new();
@@ -293,7 +295,11 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
                             if k < 0 {
                                 return Err(Error::format(format!("{what}: negative count")));
                             }
-                            let minb = if fmt == Fmt::Ascii { 2 } else { it.size() as u64 };
+                            let minb = if fmt == Fmt::Ascii {
+                                2
+                            } else {
+                                it.size() as u64
+                            };
                             check_count(k as u64, minb, 8, b.c.remaining() + 1, limits, &what)?;
                             let mut idx = Vec::with_capacity(if pi == li { k as usize } else { 0 });
                             for _ in 0..k {
@@ -358,7 +364,11 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
     let mut used = vec![false; extras.len()];
     for i in 0..extras.len() {
         if let Some(base) = extras[i].0.strip_suffix("_x") {
-            let find = |suf: &str| extras.iter().position(|(n, _)| *n == format!("{base}{suf}"));
+            let find = |suf: &str| {
+                extras
+                    .iter()
+                    .position(|(n, _)| *n == format!("{base}{suf}"))
+            };
             if let (Some(j), Some(k)) = (find("_y"), find("_z")) {
                 let v = (0..nv)
                     .map(|r| DVec3::new(extras[i].1[r], extras[j].1[r], extras[k].1[r]))
@@ -427,12 +437,12 @@ pub fn write(w: &mut dyn Write, mesh: &Mesh, data: &PointData, enc: PlyEncoding)
             row.extend_from_slice(&v[i].to_array());
         }
         match enc {
-            PlyEncoding::BinaryLittleEndian => {
-                row.iter().for_each(|x| buf.extend_from_slice(&x.to_le_bytes()))
-            }
-            PlyEncoding::BinaryBigEndian => {
-                row.iter().for_each(|x| buf.extend_from_slice(&x.to_be_bytes()))
-            }
+            PlyEncoding::BinaryLittleEndian => row
+                .iter()
+                .for_each(|x| buf.extend_from_slice(&x.to_le_bytes())),
+            PlyEncoding::BinaryBigEndian => row
+                .iter()
+                .for_each(|x| buf.extend_from_slice(&x.to_be_bytes())),
             PlyEncoding::Ascii => {
                 let s: Vec<String> = row.iter().map(|x| format!("{x:?}")).collect();
                 buf.extend_from_slice(s.join(" ").as_bytes());

@@ -52,7 +52,11 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
     let mut flat = Vec::with_capacity(n_corners);
     for p in corners {
         // +0.0 turns -0.0 into 0.0 so equal values share a key.
-        let key = [(p.x + 0.0).to_bits(), (p.y + 0.0).to_bits(), (p.z + 0.0).to_bits()];
+        let key = [
+            (p.x + 0.0).to_bits(),
+            (p.y + 0.0).to_bits(),
+            (p.z + 0.0).to_bits(),
+        ];
         let i = *index.entry(key).or_insert_with(|| {
             positions.push(p);
             (positions.len() - 1) as u32
@@ -222,6 +226,9 @@ mod tests {
         assert_eq!(f.mesh.n_faces(), 1);
         assert_eq!(f.mesh.n_vertices(), 3);
         b.pop();
-        assert_eq!(read(&b, &ReadLimits::default()).unwrap_err().kind(), ErrorKind::Format);
+        assert_eq!(
+            read(&b, &ReadLimits::default()).unwrap_err().kind(),
+            ErrorKind::Format
+        );
     }
 }

@@ -164,7 +164,10 @@ impl<'a> Parser<'a, '_> {
         let count = count as usize;
         if self.binary {
             let bytes = self.c.take(count * dt.size(), what)?;
-            Ok(bytes.chunks_exact(dt.size()).map(|b| dt.be_f64(b)).collect())
+            Ok(bytes
+                .chunks_exact(dt.size())
+                .map(|b| dt.be_f64(b))
+                .collect())
         } else {
             let mut v = Vec::with_capacity(count);
             for _ in 0..count {
@@ -294,17 +297,13 @@ impl<'a> Parser<'a, '_> {
 
     /// Parse one attribute section (after `POINT_DATA n` / `CELL_DATA n`); point data keeps
     /// scalars and vectors.
-    fn attribute(
-        &mut self,
-        words: &[&str],
-        n: u64,
-        keep: Option<&mut PointData>,
-    ) -> Result<()> {
+    fn attribute(&mut self, words: &[&str], n: u64, keep: Option<&mut PointData>) -> Result<()> {
         let key = words[0].to_ascii_uppercase();
         let arg = |i: usize| -> Result<&str> {
-            words.get(i).copied().ok_or_else(|| {
-                Error::format(format!("{key} line is missing argument {i}"))
-            })
+            words
+                .get(i)
+                .copied()
+                .ok_or_else(|| Error::format(format!("{key} line is missing argument {i}")))
         };
         match key.as_str() {
             "SCALARS" => {
@@ -322,9 +321,9 @@ impl<'a> Parser<'a, '_> {
                 if self.peek_keyword("LOOKUP_TABLE") {
                     self.keyword_line()?;
                 }
-                let total = n.checked_mul(ncomp).ok_or_else(|| {
-                    Error::format(format!("SCALARS {name}: size overflows"))
-                })?;
+                let total = n
+                    .checked_mul(ncomp)
+                    .ok_or_else(|| Error::format(format!("SCALARS {name}: size overflows")))?;
                 match keep {
                     Some(pd) if ncomp == 1 => {
                         let v = self.values(total, dt, &format!("SCALARS {name}"))?;
@@ -391,16 +390,15 @@ impl<'a> Parser<'a, '_> {
                     let comp = parse_count(w[1].as_bytes(), "FIELD components")?;
                     let tuples = parse_count(w[2].as_bytes(), "FIELD tuples")?;
                     let dt = DType::parse(w[3])?;
-                    self.skip(comp.saturating_mul(tuples), dt, &format!("FIELD array {}", w[0]))?;
+                    self.skip(
+                        comp.saturating_mul(tuples),
+                        dt,
+                        &format!("FIELD array {}", w[0]),
+                    )?;
                 }
             }
             "METADATA" => self.metadata()?,
-            _ => {
-                return Err(Error::format(format!(
-                    "unknown VTK section {:?}",
-                    words[0]
-                )))
-            }
+            _ => return Err(Error::format(format!("unknown VTK section {:?}", words[0]))),
         }
         Ok(())
     }
@@ -448,7 +446,9 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
         .keyword_line()?
         .ok_or_else(|| Error::format("file ends before DATASET (truncated)"))?;
     if !(ds[0].eq_ignore_ascii_case("DATASET")
-        && ds.get(1).is_some_and(|s| s.eq_ignore_ascii_case("POLYDATA")))
+        && ds
+            .get(1)
+            .is_some_and(|s| s.eq_ignore_ascii_case("POLYDATA")))
     {
         return Err(Error::format(format!(
             "only `DATASET POLYDATA` is supported, found {:?}",
@@ -471,10 +471,7 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
                 if points.is_some() {
                     return Err(Error::format("more than one POINTS section"));
                 }
-                let n = parse_count(
-                    words.get(1).unwrap_or(&"").as_bytes(),
-                    "POINTS count",
-                )?;
+                let n = parse_count(words.get(1).unwrap_or(&"").as_bytes(), "POINTS count")?;
                 let dt = DType::parse(words.get(2).copied().unwrap_or(""))?;
                 limits.check(n, 24, "POINTS")?;
                 let v = p.values(n.saturating_mul(3), dt, "POINTS")?;
@@ -513,7 +510,11 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
             "FIELD" if attr.is_none() => p.attribute(&words, 0, None)?,
             _ => match attr {
                 Some((n, is_point)) => {
-                    let keep = if is_point { Some(&mut point_data) } else { None };
+                    let keep = if is_point {
+                        Some(&mut point_data)
+                    } else {
+                        None
+                    };
                     p.attribute(&words, n, keep)?
                 }
                 None => {
@@ -697,7 +698,8 @@ mod tests {
 
     #[test]
     fn huge_count_is_rejected_before_allocating() {
-        let s = "# vtk DataFile Version 3.0\nx\nBINARY\nDATASET POLYDATA\nPOINTS 1000000000000 float\n";
+        let s =
+            "# vtk DataFile Version 3.0\nx\nBINARY\nDATASET POLYDATA\nPOINTS 1000000000000 float\n";
         let e = read(s.as_bytes(), &ReadLimits::default()).unwrap_err();
         assert_eq!(e.kind(), ErrorKind::TooLarge);
     }
