@@ -83,11 +83,34 @@ fn every_truncation_is_an_error_or_ok_without_panic() {
     for (fmt, bytes) in samples() {
         for cut in 0..bytes.len() {
             let r = read_mesh_bytes(&bytes[..cut], *fmt, &LIMITS);
-            // Binary files cut anywhere cannot read; text ones may (a shorter mesh) only if the
-            // cut falls in trailing data, but an empty file never reads.
+            // A cut may read (e.g. inside the last text number); it must not panic, and an
+            // empty file never reads.
             if cut == 0 {
                 assert!(r.is_err(), "{fmt:?}: empty file read");
             }
+        }
+    }
+    // Binary files have exact sizes: every cut of a binary PLY or STL fails; a cut binary VTK
+    // reads only where whole trailing sections (point data) were dropped, and then the mesh is
+    // the full one: a truncation never silently yields a different mesh.
+    for i in [0usize, 2, 3, 7] {
+        let (fmt, bytes) = &samples()[i];
+        let full = read_mesh_bytes(bytes, *fmt, &LIMITS).unwrap();
+        let mut n_ok = 0;
+        for cut in 0..bytes.len() {
+            if let Ok(f) = read_mesh_bytes(&bytes[..cut], *fmt, &LIMITS) {
+                assert_eq!(*fmt, MeshFormat::Vtk, "sample {i} cut at {cut} read");
+                assert_eq!(f.mesh, full.mesh, "sample {i} cut at {cut}");
+                n_ok += 1;
+            }
+        }
+        // VTK: only cuts at section ends (before/after a block's newline, after the
+        // `POINT_DATA 12` line) read.
+        if *fmt == MeshFormat::Vtk {
+            assert!(
+                n_ok <= 8,
+                "{n_ok} truncations of the binary VTK sample read"
+            );
         }
     }
 }

@@ -489,6 +489,40 @@ mod tests {
     }
 
     #[test]
+    fn binary_big_endian_skips_properties_by_size() {
+        let mut b = b"ply\r\nformat binary_big_endian 1.0\r\nelement vertex 3\r\n\
+            property float x\r\nproperty short q\r\nproperty float y\r\nproperty float z\r\n\
+            property list uchar int junk\r\nelement face 1\r\nproperty uchar flags\r\n\
+            property list uint8 uint32 vertex_indices\r\nend_header\r\n"
+            .to_vec();
+        for (i, p) in [[0f32, 0., 0.], [1., 0., 0.], [0., 1., 0.]]
+            .iter()
+            .enumerate()
+        {
+            b.extend_from_slice(&p[0].to_be_bytes());
+            b.extend_from_slice(&(i as i16 - 1).to_be_bytes());
+            b.extend_from_slice(&p[1].to_be_bytes());
+            b.extend_from_slice(&p[2].to_be_bytes());
+            b.push(1);
+            b.extend_from_slice(&7i32.to_be_bytes());
+        }
+        b.push(9);
+        b.push(3);
+        for v in [0u32, 1, 2] {
+            b.extend_from_slice(&v.to_be_bytes());
+        }
+        let f = read(&b, &ReadLimits::default()).unwrap();
+        assert_eq!(f.mesh.faces(), &[[0, 1, 2]]);
+        assert_eq!(f.mesh.positions()[1], DVec3::new(1.0, 0.0, 0.0));
+        assert_eq!(f.point_data.scalar("q"), Some(&[-1.0, 0.0, 1.0][..]));
+        b.pop();
+        assert_eq!(
+            read(&b, &ReadLimits::default()).unwrap_err().kind(),
+            ErrorKind::Format
+        );
+    }
+
+    #[test]
     fn bad_index_names_face() {
         let s = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
             property float z\nelement face 1\nproperty list uchar int vertex_indices\n\

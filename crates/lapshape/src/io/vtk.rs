@@ -689,6 +689,33 @@ mod tests {
     }
 
     #[test]
+    fn binary_vtk5_layout_and_float_points() {
+        let mut b =
+            b"# vtk DataFile Version 5.1\nx\nBINARY\nDATASET POLYDATA\nPOINTS 4 float\n".to_vec();
+        for x in [0f32, 0., 0., 1., 0., 0., 1., 1., 0., 0., 1., 0.] {
+            b.extend_from_slice(&x.to_be_bytes());
+        }
+        b.extend_from_slice(b"\nPOLYGONS 2 4\nOFFSETS vtktypeint64\n");
+        for o in [0i64, 4] {
+            b.extend_from_slice(&o.to_be_bytes());
+        }
+        b.extend_from_slice(b"\nCONNECTIVITY vtktypeint64\n");
+        for v in [0i64, 1, 2, 3] {
+            b.extend_from_slice(&v.to_be_bytes());
+        }
+        b.extend_from_slice(
+            b"\nCELL_DATA 1\nSCALARS c unsigned_char 1\nLOOKUP_TABLE default\n\x07\n",
+        );
+        let f = read(&b, &ReadLimits::default()).unwrap();
+        assert_eq!(f.mesh.faces(), &[[0, 1, 2], [0, 2, 3]]);
+        assert_eq!(f.mesh.positions()[2], DVec3::new(1.0, 1.0, 0.0));
+        // Little-endian points would give denormal garbage, not these values; and a negative
+        // offset sequence is rejected.
+        let bad = String::from_utf8_lossy(&b).replace("POLYGONS 2 4", "POLYGONS 2 5");
+        assert!(read(bad.as_bytes(), &ReadLimits::default()).is_err());
+    }
+
+    #[test]
     fn strips_alternate_winding() {
         let s = "# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\nPOINTS 4 double\n\
             0 0 0 1 0 0 0 1 0 1 1 0\nTRIANGLE_STRIPS 1 5\n4 0 1 2 3\n";
