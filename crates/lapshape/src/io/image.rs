@@ -327,6 +327,19 @@ pub(crate) fn decode(raw: &mut RawImage, sink: &mut dyn FnMut(f64)) -> Result<()
                 convert_chunk(&buf[..want], raw.dtype, raw.big_endian, raw.scaling, sink);
                 done += want as u64;
             }
+            if raw.compressed {
+                // Read on a little so that the decoder reaches the stream's end and checks its
+                // checksum (a corrupt stream can inflate to wrong bytes without a deflate error).
+                let mut rest = vec![0u8; 1 << 12];
+                let mut budget = 1usize << 16;
+                while budget > 0 {
+                    let got = fill(raw.reader.as_mut(), &mut rest, "image data")?;
+                    if got < rest.len() {
+                        break;
+                    }
+                    budget = budget.saturating_sub(got);
+                }
+            }
             Ok(())
         }
         Encoding::Ascii => decode_ascii(raw, n, sink),

@@ -83,9 +83,11 @@ impl NiftiHeader {
             (_, 348) => (1, true),
             (540, _) => (2, false),
             (_, 540) => (2, true),
-            (v, _) => return Err(Error::format(format!(
+            (v, _) => {
+                return Err(Error::format(format!(
                 "not a NIfTI file: sizeof_hdr is {v} (expected 348 for NIfTI-1 or 540 for NIfTI-2)"
-            ))),
+            )))
+            }
         };
         let need = if version == 1 { 348 } else { 540 };
         if b.len() < need {

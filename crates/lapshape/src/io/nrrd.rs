@@ -116,12 +116,14 @@ fn nrrd_type(t: &str) -> Result<DataType> {
         }
         "float" => DataType::F32,
         "double" => DataType::F64,
-        other => return Err(Error::new(
-            ErrorKind::UnsupportedFormat,
-            format!(
+        other => {
+            return Err(Error::new(
+                ErrorKind::UnsupportedFormat,
+                format!(
                 "NRRD type '{other}' is not supported (use a scalar integer, float or double type)"
             ),
-        )),
+            ))
+        }
     })
 }
 
