@@ -31,7 +31,7 @@ pub fn axcodes(affine: &DMat4) -> String {
     let mut used_world = [false; 3];
     let mut done = [false; 3];
     for (mag, c, w, v) in cand {
-        if done[c] || used_world[w] || !(mag > 0.0) {
+        if done[c] || used_world[w] || mag.is_nan() || mag <= 0.0 {
             continue;
         }
         done[c] = true;

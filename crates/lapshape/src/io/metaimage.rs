@@ -156,7 +156,7 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
         Some(v) => numbers("ElementSpacing", v, 3)?,
         None => vec![1.0; 3],
     };
-    if spacing.iter().any(|s| !(*s > 0.0)) {
+    if spacing.iter().any(|s| s.is_nan() || *s <= 0.0) {
         return Err(Error::invalid_image(format!(
             "MetaImage ElementSpacing {spacing:?} must be positive"
         )));
