@@ -207,7 +207,7 @@ pub fn extract(volume: &Volume<f32>, iso: f32) -> Result<Mesh> {
                         vmap.insert(key, id);
                         Ok(id)
                     };
-                    let mut emit = |f: [u32; 3], faces: &mut Vec<[u32; 3]>| {
+                    let emit = |f: [u32; 3], faces: &mut Vec<[u32; 3]>| {
                         if flip {
                             faces.push([f[0], f[2], f[1]]);
                         } else {
