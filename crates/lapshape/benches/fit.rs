@@ -25,7 +25,11 @@ fn case6(template: &Mesh) -> Volume<u8> {
         * DMat3::from_rotation_x(10f64.to_radians())
         * DMat3::from_diagonal(DVec3::new(0.5, 0.7, 0.9));
     let target = Mesh::new(
-        template.positions().iter().map(|&p| c + a * (p - c)).collect(),
+        template
+            .positions()
+            .iter()
+            .map(|&p| c + a * (p - c))
+            .collect(),
         template.faces().to_vec(),
     )
     .expect("transformed phantom");

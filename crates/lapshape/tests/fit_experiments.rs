@@ -18,7 +18,11 @@ fn ellipsoid_without_scaling() {
     let mask = implicit_mask(center - ax, center + ax, 0.5, |p| {
         ((p - center) / ax).length_squared() <= 1.0
     });
-    for init in [InitMode::Com, InitMode::Moments, InitMode::MomentsScale { isotropic: true }] {
+    for init in [
+        InitMode::Com,
+        InitMode::Moments,
+        InitMode::MomentsScale { isotropic: true },
+    ] {
         for reference in [LaplacianReference::Current, LaplacianReference::Template] {
             let cfg = FitConfig {
                 init,
@@ -37,7 +41,9 @@ fn ellipsoid_without_scaling() {
             }
             mean /= r.fitted.n_vertices() as f64;
             let rel = coord_sd(&r.fitted) / coord_sd(&template);
-            let tot = |f: fn(&lapshape::fit::IterationRecord) -> f64| rep.trace.iter().map(f).sum::<f64>();
+            let tot = |f: fn(&lapshape::fit::IterationRecord) -> f64| {
+                rep.trace.iter().map(f).sum::<f64>()
+            };
             eprintln!(
                 "  search {:.3} guard {:.3} solve {:.3} pcg its {}",
                 tot(|t| t.search_seconds),
@@ -64,12 +70,20 @@ fn solver_timings() {
     let lap = Laplacian::uniform(&mesh, 1);
     let t = Instant::now();
     let mut sys = NormalSystem::new(&lap, SolveStrategy::PerLevel).unwrap();
-    eprintln!("n {n} nnz {} symbolic {:.3}s", sys.nnz(), t.elapsed().as_secs_f64());
+    eprintln!(
+        "n {n} nnz {} symbolic {:.3}s",
+        sys.nnz(),
+        t.elapsed().as_secs_f64()
+    );
     let v = mesh.positions().to_vec();
     let ltl = sys.ltl_apply(&v);
     let c: Vec<DVec3> = v.iter().map(|p| *p * 1.01).collect();
-    let s1: Vec<f64> = (0..n).map(|i| if i % 10 == 0 { 0.0 } else { 1.0 }).collect();
-    let s2: Vec<f64> = (0..n).map(|i| if i % 10 == 1 { 0.0 } else { 1.0 }).collect();
+    let s1: Vec<f64> = (0..n)
+        .map(|i| if i % 10 == 0 { 0.0 } else { 1.0 })
+        .collect();
+    let s2: Vec<f64> = (0..n)
+        .map(|i| if i % 10 == 1 { 0.0 } else { 1.0 })
+        .collect();
     let t = Instant::now();
     let x = sys.solve(20.0, &s1, &c, &ltl, &v).unwrap();
     eprintln!("factor+solve {:.4}s", t.elapsed().as_secs_f64());
@@ -78,5 +92,9 @@ fn solver_timings() {
     eprintln!("solve only {:.4}s", t.elapsed().as_secs_f64());
     let t = Instant::now();
     let _ = sys.solve(20.0, &s2, &c, &ltl, &x).unwrap();
-    eprintln!("pcg {:.4}s stats {:?}", t.elapsed().as_secs_f64(), sys.stats());
+    eprintln!(
+        "pcg {:.4}s stats {:?}",
+        t.elapsed().as_secs_f64(),
+        sys.stats()
+    );
 }

@@ -39,7 +39,11 @@ fn case_linear(k: usize) -> DMat3 {
 fn transformed(template: &Mesh, a: DMat3) -> Mesh {
     let c = volume_moments(template).unwrap().centroid;
     Mesh::new(
-        template.positions().iter().map(|&p| c + a * (p - c)).collect(),
+        template
+            .positions()
+            .iter()
+            .map(|&p| c + a * (p - c))
+            .collect(),
         template.faces().to_vec(),
     )
     .unwrap()
@@ -53,9 +57,16 @@ fn table1_cases_on_the_c2_phantom() {
         let truth = transformed(&template, case_linear(k));
         let grid = grid_around(&truth, 0.2, 2.0).unwrap();
         let mask = voxelize(&truth, grid.dims, grid.affine).unwrap();
-        let r = fit(&template, &mask, &FitConfig::default(), None, &mut NoObserver).unwrap();
+        let r = fit(
+            &template,
+            &mask,
+            &FitConfig::default(),
+            None,
+            &mut NoObserver,
+        )
+        .unwrap();
         let rep = &r.report;
-        let qc = rep.qc.as_ref().expect("qc");
+        let qc = &rep.qc;
         let rel = relative_sd(&r.fitted, &template);
         let rel_truth = relative_sd(&truth, &template);
         let corr = r
@@ -96,5 +107,8 @@ fn table1_cases_on_the_c2_phantom() {
             failures.push(k + 1);
         }
     }
-    assert!(failures.is_empty(), "cases failing a criterion: {failures:?}");
+    assert!(
+        failures.is_empty(),
+        "cases failing a criterion: {failures:?}"
+    );
 }

@@ -1,7 +1,7 @@
 //! Placement of the template on the target by centre of mass and principal axes (II.A).
 //!
 //! The template's exact volume moments ([`volume_moments`]) and the target mask's voxel moments
-//! (voxel centres in world mm, each voxel's own extent added to the covariance) give two centres
+//! ([`mask_moments`]: voxel centres in world mm, each voxel's own extent added to the covariance) give two centres
 //! c_m, c_t and two covariance eigen-decompositions U Λ_m Uᵀ, W Λ_t Wᵀ (eigenvalues descending).
 //! A placement maps x ↦ c_t + A (x − c_m) with A = W · diag(s) · P · Uᵀ, where P is a signed
 //! permutation assigning template axes to target axes. Every assignment with det(W P Uᵀ) = +1 is a
@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::boundary::MaskField;
 use crate::error::{Error, ErrorKind, Result};
+use crate::image::label::mask_moments;
 use crate::image::Volume;
 use crate::mesh::moments::volume_moments;
 use crate::mesh::Mesh;
@@ -53,66 +54,6 @@ impl Default for InitMode {
     fn default() -> Self {
         InitMode::MomentsScale { isotropic: false }
     }
-}
-
-/// Volume moments of a binary mask in world coordinates.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SolidMoments {
-    /// Volume, mm³.
-    pub volume: f64,
-    /// Centre of mass, world mm.
-    pub centroid: DVec3,
-    /// Covariance of the solid, mm².
-    pub covariance: DMat3,
-}
-
-/// Voxel moments of `mask` (voxels > 0) in world space: voxel centres mapped by the affine, each
-/// voxel treated as a uniform parallelepiped (its own covariance M Mᵀ/12, M the affine's linear
-/// part, is added). `None` for an empty mask.
-// TODO(remove once image::label::mask_moments lands on main): private stand-in.
-pub fn mask_solid_moments(mask: &Volume<u8>) -> Option<SolidMoments> {
-    let [nx, ny, _] = mask.dims();
-    let mut count = 0u64;
-    // Accumulate in voxel index space (exact integer-like sums), then map.
-    let mut s1 = DVec3::ZERO;
-    let mut s2 = [[0.0f64; 3]; 3];
-    for (idx, &v) in mask.data().iter().enumerate() {
-        if v == 0 {
-            continue;
-        }
-        let i = idx % nx;
-        let j = (idx / nx) % ny;
-        let k = idx / (nx * ny);
-        let q = DVec3::new(i as f64, j as f64, k as f64);
-        count += 1;
-        s1 += q;
-        for a in 0..3 {
-            for b in 0..3 {
-                s2[a][b] += q[a] * q[b];
-            }
-        }
-    }
-    if count == 0 {
-        return None;
-    }
-    let n = count as f64;
-    let mean = s1 / n;
-    let mut cov = DMat3::ZERO;
-    for a in 0..3 {
-        for b in 0..3 {
-            let v = s2[a][b] / n - mean[a] * mean[b];
-            let mut col = cov.col(b);
-            col[a] = v;
-            *cov.col_mut(b) = col;
-        }
-    }
-    let m = mask.linear();
-    let cov_w = m * (cov + DMat3::IDENTITY * (1.0 / 12.0)) * m.transpose();
-    Some(SolidMoments {
-        volume: n * mask.voxel_volume(),
-        centroid: mask.voxel_to_world(mean),
-        covariance: cov_w,
-    })
 }
 
 /// Eigen-decomposition of a symmetric 3×3 matrix by cyclic Jacobi rotations: eigenvalues
@@ -308,7 +249,7 @@ pub fn place(
                 "the template encloses no positive volume (is it closed and wound outward?)",
             )
         })?;
-    let target = mask_solid_moments(mask).ok_or_else(|| {
+    let target = mask_moments(mask).ok_or_else(|| {
         Error::invalid_image("the target mask is empty: no voxel is set, nothing to fit")
     })?;
     let (lm, u) = symmetric_eigen(tm.covariance);
@@ -336,7 +277,7 @@ pub fn place(
                         (lt[k] / lm_on_target[k].abs().max(f64::MIN_POSITIVE)).sqrt()
                     }),
                     InitMode::MomentsScale { isotropic: true } => {
-                        [(target.volume / tm.volume).cbrt(); 3]
+                        [(target.volume_mm3 / tm.volume).cbrt(); 3]
                     }
                     _ => [1.0; 3],
                 };
@@ -480,9 +421,9 @@ mod tests {
         let r = DMat3::from_rotation_y(0.4);
         let c = DVec3::new(3.0, -2.0, 7.0);
         let m = ellipsoid_mask(ax, r, c, 0.25);
-        let mm = mask_solid_moments(&m).unwrap();
+        let mm = mask_moments(&m).unwrap();
         let v = 4.0 / 3.0 * std::f64::consts::PI * ax.x * ax.y * ax.z;
-        assert!((mm.volume - v).abs() / v < 0.01);
+        assert!((mm.volume_mm3 - v).abs() / v < 0.01);
         assert!((mm.centroid - c).length() < 0.02);
         let (l, _) = symmetric_eigen(mm.covariance);
         let want = ax * ax / 5.0;

@@ -15,6 +15,7 @@
 //! identical for any number of rayon threads.
 
 pub mod config;
+pub mod qc;
 pub mod report;
 pub mod solver;
 
@@ -33,6 +34,7 @@ use crate::image::Volume;
 use crate::intersect::TriangleBvh;
 use crate::io::landmarks::Landmark;
 use crate::laplacian::Laplacian;
+use crate::mesh::checks::require_closed_manifold;
 use crate::mesh::Mesh;
 use crate::schedule::{e_deform, ScheduleState, Step};
 
@@ -97,13 +99,7 @@ pub fn fit(
 ) -> Result<FitResult> {
     let t_start = Instant::now();
     config.check()?;
-    if template.n_vertices() < 4 || template.n_faces() < 4 {
-        return Err(Error::invalid_mesh(format!(
-            "the template has {} vertices and {} faces; a closed surface needs at least 4 of each",
-            template.n_vertices(),
-            template.n_faces()
-        )));
-    }
+    require_closed_manifold(template, "template")?;
     if let Some(lms) = landmarks {
         if let Some(l) = lms
             .iter()
@@ -272,7 +268,7 @@ pub fn fit(
             .filter(|c| **c == ConstraintState::NoBoundary)
             .count(),
     ];
-    let qc = None;
+    let qc = qc::quality(template, &placed, &mesh, mask)?;
     let landmarks_out = landmarks
         .unwrap_or(&[])
         .iter()

@@ -105,8 +105,8 @@ pub struct FitReport {
     pub final_constraints: [usize; 3],
     /// Per-iteration trace.
     pub trace: Vec<IterationRecord>,
-    /// Quality control of the result (None until the QC dependencies are available).
-    pub qc: Option<FitQc>,
+    /// Quality control of the result.
+    pub qc: FitQc,
     /// Fitted landmark positions (name, vertex, x, y, z), if landmarks were given.
     pub landmarks: Vec<(String, u32, [f64; 3])>,
     /// Total wall time, s.
