@@ -98,3 +98,335 @@ fn solver_timings() {
         sys.stats()
     );
 }
+
+/// Table 1 (c2 phantom) under configuration variants. `FIT_EXP_VERTS` (default 3000) sets the
+/// phantom size; `FIT_EXP_VARIANTS` a comma list of variant names (default all).
+#[test]
+#[ignore]
+fn table1_variants() {
+    use glam::DMat3;
+    use lapshape::fit::{GuardMode, SolveStrategy};
+    use lapshape::fixtures::phantom::c2;
+    use lapshape::mesh::moments::volume_moments;
+    use lapshape::mesh::quality::{edge_stats, relative_sd};
+    use lapshape::voxelize::{grid_around, voxelize};
+    use lapshape::Mesh;
+    let verts: usize = std::env::var("FIT_EXP_VERTS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3000);
+    let wanted: Option<Vec<String>> = std::env::var("FIT_EXP_VARIANTS")
+        .ok()
+        .map(|v| v.split(',').map(str::to_string).collect());
+    let cases: [([f64; 3], bool); 6] = [
+        ([1.3, 1.3, 1.3], false),
+        ([0.7, 0.7, 0.7], false),
+        ([1.5, 1.3, 1.1], false),
+        ([0.5, 0.7, 0.9], false),
+        ([1.5, 1.3, 1.1], true),
+        ([0.5, 0.7, 0.9], true),
+    ];
+    let template = c2(verts);
+    let c = volume_moments(&template).unwrap().centroid;
+    let targets: Vec<(Mesh, lapshape::Volume<u8>)> = cases
+        .iter()
+        .map(|&(s, rot)| {
+            let r = if rot {
+                DMat3::from_rotation_y(10f64.to_radians())
+                    * DMat3::from_rotation_x(10f64.to_radians())
+            } else {
+                DMat3::IDENTITY
+            };
+            let a = r * DMat3::from_diagonal(DVec3::from_array(s));
+            let truth = Mesh::new(
+                template
+                    .positions()
+                    .iter()
+                    .map(|&p| c + a * (p - c))
+                    .collect(),
+                template.faces().to_vec(),
+            )
+            .unwrap();
+            let g = grid_around(&truth, 0.2, 2.0).unwrap();
+            let m = voxelize(&truth, g.dims, g.affine).unwrap();
+            (truth, m)
+        })
+        .collect();
+    let base = FitConfig::default();
+    let variants: Vec<(&str, FitConfig)> = vec![
+        ("default", base.clone()),
+        (
+            "moments",
+            FitConfig {
+                init: InitMode::Moments,
+                ..base.clone()
+            },
+        ),
+        (
+            "iso",
+            FitConfig {
+                init: InitMode::MomentsScale { isotropic: true },
+                ..base.clone()
+            },
+        ),
+        (
+            "com",
+            FitConfig {
+                init: InitMode::Com,
+                ..base.clone()
+            },
+        ),
+        (
+            "affine10",
+            FitConfig {
+                affine_refinement: 10,
+                ..base.clone()
+            },
+        ),
+        (
+            "affine30",
+            FitConfig {
+                affine_refinement: 30,
+                ..base.clone()
+            },
+        ),
+        (
+            "template_ref",
+            FitConfig {
+                laplacian_reference: LaplacianReference::Template,
+                ..base.clone()
+            },
+        ),
+        (
+            "current_ref",
+            FitConfig {
+                laplacian_reference: LaplacianReference::Current,
+                ..base.clone()
+            },
+        ),
+        (
+            "affine30_template",
+            FitConfig {
+                affine_refinement: 30,
+                laplacian_reference: LaplacianReference::Template,
+                ..base.clone()
+            },
+        ),
+        (
+            "affine30_current",
+            FitConfig {
+                affine_refinement: 30,
+                laplacian_reference: LaplacianReference::Current,
+                ..base.clone()
+            },
+        ),
+        (
+            "guard_to_boundary",
+            FitConfig {
+                guard: GuardMode::ToBoundary,
+                ..base.clone()
+            },
+        ),
+        (
+            "guard_off",
+            FitConfig {
+                guard: GuardMode::Off,
+                ..base.clone()
+            },
+        ),
+        (
+            "refactor",
+            FitConfig {
+                solver: SolveStrategy::Refactor,
+                ..base.clone()
+            },
+        ),
+        (
+            "k4",
+            FitConfig {
+                kappa_max: 4,
+                ..base.clone()
+            },
+        ),
+        (
+            "k12",
+            FitConfig {
+                kappa_max: 12,
+                ..base.clone()
+            },
+        ),
+        (
+            "eps002",
+            FitConfig {
+                epsilon: lapshape::fit::Length::Mm(0.02),
+                ..base.clone()
+            },
+        ),
+        (
+            "eps005",
+            FitConfig {
+                epsilon: lapshape::fit::Length::Mm(0.005),
+                ..base.clone()
+            },
+        ),
+        (
+            "k4_eps002",
+            FitConfig {
+                kappa_max: 4,
+                epsilon: lapshape::fit::Length::Mm(0.02),
+                ..base.clone()
+            },
+        ),
+        (
+            "fixed20",
+            FitConfig {
+                alpha_min: 20.0,
+                ..base.clone()
+            },
+        ),
+        (
+            "fixed1",
+            FitConfig {
+                alpha_max: 1.0,
+                ..base.clone()
+            },
+        ),
+    ];
+    for (name, cfg) in variants {
+        if let Some(w) = &wanted {
+            if !w.iter().any(|x| x == name) {
+                continue;
+            }
+        }
+        let mut line = String::new();
+        let mut worst_dice: f64 = 1.0;
+        let mut worst_corr: f64 = 0.0;
+        let mut worst_rel: f64 = 0.0;
+        let mut selfint = 0;
+        let mut secs = 0.0;
+        let mut fit_secs = 0.0;
+        let mut all_conv = true;
+        for (k, (truth, mask)) in targets.iter().enumerate() {
+            let t = std::time::Instant::now();
+            let r = match fit(&template, mask, &cfg, None, &mut NoObserver) {
+                Ok(r) => r,
+                Err(e) => {
+                    line += &format!(" case{}: error {e}", k + 1);
+                    continue;
+                }
+            };
+            secs += t.elapsed().as_secs_f64();
+            fit_secs += r.report.trace.iter().map(|t| t.seconds).sum::<f64>();
+            let edge = edge_stats(truth).mean;
+            let corr = |m: &Mesh| {
+                m.positions()
+                    .iter()
+                    .zip(truth.positions())
+                    .map(|(a, b)| (*a - *b).length())
+                    .sum::<f64>()
+                    / m.n_vertices() as f64
+                    / edge
+            };
+            let rel = (relative_sd(&r.fitted, &template) - relative_sd(truth, &template))
+                .abs()
+                .max_element();
+            let q = &r.report.qc;
+            worst_dice = worst_dice.min(q.dice);
+            worst_corr = worst_corr.max(corr(&r.fitted));
+            worst_rel = worst_rel.max(rel);
+            selfint += q.self_intersecting_pairs;
+            all_conv &= r.report.converged;
+            line += &format!(
+                "\n   case{} it {:3} f {:2} dice {:.4} corr {:.2}/{:.2} relSD {:.3} si {} flip {} msd {:.3} p95 {:.3} {:.2}s",
+                k + 1,
+                r.report.iterations,
+                r.report.numeric_factorizations,
+                q.dice,
+                corr(&r.placed),
+                corr(&r.fitted),
+                rel,
+                q.self_intersecting_pairs,
+                q.flipped_faces,
+                q.mean_surface_distance,
+                q.p95_surface_distance,
+                t.elapsed().as_secs_f64()
+            );
+        }
+        eprintln!(
+            "{name}: worst dice {worst_dice:.4} worst corr {worst_corr:.2} edge, worst relSD dev {worst_rel:.3}, self-int {selfint}, all converged {all_conv}, {secs:.2}s total ({fit_secs:.2}s in iterations){line}"
+        );
+    }
+}
+
+/// Timing breakdown of one case-6 fit of an `FIT_EXP_VERTS`-vertex phantom.
+#[test]
+#[ignore]
+fn case6_timing() {
+    use glam::DMat3;
+    use lapshape::fixtures::phantom::c2;
+    use lapshape::mesh::moments::volume_moments;
+    use lapshape::voxelize::{grid_around, voxelize};
+    use lapshape::Mesh;
+    let verts: usize = std::env::var("FIT_EXP_VERTS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(8000);
+    let t = std::time::Instant::now();
+    let template = c2(verts);
+    eprintln!(
+        "phantom {} verts {:.2}s",
+        template.n_vertices(),
+        t.elapsed().as_secs_f64()
+    );
+    let c = volume_moments(&template).unwrap().centroid;
+    let a = DMat3::from_rotation_y(10f64.to_radians())
+        * DMat3::from_rotation_x(10f64.to_radians())
+        * DMat3::from_diagonal(DVec3::new(0.5, 0.7, 0.9));
+    let truth = Mesh::new(
+        template
+            .positions()
+            .iter()
+            .map(|&p| c + a * (p - c))
+            .collect(),
+        template.faces().to_vec(),
+    )
+    .unwrap();
+    let g = grid_around(&truth, 0.2, 2.0).unwrap();
+    let t = std::time::Instant::now();
+    let mask = voxelize(&truth, g.dims, g.affine).unwrap();
+    eprintln!(
+        "voxelize {:?} {:.2}s",
+        mask.dims(),
+        t.elapsed().as_secs_f64()
+    );
+    for reference in [LaplacianReference::Template, LaplacianReference::Current] {
+        for solver in [
+            lapshape::fit::SolveStrategy::PerLevel,
+            lapshape::fit::SolveStrategy::Refactor,
+        ] {
+            let cfg = FitConfig {
+                laplacian_reference: reference,
+                solver,
+                ..FitConfig::default()
+            };
+            let t = std::time::Instant::now();
+            let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
+            let wall = t.elapsed().as_secs_f64();
+            let rep = &r.report;
+            let tot = |f: fn(&lapshape::fit::IterationRecord) -> f64| {
+                rep.trace.iter().map(f).sum::<f64>()
+            };
+            eprintln!(
+                "{reference:?} {solver:?}: wall {wall:.3}s iterations {} ({:.3}s: search {:.3} guard {:.3} solve {:.3}) fact {} pcg {:?} dice {:.4}",
+                rep.iterations,
+                tot(|t| t.seconds),
+                tot(|t| t.search_seconds),
+                tot(|t| t.guard_seconds),
+                tot(|t| t.solve_seconds),
+                rep.numeric_factorizations,
+                rep.solver,
+                rep.qc.dice
+            );
+        }
+    }
+}

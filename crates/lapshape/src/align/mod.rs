@@ -17,6 +17,8 @@
 //! additionally the size ([`InitMode::MomentsScale`]; per axis s_k = sqrt(λ_t,k / λ_m,P(k)) or
 //! isotropically s = (V_t/V_m)^{1/3}), only the centre ([`InitMode::Com`]) or nothing.
 
+pub mod refine;
+
 use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
 
@@ -151,6 +153,9 @@ pub struct Placement {
     pub candidate: usize,
     /// Rotation angle of the chosen candidate, degrees.
     pub rotation_angle_deg: f64,
+    /// Affine refinement steps applied after the moment placement ([`refine`]); `linear` and
+    /// `translation` include them, `rotation` and `scale` describe the moment placement alone.
+    pub refinement_steps: usize,
 }
 
 impl Placement {
@@ -357,6 +362,7 @@ pub fn place(
             score: chosen.0,
             candidate: chosen.1,
             rotation_angle_deg: rotation_angle(rot).to_degrees(),
+            refinement_steps: 0,
         },
     ))
 }

@@ -52,7 +52,24 @@ impl<'a> MaskField<'a> {
     /// The interpolated mask value in [0, 1] at world point `p` (0 outside the grid).
     #[inline]
     pub fn value(&self, p: DVec3) -> f64 {
-        let q = self.world_to_voxel.transform_point3(p);
+        self.value_voxel(self.world_to_voxel.transform_point3(p))
+    }
+
+    /// World point → continuous voxel coordinates.
+    #[inline]
+    pub fn to_voxel(&self, p: DVec3) -> DVec3 {
+        self.world_to_voxel.transform_point3(p)
+    }
+
+    /// World direction → voxel-space direction.
+    #[inline]
+    pub fn to_voxel_vector(&self, v: DVec3) -> DVec3 {
+        self.world_to_voxel.transform_vector3(v)
+    }
+
+    /// The interpolated mask value at continuous voxel coordinates `q`.
+    #[inline]
+    pub fn value_voxel(&self, q: DVec3) -> f64 {
         if !q.is_finite() {
             return 0.0;
         }
@@ -119,7 +136,10 @@ pub fn search_vertex(
         return None;
     }
     let steps = (params.t_boundary / params.t_sampling).ceil().max(1.0) as usize;
-    let f0 = field.value(p) - 0.5;
+    // Sample in voxel space: the affine maps the line p + t n to q + t m.
+    let q = field.to_voxel(p);
+    let m = field.to_voxel_vector(normal);
+    let f0 = field.value_voxel(q) - 0.5;
     let mut best: Option<f64> = None;
     // Along +n: agreeing crossing has f − 0.5 going from > 0 to ≤ 0 as t grows.
     // Along −n (t decreasing): the agreeing crossing has f going from ≤ 0 (at larger t) to > 0
@@ -134,7 +154,7 @@ pub fn search_vertex(
                     break;
                 }
             }
-            let f = field.value(p + normal * t) - 0.5;
+            let f = field.value_voxel(q + m * t) - 0.5;
             // Order the bracket by increasing t.
             let (ta, fa, tb, fb) = if dir > 0.0 {
                 (t_prev, f_prev, t, f)
@@ -142,7 +162,7 @@ pub fn search_vertex(
                 (t, f, t_prev, f_prev)
             };
             if fa > 0.0 && fb <= 0.0 {
-                let tc = refine(field, p, normal, ta, tb, params.tolerance);
+                let tc = refine(field, q, m, ta, tb, params.tolerance);
                 if best.is_none_or(|b| tc.abs() < b.abs()) {
                     best = Some(tc);
                 }
@@ -155,14 +175,15 @@ pub fn search_vertex(
     best.map(|t| Hit { t, c: normal * t })
 }
 
-/// Bisection on f − 0.5 between `ta` (f > 0.5) and `tb` (f ≤ 0.5).
-fn refine(field: &MaskField<'_>, p: DVec3, n: DVec3, mut ta: f64, mut tb: f64, tol: f64) -> f64 {
+/// Bisection on f − 0.5 along the voxel-space line q + t m between `ta` (f > 0.5) and `tb`
+/// (f ≤ 0.5).
+fn refine(field: &MaskField<'_>, q: DVec3, m: DVec3, mut ta: f64, mut tb: f64, tol: f64) -> f64 {
     for _ in 0..60 {
         if (tb - ta).abs() <= tol {
             break;
         }
         let tm = 0.5 * (ta + tb);
-        if field.value(p + n * tm) > 0.5 {
+        if field.value_voxel(q + m * tm) > 0.5 {
             ta = tm;
         } else {
             tb = tm;

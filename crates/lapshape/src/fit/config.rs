@@ -79,9 +79,10 @@ impl<'de> Deserialize<'de> for Length {
 pub enum LaplacianReference {
     /// L·V of the current mesh at each iteration: each step preserves the local shape of the
     /// previous iterate.
-    #[default]
     Current,
-    /// L·V of the placed template throughout: the template's local shape is the prior.
+    /// L·V of the placed template throughout: the template's local shape is the prior
+    /// (default; measured better correspondence, see docs/fit.md).
+    #[default]
     Template,
 }
 
@@ -105,6 +106,9 @@ pub struct FitConfig {
     /// Initial placement (II.A): `{ mode = "moments" }`, `{ mode = "moments_scale", isotropic =
     /// false }` (default), `{ mode = "com" }` or `{ mode = "none" }`.
     pub init: InitMode,
+    /// Affine refinement steps after the moment placement (point-to-plane least squares on the
+    /// boundary hits, see [`crate::align::refine`]); 0 = the paper's placement only. Default 0.
+    pub affine_refinement: usize,
     /// Starting rigidity α_max of the progressive weighting (Eq. 5). Default 20 (the paper's
     /// case 6: α = 20 → 1).
     pub alpha_max: f64,
@@ -121,7 +125,7 @@ pub struct FitConfig {
     pub beta: f64,
     /// Neighbourhood of the uniform Laplacian (Eq. 1): 1 = 1-ring (default), N = N-ring.
     pub rings: usize,
-    /// Reference differential coordinates of Eq. (2): "current" (default) or "template".
+    /// Reference differential coordinates of Eq. (2): "template" (default) or "current".
     pub laplacian_reference: LaplacianReference,
     /// Boundary-search step t_sampling along the normal, mm, or "auto" (0.5 × smallest spacing).
     pub t_sampling: Length,
@@ -140,6 +144,7 @@ impl Default for FitConfig {
     fn default() -> Self {
         FitConfig {
             init: InitMode::default(),
+            affine_refinement: 0,
             alpha_max: 20.0,
             alpha_min: 1.0,
             kappa_max: 8,
@@ -162,6 +167,8 @@ impl Default for FitConfig {
 pub struct ResolvedConfig {
     /// Initial placement mode.
     pub init: InitMode,
+    /// Affine refinement steps after the placement (at most).
+    pub affine_refinement: usize,
     /// The α schedule (Eq. 4–5) with ε in mm.
     pub schedule: Schedule,
     /// β of Eq. (2).
@@ -277,6 +284,7 @@ impl FitConfig {
         schedule.validate()?;
         Ok(ResolvedConfig {
             init: self.init,
+            affine_refinement: self.affine_refinement,
             schedule,
             beta: self.beta,
             rings: self.rings,

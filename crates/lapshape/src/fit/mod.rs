@@ -28,7 +28,7 @@ pub use report::{ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord
 pub use solver::{NormalSystem, SolveStrategy, SolverStats};
 
 use crate::align::{place, Placement};
-use crate::boundary::{search_all, MaskField, SearchParams};
+use crate::boundary::{search_all, Hit, MaskField, SearchParams};
 use crate::error::{Error, ErrorKind, Result};
 use crate::image::Volume;
 use crate::intersect::TriangleBvh;
@@ -86,6 +86,108 @@ fn mean_edge_and_size(mesh: &Mesh) -> (f64, f64) {
     (mean_edge, size)
 }
 
+/// Affine refinement of the placement ([`crate::align::refine`]): point-to-plane steps on the
+/// guarded boundary hits at t_boundary_max until the mean step falls below ε or the configured
+/// number of steps is reached. Updates the mesh and the placement's affine map.
+fn refine_placement(
+    placed: &mut Mesh,
+    placement: &mut Placement,
+    field: &MaskField<'_>,
+    bvh: &mut TriangleBvh,
+    cfg: &ResolvedConfig,
+    min_spacing: f64,
+) {
+    let params = SearchParams {
+        t_sampling: cfg.t_sampling,
+        t_boundary: cfg.t_boundary_max,
+        tolerance: 1e-3 * min_spacing,
+    };
+    let mut lin = glam::DMat3::from_cols_array_2d(&placement.linear).transpose();
+    let mut tr = DVec3::from_array(placement.translation);
+    let mut steps = 0;
+    for _ in 0..cfg.affine_refinement {
+        let positions = placed.positions().to_vec();
+        let normals = placed.vertex_normals();
+        let hits = search_all(field, &positions, &normals, &params);
+        let dropped = guard(
+            bvh,
+            cfg.guard,
+            &positions,
+            &normals,
+            &hits,
+            cfg.t_sampling,
+            cfg.t_boundary_max,
+        );
+        let t: Vec<Option<f64>> = hits
+            .iter()
+            .zip(&dropped)
+            .map(|(h, &d)| if d { None } else { h.map(|h| h.t) })
+            .collect();
+        let Some((d, t, mean)) = crate::align::refine::affine_step(&positions, &normals, &t, 1e-4)
+        else {
+            break;
+        };
+        let next: Vec<DVec3> = positions.iter().map(|&p| p + d * (p - mean) + t).collect();
+        if next.iter().any(|p| !p.is_finite()) {
+            break;
+        }
+        let step = e_deform(&positions, &next);
+        // x ↦ lin x + tr, then p ↦ (I + D)(p − mean) + mean + t.
+        let m = glam::DMat3::IDENTITY + d;
+        lin = m * lin;
+        tr = m * (tr - mean) + mean + t;
+        placed.set_positions(next).expect("same vertex count");
+        steps += 1;
+        if step < cfg.schedule.epsilon {
+            break;
+        }
+    }
+    placement.linear = lin.transpose().to_cols_array_2d();
+    placement.translation = tr.to_array();
+    placement.refinement_steps = steps;
+}
+
+/// The self-intersection guard: for each vertex with a hit, whether the segment from
+/// vᵢ + nᵢ t_sampling to vᵢ + nᵢ t_boundary (or to the hit, for [`GuardMode::ToBoundary`]) in the
+/// searched direction crosses the current mesh (faces containing vᵢ excluded).
+fn guard(
+    bvh: &mut TriangleBvh,
+    mode: GuardMode,
+    positions: &[DVec3],
+    normals: &[DVec3],
+    hits: &[Option<Hit>],
+    t_sampling: f64,
+    t_boundary: f64,
+) -> Vec<bool> {
+    if mode == GuardMode::Off {
+        return vec![false; hits.len()];
+    }
+    bvh.refit(positions);
+    let idx: Vec<usize> = (0..hits.len()).filter(|&i| hits[i].is_some()).collect();
+    let segs: Vec<(DVec3, DVec3, u32)> = idx
+        .iter()
+        .map(|&i| {
+            let h = hits[i].expect("filtered");
+            let dir = normals[i] * h.t.signum();
+            let end = match mode {
+                GuardMode::ToBoundary => h.t.abs().max(t_sampling),
+                _ => t_boundary,
+            };
+            (
+                positions[i] + dir * t_sampling,
+                positions[i] + dir * end,
+                i as u32,
+            )
+        })
+        .collect();
+    let flags = bvh.segments_hit(&segs);
+    let mut out = vec![false; hits.len()];
+    for (&i, f) in idx.iter().zip(flags) {
+        out[i] = f;
+    }
+    out
+}
+
 /// Fit `template` to the object of the binary `mask` (voxels > 0) by `config`. `landmarks`
 /// (template vertices) are reported at their fitted positions. Errors: template not a closed
 /// manifold (InvalidMesh), empty mask (InvalidImage), template not overlapping the image after
@@ -134,6 +236,19 @@ pub fn fit(
         ));
     }
 
+    let mut placed = placed;
+    let mut placement = placement;
+    let mut bvh = TriangleBvh::new(&placed);
+    if cfg.affine_refinement > 0 {
+        refine_placement(
+            &mut placed,
+            &mut placement,
+            &field,
+            &mut bvh,
+            &cfg,
+            min_spacing,
+        );
+    }
     let n = placed.n_vertices();
     let lap = Laplacian::uniform(&placed, cfg.rings);
     let mut sys = NormalSystem::new(&lap, cfg.solver)?;
@@ -142,7 +257,6 @@ pub fn fit(
         LaplacianReference::Current => None,
     };
     let mut mesh = placed.clone();
-    let mut bvh = TriangleBvh::new(&mesh);
     let mut state = ScheduleState::new(cfg.schedule);
     let mut trace = Vec::new();
     let mut constraints = vec![ConstraintState::NoBoundary; n];
@@ -163,36 +277,15 @@ pub fn fit(
         let positions = mesh.positions().to_vec();
         let hits = search_all(&field, &positions, &normals, &params);
         let search_seconds = t_iter.elapsed().as_secs_f64();
-        let guard_hits: Vec<bool> = match cfg.guard {
-            GuardMode::Off => vec![false; n],
-            mode => {
-                bvh.refit(&positions);
-                let segs: Vec<(DVec3, DVec3, u32)> = hits
-                    .iter()
-                    .enumerate()
-                    .map(|(i, h)| match h {
-                        Some(h) => {
-                            let dir = normals[i] * h.t.signum();
-                            let end = match mode {
-                                GuardMode::ToBoundary => h.t.abs().max(cfg.t_sampling),
-                                _ => t_boundary,
-                            };
-                            (
-                                positions[i] + dir * cfg.t_sampling,
-                                positions[i] + dir * end,
-                                i as u32,
-                            )
-                        }
-                        None => (positions[i], positions[i], u32::MAX - 1),
-                    })
-                    .collect();
-                let hit_flags = bvh.segments_hit(&segs);
-                hits.iter()
-                    .zip(hit_flags)
-                    .map(|(h, f)| h.is_some() && f)
-                    .collect()
-            }
-        };
+        let guard_hits = guard(
+            &mut bvh,
+            cfg.guard,
+            &positions,
+            &normals,
+            &hits,
+            cfg.t_sampling,
+            t_boundary,
+        );
         let guard_seconds = t_iter.elapsed().as_secs_f64() - search_seconds;
         let t_solve = Instant::now();
         let before = sys.stats();

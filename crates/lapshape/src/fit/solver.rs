@@ -77,7 +77,9 @@ pub struct NormalSystem {
     strategy: SolveStrategy,
     /// Scratch memory of the triangular solves (three right-hand sides), allocated once.
     solve_mem: MemBuffer,
-    /// Relative residual at which CG stops.
+    /// CG stops when the RMS residual of every column is below this (mm; the matrix is O(1) on
+    /// constrained vertices, so this bounds the RMS error of the solution in mm up to the
+    /// conditioning of the unconstrained part).
     pub pcg_tolerance: f64,
     /// CG iterations after which the solver refactors instead.
     pub pcg_max_iterations: usize,
@@ -164,7 +166,10 @@ impl NormalSystem {
             m_vals: vec![0.0; nnz],
             factor: None,
             strategy,
-            pcg_tolerance: 1e-12,
+            pcg_tolerance: std::env::var("LAPSHAPE_PCG_TOL")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(1e-7),
             pcg_max_iterations: 60,
             stats: SolverStats::default(),
         })
@@ -360,7 +365,7 @@ impl NormalSystem {
         let col = |v: &[f64], c: usize| -> f64 {
             v[c * n..(c + 1) * n].iter().map(|a| a * a).sum::<f64>()
         };
-        let bnorm: [f64; 3] = std::array::from_fn(|c| col(b, c).sqrt().max(f64::MIN_POSITIVE));
+        let bnorm: [f64; 3] = [(n as f64).sqrt(); 3];
         let mut z = r.clone();
         self.factor_apply(&mut z);
         let mut p = z.clone();

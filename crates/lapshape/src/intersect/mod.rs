@@ -108,9 +108,21 @@ impl TriangleBvh {
         }
         let d = b - a;
         let inv = DVec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
-        let mut stack: Vec<u32> = Vec::with_capacity(64);
-        stack.push(0);
-        while let Some(ni) = stack.pop() {
+        // The tree is balanced (median splits), so its depth is about log2(#F / LEAF_SIZE) and a
+        // fixed stack suffices; fall back to a heap stack for pathological depths.
+        let mut fixed = [0u32; 96];
+        let mut heap: Vec<u32> = Vec::new();
+        let mut top = 1usize;
+        fixed[0] = 0;
+        loop {
+            let ni = if let Some(v) = heap.pop() {
+                v
+            } else if top > 0 {
+                top -= 1;
+                fixed[top]
+            } else {
+                break;
+            };
             let nd = &self.nodes[ni as usize];
             if !segment_box(a, inv, nd.lo, nd.hi) {
                 continue;
@@ -127,8 +139,14 @@ impl TriangleBvh {
                     }
                 }
             } else {
-                stack.push(nd.left);
-                stack.push(nd.right);
+                for child in [nd.left, nd.right] {
+                    if top < fixed.len() && heap.is_empty() {
+                        fixed[top] = child;
+                        top += 1;
+                    } else {
+                        heap.push(child);
+                    }
+                }
             }
         }
         false
