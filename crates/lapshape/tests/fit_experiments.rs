@@ -430,3 +430,122 @@ fn case6_timing() {
         }
     }
 }
+
+/// The VerSe template on the eight other labels under configuration variants
+/// (`FIT_EXP_VARIANTS`, comma list).
+#[test]
+#[ignore]
+fn verse_variants() {
+    use lapshape::fit::GuardMode;
+    use lapshape::image::label::{select, LabelSelector};
+    let image = lapshape::io::image::read_image(std::path::Path::new(fit_support::VERSE_SEG))
+        .unwrap()
+        .volume;
+    let template = fit_support::verse_template(&image);
+    let wanted: Option<Vec<String>> = std::env::var("FIT_EXP_VARIANTS")
+        .ok()
+        .map(|v| v.split(',').map(str::to_string).collect());
+    let base = FitConfig { max_iterations: 300, ..FitConfig::default() };
+    let variants: Vec<(&str, FitConfig)> = vec![
+        ("default", base.clone()),
+        ("affine10", FitConfig { affine_refinement: 10, ..base.clone() }),
+        ("current", FitConfig { laplacian_reference: LaplacianReference::Current, ..base.clone() }),
+        ("amin2", FitConfig { alpha_min: 2.0, ..base.clone() }),
+        ("amin5", FitConfig { alpha_min: 5.0, ..base.clone() }),
+        ("moments", FitConfig { init: InitMode::Moments, ..base.clone() }),
+        ("iso", FitConfig { init: InitMode::MomentsScale { isotropic: true }, ..base.clone() }),
+        ("to_boundary", FitConfig { guard: GuardMode::ToBoundary, ..base.clone() }),
+        ("guard_off", FitConfig { guard: GuardMode::Off, ..base.clone() }),
+        ("tb3", FitConfig { t_boundary_max: lapshape::fit::Length::Mm(3.0), ..base.clone() }),
+        ("tb4", FitConfig { t_boundary_max: lapshape::fit::Length::Mm(4.0), ..base.clone() }),
+        ("tb3_min1", FitConfig { t_boundary_max: lapshape::fit::Length::Mm(3.0), t_boundary_min: lapshape::fit::Length::Mm(1.0), ..base.clone() }),
+        ("tb3_affine", FitConfig { t_boundary_max: lapshape::fit::Length::Mm(3.0), affine_refinement: 10, ..base.clone() }),
+        ("tb3_current", FitConfig { t_boundary_max: lapshape::fit::Length::Mm(3.0), laplacian_reference: LaplacianReference::Current, ..base.clone() }),
+        ("rings2", FitConfig { rings: 2, ..base.clone() }),
+        ("tbmin1", FitConfig { t_boundary_min: lapshape::fit::Length::Mm(1.0), ..base.clone() }),
+        ("tbmin05", FitConfig { t_boundary_min: lapshape::fit::Length::Mm(0.5), ..base.clone() }),
+        ("tbmin1_amin2", FitConfig { t_boundary_min: lapshape::fit::Length::Mm(1.0), alpha_min: 2.0, ..base.clone() }),
+        ("affine10_amin2", FitConfig { affine_refinement: 10, alpha_min: 2.0, ..base.clone() }),
+        ("affine10_current", FitConfig { affine_refinement: 10, laplacian_reference: LaplacianReference::Current, ..base.clone() }),
+    ];
+    for (name, cfg) in variants {
+        if let Some(w) = &wanted {
+            if !w.iter().any(|x| x == name) {
+                continue;
+            }
+        }
+        let mut line = String::new();
+        let (mut worst, mut si, mut conv, mut secs) = (1.0f64, 0usize, 0usize, 0.0);
+        for label in (16..=24).filter(|&l| l != 20) {
+            let mask = select(&image, &LabelSelector::Label(label as f64));
+            let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
+            let q = &r.report.qc;
+            worst = worst.min(q.dice);
+            si += q.self_intersecting_pairs;
+            conv += r.report.converged as usize;
+            secs += r.report.wall_seconds;
+            line += &format!(
+                "\n    L{label}: it {} conv {} dice {:.4} si {} flip {} msd {:.3} score {:.3} placed dice {:.3} angle {:.1}",
+                r.report.iterations, r.report.converged, q.dice, q.self_intersecting_pairs, q.flipped_faces,
+                q.mean_surface_distance, r.report.placement.score,
+                lapshape::fit::qc::dice(&lapshape::voxelize::voxelize_like(&r.placed, &mask).unwrap(), &mask),
+                r.report.placement.rotation_angle_deg,
+            );
+        }
+        eprintln!("{name}: worst dice {worst:.4} self-int {si} converged {conv}/8 {secs:.1}s{line}");
+    }
+}
+
+#[test]
+#[ignore]
+fn verse_progression() {
+    use lapshape::image::label::{select, LabelSelector};
+    let image = lapshape::io::image::read_image(std::path::Path::new(fit_support::VERSE_SEG))
+        .unwrap()
+        .volume;
+    let template = fit_support::verse_template(&image);
+    let label: f64 = std::env::var("FIT_EXP_LABEL").ok().and_then(|v| v.parse().ok()).unwrap_or(16.0);
+    let mask = select(&image, &LabelSelector::Label(label));
+    for cap in [1usize, 2, 4, 8, 16, 32, 64] {
+        let cfg = FitConfig { max_iterations: cap, ..FitConfig::default() };
+        let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
+        let t = r.report.trace.last().unwrap();
+        eprintln!(
+            "cap {cap}: alpha {:.2} m {} dropped {} e {:.4} tb {:.2} dice {:.4} si {} flip {} edges {:.2}/{:.2}",
+            t.alpha, t.m, t.dropped_by_guard, t.e_deform, t.t_boundary, r.report.qc.dice,
+            r.report.qc.self_intersecting_pairs, r.report.qc.flipped_faces,
+            r.report.qc.edges_fitted.min, r.report.qc.edges_fitted.max
+        );
+    }
+}
+
+#[test]
+#[ignore]
+fn verse_self_intersection_diagnosis() {
+    use lapshape::image::label::{select, LabelSelector};
+    use lapshape::mesh::self_intersections::self_intersecting_pairs;
+    let image = lapshape::io::image::read_image(std::path::Path::new(fit_support::VERSE_SEG))
+        .unwrap()
+        .volume;
+    let template = fit_support::verse_template(&image);
+    let label: f64 = std::env::var("FIT_EXP_LABEL").ok().and_then(|v| v.parse().ok()).unwrap_or(16.0);
+    let mask = select(&image, &LabelSelector::Label(label));
+    let cap: usize = std::env::var("FIT_EXP_CAP").ok().and_then(|v| v.parse().ok()).unwrap_or(600);
+    let cfg = FitConfig { max_iterations: cap, ..FitConfig::default() };
+    let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
+    let pairs = self_intersecting_pairs(&r.fitted);
+    let e = r.report.config.mean_edge;
+    let cent = |m: &lapshape::Mesh, f: u32| {
+        let [a, b, c] = m.triangle(f as usize);
+        (a + b + c) / 3.0
+    };
+    let mut hist = [0usize; 6];
+    for &[f, g] in &pairs {
+        let d = (cent(&r.placed, f) - cent(&r.placed, g)).length() / e;
+        let k = if d < 1.5 { 0 } else if d < 3.0 { 1 } else if d < 6.0 { 2 } else if d < 12.0 { 3 } else if d < 24.0 { 4 } else { 5 };
+        hist[k] += 1;
+    }
+    let states: Vec<_> = pairs.iter().flat_map(|&[f, g]| [f, g]).flat_map(|f| r.fitted.faces()[f as usize]).map(|v| r.constraints[v as usize]).collect();
+    let c = states.iter().filter(|s| **s == lapshape::fit::ConstraintState::Constrained).count();
+    eprintln!("pairs {} placed-distance histogram (<1.5,<3,<6,<12,<24,>=24 edges) {hist:?}; corner states constrained {c}/{}", pairs.len(), states.len());
+}

@@ -267,51 +267,51 @@ pub fn place(
     let ambiguous = matches!(mode, InitMode::Moments | InitMode::MomentsScale { .. })
         && (ambiguous_gap(lm) || ambiguous_gap(lt));
 
-    let mut candidates: Vec<(DMat3, DMat3, [f64; 3])> = Vec::new(); // (linear, rotation, scale)
+    // (linear map scored, rotation, final scale): the rotation is chosen on the template scaled
+    // isotropically (by the volume ratio for the scaling modes), because with one scale per axis
+    // every axis assignment matches the covariance exactly and only the shape would tell them
+    // apart; the chosen rotation then gets the mode's scale.
+    let iso = (target.volume_mm3 / tm.volume).cbrt();
+    let mut candidates: Vec<(DMat3, DMat3, [f64; 3])> = Vec::new();
     match mode {
-        InitMode::None => candidates.push((DMat3::IDENTITY, DMat3::IDENTITY, [1.0; 3])),
-        InitMode::Com => candidates.push((DMat3::IDENTITY, DMat3::IDENTITY, [1.0; 3])),
+        InitMode::None | InitMode::Com => {
+            candidates.push((DMat3::IDENTITY, DMat3::IDENTITY, [1.0; 3]))
+        }
         InitMode::Moments | InitMode::MomentsScale { .. } => {
             let det_sign = (w * u.transpose()).determinant().signum();
             for p in signed_permutations(det_sign) {
                 let rot = w * p * u.transpose();
                 // Template variance along the axis mapped to target axis k.
-                let lm_on_target = p * lm; // |P| maps eigenvalues; signs squared away below
-                let s: [f64; 3] = match mode {
-                    InitMode::MomentsScale { isotropic: false } => std::array::from_fn(|k| {
-                        (lt[k] / lm_on_target[k].abs().max(f64::MIN_POSITIVE)).sqrt()
-                    }),
-                    InitMode::MomentsScale { isotropic: true } => {
-                        [(target.volume_mm3 / tm.volume).cbrt(); 3]
-                    }
-                    _ => [1.0; 3],
+                let lm_on_target = p * lm;
+                let (score_scale, s): (f64, [f64; 3]) = match mode {
+                    InitMode::MomentsScale { isotropic: false } => (
+                        iso,
+                        std::array::from_fn(|k| {
+                            (lt[k] / lm_on_target[k].abs().max(f64::MIN_POSITIVE)).sqrt()
+                        }),
+                    ),
+                    InitMode::MomentsScale { isotropic: true } => (iso, [iso; 3]),
+                    _ => (1.0, [1.0; 3]),
                 };
-                let lin = w * DMat3::from_diagonal(DVec3::from_array(s)) * p * u.transpose();
-                candidates.push((lin, rot, s));
+                candidates.push((rot * score_scale, rot, s));
             }
         }
     }
-    let translate_to = if matches!(mode, InitMode::None) {
-        cm
-    } else {
-        ct
-    };
+    let translate_to = if matches!(mode, InitMode::None) { cm } else { ct };
     let mut scored: Vec<(f64, usize)> = Vec::with_capacity(candidates.len());
-    let mut placed_positions: Vec<Vec<DVec3>> = Vec::with_capacity(candidates.len());
     for (ci, (lin, _, _)) in candidates.iter().enumerate() {
         let pos: Vec<DVec3> = template
             .positions()
             .iter()
             .map(|&x| translate_to + *lin * (x - cm))
             .collect();
-        // Normals transform by the inverse transpose (A is invertible: positive scales).
+        // Normals transform by the inverse transpose (the map is a scaled rotation here).
         let nt = lin.inverse().transpose();
         let nrm: Vec<DVec3> = normals0
             .iter()
             .map(|&n| (nt * n).normalize_or_zero())
             .collect();
         scored.push((overlap_score(&field, &pos, &nrm, offset, stride), ci));
-        placed_positions.push(pos);
     }
     let best = scored
         .iter()
@@ -332,8 +332,23 @@ pub fn place(
     } else {
         best
     };
-    let (lin, rot, scale) = candidates[chosen.1];
-    let pos = std::mem::take(&mut placed_positions[chosen.1]);
+    let (_, rot, scale) = candidates[chosen.1];
+    let lin = match mode {
+        InitMode::None | InitMode::Com => DMat3::IDENTITY,
+        _ => rot * DMat3::from_diagonal(DVec3::from_array(scale)).transpose(),
+    };
+    // Per-axis scale acts along the target's principal axes: A = W diag(s) P Uᵀ = W diag(s) Wᵀ R.
+    let lin = match mode {
+        InitMode::MomentsScale { isotropic: false } => {
+            w * DMat3::from_diagonal(DVec3::from_array(scale)) * w.transpose() * rot
+        }
+        _ => lin,
+    };
+    let pos: Vec<DVec3> = template
+        .positions()
+        .iter()
+        .map(|&x| translate_to + lin * (x - cm))
+        .collect();
     let translation = translate_to - lin * cm;
     let mut placed = template.clone();
     placed.set_positions(pos)?;
