@@ -135,8 +135,8 @@ pub struct FitConfig {
     pub t_boundary_min: Length,
     /// Self-intersection guard: "full" (the paper's, default), "to_boundary" or "off".
     pub guard: GuardMode,
-    /// Normal-equation solver: "per_level" (one factorization per α level, default) or
-    /// "refactor" (every iteration).
+    /// Normal-equation solver: "refactor" (a factorization every iteration, default; measured
+    /// faster) or "per_level" (one factorization per α level, PCG in between).
     pub solver: SolveStrategy,
 }
 
@@ -326,7 +326,7 @@ mod tests {
             init: InitMode::MomentsScale { isotropic: true },
             ..FitConfig::default()
         };
-        d.solver = SolveStrategy::Refactor;
+        d.solver = SolveStrategy::PerLevel;
         assert_eq!(FitConfig::from_toml_str(&d.to_toml_string()).unwrap(), d);
     }
 

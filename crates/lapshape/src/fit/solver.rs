@@ -19,7 +19,8 @@
 //! per α level and solves the other iterations of the level by conjugate gradients
 //! preconditioned with that factor (exact up to a tight relative residual, so the iterate is the
 //! normal-equation solution the paper prescribes), refactoring if CG needs too many iterations;
-//! [`SolveStrategy::Refactor`] factors every iteration (the naive reference).
+//! [`SolveStrategy::Refactor`] factors every iteration. Measured on the C2 phantom the latter is
+//! faster (docs/fit.md) and is the default.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, SymbolicCholesky};
@@ -40,9 +41,11 @@ pub const TIKHONOV_MU: f64 = 1e-6;
 pub enum SolveStrategy {
     /// One numeric factorization per α level (or when CG stalls); other iterations by
     /// preconditioned conjugate gradients with that factor.
-    #[default]
     PerLevel,
-    /// A fresh numeric factorization at every iteration (reference; slower).
+    /// A fresh numeric factorization at every iteration (default: measured faster, because the
+    /// constrained set changes from iteration to iteration and CG then needs 10–20 iterations,
+    /// each costing a pair of triangular solves; see docs/fit.md).
+    #[default]
     Refactor,
 }
 
