@@ -147,8 +147,10 @@ pub struct Placement {
     pub target_eigenvalues: [f64; 3],
     /// Two principal variances (of template or target) are nearly equal.
     pub ambiguous: bool,
-    /// Overlap score of the chosen candidate in [0, 1].
+    /// Overlap score in [0, 1] of the final placement (with the mode's scale).
     pub score: f64,
+    /// Overlap score of the chosen rotation as compared among the candidates (isotropic scale).
+    pub selection_score: f64,
     /// Index of the chosen candidate among the 24 (0 when no rotation is searched).
     pub candidate: usize,
     /// Rotation angle of the chosen candidate, degrees.
@@ -356,6 +358,13 @@ pub fn place(
     let translation = translate_to - lin * cm;
     let mut placed = template.clone();
     placed.set_positions(pos)?;
+    let final_score = overlap_score(
+        &field,
+        placed.positions(),
+        &placed.vertex_normals(),
+        offset,
+        stride,
+    );
     // Overlap check: no vertex sample inside the image means the placement is useless.
     if chosen.0 <= 0.5 && !placed.positions().iter().any(|&p| field.value(p) > 0.0) {
         return Err(Error::new(
@@ -378,7 +387,8 @@ pub fn place(
             template_eigenvalues: lm.to_array(),
             target_eigenvalues: lt.to_array(),
             ambiguous,
-            score: chosen.0,
+            selection_score: chosen.0,
+            score: final_score,
             candidate: chosen.1,
             rotation_angle_deg: rotation_angle(rot).to_degrees(),
             refinement_steps: 0,

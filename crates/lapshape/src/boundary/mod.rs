@@ -140,22 +140,18 @@ pub fn search_vertex(
     let q = field.to_voxel(p);
     let m = field.to_voxel_vector(normal);
     let f0 = field.value_voxel(q) - 0.5;
+    // Walk outwards in both directions at once, so the search stops at the first step that
+    // brackets an agreeing crossing (the closest one) instead of exhausting one direction first.
+    // Along +n an agreeing crossing has f − 0.5 going from > 0 to ≤ 0 as t grows; along −n
+    // (t decreasing) from ≤ 0 at the larger t to > 0 at the smaller, i.e. again f decreasing in t.
+    let mut prev = [(0.0f64, f0), (0.0f64, f0)];
     let mut best: Option<f64> = None;
-    // Along +n: agreeing crossing has f − 0.5 going from > 0 to ≤ 0 as t grows.
-    // Along −n (t decreasing): the agreeing crossing has f going from ≤ 0 (at larger t) to > 0
-    // (at smaller t), i.e. again f decreasing with t.
-    for dir in [1.0f64, -1.0] {
-        let mut t_prev = 0.0;
-        let mut f_prev = f0;
-        for s in 1..=steps {
-            let t = dir * (s as f64 * params.t_sampling).min(params.t_boundary);
-            if let Some(b) = best {
-                if t.abs() - params.t_sampling >= b.abs() {
-                    break;
-                }
-            }
+    for step in 1..=steps {
+        let d = (step as f64 * params.t_sampling).min(params.t_boundary);
+        for (k, dir) in [1.0f64, -1.0].into_iter().enumerate() {
+            let t = dir * d;
             let f = field.value_voxel(q + m * t) - 0.5;
-            // Order the bracket by increasing t.
+            let (t_prev, f_prev) = prev[k];
             let (ta, fa, tb, fb) = if dir > 0.0 {
                 (t_prev, f_prev, t, f)
             } else {
@@ -166,10 +162,11 @@ pub fn search_vertex(
                 if best.is_none_or(|b| tc.abs() < b.abs()) {
                     best = Some(tc);
                 }
-                break;
             }
-            t_prev = t;
-            f_prev = f;
+            prev[k] = (t, f);
+        }
+        if best.is_some() {
+            break;
         }
     }
     best.map(|t| Hit { t, c: normal * t })
