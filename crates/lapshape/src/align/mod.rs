@@ -17,6 +17,9 @@
 //! additionally the size ([`InitMode::MomentsScale`]; per axis s_k = sqrt(λ_t,k / λ_m,P(k)) or
 //! isotropically s = (V_t/V_m)^{1/3}), only the centre ([`InitMode::Com`]) or nothing.
 
+// Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 pub mod refine;
 
 use glam::{DMat3, DVec3};

@@ -16,6 +16,9 @@
 //! identity), moves every vertex by vᵢ ← vᵢ + D xᵢ + t and repeats. Point-to-plane terms let the
 //! surface slide tangentially, so features (processes, holes) pull the map to the right affine.
 
+// Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 use glam::{DMat3, DVec3};
 
 /// One point-to-plane affine step: returns (D, t) so the update is v ← v + D (v − v̄) + t, where
@@ -77,7 +80,7 @@ fn solve12(mut a: [[f64; 12]; 12], mut b: [f64; 12]) -> Option<[f64; 12]> {
     let scale = (0..12).map(|i| a[i][i].abs()).fold(0.0, f64::max);
     for p in 0..12 {
         let piv = (p..12).max_by(|&x, &y| a[x][p].abs().total_cmp(&a[y][p].abs()))?;
-        if !(a[piv][p].abs() > 1e-14 * scale) {
+        if a[piv][p].is_nan() || a[piv][p].abs() <= 1e-14 * scale {
             return None;
         }
         a.swap(p, piv);

@@ -12,6 +12,9 @@
 //! opposite side of a hole) are never used. A vertex with no agreeing crossing in range is
 //! unconstrained.
 
+// Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 use glam::{DMat4, DVec3};
 use rayon::prelude::*;
 
@@ -132,7 +135,12 @@ pub fn search_vertex(
     normal: DVec3,
     params: &SearchParams,
 ) -> Option<Hit> {
-    if normal == DVec3::ZERO || !(params.t_sampling > 0.0) || !(params.t_boundary > 0.0) {
+    if normal == DVec3::ZERO
+        || params.t_sampling.is_nan()
+        || params.t_sampling <= 0.0
+        || params.t_boundary.is_nan()
+        || params.t_boundary <= 0.0
+    {
         return None;
     }
     let steps = (params.t_boundary / params.t_sampling).ceil().max(1.0) as usize;

@@ -14,6 +14,9 @@
 //! index order) and every reduction runs sequentially in index order, so results are bitwise
 //! identical for any number of rayon threads.
 
+// Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 pub mod config;
 pub mod qc;
 pub mod report;

@@ -12,6 +12,9 @@
 //!   relative to the placed template and edge-length statistics ([`crate::mesh::quality`]), and
 //!   the relative SD of Eq. (7) against the (unplaced) template.
 
+// Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 use glam::DVec3;
 use rayon::prelude::*;
 

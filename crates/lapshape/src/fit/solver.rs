@@ -22,6 +22,9 @@
 //! [`SolveStrategy::Refactor`] factors every iteration. Measured on the C2 phantom the latter is
 //! faster (docs/fit.md) and is the default.
 
+// Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, SymbolicCholesky};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
@@ -396,7 +399,7 @@ impl NormalSystem {
                     continue;
                 }
                 let pq = dot(&p, &q, c);
-                if !(pq > 0.0) {
+                if pq.is_nan() || pq <= 0.0 {
                     done[c] = true;
                     continue;
                 }

@@ -9,6 +9,9 @@
 //! recomputed bottom-up ([`TriangleBvh::refit`]), which keeps queries exact because every box is
 //! the true bound of its faces at the current positions.
 
+// Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 use glam::DVec3;
 use rayon::prelude::*;
 

@@ -7,6 +7,9 @@
 //!
 //! Storage is compressed rows with the diagonal first in each row, then the neighbours ascending.
 
+// Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 use glam::DVec3;
 
 use crate::mesh::Mesh;
