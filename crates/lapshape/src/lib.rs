@@ -37,6 +37,7 @@ pub mod intersect;
 pub mod io;
 pub mod laplacian;
 pub mod mesh;
+pub mod plot;
 pub mod schedule;
 pub mod voxelize;
 
