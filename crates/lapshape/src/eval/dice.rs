@@ -1,0 +1,74 @@
+//! Volume overlap: the similarity index (Dice coefficient) of Eq. 6.
+
+use crate::error::{Error, Result};
+use crate::image::Volume;
+use crate::mesh::Mesh;
+use crate::voxelize::voxelize_like;
+
+/// Voxel counts behind a Dice coefficient.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Overlap {
+    /// Voxels inside the mesh, n{A}.
+    pub mesh_voxels: usize,
+    /// Foreground voxels of the mask, n{B}.
+    pub mask_voxels: usize,
+    /// Voxels in both, n{A ∩ B}.
+    pub both: usize,
+}
+
+impl Overlap {
+    /// SI = 2·n{A∩B} / (n{A} + n{B}) (Eq. 6).
+    pub fn dice(&self) -> f64 {
+        2.0 * self.both as f64 / (self.mesh_voxels + self.mask_voxels) as f64
+    }
+}
+
+/// Voxel overlap of two masks on the same grid (foreground = value ≠ 0).
+///
+/// Errors: [`crate::ErrorKind::InvalidInput`] when the grids differ in size.
+pub fn overlap_masks(a: &Volume<u8>, b: &Volume<u8>) -> Result<Overlap> {
+    if a.dims() != b.dims() {
+        return Err(Error::invalid_input(format!(
+            "overlap needs masks on the same grid: {:?} vs {:?}",
+            a.dims(),
+            b.dims()
+        )));
+    }
+    let mut o = Overlap {
+        mesh_voxels: 0,
+        mask_voxels: 0,
+        both: 0,
+    };
+    for (&x, &y) in a.data().iter().zip(b.data()) {
+        let (x, y) = (x != 0, y != 0);
+        o.mesh_voxels += x as usize;
+        o.mask_voxels += y as usize;
+        o.both += (x && y) as usize;
+    }
+    Ok(o)
+}
+
+/// Voxel overlap of `mesh` (voxelised on the mask's own grid by
+/// [`crate::voxelize::voxelize_like`]: a voxel is inside when its centre is) with the foreground
+/// of `mask`.
+///
+/// Errors: [`crate::ErrorKind::InvalidInput`] when the mask has no foreground voxel.
+pub fn overlap(mesh: &Mesh, mask: &Volume<u8>) -> Result<Overlap> {
+    let a = voxelize_like(mesh, mask)?;
+    let o = overlap_masks(&a, mask)?;
+    if o.mask_voxels == 0 {
+        return Err(Error::invalid_input(
+            "the Dice coefficient needs a mask with foreground voxels; this mask is empty (check \
+             the label selection)",
+        ));
+    }
+    Ok(o)
+}
+
+/// The similarity index of Eq. 6, SI = 2|A∩B|/(|A|+|B|), between the voxelised `mesh` (A, on
+/// the mask's grid) and the foreground of `mask` (B). 1 for identical sets, 0 for disjoint ones.
+///
+/// Errors as [`overlap`].
+pub fn dice(mesh: &Mesh, mask: &Volume<u8>) -> Result<f64> {
+    Ok(overlap(mesh, mask)?.dice())
+}
