@@ -36,9 +36,11 @@ pub mod image;
 pub mod intersect;
 pub mod io;
 pub mod laplacian;
+pub mod experiment;
 pub mod mesh;
 pub mod plot;
 pub mod schedule;
+pub mod synth;
 pub mod voxelize;
 
 pub use error::{Error, ErrorKind, Result, ResultExt};
