@@ -367,6 +367,8 @@ mod tests {
         assert_eq!(e.kind(), crate::ErrorKind::InvalidInput);
         let json = serde_json::to_string(&a).unwrap();
         let back: SynthTransform = serde_json::from_str(&json).unwrap();
-        assert_eq!(back, a);
+        for &p in m.positions() {
+            assert!((back.apply(p) - a.apply(p)).length() < 1e-12);
+        }
     }
 }

@@ -14,7 +14,6 @@ pub mod paper;
 pub mod rigidity;
 pub mod snowman;
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};

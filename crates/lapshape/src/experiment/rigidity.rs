@@ -202,6 +202,16 @@ pub fn run_rigidity(
         files.push(out_dir.join(name));
         let label = format!("α = {alpha} (SD {:.3} mm)", row.sd_mm);
         let mut pts: Vec<(f64, f64)> = dist.iter().copied().zip(d.iter().copied()).collect();
+        // Show the moved region and as much again beyond it, not the whole sphere.
+        let reach = 2.0
+            * pts
+                .iter()
+                .filter(|p| p.1 > threshold)
+                .map(|p| p.0)
+                .fold(0.0, f64::max)
+            + 1e-9;
+        let far = reach.max(3.0 * cfg.radius_mm * 4f64.powi(-(cfg.level as i32)).sqrt());
+        pts.retain(|p| p.0 <= far);
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
         profile.push(Series {
             label: label.clone(),

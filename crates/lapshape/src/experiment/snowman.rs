@@ -230,8 +230,14 @@ pub fn run_snowman(
             y_label: "α".into(),
             series: vec![Series {
                 label: "α".into(),
-                points: trace.iter().map(|t| (t.iteration as f64, t.alpha)).collect(),
-                style: SeriesStyle::LineMarkers,
+                points: trace
+                    .iter()
+                    .flat_map(|t| {
+                        let x = t.iteration as f64;
+                        [(x - 0.5, t.alpha), (x + 0.5, t.alpha)]
+                    })
+                    .collect(),
+                style: SeriesStyle::Line,
             }],
             vlines: boundaries.clone(),
             vline_label: "α changes".into(),

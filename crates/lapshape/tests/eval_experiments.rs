@@ -1,0 +1,129 @@
+//! Acceptance tests of the experiment runners (Figs. 1, 2, 4 and Table 2) on small inputs, and
+//! the full-size paper run (ignored by default; see docs/experiments.md).
+
+use std::path::PathBuf;
+
+use lapshape::experiment::paper::{run_paper, run_paper_with, PaperConfig};
+use lapshape::experiment::rigidity::{run_rigidity, RigidityConfig};
+use lapshape::experiment::snowman::{run_snowman, SnowmanConfig};
+use lapshape::fixtures::phantom;
+use lapshape::voxelize::{grid_around, voxelize};
+
+fn log(s: &str) {
+    eprintln!("{s}");
+}
+
+#[test]
+fn rigidity_larger_alpha_spreads_the_pull_over_more_vertices() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = RigidityConfig {
+        level: 3,
+        ..RigidityConfig::default()
+    };
+    let r = run_rigidity(&cfg, dir.path(), &mut log).unwrap();
+    assert_eq!(r.rows.len(), 3);
+    for w in r.rows.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        assert!(b.alpha > a.alpha);
+        // The paper's claim: a larger α moves more vertices together, with a lower peak.
+        assert!(b.moved > a.moved, "moved {} !> {}", b.moved, a.moved);
+        assert!(b.peak_mm < a.peak_mm, "peak {} !< {}", b.peak_mm, a.peak_mm);
+        assert!(b.spread_mm > a.spread_mm);
+    }
+    // The pull never overshoots and always moves the driven vertex toward the reference.
+    assert!(r.rows.iter().all(|x| x.peak_mm > 0.0 && x.peak_mm < cfg.pull_mm));
+    for f in ["fig1_rigidity.svg", "fig1_rigidity.png", "rigidity.csv", "rigidity_alpha5.vtk"] {
+        assert!(dir.path().join(f).is_file(), "{f} missing");
+    }
+}
+
+#[test]
+fn snowman_periods_follow_the_progressive_schedule() {
+    let dir = tempfile::tempdir().unwrap();
+    let target_mesh = phantom::snowman(3000);
+    let grid = grid_around(&target_mesh, 0.5, 2.0).unwrap();
+    let target = voxelize(&target_mesh, grid.dims, grid.affine).unwrap();
+    let template = phantom::sphere(1000);
+    let r = run_snowman(&template, &target, &SnowmanConfig::default(), dir.path(), &mut log).unwrap();
+    assert_eq!(r.periods.len(), 6);
+    assert_eq!(r.periods[0].alpha, 50.0);
+    assert_eq!(r.periods.last().unwrap().alpha, 1.0);
+    for w in r.periods.windows(2) {
+        assert!(w[1].alpha < w[0].alpha);
+        assert_eq!(w[1].first_iteration, w[0].first_iteration + w[0].iterations);
+    }
+    assert_eq!(r.trace.len(), r.periods.iter().map(|p| p.iterations).sum::<usize>());
+    assert!(r.eval.dice > 0.9, "Dice {}", r.eval.dice);
+    for f in ["fig2_snowman.svg", "fig2_snowman.png", "snowman_period6.vtk", "snowman.csv"] {
+        assert!(dir.path().join(f).is_file(), "{f} missing");
+    }
+}
+
+#[test]
+fn paper_experiment_on_a_small_template_has_table2_rows_and_plausible_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let template = phantom::c2(1500);
+    let r = run_paper(&template, 0.4, dir.path(), &mut log).unwrap();
+    assert_eq!(r.cases.len(), 6);
+    assert_eq!(r.fig4.len(), 3);
+    for c in &r.cases {
+        assert!(c.eval.dice >= 0.95, "{}: Dice {}", c.name, c.eval.dice);
+        let rel = c.eval.relative_sd.unwrap();
+        // Relative SD tracks the applied scale (Eq. 7) within 0.2, the paper's own largest deviation.
+        for a in 0..3 {
+            assert!((rel[a] - c.scale[a]).abs() < 0.2, "{}: {rel:?}", c.name);
+        }
+        let v = c.eval.volume_mm3 / c.target_volume_mm3;
+        assert!((v - 1.0).abs() < 0.1, "{}: volume ratio {v}", c.name);
+    }
+    let table = std::fs::read_to_string(dir.path().join("table2.csv")).unwrap();
+    let first: Vec<&str> = table.lines().map(|l| l.split(',').next().unwrap()).collect();
+    for row in [
+        "Result volume (mm³)",
+        "Volume overlap (Dice",
+        "Avg. of edge length (mm)",
+        "SD of edge length (mm)",
+        "Max. of edge length (mm)",
+        "Min. of edge length (mm)",
+        "SD of x coordinate (mm)",
+        "Relative SD of z (Eq. 7)",
+        "Correspondence error mean (mm)",
+        "Surface distance p95 (mm)",
+    ] {
+        assert!(first.iter().any(|l| l.starts_with(row)), "row {row} missing");
+    }
+    assert_eq!(table.lines().next().unwrap().split(',').count(), 8);
+    for f in ["fig4.md", "fig4.csv", "landmarks.csv", "case6_fitted.vtk", "table2.md"] {
+        assert!(dir.path().join(f).is_file(), "{f} missing");
+    }
+}
+
+/// The full-size run of docs/experiments.md: `LAPSHAPE_PAPER_OUT=dir cargo test --release -p
+/// lapshape --test eval_experiments -- --ignored --nocapture full_paper`.
+#[test]
+#[ignore]
+fn full_paper_run() {
+    let out = std::env::var("LAPSHAPE_PAPER_OUT").map(PathBuf::from).unwrap_or_else(|_| {
+        std::env::temp_dir().join("lapshape-paper")
+    });
+    let n: usize = std::env::var("LAPSHAPE_PAPER_VERTICES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(8000);
+    let spacing: f64 = std::env::var("LAPSHAPE_PAPER_SPACING")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0.2);
+    let template = phantom::c2(n);
+    let r = run_paper_with(&template, &PaperConfig::new(spacing), &out, &mut log).unwrap();
+    eprintln!("{}", std::fs::read_to_string(out.join("table2.md")).unwrap());
+    eprintln!("{}", std::fs::read_to_string(out.join("fig4.md")).unwrap());
+    eprintln!("total {:.1} s", r.seconds);
+    let cfg = RigidityConfig::default();
+    run_rigidity(&cfg, &out.join("rigidity"), &mut log).unwrap();
+    let snow = phantom::snowman(6000);
+    let grid = grid_around(&snow, 0.3, 2.0).unwrap();
+    let target = voxelize(&snow, grid.dims, grid.affine).unwrap();
+    run_snowman(&phantom::sphere(2500), &target, &SnowmanConfig::default(), &out.join("snowman"), &mut log)
+        .unwrap();
+}
