@@ -320,3 +320,17 @@ fn empty_mesh_is_rejected() {
     let e = require_closed_manifold(&m, "template").unwrap_err();
     assert!(e.message().contains("no faces"));
 }
+
+#[test]
+fn report_serialises_to_json() {
+    let r = analyze(&torus(5.0, 1.5, 12, 8, DVec3::ZERO));
+    let v: serde_json::Value = serde_json::to_value(&r).unwrap();
+    assert_eq!(v["genus"], 1);
+    assert_eq!(v["closed"], true);
+    assert_eq!(v["n_faces"], 192);
+    assert_eq!(v["component_genus"], serde_json::json!([1]));
+    let open = analyze(&Mesh::new(vec![DVec3::ZERO, DVec3::X, DVec3::Y], vec![[0, 1, 2]]).unwrap());
+    let v = serde_json::to_value(&open).unwrap();
+    assert!(v["genus"].is_null());
+    assert_eq!(v["boundary_edges"], 3);
+}
