@@ -423,7 +423,7 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
             "not a legacy VTK file: the first line must be `# vtk DataFile Version x.x`",
         ));
     }
-    c.line()
+    c.text_line("the VTK title line")?
         .ok_or_else(|| Error::format("file ends before the VTK title line (truncated)"))?;
     let mut p = Parser {
         c,
