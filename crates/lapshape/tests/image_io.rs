@@ -265,23 +265,34 @@ fn nifti_big_endian_scaling_qform_and_pixdim_paths() {
     // No sform/qform: pixdim scaling; pixdim[0] = 0 is accepted as qfac 1.
     let mut h = Hdr1::new([2, 1, 1], 2, 8);
     h.pixdim = [0.0, 0.5, 0.25, 3.0, 1.0, 1.0, 1.0, 1.0];
-    let mut bytes = h.bytes(false);
-    bytes.extend_from_slice(&[7, 9]);
-    let p = write_file(dir.path(), "pixdim.nii", &bytes);
+    let mut plain = h.bytes(false);
+    plain.extend_from_slice(&[7, 9]);
+    let p = write_file(dir.path(), "pixdim.nii", &plain);
     let img = read_image(&p).unwrap();
     assert_eq!(img.meta.affine_source, "pixdim");
     assert_eq!(
         img.volume.affine(),
         DMat4::from_scale(DVec3::new(0.5, 0.25, 3.0))
     );
-    // Odd pixdim[0] with a qform counts as +1.
-    let mut h = Hdr1::new([1, 1, 1], 2, 8);
-    h.qform_code = 2;
-    h.pixdim[0] = 2.0;
-    let mut bytes = h.bytes(false);
-    bytes.push(1);
-    let p = write_file(dir.path(), "odd.nii", &bytes);
-    assert_eq!(read_image(&p).unwrap().volume.affine(), DMat4::IDENTITY);
+    // Odd pixdim[0] (neither 1 nor −1) with a qform counts as qfac = +1.
+    for odd in [2.0f32, -2.0, 0.0] {
+        let mut h = Hdr1::new([1, 1, 1], 2, 8);
+        h.qform_code = 2;
+        h.pixdim[0] = odd;
+        let mut bytes = h.bytes(false);
+        bytes.push(1);
+        let p = write_file(dir.path(), "odd.nii", &bytes);
+        assert_eq!(
+            read_image(&p).unwrap().volume.affine(),
+            DMat4::IDENTITY,
+            "pixdim[0] {odd}"
+        );
+    }
+    // Compression is detected from the content: a plain file named .nii.gz still reads.
+    let p = write_file(dir.path(), "plain.nii.gz", &plain);
+    let img = read_image(&p).unwrap();
+    assert_eq!(img.volume.data(), &[7.0, 9.0]);
+    assert_eq!(img.meta.nifti.as_ref().unwrap().sform_code, 0);
     // dim[4] == 1 is accepted as 3D.
     let mut h = Hdr1::new([1, 1, 1], 2, 8);
     h.dim[0] = 4;

@@ -113,6 +113,8 @@ pub struct ImageMeta {
     pub affine_source: String,
     /// Format-specific header fields (in header order), e.g. `("sform_code", "1")`.
     pub header: Vec<(String, String)>,
+    /// The full NIfTI header (sform/qform codes and matrices, pixdim, scaling), for NIfTI files.
+    pub nifti: Option<crate::io::nifti::NiftiHeader>,
 }
 
 /// An image read from a file: the voxels as `f32` (intensity scaling applied) and its metadata.
@@ -407,7 +409,7 @@ fn decode_ascii(raw: &mut RawImage, n: usize, sink: &mut dyn FnMut(f64)) -> Resu
 fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
     let format = ImageFormat::from_path(path)?;
     let raw = match format {
-        ImageFormat::Nifti { gz } => crate::io::nifti::open(path, gz, limits),
+        ImageFormat::Nifti { .. } => crate::io::nifti::open(path, limits),
         ImageFormat::Nrrd => crate::io::nrrd::open(path, limits),
         ImageFormat::MetaImage => crate::io::metaimage::open(path, limits),
     };

@@ -272,6 +272,7 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
             big_endian,
             affine_source: "TransformMatrix, ElementSpacing, Offset (LPS)".to_string(),
             header: fields,
+            nifti: None,
         },
     })
 }

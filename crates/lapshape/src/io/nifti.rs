@@ -6,7 +6,8 @@
 //! the file length; gzip data is inflated as a stream, never beyond the declared size.
 //!
 //! The affine follows the NIfTI standard: the sform when `sform_code > 0`, else the qform
-//! (quaternion, `qfac` from the sign of `pixdim[0]`, any value other than −1 counting as +1)
+//! (quaternion; `qfac` = −1 when `pixdim[0]` is −1, any other value, odd ones such as 0 or 2
+//! included, counting as +1)
 //! when `qform_code > 0`, else the `pixdim` scaling. It maps voxel centres to world RAS mm,
 //! which is NIfTI's own convention, so no flip is needed. `scl_slope`/`scl_inter` are applied
 //! when the slope is non-zero and finite.
@@ -267,9 +268,10 @@ impl NiftiHeader {
         Ok([d(1), d(2), d(3)])
     }
 
-    /// `qfac` as the standard defines it: −1 if `pixdim[0] < 0`, else +1.
+    /// `qfac`: −1 if `pixdim[0]` is −1, else +1 (the standard allows only ±1; other values,
+    /// which some writers leave, are read as +1).
     pub fn qfac(&self) -> f64 {
-        if self.pixdim[0] < 0.0 {
+        if self.pixdim[0] == -1.0 {
             -1.0
         } else {
             1.0
@@ -500,13 +502,25 @@ pub fn affine_to_quatern(affine: &DMat4) -> Result<([f64; 3], f64, [f64; 3])> {
 
 /// Read only the header of a `.nii` / `.nii.gz` file (gzip by extension).
 pub fn read_header(path: &Path) -> Result<NiftiHeader> {
-    let gz = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_lowercase().ends_with(".gz"))
-        .unwrap_or(false);
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let gz = is_gzip(&mut file).map_err(|e| Error::io(path, e))?;
     let mut r = reader(file, gz);
     read_header_from(r.as_mut()).at(path)
+}
+
+/// Whether the file starts with the gzip magic bytes (the stream is rewound).
+fn is_gzip(file: &mut File) -> std::io::Result<bool> {
+    use std::io::{Seek, SeekFrom};
+    let mut m = [0u8; 2];
+    let mut got = 0;
+    while got < 2 {
+        match file.read(&mut m[got..])? {
+            0 => break,
+            k => got += k,
+        }
+    }
+    file.seek(SeekFrom::Start(0))?;
+    Ok(got == 2 && m == [0x1f, 0x8b])
 }
 
 fn reader(file: File, gz: bool) -> Box<dyn Read> {
@@ -537,9 +551,12 @@ fn read_header_from(r: &mut dyn Read) -> Result<NiftiHeader> {
 }
 
 /// Parse the header of `path` and position a stream at its first sample (crate-internal).
-pub(crate) fn open(path: &Path, gz: bool, limits: &ReadLimits) -> Result<RawImage> {
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+/// Whether the data is gzip-compressed is decided by the file's first bytes, not its name, so a
+/// plain file named `.nii.gz` (or a compressed one named `.nii`) is still read.
+pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
+    let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
     let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    let gz = is_gzip(&mut file).map_err(|e| Error::io(path, e))?;
     let mut r = reader(file, gz);
     let h = read_header_from(r.as_mut())?;
     let dtype = h.data_type()?;
@@ -612,6 +629,7 @@ pub(crate) fn open(path: &Path, gz: bool, limits: &ReadLimits) -> Result<RawImag
             big_endian: h.big_endian,
             affine_source: source.to_string(),
             header,
+            nifti: Some(h.clone()),
         },
     })
 }

@@ -395,6 +395,7 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
                 space.as_deref().unwrap_or("none: LPS assumed")
             ),
             header,
+            nifti: None,
         },
     })
 }
