@@ -521,6 +521,15 @@ fn handwritten_lps_nrrd_and_mha_give_the_expected_ras_affine() {
     assert_eq!(img.volume.affine(), expected_handwritten());
     assert_eq!(img.volume.data(), &want_vals[..]);
 
+    // The same geometry stated in RAS needs no flip.
+    let mut bytes = "NRRD0005\ntype: uint8\ndimension: 3\nspace: right-anterior-superior\nsizes: 2 3 2\nspace directions: (0,-1.5,0) (2,0,0) (0,0,3)\nencoding: raw\nspace origin: (-10,20,5)\n\n".as_bytes().to_vec();
+    bytes.extend(0u8..12);
+    let p = write_file(dir.path(), "ras.nrrd", &bytes);
+    assert_eq!(
+        read_image(&p).unwrap().volume.affine(),
+        expected_handwritten()
+    );
+
     // MetaImage: TransformMatrix lists the direction columns (0 1 0), (−1 0 0), (0 0 1).
     let mut bytes = b"ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\nCompressedData = False\nTransformMatrix = 0 1 0 -1 0 0 0 0 1\nOffset = 10 -20 5\nElementSpacing = 1.5 2 3\nDimSize = 2 3 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n".to_vec();
     bytes.extend(0u8..12);
@@ -758,4 +767,21 @@ mod fuzz {
             let _ = read_mask(&p, &LabelSelector::NonZero, &limits);
         }
     }
+}
+
+#[test]
+fn threshold_mask_of_a_probability_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let data: Vec<f32> = (0..60).map(|v| v as f32 / 59.0).collect();
+    let vol = Volume::new([5, 4, 3], data.clone(), oblique_affine()).unwrap();
+    let p = dir.path().join("prob.nrrd");
+    write_image(&p, &vol).unwrap();
+    let sel: LabelSelector = ">=0.5".parse().unwrap();
+    let mask = read_mask(&p, &sel, &ReadLimits::default()).unwrap();
+    let want: Vec<u8> = data.iter().map(|&v| (v >= 0.5) as u8).collect();
+    assert_eq!(mask.data(), &want[..]);
+    assert_eq!(mask.affine(), vol.affine());
+    let stats = label_stats(&read_image(&p).unwrap().volume);
+    assert!(stats.continuous);
+    assert_eq!(stats.nonzero_voxels, 59);
 }
