@@ -155,6 +155,8 @@ fn ten_thousand_triangles_into_200_cubed() {
     let v = voxelize(&m, [200, 200, 200], aff).unwrap();
     let dt = t.elapsed();
     eprintln!("voxelize 20480 faces into 200^3: {dt:?}");
+    // Typically ~20 ms; the bound leaves room for a loaded machine.
+    assert!(dt.as_secs_f64() < 1.0, "{dt:?}");
     let vol = count(&v) as f64 * v.voxel_volume();
     let exact = signed_volume(&m);
     assert!((vol - exact).abs() / exact < 0.01);
