@@ -103,9 +103,9 @@ fn parity(p: [usize; 4]) -> bool {
 /// The surface of {value > iso} in world coordinates (see the module docs for the method,
 /// guarantees and conventions).
 ///
-/// Errors: [`crate::ErrorKind::InvalidImage`] when no sample is above `iso` (nothing to extract),
-/// or [`crate::ErrorKind::InvalidInput`] for a non-finite `iso`; [`crate::ErrorKind::TooLarge`]
-/// style overflow is reported as InvalidImage when the surface needs more than 2³² vertices.
+/// Errors: [`crate::ErrorKind::InvalidImage`] when no sample is above `iso` (nothing to extract)
+/// or the surface would need more than 2³² vertices; [`crate::ErrorKind::InvalidInput`] for a
+/// non-finite `iso`.
 pub fn extract(volume: &Volume<f32>, iso: f32) -> Result<Mesh> {
     if !iso.is_finite() {
         return Err(Error::invalid_input(format!(
@@ -232,8 +232,8 @@ pub fn extract(volume: &Volume<f32>, iso: f32) -> Result<Mesh> {
                         let mut inn = [0usize; 2];
                         let mut out = [0usize; 2];
                         let (mut ni, mut no) = (0, 0);
-                        for x in 0..4 {
-                            if ins[x] {
+                        for (x, &is_in) in ins.iter().enumerate() {
+                            if is_in {
                                 inn[ni] = x;
                                 ni += 1;
                             } else {

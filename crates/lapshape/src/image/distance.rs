@@ -227,7 +227,7 @@ mod tests {
     fn single_point_gives_anisotropic_distances() {
         let aff = DMat4::from_scale(DVec3::new(1.0, 2.0, 3.0));
         let mut data = vec![0u8; 5 * 4 * 3];
-        data[2 + 5 * (1 + 4 * 1)] = 1;
+        data[2 + 5 * (1 + 4)] = 1; // voxel (2, 1, 1)
         let m = Volume::new([5, 4, 3], data, aff).unwrap();
         let d = edt(&m);
         assert_eq!(*d.get(2, 1, 1), 0.0);

@@ -83,7 +83,7 @@ pub fn components(m: &Mesh) -> Vec<(i64, f64)> {
     }
     let mut roots: Vec<usize> = Vec::new();
     let mut comp_of = vec![usize::MAX; nv];
-    for v in 0..nv {
+    for (v, slot) in comp_of.iter_mut().enumerate() {
         let r = find(&mut parent, v);
         let id = match roots.iter().position(|&x| x == r) {
             Some(i) => i,
@@ -92,7 +92,7 @@ pub fn components(m: &Mesh) -> Vec<(i64, f64)> {
                 roots.len() - 1
             }
         };
-        comp_of[v] = id;
+        *slot = id;
     }
     let nc = roots.len();
     let mut vc = vec![0i64; nc];
