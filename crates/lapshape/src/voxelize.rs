@@ -106,7 +106,8 @@ pub fn voxelize_like<T>(mesh: &Mesh, like: &Volume<T>) -> Result<Volume<u8>> {
 /// `mesh` (non-zero winding number) and 0 elsewhere. See the module docs for the exact, robust
 /// method. An open mesh gives a well-defined but not meaningful result.
 ///
-/// Errors: [`crate::ErrorKind::InvalidImage`] for an invalid affine or overflowing dims.
+/// Errors: [`crate::ErrorKind::InvalidImage`] for an invalid affine or overflowing dims;
+/// [`crate::ErrorKind::InvalidInput`] when the mesh lies more than 2⁴⁰ voxels from the grid.
 pub fn voxelize(mesh: &Mesh, dims: [usize; 3], affine: DMat4) -> Result<Volume<u8>> {
     check_affine(&affine)?;
     let grid = Grid { dims, affine };
@@ -131,6 +132,12 @@ pub fn voxelize(mesh: &Mesh, dims: [usize; 3], affine: DMat4) -> Result<Volume<u
         .max(ny as f64)
         .max(nz as f64)
         .max(1.0);
+    if max_abs > 2f64.powi(40) {
+        return Err(Error::invalid_input(format!(
+            "the mesh lies about {max_abs:.3e} voxels from the grid; check that mesh and image \
+             use the same units and frame"
+        )));
+    }
     let s = (50 - (max_abs.log2().ceil() as i32 + 1)).min(40);
     let scale = 2f64.powi(s);
     let snap: Vec<[i64; 2]> = q
@@ -295,5 +302,8 @@ mod tests {
         assert!(grid_around(&m, f64::NAN, 1.0).is_err());
         let g = grid_around(&m, 0.5, 1.0).unwrap();
         assert_eq!(g.dims, [7, 7, 7]);
+        let far = cube(DVec3::splat(1e14), DVec3::splat(1e14 + 1.0));
+        let e = voxelize(&far, [4, 4, 4], DMat4::IDENTITY).unwrap_err();
+        assert_eq!(e.kind(), crate::ErrorKind::InvalidInput);
     }
 }
