@@ -132,3 +132,25 @@ proptest! {
         prop_assert_eq!(back.data(), mask.data());
     }
 }
+
+/// Samples exactly at the iso value count as outside and never produce a vertex on a sample:
+/// the surface stays a closed manifold without zero-area faces.
+#[test]
+fn samples_exactly_at_iso_give_no_degenerate_faces() {
+    let n = 24;
+    let data: Vec<f32> = (0..n * n * n)
+        .map(|x| {
+            let (i, j, k) = (x % n, (x / n) % n, x / (n * n));
+            let p = DVec3::new(i as f64, j as f64, k as f64) - DVec3::splat(11.5);
+            (7.0 - p.length()).round() as f32 // many samples exactly 0
+        })
+        .collect();
+    assert!(data.iter().filter(|&&v| v == 0.0).count() > 500);
+    let vol = Volume::new([n, n, n], data, DMat4::IDENTITY).unwrap();
+    let m = extract(&vol, 0.0).unwrap();
+    check_closed_oriented_manifold(&m).unwrap();
+    assert_eq!(genus(&m), 0);
+    assert!(m.face_areas().iter().all(|&a| a > 1e-8));
+    // Deterministic.
+    assert_eq!(extract(&vol, 0.0).unwrap(), m);
+}

@@ -161,3 +161,16 @@ fn ten_thousand_triangles_into_200_cubed() {
     let exact = signed_volume(&m);
     assert!((vol - exact).abs() / exact < 0.01);
 }
+
+#[test]
+fn result_does_not_depend_on_the_thread_count() {
+    let m = torus(10.0, 3.0, 64, 32, DVec3::new(0.1, 0.2, 0.3));
+    let g = grid_around(&m, 0.3, 1.0).unwrap();
+    let many = voxelize(&m, g.dims, g.affine).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let one = pool.install(|| voxelize(&m, g.dims, g.affine).unwrap());
+    assert_eq!(one, many);
+}
