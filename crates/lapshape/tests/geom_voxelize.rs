@@ -155,7 +155,22 @@ fn ten_thousand_triangles_into_200_cubed() {
     let v = voxelize(&m, [200, 200, 200], aff).unwrap();
     let dt = t.elapsed();
     eprintln!("voxelize 20480 faces into 200^3: {dt:?}");
+    // Typically ~20 ms; the bound leaves room for a loaded machine.
+    assert!(dt.as_secs_f64() < 1.0, "{dt:?}");
     let vol = count(&v) as f64 * v.voxel_volume();
     let exact = signed_volume(&m);
     assert!((vol - exact).abs() / exact < 0.01);
+}
+
+#[test]
+fn result_does_not_depend_on_the_thread_count() {
+    let m = torus(10.0, 3.0, 64, 32, DVec3::new(0.1, 0.2, 0.3));
+    let g = grid_around(&m, 0.3, 1.0).unwrap();
+    let many = voxelize(&m, g.dims, g.affine).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let one = pool.install(|| voxelize(&m, g.dims, g.affine).unwrap());
+    assert_eq!(one, many);
 }
