@@ -265,23 +265,34 @@ fn nifti_big_endian_scaling_qform_and_pixdim_paths() {
     // No sform/qform: pixdim scaling; pixdim[0] = 0 is accepted as qfac 1.
     let mut h = Hdr1::new([2, 1, 1], 2, 8);
     h.pixdim = [0.0, 0.5, 0.25, 3.0, 1.0, 1.0, 1.0, 1.0];
-    let mut bytes = h.bytes(false);
-    bytes.extend_from_slice(&[7, 9]);
-    let p = write_file(dir.path(), "pixdim.nii", &bytes);
+    let mut plain = h.bytes(false);
+    plain.extend_from_slice(&[7, 9]);
+    let p = write_file(dir.path(), "pixdim.nii", &plain);
     let img = read_image(&p).unwrap();
     assert_eq!(img.meta.affine_source, "pixdim");
     assert_eq!(
         img.volume.affine(),
         DMat4::from_scale(DVec3::new(0.5, 0.25, 3.0))
     );
-    // Odd pixdim[0] with a qform counts as +1.
-    let mut h = Hdr1::new([1, 1, 1], 2, 8);
-    h.qform_code = 2;
-    h.pixdim[0] = 2.0;
-    let mut bytes = h.bytes(false);
-    bytes.push(1);
-    let p = write_file(dir.path(), "odd.nii", &bytes);
-    assert_eq!(read_image(&p).unwrap().volume.affine(), DMat4::IDENTITY);
+    // Odd pixdim[0] (neither 1 nor −1) with a qform counts as qfac = +1.
+    for odd in [2.0f32, -2.0, 0.0] {
+        let mut h = Hdr1::new([1, 1, 1], 2, 8);
+        h.qform_code = 2;
+        h.pixdim[0] = odd;
+        let mut bytes = h.bytes(false);
+        bytes.push(1);
+        let p = write_file(dir.path(), "odd.nii", &bytes);
+        assert_eq!(
+            read_image(&p).unwrap().volume.affine(),
+            DMat4::IDENTITY,
+            "pixdim[0] {odd}"
+        );
+    }
+    // Compression is detected from the content: a plain file named .nii.gz still reads.
+    let p = write_file(dir.path(), "plain.nii.gz", &plain);
+    let img = read_image(&p).unwrap();
+    assert_eq!(img.volume.data(), &[7.0, 9.0]);
+    assert_eq!(img.meta.nifti.as_ref().unwrap().sform_code, 0);
     // dim[4] == 1 is accepted as 3D.
     let mut h = Hdr1::new([1, 1, 1], 2, 8);
     h.dim[0] = 4;
@@ -509,6 +520,15 @@ fn handwritten_lps_nrrd_and_mha_give_the_expected_ras_affine() {
     let img = read_image(&p).unwrap();
     assert_eq!(img.volume.affine(), expected_handwritten());
     assert_eq!(img.volume.data(), &want_vals[..]);
+
+    // The same geometry stated in RAS needs no flip.
+    let mut bytes = "NRRD0005\ntype: uint8\ndimension: 3\nspace: right-anterior-superior\nsizes: 2 3 2\nspace directions: (0,-1.5,0) (2,0,0) (0,0,3)\nencoding: raw\nspace origin: (-10,20,5)\n\n".as_bytes().to_vec();
+    bytes.extend(0u8..12);
+    let p = write_file(dir.path(), "ras.nrrd", &bytes);
+    assert_eq!(
+        read_image(&p).unwrap().volume.affine(),
+        expected_handwritten()
+    );
 
     // MetaImage: TransformMatrix lists the direction columns (0 1 0), (−1 0 0), (0 0 1).
     let mut bytes = b"ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\nCompressedData = False\nTransformMatrix = 0 1 0 -1 0 0 0 0 1\nOffset = 10 -20 5\nElementSpacing = 1.5 2 3\nDimSize = 2 3 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n".to_vec();
@@ -747,4 +767,21 @@ mod fuzz {
             let _ = read_mask(&p, &LabelSelector::NonZero, &limits);
         }
     }
+}
+
+#[test]
+fn threshold_mask_of_a_probability_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let data: Vec<f32> = (0..60).map(|v| v as f32 / 59.0).collect();
+    let vol = Volume::new([5, 4, 3], data.clone(), oblique_affine()).unwrap();
+    let p = dir.path().join("prob.nrrd");
+    write_image(&p, &vol).unwrap();
+    let sel: LabelSelector = ">=0.5".parse().unwrap();
+    let mask = read_mask(&p, &sel, &ReadLimits::default()).unwrap();
+    let want: Vec<u8> = data.iter().map(|&v| (v >= 0.5) as u8).collect();
+    assert_eq!(mask.data(), &want[..]);
+    assert_eq!(mask.affine(), vol.affine());
+    let stats = label_stats(&read_image(&p).unwrap().volume);
+    assert!(stats.continuous);
+    assert_eq!(stats.nonzero_voxels, 59);
 }
