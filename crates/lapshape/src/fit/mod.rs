@@ -15,6 +15,7 @@
 //! identical for any number of rayon threads.
 
 pub mod config;
+pub mod qc;
 pub mod report;
 pub mod solver;
 
@@ -33,6 +34,7 @@ use crate::image::Volume;
 use crate::intersect::TriangleBvh;
 use crate::io::landmarks::Landmark;
 use crate::laplacian::Laplacian;
+use crate::mesh::checks::require_closed_manifold;
 use crate::mesh::Mesh;
 use crate::schedule::{e_deform, ScheduleState, Step};
 
@@ -97,13 +99,7 @@ pub fn fit(
 ) -> Result<FitResult> {
     let t_start = Instant::now();
     config.check()?;
-    if template.n_vertices() < 4 || template.n_faces() < 4 {
-        return Err(Error::invalid_mesh(format!(
-            "the template has {} vertices and {} faces; a closed surface needs at least 4 of each",
-            template.n_vertices(),
-            template.n_faces()
-        )));
-    }
+    require_closed_manifold(template, "template")?;
     if let Some(lms) = landmarks {
         if let Some(l) = lms
             .iter()
@@ -166,6 +162,7 @@ pub fn fit(
         let normals = mesh.vertex_normals();
         let positions = mesh.positions().to_vec();
         let hits = search_all(&field, &positions, &normals, &params);
+        let search_seconds = t_iter.elapsed().as_secs_f64();
         let guard_hits: Vec<bool> = match cfg.guard {
             GuardMode::Off => vec![false; n],
             mode => {
@@ -196,6 +193,9 @@ pub fn fit(
                     .collect()
             }
         };
+        let guard_seconds = t_iter.elapsed().as_secs_f64() - search_seconds;
+        let t_solve = Instant::now();
+        let before = sys.stats();
         let mut m = 0usize;
         let mut dropped = 0usize;
         for i in 0..n {
@@ -222,6 +222,8 @@ pub fn fit(
             None => sys.ltl_apply(&positions),
         };
         let next = sys.solve(alpha, &s, &targets, &ltl_vref, &positions)?;
+        let after = sys.stats();
+        let solve_seconds = t_solve.elapsed().as_secs_f64();
         let e = e_deform(&positions, &next);
         mesh.set_positions(next)?;
         let record = IterationRecord {
@@ -232,7 +234,12 @@ pub fn fit(
             m,
             dropped_by_guard: dropped,
             t_boundary,
+            factorized: after.numeric_factorizations > before.numeric_factorizations,
+            pcg_iterations: after.pcg_iterations - before.pcg_iterations,
             seconds: t_iter.elapsed().as_secs_f64(),
+            search_seconds,
+            guard_seconds,
+            solve_seconds,
         };
         observer.iteration(&record);
         trace.push(record);
@@ -261,7 +268,7 @@ pub fn fit(
             .filter(|c| **c == ConstraintState::NoBoundary)
             .count(),
     ];
-    let qc = None;
+    let qc = qc::quality(template, &placed, &mesh, mask)?;
     let landmarks_out = landmarks
         .unwrap_or(&[])
         .iter()
