@@ -94,10 +94,19 @@ pub struct Panel {
 
 /// The outline of a histogram as a step polyline, normalised to a density (area 1) when `density`
 /// is set, else raw counts. Values outside `range` are ignored; `bins` ≥ 1.
-pub fn histogram_outline(values: &[f64], bins: usize, range: (f64, f64), density: bool) -> Vec<(f64, f64)> {
+pub fn histogram_outline(
+    values: &[f64],
+    bins: usize,
+    range: (f64, f64),
+    density: bool,
+) -> Vec<(f64, f64)> {
     let bins = bins.max(1);
     let (lo, hi) = range;
-    let width = if hi > lo { (hi - lo) / bins as f64 } else { 1.0 };
+    let width = if hi > lo {
+        (hi - lo) / bins as f64
+    } else {
+        1.0
+    };
     let mut counts = vec![0usize; bins];
     let mut n = 0usize;
     for &v in values {
@@ -271,7 +280,12 @@ fn draw_all<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, panels: &[Panel]) 
 
 /// Render `panels` stacked vertically into `<stem>.svg` and `<stem>.png`, each `width`×`height`
 /// pixels in total (800×500 per panel is legible). Returns the two paths written.
-pub fn write_figure(panels: &[Panel], stem: &Path, width: u32, height: u32) -> Result<Vec<PathBuf>> {
+pub fn write_figure(
+    panels: &[Panel],
+    stem: &Path,
+    width: u32,
+    height: u32,
+) -> Result<Vec<PathBuf>> {
     if panels.is_empty() {
         return Err(Error::invalid_input("a figure needs at least one panel"));
     }
@@ -322,7 +336,6 @@ pub fn encode_png_rgb(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
     }
     let mut enc = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
     enc.write_all(&raw)
-        .and_then(|_| Ok(()))
         .map_err(|e| Error::new(ErrorKind::Io, format!("PNG compression failed: {e}")))?;
     let idat = enc
         .finish()
@@ -364,7 +377,10 @@ mod tests {
             .sum();
         assert!((area - 1.0).abs() < 1e-9, "area {area}");
         let counts = histogram_outline(&v, 20, (0.0, 1.0), false);
-        let total: f64 = counts[1..counts.len() - 1].chunks_exact(2).map(|p| p[0].1).sum();
+        let total: f64 = counts[1..counts.len() - 1]
+            .chunks_exact(2)
+            .map(|p| p[0].1)
+            .sum();
         assert_eq!(total, 1000.0);
     }
 
@@ -392,7 +408,10 @@ mod tests {
         let svg = std::fs::read_to_string(&files[0]).unwrap();
         assert!(svg.starts_with("<svg") && svg.contains("Title") && svg.contains("α changes"));
         let png = std::fs::read(&files[1]).unwrap();
-        assert_eq!(&png[..8], &[0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n']);
+        assert_eq!(
+            &png[..8],
+            &[0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n']
+        );
         // Decode the IDAT back and check that dark (text/axis) pixels exist but most are white.
         let idat_start = 8 + 25 + 8;
         let len = u32::from_be_bytes(png[33..37].try_into().unwrap()) as usize;
@@ -404,7 +423,10 @@ mod tests {
         let dark = raw.iter().filter(|&&b| b < 80).count();
         assert!(dark > 1000 && dark < raw.len() / 4, "dark bytes {dark}");
         // The title band (top 30 rows, no axes there) has glyph pixels: text was rasterised.
-        let title_dark = raw[..(800 * 3 + 1) * 30].iter().filter(|&&b| b < 128).count();
+        let title_dark = raw[..(800 * 3 + 1) * 30]
+            .iter()
+            .filter(|&&b| b < 128)
+            .count();
         assert!(title_dark > 20, "title pixels {title_dark}");
     }
 }

@@ -222,8 +222,7 @@ pub fn transform_for(template: &Mesh, spec: &SynthSpec) -> Result<SynthTransform
     })?;
     let c = moments.centroid;
     let lin = rotation_xyz_deg(spec.rotate_deg) * DMat3::from_diagonal(spec.scale);
-    let affine =
-        DMat4::from_translation(c) * DMat4::from_mat3(lin) * DMat4::from_translation(-c);
+    let affine = DMat4::from_translation(c) * DMat4::from_mat3(lin) * DMat4::from_translation(-c);
     let mapped: Vec<DVec3> = template
         .positions()
         .iter()
@@ -232,9 +231,8 @@ pub fn transform_for(template: &Mesh, spec: &SynthSpec) -> Result<SynthTransform
     let warp = match spec.warp {
         None => None,
         Some((amplitude, seed)) => {
-            let (lo, hi) = bbox(&mapped).ok_or_else(|| {
-                Error::invalid_mesh("cannot warp an empty template")
-            })?;
+            let (lo, hi) = bbox(&mapped)
+                .ok_or_else(|| Error::invalid_mesh("cannot warp an empty template"))?;
             let sigma = 0.25 * (hi - lo).length();
             let lipschitz = WARP_CENTRES as f64 * amplitude * (-0.5f64).exp() / sigma;
             if lipschitz >= WARP_MAX_LIPSCHITZ {
@@ -271,7 +269,7 @@ pub fn transform_for(template: &Mesh, spec: &SynthSpec) -> Result<SynthTransform
                 .iter()
                 .map(|&y| w.jacobian(y).determinant())
                 .fold(f64::INFINITY, f64::min);
-            if !(w.min_jacobian_det > 0.0) {
+            if w.min_jacobian_det.is_nan() || w.min_jacobian_det <= 0.0 {
                 return Err(Error::new(
                     crate::ErrorKind::Numerical,
                     format!(
@@ -297,7 +295,10 @@ pub fn transform_for(template: &Mesh, spec: &SynthSpec) -> Result<SynthTransform
 
 fn bbox(p: &[DVec3]) -> Option<(DVec3, DVec3)> {
     let first = *p.first()?;
-    Some(p.iter().fold((first, first), |(lo, hi), &q| (lo.min(q), hi.max(q))))
+    Some(
+        p.iter()
+            .fold((first, first), |(lo, hi), &q| (lo.min(q), hi.max(q))),
+    )
 }
 
 /// Synthesise a target from `template` by `spec`: the truth mesh (template vertex order), its

@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use lapshape::align::InitMode;
 use lapshape::experiment::paper::{run_paper, run_paper_with, PaperConfig};
 use lapshape::experiment::rigidity::{run_rigidity, RigidityConfig};
 use lapshape::experiment::snowman::{run_snowman, SnowmanConfig};
@@ -31,8 +32,16 @@ fn rigidity_larger_alpha_spreads_the_pull_over_more_vertices() {
         assert!(b.spread_mm > a.spread_mm);
     }
     // The pull never overshoots and always moves the driven vertex toward the reference.
-    assert!(r.rows.iter().all(|x| x.peak_mm > 0.0 && x.peak_mm < cfg.pull_mm));
-    for f in ["fig1_rigidity.svg", "fig1_rigidity.png", "rigidity.csv", "rigidity_alpha5.vtk"] {
+    assert!(r
+        .rows
+        .iter()
+        .all(|x| x.peak_mm > 0.0 && x.peak_mm < cfg.pull_mm));
+    for f in [
+        "fig1_rigidity.svg",
+        "fig1_rigidity.png",
+        "rigidity.csv",
+        "rigidity_alpha5.vtk",
+    ] {
         assert!(dir.path().join(f).is_file(), "{f} missing");
     }
 }
@@ -44,7 +53,14 @@ fn snowman_periods_follow_the_progressive_schedule() {
     let grid = grid_around(&target_mesh, 0.5, 2.0).unwrap();
     let target = voxelize(&target_mesh, grid.dims, grid.affine).unwrap();
     let template = phantom::sphere(1000);
-    let r = run_snowman(&template, &target, &SnowmanConfig::default(), dir.path(), &mut log).unwrap();
+    let r = run_snowman(
+        &template,
+        &target,
+        &SnowmanConfig::default(),
+        dir.path(),
+        &mut log,
+    )
+    .unwrap();
     assert_eq!(r.periods.len(), 6);
     assert_eq!(r.periods[0].alpha, 50.0);
     assert_eq!(r.periods.last().unwrap().alpha, 1.0);
@@ -52,9 +68,17 @@ fn snowman_periods_follow_the_progressive_schedule() {
         assert!(w[1].alpha < w[0].alpha);
         assert_eq!(w[1].first_iteration, w[0].first_iteration + w[0].iterations);
     }
-    assert_eq!(r.trace.len(), r.periods.iter().map(|p| p.iterations).sum::<usize>());
+    assert_eq!(
+        r.trace.len(),
+        r.periods.iter().map(|p| p.iterations).sum::<usize>()
+    );
     assert!(r.eval.dice > 0.9, "Dice {}", r.eval.dice);
-    for f in ["fig2_snowman.svg", "fig2_snowman.png", "snowman_period6.vtk", "snowman.csv"] {
+    for f in [
+        "fig2_snowman.svg",
+        "fig2_snowman.png",
+        "snowman_period6.vtk",
+        "snowman.csv",
+    ] {
         assert!(dir.path().join(f).is_file(), "{f} missing");
     }
 }
@@ -77,7 +101,10 @@ fn paper_experiment_on_a_small_template_has_table2_rows_and_plausible_values() {
         assert!((v - 1.0).abs() < 0.1, "{}: volume ratio {v}", c.name);
     }
     let table = std::fs::read_to_string(dir.path().join("table2.csv")).unwrap();
-    let first: Vec<&str> = table.lines().map(|l| l.split(',').next().unwrap()).collect();
+    let first: Vec<&str> = table
+        .lines()
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
     for row in [
         "Result volume (mm³)",
         "Volume overlap (Dice",
@@ -90,10 +117,19 @@ fn paper_experiment_on_a_small_template_has_table2_rows_and_plausible_values() {
         "Correspondence error mean (mm)",
         "Surface distance p95 (mm)",
     ] {
-        assert!(first.iter().any(|l| l.starts_with(row)), "row {row} missing");
+        assert!(
+            first.iter().any(|l| l.starts_with(row)),
+            "row {row} missing"
+        );
     }
     assert_eq!(table.lines().next().unwrap().split(',').count(), 8);
-    for f in ["fig4.md", "fig4.csv", "landmarks.csv", "case6_fitted.vtk", "table2.md"] {
+    for f in [
+        "fig4.md",
+        "fig4.csv",
+        "landmarks.csv",
+        "case6_fitted.vtk",
+        "table2.md",
+    ] {
         assert!(dir.path().join(f).is_file(), "{f} missing");
     }
 }
@@ -103,9 +139,9 @@ fn paper_experiment_on_a_small_template_has_table2_rows_and_plausible_values() {
 #[test]
 #[ignore]
 fn full_paper_run() {
-    let out = std::env::var("LAPSHAPE_PAPER_OUT").map(PathBuf::from).unwrap_or_else(|_| {
-        std::env::temp_dir().join("lapshape-paper")
-    });
+    let out = std::env::var("LAPSHAPE_PAPER_OUT")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| std::env::temp_dir().join("lapshape-paper"));
     let n: usize = std::env::var("LAPSHAPE_PAPER_VERTICES")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -114,16 +150,41 @@ fn full_paper_run() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(0.2);
+    let mut cfg = PaperConfig::new(spacing);
+    match std::env::var("LAPSHAPE_PAPER_INIT").as_deref() {
+        Ok("com") => cfg.fit.init = InitMode::Com,
+        Ok("moments") => cfg.fit.init = InitMode::Moments,
+        Ok("moments_scale") => cfg.fit.init = InitMode::MomentsScale { isotropic: false },
+        Ok(other) => panic!("unknown LAPSHAPE_PAPER_INIT {other}"),
+        Err(_) => {}
+    }
+    if let Some(t) = std::env::var("LAPSHAPE_PAPER_TBOUND")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        cfg.fit.t_boundary_max = lapshape::fit::Length::Mm(t);
+    }
     let template = phantom::c2(n);
-    let r = run_paper_with(&template, &PaperConfig::new(spacing), &out, &mut log).unwrap();
-    eprintln!("{}", std::fs::read_to_string(out.join("table2.md")).unwrap());
+    let r = run_paper_with(&template, &cfg, &out, &mut log).unwrap();
+    eprintln!(
+        "{}",
+        std::fs::read_to_string(out.join("table2.md")).unwrap()
+    );
     eprintln!("{}", std::fs::read_to_string(out.join("fig4.md")).unwrap());
     eprintln!("total {:.1} s", r.seconds);
-    let cfg = RigidityConfig::default();
-    run_rigidity(&cfg, &out.join("rigidity"), &mut log).unwrap();
+    if std::env::var("LAPSHAPE_PAPER_ONLY").is_ok() {
+        return;
+    }
+    run_rigidity(&RigidityConfig::default(), &out.join("rigidity"), &mut log).unwrap();
     let snow = phantom::snowman(6000);
     let grid = grid_around(&snow, 0.3, 2.0).unwrap();
     let target = voxelize(&snow, grid.dims, grid.affine).unwrap();
-    run_snowman(&phantom::sphere(2500), &target, &SnowmanConfig::default(), &out.join("snowman"), &mut log)
-        .unwrap();
+    run_snowman(
+        &phantom::sphere(2500),
+        &target,
+        &SnowmanConfig::default(),
+        &out.join("snowman"),
+        &mut log,
+    )
+    .unwrap();
 }

@@ -43,7 +43,12 @@ fn icosphere_volume_lies_within_its_inscribed_polyhedron_bounds() {
         .fold(f64::INFINITY, f64::min);
     let ball = |x: f64| 4.0 / 3.0 * std::f64::consts::PI * x * x * x;
     assert!(rep.volume_mm3 < ball(r), "{} ≥ {}", rep.volume_mm3, ball(r));
-    assert!(rep.volume_mm3 > ball(h_min), "{} ≤ {}", rep.volume_mm3, ball(h_min));
+    assert!(
+        rep.volume_mm3 > ball(h_min),
+        "{} ≤ {}",
+        rep.volume_mm3,
+        ball(h_min)
+    );
     assert!((rep.volume_mm3 / ball(r) - 1.0).abs() < 1e-3);
     // The analytic ball's voxel volume is within a percent too.
     assert!((rep.mask_volume_mm3 / ball(r) - 1.0).abs() < 0.01);
@@ -68,7 +73,10 @@ fn dice_is_one_against_own_voxelisation_and_the_analytic_ratio_against_a_larger_
     let d = dice(&m, &ball).unwrap();
     assert!((d - expect).abs() < 0.005, "Dice {d} vs analytic {expect}");
     let empty = Volume::new([4, 4, 4], vec![0u8; 64], DMat4::IDENTITY).unwrap();
-    assert_eq!(dice(&m, &empty).unwrap_err().kind(), ErrorKind::InvalidInput);
+    assert_eq!(
+        dice(&m, &empty).unwrap_err().kind(),
+        ErrorKind::InvalidInput
+    );
 }
 
 #[test]
@@ -77,7 +85,10 @@ fn a_known_affine_scale_gives_relative_sd_equal_to_the_scale_factors() {
     let s = DVec3::new(1.5, 0.7, 1.1);
     let pivot = DVec3::new(-4.0, 1.0, 2.5);
     let scaled = Mesh::new(
-        t.positions().iter().map(|&p| pivot + (p - pivot) * s).collect(),
+        t.positions()
+            .iter()
+            .map(|&p| pivot + (p - pivot) * s)
+            .collect(),
         t.faces().to_vec(),
     )
     .unwrap();
@@ -90,7 +101,13 @@ fn a_known_affine_scale_gives_relative_sd_equal_to_the_scale_factors() {
     }
     assert_eq!(rep.flipped_faces, Some(0));
     // Each edge scales by between the smallest and largest factor.
-    let t_rep = evaluate(&t, &voxelize(&t, grid.dims, grid.affine).unwrap(), None, None).unwrap();
+    let t_rep = evaluate(
+        &t,
+        &voxelize(&t, grid.dims, grid.affine).unwrap(),
+        None,
+        None,
+    )
+    .unwrap();
     assert!(rep.edges.mean > 0.7 * t_rep.edges.mean && rep.edges.mean < 1.5 * t_rep.edges.mean);
 }
 
@@ -138,7 +155,14 @@ fn boxed(lo: DVec3, hi: DVec3, base: u32, pos: &mut Vec<DVec3>, faces: &mut Vec<
         }
     }
     // Outward quads (corner index = i + 2j + 4k), split into [a,b,c] and [a,c,d].
-    for q in [[0, 4, 6, 2], [1, 3, 7, 5], [0, 1, 5, 4], [2, 6, 7, 3], [0, 2, 3, 1], [4, 5, 7, 6]] {
+    for q in [
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+    ] {
         faces.push([base + q[0], base + q[1], base + q[2]]);
         faces.push([base + q[0], base + q[2], base + q[3]]);
     }
@@ -153,7 +177,13 @@ fn two_crossing_boxes_have_the_hand_counted_intersecting_pairs() {
     let mut pos = Vec::new();
     let mut faces = Vec::new();
     boxed(DVec3::ZERO, DVec3::splat(2.0), 0, &mut pos, &mut faces);
-    boxed(DVec3::new(1.0, 0.2, 1.2), DVec3::new(3.0, 0.8, 1.8), 8, &mut pos, &mut faces);
+    boxed(
+        DVec3::new(1.0, 0.2, 1.2),
+        DVec3::new(3.0, 0.8, 1.8),
+        8,
+        &mut pos,
+        &mut faces,
+    );
     let m = Mesh::new(pos.clone(), faces.clone()).unwrap();
     let grid = grid_around(&m, 0.1, 0.5).unwrap();
     let mask = voxelize(&m, grid.dims, grid.affine).unwrap();
@@ -168,7 +198,10 @@ fn two_crossing_boxes_have_the_hand_counted_intersecting_pairs() {
     let m2 = Mesh::new(apart, faces).unwrap();
     let grid = grid_around(&m2, 0.1, 0.5).unwrap();
     let mask = voxelize(&m2, grid.dims, grid.affine).unwrap();
-    assert_eq!(evaluate(&m2, &mask, None, None).unwrap().self_intersections, 0);
+    assert_eq!(
+        evaluate(&m2, &mask, None, None).unwrap().self_intersections,
+        0
+    );
 }
 
 #[test]

@@ -47,8 +47,10 @@ fn rotation_is_x_then_y_about_the_centroid() {
     let out = synthesize(&t, &spec).unwrap();
     let (a, b) = (10f64.to_radians(), 10f64.to_radians());
     // Hand-written rotation matrices (column-major), x first.
-    let rx = DMat3::from_cols_array(&[1.0, 0.0, 0.0, 0.0, a.cos(), a.sin(), 0.0, -a.sin(), a.cos()]);
-    let ry = DMat3::from_cols_array(&[b.cos(), 0.0, -b.sin(), 0.0, 1.0, 0.0, b.sin(), 0.0, b.cos()]);
+    let rx =
+        DMat3::from_cols_array(&[1.0, 0.0, 0.0, 0.0, a.cos(), a.sin(), 0.0, -a.sin(), a.cos()]);
+    let ry =
+        DMat3::from_cols_array(&[b.cos(), 0.0, -b.sin(), 0.0, 1.0, 0.0, b.sin(), 0.0, b.cos()]);
     for (p, q) in t.positions().iter().zip(out.truth.positions()) {
         let expect = c + ry * (rx * ((*p - c) * spec.scale));
         assert!((expect - *q).length() < 1e-9);
@@ -86,9 +88,19 @@ fn the_warp_is_deterministic_bounded_and_orientation_preserving() {
     let flipped = lapshape::mesh::quality::flipped_faces(&a.truth, &t).unwrap();
     assert_eq!(flipped, 0);
     assert!(signed_volume(&a.truth) > 0.0);
-    assert_eq!(lapshape::mesh::self_intersections::count_self_intersections(&a.truth), 0);
+    assert_eq!(
+        lapshape::mesh::self_intersections::count_self_intersections(&a.truth),
+        0
+    );
     // Refused when too large for a diffeomorphism.
-    let e = synthesize(&t, &SynthSpec { warp: Some((50.0, 1)), ..spec(1) }).unwrap_err();
+    let e = synthesize(
+        &t,
+        &SynthSpec {
+            warp: Some((50.0, 1)),
+            ..spec(1)
+        },
+    )
+    .unwrap_err();
     assert_eq!(e.kind(), lapshape::ErrorKind::InvalidInput);
     assert!(e.message().contains("at most"), "{}", e.message());
 }

@@ -147,11 +147,7 @@ pub fn surface_distance(mesh: &Mesh, mask: &Volume<u8>) -> Result<SurfaceDistanc
         bf.push([b, b + 2, b + 3]);
     }
     let btree = trimesh_of(bv, bf, "mask boundary")?;
-    let mtree = trimesh_of(
-        mesh.positions().to_vec(),
-        mesh.faces().to_vec(),
-        "mesh",
-    )?;
+    let mtree = trimesh_of(mesh.positions().to_vec(), mesh.faces().to_vec(), "mesh")?;
 
     let mut samples: Vec<DVec3> = mesh.positions().to_vec();
     samples.extend((0..mesh.n_faces()).map(|f| {
@@ -231,12 +227,28 @@ mod tests {
         let hi = 3.5;
         let p = |x: f64, y: f64, z: f64| DVec3::new(x, y, z);
         let v = vec![
-            p(lo, lo, lo), p(hi, lo, lo), p(hi, hi, lo), p(lo, hi, lo),
-            p(lo, lo, hi), p(hi, lo, hi), p(hi, hi, hi), p(lo, hi, hi),
+            p(lo, lo, lo),
+            p(hi, lo, lo),
+            p(hi, hi, lo),
+            p(lo, hi, lo),
+            p(lo, lo, hi),
+            p(hi, lo, hi),
+            p(hi, hi, hi),
+            p(lo, hi, hi),
         ];
         let f = vec![
-            [0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
-            [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7],
+            [0, 2, 1],
+            [0, 3, 2],
+            [4, 5, 6],
+            [4, 6, 7],
+            [0, 1, 5],
+            [0, 5, 4],
+            [1, 2, 6],
+            [1, 6, 5],
+            [2, 3, 7],
+            [2, 7, 6],
+            [3, 0, 4],
+            [3, 4, 7],
         ];
         let mesh = Mesh::new(v.clone(), f.clone()).unwrap();
         let d = surface_distance(&mesh, &m).unwrap();

@@ -96,7 +96,10 @@ mod tests {
     fn tables_format() {
         let h = vec!["a".to_string(), "b,c".to_string()];
         let rows = vec![vec!["1".to_string(), "x\"y".to_string()]];
-        assert_eq!(markdown_table(&h, &rows), "| a | b,c |\n|---|---|\n| 1 | x\"y |\n");
+        assert_eq!(
+            markdown_table(&h, &rows),
+            "| a | b,c |\n|---|---|\n| 1 | x\"y |\n"
+        );
         assert_eq!(csv_table(&h, &rows), "a,\"b,c\"\n1,\"x\"\"y\"\n");
         assert_eq!(num(f64::NAN, 2), "-");
         assert!((population_sd(&[1.0, 3.0]) - 1.0).abs() < 1e-15);

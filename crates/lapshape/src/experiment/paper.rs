@@ -238,12 +238,15 @@ fn fit_case(
     files: &mut Vec<PathBuf>,
     progress: Progress<'_>,
 ) -> Result<CaseResult> {
-    let synth = synthesize(template, &SynthSpec {
-        scale: case.scale,
-        rotate_deg: case.rotate_deg,
-        warp: None,
-        spacing_mm: spacing,
-    })?;
+    let synth = synthesize(
+        template,
+        &SynthSpec {
+            scale: case.scale,
+            rotate_deg: case.rotate_deg,
+            warp: None,
+            spacing_mm: spacing,
+        },
+    )?;
     let dims = synth.mask.dims();
     progress(&format!(
         "{} ({scheme}): target {}×{}×{} voxels at {spacing} mm, fitting",
@@ -452,41 +455,85 @@ pub fn table2_rows(tpl: &TemplateRow, cases: &[CaseResult]) -> Vec<Vec<String>> 
         r.extend(cases.iter().map(f));
         rows.push(r);
     };
-    row("Result volume (mm³)", num(tpl.volume_mm3, 1), &|c| num(c.eval.volume_mm3, 1));
-    row("Volume overlap (Dice, Eq. 6)", dash(), &|c| num(c.eval.dice, 3));
-    row("Avg. of edge length (mm)", num(tpl.edges.mean, 3), &|c| num(c.eval.edges.mean, 3));
-    row("SD of edge length (mm)", num(tpl.edges.sd, 3), &|c| num(c.eval.edges.sd, 3));
-    row("Max. of edge length (mm)", num(tpl.edges.max, 3), &|c| num(c.eval.edges.max, 3));
-    row("Min. of edge length (mm)", num(tpl.edges.min, 3), &|c| num(c.eval.edges.min, 3));
+    row("Result volume (mm³)", num(tpl.volume_mm3, 1), &|c| {
+        num(c.eval.volume_mm3, 1)
+    });
+    row("Volume overlap (Dice, Eq. 6)", dash(), &|c| {
+        num(c.eval.dice, 3)
+    });
+    row("Avg. of edge length (mm)", num(tpl.edges.mean, 3), &|c| {
+        num(c.eval.edges.mean, 3)
+    });
+    row("SD of edge length (mm)", num(tpl.edges.sd, 3), &|c| {
+        num(c.eval.edges.sd, 3)
+    });
+    row("Max. of edge length (mm)", num(tpl.edges.max, 3), &|c| {
+        num(c.eval.edges.max, 3)
+    });
+    row("Min. of edge length (mm)", num(tpl.edges.min, 3), &|c| {
+        num(c.eval.edges.min, 3)
+    });
     for (a, n) in ["x", "y", "z"].iter().enumerate() {
-        row(&format!("SD of {n} coordinate (mm)"), num(tpl.coordinate_sd[a], 2), &|c| {
-            num(c.eval.coordinate_sd[a], 2)
-        });
+        row(
+            &format!("SD of {n} coordinate (mm)"),
+            num(tpl.coordinate_sd[a], 2),
+            &|c| num(c.eval.coordinate_sd[a], 2),
+        );
     }
     for (a, n) in ["x", "y", "z"].iter().enumerate() {
         row(&format!("Relative SD of {n} (Eq. 7)"), dash(), &|c| {
-            c.eval.relative_sd.map(|r| num(r[a], 3)).unwrap_or_else(dash)
+            c.eval
+                .relative_sd
+                .map(|r| num(r[a], 3))
+                .unwrap_or_else(dash)
         });
     }
-    row("Target volume (mm³)", dash(), &|c| num(c.target_volume_mm3, 1));
+    row("Target volume (mm³)", dash(), &|c| {
+        num(c.target_volume_mm3, 1)
+    });
     row("Applied scale", dash(), &|c| {
         format!("{} {} {}", c.scale[0], c.scale[1], c.scale[2])
     });
     let corr = |c: &CaseResult, f: &dyn Fn(&crate::eval::CorrespondenceError) -> f64| {
-        c.eval.correspondence.as_ref().map(|x| num(f(x), 3)).unwrap_or_else(dash)
+        c.eval
+            .correspondence
+            .as_ref()
+            .map(|x| num(f(x), 3))
+            .unwrap_or_else(dash)
     };
-    row("Correspondence error mean (mm)", dash(), &|c| corr(c, &|x| x.mean_mm));
-    row("Correspondence error p95 (mm)", dash(), &|c| corr(c, &|x| x.p95_mm));
-    row("Correspondence error mean (edges)", dash(), &|c| corr(c, &|x| x.mean_edges));
-    row("Correspondence error p95 (edges)", dash(), &|c| corr(c, &|x| x.p95_edges));
-    row("Surface distance mean (mm)", dash(), &|c| num(c.eval.surface_distance.mean, 3));
-    row("Surface distance p95 (mm)", dash(), &|c| num(c.eval.surface_distance.p95, 3));
-    row("Self-intersecting pairs", dash(), &|c| c.eval.self_intersections.to_string());
+    row("Correspondence error mean (mm)", dash(), &|c| {
+        corr(c, &|x| x.mean_mm)
+    });
+    row("Correspondence error p95 (mm)", dash(), &|c| {
+        corr(c, &|x| x.p95_mm)
+    });
+    row("Correspondence error mean (edges)", dash(), &|c| {
+        corr(c, &|x| x.mean_edges)
+    });
+    row("Correspondence error p95 (edges)", dash(), &|c| {
+        corr(c, &|x| x.p95_edges)
+    });
+    row("Surface distance mean (mm)", dash(), &|c| {
+        num(c.eval.surface_distance.mean, 3)
+    });
+    row("Surface distance p95 (mm)", dash(), &|c| {
+        num(c.eval.surface_distance.p95, 3)
+    });
+    row("Self-intersecting pairs", dash(), &|c| {
+        c.eval.self_intersections.to_string()
+    });
     row("Flipped faces vs template", dash(), &|c| {
-        c.eval.flipped_faces.map(|f| f.to_string()).unwrap_or_else(dash)
+        c.eval
+            .flipped_faces
+            .map(|f| f.to_string())
+            .unwrap_or_else(dash)
     });
     row("Iterations", dash(), &|c| {
-        format!("{}{}", c.iterations, if c.converged { "" } else { " (cap)" })
+        format!(
+            "{}{}",
+            c.iterations,
+            if c.converged { "" } else { " (cap)" }
+        )
     });
     row("Seconds", dash(), &|c| num(c.seconds, 1));
     rows
@@ -503,7 +550,11 @@ fn write_tables(
     let mut header = vec!["Measure".to_string(), "Template".to_string()];
     header.extend(cases.iter().map(|c| c.name.clone()));
     let rows = table2_rows(tpl, cases);
-    write_text(&out_dir.join("table2.csv"), &csv_table(&header, &rows), files)?;
+    write_text(
+        &out_dir.join("table2.csv"),
+        &csv_table(&header, &rows),
+        files,
+    )?;
     let md = format!(
         "# Table 2 (reproduced)\n\nTemplate: {} vertices. Scheme: {}. Rows above \"Target \
          volume\" are the paper's; the rest are ours (ground truth from the known map).\n\n{}",
@@ -527,16 +578,37 @@ fn write_tables(
     };
     let co = |c: &CaseResult| c.eval.correspondence;
     add("Dice (Eq. 6)", cell(&|c| c.eval.dice, 3));
-    add("Surface distance mean (mm)", cell(&|c| c.eval.surface_distance.mean, 3));
-    add("Surface distance p95 (mm)", cell(&|c| c.eval.surface_distance.p95, 3));
-    add("Correspondence error mean (mm)", cell(&|c| co(c).map_or(nan, |x| x.mean_mm), 3));
-    add("Correspondence error p95 (mm)", cell(&|c| co(c).map_or(nan, |x| x.p95_mm), 3));
-    add("Correspondence error max (mm)", cell(&|c| co(c).map_or(nan, |x| x.max_mm), 3));
-    add("Correspondence error mean (edges)", cell(&|c| co(c).map_or(nan, |x| x.mean_edges), 3));
+    add(
+        "Surface distance mean (mm)",
+        cell(&|c| c.eval.surface_distance.mean, 3),
+    );
+    add(
+        "Surface distance p95 (mm)",
+        cell(&|c| c.eval.surface_distance.p95, 3),
+    );
+    add(
+        "Correspondence error mean (mm)",
+        cell(&|c| co(c).map_or(nan, |x| x.mean_mm), 3),
+    );
+    add(
+        "Correspondence error p95 (mm)",
+        cell(&|c| co(c).map_or(nan, |x| x.p95_mm), 3),
+    );
+    add(
+        "Correspondence error max (mm)",
+        cell(&|c| co(c).map_or(nan, |x| x.max_mm), 3),
+    );
+    add(
+        "Correspondence error mean (edges)",
+        cell(&|c| co(c).map_or(nan, |x| x.mean_edges), 3),
+    );
     add(
         "Landmark error mean (mm)",
         cell(
-            &|c| c.landmarks.iter().map(|l| l.error_mm).sum::<f64>() / c.landmarks.len().max(1) as f64,
+            &|c| {
+                c.landmarks.iter().map(|l| l.error_mm).sum::<f64>()
+                    / c.landmarks.len().max(1) as f64
+            },
             3,
         ),
     );
@@ -550,7 +622,9 @@ fn write_tables(
     }
     add(
         "Self-intersecting pairs",
-        fig4.iter().map(|c| c.eval.self_intersections.to_string()).collect(),
+        fig4.iter()
+            .map(|c| c.eval.self_intersections.to_string())
+            .collect(),
     );
     add(
         "Flipped faces",
@@ -558,7 +632,10 @@ fn write_tables(
             .map(|c| c.eval.flipped_faces.map_or("-".into(), |f| f.to_string()))
             .collect(),
     );
-    add("Iterations", fig4.iter().map(|c| c.iterations.to_string()).collect());
+    add(
+        "Iterations",
+        fig4.iter().map(|c| c.iterations.to_string()).collect(),
+    );
     add("Seconds", cell(&|c| c.seconds, 1));
     write_text(&out_dir.join("fig4.csv"), &csv_table(&h4, &rows4), files)?;
 
@@ -570,7 +647,10 @@ fn write_tables(
         .map(|f| {
             (0..f.landmarks.len())
                 .map(|i| {
-                    let mut r = vec![f.landmarks[i].name.clone(), f.landmarks[i].vertex.to_string()];
+                    let mut r = vec![
+                        f.landmarks[i].name.clone(),
+                        f.landmarks[i].vertex.to_string(),
+                    ];
                     r.extend(fig4.iter().map(|c| num(c.landmarks[i].error_mm, 3)));
                     r
                 })
@@ -589,16 +669,36 @@ fn write_tables(
     write_text(&out_dir.join("fig4.md"), &md4, files)?;
 
     let hcsv: Vec<String> = [
-        "case", "scheme", "landmark", "vertex", "template_x", "template_y", "template_z",
-        "truth_x", "truth_y", "truth_z", "fitted_x", "fitted_y", "fitted_z", "error_mm",
+        "case",
+        "scheme",
+        "landmark",
+        "vertex",
+        "template_x",
+        "template_y",
+        "template_z",
+        "truth_x",
+        "truth_y",
+        "truth_z",
+        "fitted_x",
+        "fitted_y",
+        "fitted_z",
+        "error_mm",
     ]
     .iter()
     .map(|s| s.to_string())
     .collect();
     let mut body = Vec::new();
-    for c in cases.iter().chain(fig4.iter().filter(|c| c.scheme != cases[0].scheme)) {
+    for c in cases
+        .iter()
+        .chain(fig4.iter().filter(|c| c.scheme != cases[0].scheme))
+    {
         for l in &c.landmarks {
-            let mut r = vec![c.name.clone(), c.scheme.clone(), l.name.clone(), l.vertex.to_string()];
+            let mut r = vec![
+                c.name.clone(),
+                c.scheme.clone(),
+                l.name.clone(),
+                l.vertex.to_string(),
+            ];
             for p in [l.template, l.truth, l.fitted] {
                 r.extend(p.iter().map(|v| num(*v, 4)));
             }
@@ -606,7 +706,11 @@ fn write_tables(
             body.push(r);
         }
     }
-    write_text(&out_dir.join("landmarks.csv"), &csv_table(&hcsv, &body), files)?;
+    write_text(
+        &out_dir.join("landmarks.csv"),
+        &csv_table(&hcsv, &body),
+        files,
+    )?;
     Ok(())
 }
 

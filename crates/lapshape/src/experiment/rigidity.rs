@@ -125,7 +125,9 @@ pub fn run_rigidity(
     progress: Progress<'_>,
 ) -> Result<RigidityResults> {
     if cfg.alphas.is_empty() {
-        return Err(Error::invalid_input("the rigidity experiment needs at least one α"));
+        return Err(Error::invalid_input(
+            "the rigidity experiment needs at least one α",
+        ));
     }
     if !(cfg.radius_mm > 0.0 && cfg.pull_mm > 0.0 && cfg.moved_fraction > 0.0) {
         return Err(Error::invalid_input(
@@ -251,7 +253,12 @@ pub fn run_rigidity(
             ..Panel::default()
         },
     ];
-    files.extend(write_figure(&panels, &out_dir.join("fig1_rigidity"), 800, 1000)?);
+    files.extend(write_figure(
+        &panels,
+        &out_dir.join("fig1_rigidity"),
+        800,
+        1000,
+    )?);
 
     let header: Vec<String> = [
         "alpha",
@@ -279,7 +286,11 @@ pub fn run_rigidity(
             ]
         })
         .collect();
-    write_text(&out_dir.join("rigidity.csv"), &csv_table(&header, &body), &mut files)?;
+    write_text(
+        &out_dir.join("rigidity.csv"),
+        &csv_table(&header, &body),
+        &mut files,
+    )?;
     let md = format!(
         "# Fig. 1 — rigidity\n\nSphere: {p} vertices, radius {} mm; vertex {driven} pulled {} mm \
          outward, all others constrained in place.\n\n{}",

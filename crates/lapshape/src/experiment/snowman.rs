@@ -113,7 +113,7 @@ pub fn run_snowman(
     progress: Progress<'_>,
 ) -> Result<SnowmanResults> {
     let base = &cfg.fit;
-    if !(base.alpha_max > base.alpha_min) {
+    if base.alpha_max.partial_cmp(&base.alpha_min) != Some(std::cmp::Ordering::Greater) {
         return Err(Error::invalid_input(format!(
             "the snowman experiment needs a progressive schedule (α_max > α_min), got {} → {}",
             base.alpha_max, base.alpha_min
@@ -249,14 +249,22 @@ pub fn run_snowman(
             y_label: "mean displacement (mm)".into(),
             series: vec![Series::line(
                 "E_deform",
-                trace.iter().map(|t| (t.iteration as f64, t.e_deform)).collect(),
+                trace
+                    .iter()
+                    .map(|t| (t.iteration as f64, t.e_deform))
+                    .collect(),
             )],
             vlines: boundaries,
             vline_label: "α changes".into(),
             y_range: None,
         },
     ];
-    files.extend(write_figure(&panels, &out_dir.join("fig2_snowman"), 800, 1000)?);
+    files.extend(write_figure(
+        &panels,
+        &out_dir.join("fig2_snowman"),
+        800,
+        1000,
+    )?);
 
     let header: Vec<String> = ["iteration", "alpha", "e_deform_mm"]
         .iter()
@@ -266,10 +274,20 @@ pub fn run_snowman(
         .iter()
         .map(|t| vec![t.iteration.to_string(), num(t.alpha, 3), num(t.e_deform, 5)])
         .collect();
-    write_text(&out_dir.join("snowman.csv"), &csv_table(&header, &rows), &mut files)?;
+    write_text(
+        &out_dir.join("snowman.csv"),
+        &csv_table(&header, &rows),
+        &mut files,
+    )?;
     let ph: Vec<String> = [
-        "period", "α", "t_boundary (mm)", "first iteration", "iterations", "converged",
-        "mean displacement (mm)", "max displacement (mm)",
+        "period",
+        "α",
+        "t_boundary (mm)",
+        "first iteration",
+        "iterations",
+        "converged",
+        "mean displacement (mm)",
+        "max displacement (mm)",
     ]
     .iter()
     .map(|s| s.to_string())
