@@ -235,6 +235,7 @@ fn fit_case(
     landmarks: &[Landmark],
     out_dir: &Path,
     file_stem: &str,
+    truth_stem: Option<&str>,
     files: &mut Vec<PathBuf>,
     progress: Progress<'_>,
 ) -> Result<CaseResult> {
@@ -290,8 +291,8 @@ fn fit_case(
             .with_scalars("correspondence_error_mm", err.clone()),
     )?;
     files.push(path);
-    let path = out_dir.join(format!("{file_stem}_truth.vtk"));
-    if !files.contains(&path) {
+    if let Some(stem) = truth_stem {
+        let path = out_dir.join(format!("{stem}_truth.vtk"));
         write_mesh(&path, &synth.truth, &PointData::default())?;
         files.push(path);
     }
@@ -353,7 +354,8 @@ pub fn run_paper(
 /// Run the six cases and the Fig. 4 comparison; write into `out_dir`: `table2.md`,
 /// `table2.csv`, `fig4.md`, `fig4.csv`, `landmarks.csv`, `paper.json`, `template.vtk`, and per
 /// case and scheme the fitted mesh (point data: displacement from the template, error vector and
-/// correspondence error against the truth) and the truth mesh as VTK.
+/// correspondence error against the truth) and per case the truth mesh as VTK (`case<k>_truth.vtk`;
+/// the Fig. 4 runs share their case's truth).
 ///
 /// Errors: an invalid template (not closed) or configuration, or a failed fit.
 pub fn run_paper_with(
@@ -396,6 +398,7 @@ pub fn run_paper_with(
             &landmarks,
             out_dir,
             &format!("case{}", k + 1),
+            Some(&format!("case{}", k + 1)),
             &mut files,
             &mut *progress,
         )?);
@@ -422,6 +425,7 @@ pub fn run_paper_with(
                 cfg.fig4_case + 1,
                 super::rigidity::alpha_tag(a)
             ),
+            None,
             &mut files,
             &mut *progress,
         )?);
