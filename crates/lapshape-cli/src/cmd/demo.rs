@@ -31,8 +31,8 @@ pub fn run(args: Args) -> Result<()> {
     let mesh_path = args.output.join("c2_phantom.vtk");
     mesh_io::write_mesh(&mesh_path, &mesh, &mesh_io::PointData::default())?;
 
-    let grid = voxelize::grid_around(&mesh, 0.2, 2.0);
-    let mask = voxelize::voxelize(&mesh, grid.dims, grid.affine);
+    let grid = voxelize::grid_around(&mesh, 0.2, 2.0)?;
+    let mask = voxelize::voxelize(&mesh, grid.dims, grid.affine)?;
     let image_path = args.output.join("c2_phantom_label.nii.gz");
     image_io::write_image(&image_path, &mask)?;
 

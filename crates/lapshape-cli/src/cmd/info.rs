@@ -83,8 +83,17 @@ fn describe_image(path: &std::path::Path) -> Result<Value> {
         "voxel_volume_mm3": vol.voxel_volume(),
         "affine_voxel_to_ras_mm": rows,
         "orientation": orientation::axcodes(&aff),
-        "meta": file.meta,
-        "labels": labels,
+        "format": format!("{:?}", file.meta.format),
+        "datatype": file.meta.datatype,
+        "big_endian": file.meta.big_endian,
+        "affine_source": file.meta.affine_source,
+        "header": file.meta.header.iter().map(|(k, v)| json!([k, v])).collect::<Vec<_>>(),
+        "continuous_values": labels.continuous,
+        "nonzero_voxels": labels.nonzero_voxels,
+        "nonzero_volume_mm3": labels.nonzero_volume_mm3,
+        "labels": labels.labels.iter().map(|l| json!({
+            "value": l.value, "voxels": l.voxels, "volume_mm3": l.volume_mm3,
+        })).collect::<Vec<_>>(),
     }))
 }
 

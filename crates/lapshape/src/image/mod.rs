@@ -151,7 +151,7 @@ pub fn check_affine(affine: &DMat4) -> Result<()> {
     let lin = DMat3::from_mat4(*affine);
     let scale = lin.x_axis.length() * lin.y_axis.length() * lin.z_axis.length();
     let det = lin.determinant();
-    if scale == 0.0 || !(det.abs() > 1e-12 * scale) {
+    if scale == 0.0 || det.is_nan() || det.abs() <= 1e-12 * scale {
         return Err(Error::invalid_image(
             "the voxel-to-world affine is singular (zero spacing or collinear axes)",
         ));

@@ -197,35 +197,34 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
     check_affine(&affine)
         .map_err(|e| Error::invalid_image(format!("MetaImage geometry: {}", e.message())))?;
     let data_name = require("ElementDataFile")?.trim().to_string();
-    let (reader, data_len, data_offset): (Box<dyn Read>, u64, u64) = if data_name
-        .eq_ignore_ascii_case("LOCAL")
-    {
-        (Box::new(r), file_len, offset)
-    } else {
-        if data_name.starts_with("LIST") || data_name.split_whitespace().count() > 1 {
-            return Err(Error::new(
-                ErrorKind::UnsupportedFormat,
-                "MetaImage data split over several files is not supported",
-            ));
-        }
-        let dp = data_path(path, &data_name);
-        let f = File::open(&dp).map_err(|e| {
-            Error::new(
-                ErrorKind::Io,
-                format!("cannot open the MetaImage data file {}: {e}", dp.display()),
-            )
-        })?;
-        let len = f.metadata().map_err(|e| Error::io(&dp, e))?.len();
-        let mut br = BufReader::with_capacity(1 << 16, f);
-        let hs: i64 = match get(&["HeaderSize"]) {
-            Some(v) => v
-                .trim()
-                .parse()
-                .map_err(|_| Error::format("MetaImage HeaderSize is not an integer"))?,
-            None => 0,
-        };
-        let total = n as u64 * dtype.size() as u64;
-        let skip = match hs {
+    let (reader, data_len, data_offset): (Box<dyn Read>, u64, u64) =
+        if data_name.eq_ignore_ascii_case("LOCAL") {
+            (Box::new(r), file_len, offset)
+        } else {
+            if data_name.starts_with("LIST") || data_name.split_whitespace().count() > 1 {
+                return Err(Error::new(
+                    ErrorKind::UnsupportedFormat,
+                    "MetaImage data split over several files is not supported",
+                ));
+            }
+            let dp = data_path(path, &data_name);
+            let f = File::open(&dp).map_err(|e| {
+                Error::new(
+                    ErrorKind::Io,
+                    format!("cannot open the MetaImage data file {}: {e}", dp.display()),
+                )
+            })?;
+            let len = f.metadata().map_err(|e| Error::io(&dp, e))?.len();
+            let mut br = BufReader::with_capacity(1 << 16, f);
+            let hs: i64 = match get(&["HeaderSize"]) {
+                Some(v) => v
+                    .trim()
+                    .parse()
+                    .map_err(|_| Error::format("MetaImage HeaderSize is not an integer"))?,
+                None => 0,
+            };
+            let total = n as u64 * dtype.size() as u64;
+            let skip = match hs {
             -1 if compressed => return Err(Error::format(
                 "MetaImage HeaderSize = -1 (data at the end) cannot be used with CompressedData",
             )),
@@ -236,9 +235,9 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
             h if h >= 0 => h as u64,
             _ => return Err(Error::format("MetaImage HeaderSize must be -1 or ≥ 0")),
         };
-        crate::io::image::skip(&mut br, skip, "MetaImage HeaderSize")?;
-        (Box::new(br), len, skip)
-    };
+            crate::io::image::skip(&mut br, skip, "MetaImage HeaderSize")?;
+            (Box::new(br), len, skip)
+        };
     let reader: Box<dyn Read> = if compressed {
         let limited: Box<dyn Read> = match get(&["CompressedDataSize"]) {
             Some(v) => {
