@@ -23,6 +23,8 @@ struct Cli {
 enum Command {
     /// Describe a mesh or an image: counts, topology, quality, geometry, labels.
     Info(cmd::info::Args),
+    /// Fit a template mesh to a segmented image (Laplacian deformation, progressive weighting).
+    Fit(cmd::fit::Args),
     /// Write a generated shape (C2-like genus-3 phantom, sphere, snowman).
     Phantom(cmd::phantom::Args),
     /// Run the built-in demonstration on generated data.
@@ -33,6 +35,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Info(a) => cmd::info::run(a),
+        Command::Fit(a) => cmd::fit::run(a),
         Command::Phantom(a) => cmd::phantom::run(a),
         Command::Demo(a) => cmd::demo::run(a),
     };

@@ -140,3 +140,171 @@ fn bad_input_gives_clear_errors_and_exit_codes() {
         assert!(err.starts_with("lapshape: "), "{err}");
     }
 }
+
+/// A scaled phantom voxelised into a NIfTI label image (label 7), and its template.
+fn fit_fixture(dir: &Path) -> (PathBuf, PathBuf) {
+    use lapshape::glam::DVec3;
+    let template = lapshape::fixtures::phantom::c2(1500);
+    let c = lapshape::mesh::moments::volume_moments(&template)
+        .unwrap()
+        .centroid;
+    let s = DVec3::new(1.2, 1.1, 0.9);
+    let target = lapshape::Mesh::new(
+        template
+            .positions()
+            .iter()
+            .map(|p| c + (*p - c) * s)
+            .collect(),
+        template.faces().to_vec(),
+    )
+    .unwrap();
+    let grid = lapshape::voxelize::grid_around(&target, 0.4, 2.0).unwrap();
+    let mut mask = lapshape::voxelize::voxelize(&target, grid.dims, grid.affine).unwrap();
+    for v in mask.data_mut() {
+        *v *= 7;
+    }
+    let image = dir.join("target.nii.gz");
+    lapshape::io::image::write_image(&image, &mask).unwrap();
+    let tpath = dir.join("template.vtk");
+    lapshape::io::mesh::write_mesh(&tpath, &template, &lapshape::io::mesh::PointData::default())
+        .unwrap();
+    (tpath, image)
+}
+
+#[test]
+fn fit_writes_mesh_report_and_landmarks_deterministically() {
+    let dir = tempfile::tempdir().unwrap();
+    let (t, img) = fit_fixture(dir.path());
+    let lm = dir.path().join("lm.csv");
+    std::fs::write(&lm, "name,index\ndens,0\narch,700\n").unwrap();
+    let run = |out: &Path| {
+        lapshape(&[
+            "fit",
+            "--template",
+            t.to_str().unwrap(),
+            "--image",
+            img.to_str().unwrap(),
+            "--label",
+            "7",
+            "--landmarks",
+            lm.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "-q",
+        ])
+    };
+    let out1 = dir.path().join("a.vtk");
+    let o = run(&out1);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out2 = dir.path().join("b.vtk");
+    assert!(run(&out2).status.success());
+    assert_eq!(
+        std::fs::read(&out1).unwrap(),
+        std::fs::read(&out2).unwrap(),
+        "same inputs and config give the same mesh bytes"
+    );
+    let fitted = lapshape::io::mesh::read_mesh(&out1).unwrap();
+    let template = lapshape::io::mesh::read_mesh(&t).unwrap();
+    assert_eq!(
+        fitted.faces(),
+        template.faces(),
+        "template connectivity kept"
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("a_report.json")).unwrap()).unwrap();
+    assert_eq!(report["converged"], true);
+    assert!(
+        report["qc"]["dice"].as_f64().unwrap() > 0.97,
+        "{}",
+        report["qc"]
+    );
+    assert_eq!(report["qc"]["self_intersecting_pairs"], 0);
+    assert!(!report["trace"].as_array().unwrap().is_empty());
+    assert_eq!(report["inputs"]["label"], "label 7");
+    let lms = std::fs::read_to_string(dir.path().join("a_landmarks.csv")).unwrap();
+    assert!(lms.contains("dens") && lms.contains("arch"), "{lms}");
+    // Relative SD of the result follows the applied scale (Eq. 7).
+    let rsd = lapshape::mesh::quality::relative_sd(&fitted, &template);
+    for (got, want) in rsd.to_array().iter().zip([1.2, 1.1, 0.9]) {
+        assert!((got - want).abs() < 0.03, "relative SD {rsd:?}");
+    }
+}
+
+#[test]
+fn fit_print_config_round_trips_and_bad_inputs_fail_cleanly() {
+    let o = lapshape(&["fit", "--print-config"]);
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    let parsed = lapshape::fit::FitConfig::from_toml_str(&text).unwrap();
+    assert_eq!(parsed, lapshape::fit::FitConfig::default());
+
+    let dir = tempfile::tempdir().unwrap();
+    let (t, img) = fit_fixture(dir.path());
+    let out = dir.path().join("out.vtk");
+    // An absent label.
+    let o = lapshape(&[
+        "fit",
+        "--template",
+        t.to_str().unwrap(),
+        "--image",
+        img.to_str().unwrap(),
+        "--label",
+        "3",
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("target.nii.gz"), "{}", stderr(&o));
+    // An open template.
+    let sphere = lapshape::fixtures::icosphere(2, 5.0, Default::default());
+    let open =
+        lapshape::Mesh::new(sphere.positions().to_vec(), sphere.faces()[1..].to_vec()).unwrap();
+    let open_path = dir.path().join("open.ply");
+    lapshape::io::mesh::write_mesh(&open_path, &open, &Default::default()).unwrap();
+    let o = lapshape(&[
+        "fit",
+        "--template",
+        open_path.to_str().unwrap(),
+        "--image",
+        img.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("open"), "{}", stderr(&o));
+    // A config with an unknown key.
+    let cfg = dir.path().join("fit.toml");
+    std::fs::write(&cfg, "alpha_maxx = 3\n").unwrap();
+    let o = lapshape(&[
+        "fit",
+        "--template",
+        t.to_str().unwrap(),
+        "--image",
+        img.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("fit.toml"), "{}", stderr(&o));
+    // Output equal to an input is refused and the input is untouched.
+    let before = std::fs::read(&t).unwrap();
+    let o = lapshape(&[
+        "fit",
+        "--template",
+        t.to_str().unwrap(),
+        "--image",
+        img.to_str().unwrap(),
+        "-o",
+        t.to_str().unwrap(),
+        "--force",
+        "-q",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&t).unwrap(), before);
+    assert!(!out.exists(), "no output after failures");
+}

@@ -41,5 +41,6 @@ pub mod schedule;
 pub mod voxelize;
 
 pub use error::{Error, ErrorKind, Result, ResultExt};
+pub use glam;
 pub use image::Volume;
 pub use mesh::Mesh;

@@ -2,5 +2,6 @@
 //! calls the library.
 
 pub mod demo;
+pub mod fit;
 pub mod info;
 pub mod phantom;

@@ -1,0 +1,289 @@
+//! `lapshape fit --template T --image I [--label N] -o OUT [--config C] [--landmarks L]
+//! [--report R]`: fit a template to one segmented image.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use lapshape::fit::{self, ConstraintState, FitConfig, FitObserver, FitResult, IterationRecord};
+use lapshape::image::label::LabelSelector;
+use lapshape::io::{self, image as image_io, landmarks, mesh as mesh_io};
+use lapshape::{Error, ErrorKind, Mesh, Volume};
+use serde_json::json;
+
+use crate::outputs::check_output;
+
+/// Arguments of `lapshape fit`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Template mesh (closed, manifold, any genus).
+    #[arg(long, required_unless_present = "print_config")]
+    pub template: Option<PathBuf>,
+    /// Segmented image (NIfTI, NRRD or MetaImage).
+    #[arg(long, required_unless_present = "print_config")]
+    pub image: Option<PathBuf>,
+    /// Which voxels form the object: a label value (`16`), `nonzero` (default) or a threshold of a
+    /// probability map (`>=0.5`).
+    #[arg(long, default_value = "nonzero")]
+    pub label: String,
+    /// Output mesh (format by extension; VTK carries point data).
+    #[arg(short, long, required_unless_present = "print_config")]
+    pub output: Option<PathBuf>,
+    /// Fit parameters (TOML); see `--print-config`.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Template landmarks (CSV: `name,index` or `name,x,y,z`), written at their fitted positions.
+    #[arg(long)]
+    pub landmarks: Option<PathBuf>,
+    /// Where to write the fitted landmarks (default: OUT with `_landmarks.csv`).
+    #[arg(long)]
+    pub landmarks_out: Option<PathBuf>,
+    /// JSON report: parameters, per-iteration trace, QC (default: OUT with `_report.json`).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Print the configuration (defaults, or `--config` merged over them) as TOML and exit.
+    #[arg(long)]
+    pub print_config: bool,
+    /// Replace existing outputs.
+    #[arg(long)]
+    pub force: bool,
+    /// No progress bar and no summary line.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Read a fit configuration file.
+pub fn read_config(path: Option<&Path>) -> Result<FitConfig> {
+    match path {
+        None => Ok(FitConfig::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+            Ok(FitConfig::from_toml_str(&text).map_err(|e| e.with_path(p))?)
+        }
+    }
+}
+
+/// Parse a `--label` argument.
+pub fn parse_selector(text: &str) -> Result<LabelSelector> {
+    Ok(text.parse::<LabelSelector>().context("invalid --label")?)
+}
+
+/// Read the target mask, with a clear error when the selection is empty.
+pub fn read_target(path: &Path, selector: &LabelSelector) -> Result<Volume<u8>> {
+    let mask = image_io::read_mask(path, selector, &io::ReadLimits::default())?;
+    if !mask.data().iter().any(|&v| v > 0) {
+        return Err(Error::invalid_image(format!(
+            "--label {selector} selects no voxel; list the labels present with `lapshape info {}`",
+            path.display()
+        ))
+        .with_path(path)
+        .into());
+    }
+    Ok(mask)
+}
+
+/// Read a template mesh, printing reader warnings.
+pub fn read_template(path: &Path) -> Result<Mesh> {
+    let file = mesh_io::read_mesh_with(path, &io::ReadLimits::default())?;
+    for w in &file.warnings {
+        eprintln!("lapshape: warning: {}: {w}", path.display());
+    }
+    Ok(file.mesh)
+}
+
+/// `OUT` with its extension(s) replaced by `suffix`.
+pub fn sibling(out: &Path, suffix: &str) -> PathBuf {
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let stem = name.split('.').next().unwrap_or("fit").to_string();
+    out.with_file_name(format!("{stem}{suffix}"))
+}
+
+/// A progress bar over the α stages of the progressive scheme.
+pub struct Progress {
+    bar: ProgressBar,
+}
+
+impl Progress {
+    /// A bar for a fit with `stages` α levels; hidden when stderr is not a terminal or `quiet`.
+    pub fn new(stages: u64, label: &str, quiet: bool) -> Self {
+        let bar = if quiet {
+            ProgressBar::hidden()
+        } else {
+            ProgressBar::new(stages)
+        };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{prefix} [{elapsed_precise}] {bar:30} stage {pos}/{len} {msg}",
+            )
+            .expect("valid template"),
+        );
+        bar.set_prefix(label.to_string());
+        Progress { bar }
+    }
+
+    /// Finish and clear the bar.
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+impl FitObserver for Progress {
+    fn iteration(&mut self, r: &IterationRecord) {
+        self.bar.set_position(r.kappa as u64);
+        self.bar.set_message(format!(
+            "it {} α={:.2} E={:.4} mm m={} guard={}",
+            r.iteration, r.alpha, r.e_deform, r.m, r.dropped_by_guard
+        ));
+    }
+}
+
+/// The point data written with a fitted mesh: displacement from the placed template and the
+/// last constraint state (0 constrained, 1 dropped by the guard, 2 no boundary).
+pub fn point_data(result: &FitResult) -> mesh_io::PointData {
+    let disp: Vec<_> = result
+        .fitted
+        .positions()
+        .iter()
+        .zip(result.placed.positions())
+        .map(|(f, p)| *f - *p)
+        .collect();
+    let mag = disp.iter().map(|d| d.length()).collect();
+    let state = result
+        .constraints
+        .iter()
+        .map(|c| match c {
+            ConstraintState::Constrained => 0.0,
+            ConstraintState::DroppedByGuard => 1.0,
+            ConstraintState::NoBoundary => 2.0,
+        })
+        .collect();
+    mesh_io::PointData::default()
+        .with_vectors("displacement", disp)
+        .with_scalars("displacement_mm", mag)
+        .with_scalars("constraint_state", state)
+}
+
+/// The report JSON with the inputs recorded.
+pub fn report_json(
+    result: &FitResult,
+    template: &Path,
+    image: &Path,
+    label: &LabelSelector,
+) -> Result<serde_json::Value> {
+    let mut v = serde_json::to_value(&result.report)?;
+    if let Some(obj) = v.as_object_mut() {
+        obj.insert(
+            "inputs".into(),
+            json!({
+                "template": template.display().to_string(),
+                "image": image.display().to_string(),
+                "label": label.to_string(),
+                "lapshape_version": env!("CARGO_PKG_VERSION"),
+            }),
+        );
+    }
+    Ok(v)
+}
+
+/// Write JSON atomically.
+pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    io::write_atomic(path, |w| {
+        w.write_all(text.as_bytes())
+            .and_then(|_| w.write_all(b"\n"))
+            .map_err(|e| Error::new(ErrorKind::Io, e.to_string()))
+    })?;
+    Ok(())
+}
+
+/// Run `lapshape fit`.
+pub fn run(args: Args) -> Result<()> {
+    let config = read_config(args.config.as_deref())?;
+    if args.print_config {
+        print!("{}", config.to_toml_string());
+        return Ok(());
+    }
+    let (template_path, image_path, out) = match (&args.template, &args.image, &args.output) {
+        (Some(t), Some(i), Some(o)) => (t.clone(), i.clone(), o.clone()),
+        _ => unreachable!("clap requires --template, --image and -o without --print-config"),
+    };
+    let selector = parse_selector(&args.label)?;
+    let report_path = args
+        .report
+        .clone()
+        .unwrap_or_else(|| sibling(&out, "_report.json"));
+    let lm_out = args.landmarks.as_ref().map(|_| {
+        args.landmarks_out
+            .clone()
+            .unwrap_or_else(|| sibling(&out, "_landmarks.csv"))
+    });
+    let mut inputs: Vec<&Path> = vec![&template_path, &image_path];
+    if let Some(c) = &args.config {
+        inputs.push(c);
+    }
+    if let Some(l) = &args.landmarks {
+        inputs.push(l);
+    }
+    for o in [Some(&out), Some(&report_path), lm_out.as_ref()]
+        .into_iter()
+        .flatten()
+    {
+        check_output(o, &inputs, args.force)?;
+    }
+
+    let template = read_template(&template_path)?;
+    let mask = read_target(&image_path, &selector)?;
+    let lms = match &args.landmarks {
+        Some(p) => Some(landmarks::read_landmarks(p, &template)?),
+        None => None,
+    };
+
+    let mut progress = Progress::new(
+        config.kappa_max as u64,
+        &out.file_name().unwrap_or_default().to_string_lossy(),
+        args.quiet,
+    );
+    let result =
+        fit::fit(&template, &mask, &config, lms.as_deref(), &mut progress).with_context(|| {
+            format!(
+                "fitting {} to {}",
+                template_path.display(),
+                image_path.display()
+            )
+        })?;
+    progress.finish();
+
+    mesh_io::write_mesh(&out, &result.fitted, &point_data(&result))?;
+    write_json(
+        &report_path,
+        &report_json(&result, &template_path, &image_path, &selector)?,
+    )?;
+    if let (Some(lms), Some(p)) = (&lms, &lm_out) {
+        landmarks::write_landmarks(p, lms, &result.fitted)?;
+    }
+    let r = &result.report;
+    if !args.quiet {
+        eprintln!(
+            "{}: {} after {} iterations ({} factorizations), Dice {:.4}, surface distance mean {:.3} mm / p95 {:.3} mm, {} self-intersecting pairs, {:.2} s",
+            out.display(),
+            if r.converged { "converged" } else { "NOT converged (iteration cap)" },
+            r.iterations,
+            r.numeric_factorizations,
+            r.qc.dice,
+            r.qc.mean_surface_distance,
+            r.qc.p95_surface_distance,
+            r.qc.self_intersecting_pairs,
+            r.wall_seconds
+        );
+    }
+    if !r.converged {
+        eprintln!(
+            "lapshape: warning: {}: the fit reached the iteration cap before the α_min stage converged",
+            out.display()
+        );
+    }
+    Ok(())
+}
