@@ -44,5 +44,6 @@ pub mod synth;
 pub mod voxelize;
 
 pub use error::{Error, ErrorKind, Result, ResultExt};
+pub use glam;
 pub use image::Volume;
 pub use mesh::Mesh;
