@@ -25,6 +25,12 @@ enum Command {
     Info(cmd::info::Args),
     /// Fit a template mesh to a segmented image (Laplacian deformation, progressive weighting).
     Fit(cmd::fit::Args),
+    /// Evaluate a mesh against a segmented image: Dice, surface distance, relative SD, QC.
+    Eval(cmd::eval::Args),
+    /// Make a synthetic target with a known map from a mesh.
+    Synth(cmd::synth::Args),
+    /// Run one of the paper's experiments.
+    Experiment(cmd::experiment::Args),
     /// Write a generated shape (C2-like genus-3 phantom, sphere, snowman).
     Phantom(cmd::phantom::Args),
     /// Run the built-in demonstration on generated data.
@@ -36,6 +42,9 @@ fn main() {
     let result = match cli.command {
         Command::Info(a) => cmd::info::run(a),
         Command::Fit(a) => cmd::fit::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
+        Command::Synth(a) => cmd::synth::run(a),
+        Command::Experiment(a) => cmd::experiment::run(a),
         Command::Phantom(a) => cmd::phantom::run(a),
         Command::Demo(a) => cmd::demo::run(a),
     };

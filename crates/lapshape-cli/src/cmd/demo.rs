@@ -1,16 +1,15 @@
 //! `lapshape demo [-o DIR]`: the built-in demonstration on generated data.
 //!
-//! Builds the genus-3 C2-like phantom, voxelises it at 0.2 mm into a NIfTI label image, extracts
-//! the label's surface again by marching cubes, and prints the description of each.
+//! Builds the genus-3 C2-like phantom, runs the paper experiment on it (Table 1's six synthetic
+//! cases at 0.2 mm, each fitted with the progressive weighting scheme, and Fig. 4's fixed-α
+//! comparison) and prints Table 2. Everything is written under DIR.
 
 use std::path::PathBuf;
 
 use anyhow::Result;
-use lapshape::extract::marching_cubes;
-use lapshape::io::{image as image_io, mesh as mesh_io};
-use lapshape::voxelize;
+use lapshape::io::mesh as mesh_io;
 
-use crate::cmd::{info, phantom};
+use crate::cmd::{experiment, info, phantom};
 use crate::outputs::create_dir;
 
 /// Arguments of `lapshape demo`.
@@ -22,6 +21,9 @@ pub struct Args {
     /// Vertices of the phantom template.
     #[arg(long, default_value_t = 8000)]
     pub vertices: usize,
+    /// Voxel spacing of the synthetic targets, mm (the paper: 0.2).
+    #[arg(long, default_value_t = 0.2)]
+    pub spacing: f64,
 }
 
 /// Run `lapshape demo`.
@@ -30,20 +32,23 @@ pub fn run(args: Args) -> Result<()> {
     let mesh = phantom::build(phantom::Shape::C2, args.vertices);
     let mesh_path = args.output.join("c2_phantom.vtk");
     mesh_io::write_mesh(&mesh_path, &mesh, &mesh_io::PointData::default())?;
-
-    let grid = voxelize::grid_around(&mesh, 0.2, 2.0)?;
-    let mask = voxelize::voxelize(&mesh, grid.dims, grid.affine)?;
-    let image_path = args.output.join("c2_phantom_label.nii.gz");
-    image_io::write_image(&image_path, &mask)?;
-
-    let surface = marching_cubes::extract_mask(&mask)?;
-    let surface_path = args.output.join("c2_phantom_label_surface.vtk");
-    mesh_io::write_mesh(&surface_path, &surface, &mesh_io::PointData::default())?;
-
-    for p in [&mesh_path, &image_path, &surface_path] {
-        println!("== {}", p.display());
-        let v = info::describe(p)?;
-        println!("{}", serde_json::to_string_pretty(&v)?);
+    let v = info::mesh_value(&mesh_path, &mesh);
+    eprintln!(
+        "template {}: {} vertices, genus {}, closed {}",
+        mesh_path.display(),
+        mesh.n_vertices(),
+        v["topology"]["genus"],
+        v["topology"]["closed"]
+    );
+    let table = experiment::run_paper(
+        Some(mesh_path),
+        args.vertices,
+        args.spacing,
+        &args.output.join("paper"),
+    )?;
+    println!("{table}");
+    if let Ok(fig4) = std::fs::read_to_string(args.output.join("paper").join("fig4.md")) {
+        println!("{fig4}");
     }
     Ok(())
 }

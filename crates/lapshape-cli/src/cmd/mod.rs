@@ -2,6 +2,9 @@
 //! calls the library.
 
 pub mod demo;
+pub mod eval;
+pub mod experiment;
 pub mod fit;
 pub mod info;
 pub mod phantom;
+pub mod synth;

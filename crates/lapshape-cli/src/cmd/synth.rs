@@ -1,0 +1,120 @@
+//! `lapshape synth --mesh M --out DIR [--scale sx,sy,sz] [--rotate x=10,y=10] [--warp A,SEED]
+//! [--spacing 0.2]`: a synthetic target with a known map.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use lapshape::glam::DVec3;
+use lapshape::io::{image as image_io, mesh as mesh_io};
+use lapshape::synth::{self, SynthSpec};
+
+use crate::cmd::fit::{read_template, write_json};
+use crate::outputs::{check_output, create_dir};
+
+/// Arguments of `lapshape synth`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The closed mesh to transform.
+    #[arg(long)]
+    pub mesh: PathBuf,
+    /// Output folder: `label.nii.gz`, `truth.vtk` (the mesh's vertex order), `transform.json`.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Scale factors about the centroid: `s` or `sx,sy,sz`.
+    #[arg(long, default_value = "1")]
+    pub scale: String,
+    /// Rotations in degrees about x, then y, then z: e.g. `x=10,y=10`.
+    #[arg(long, default_value = "")]
+    pub rotate: String,
+    /// A smooth nonlinear warp: `AMPLITUDE_MM,SEED` (Gaussian RBF displacements).
+    #[arg(long)]
+    pub warp: Option<String>,
+    /// Isotropic voxel spacing of the label image, mm.
+    #[arg(long, default_value_t = 0.2)]
+    pub spacing: f64,
+    /// Replace existing outputs in the folder.
+    #[arg(long)]
+    pub force: bool,
+}
+
+fn parse_scale(s: &str) -> Result<DVec3> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--scale {s:?}: expected s or sx,sy,sz"))?;
+    match v.as_slice() {
+        [a] => Ok(DVec3::splat(*a)),
+        [a, b, c] => Ok(DVec3::new(*a, *b, *c)),
+        _ => bail!(lapshape::Error::invalid_input(format!(
+            "--scale {s:?}: expected one or three numbers"
+        ))),
+    }
+}
+
+fn parse_rotate(s: &str) -> Result<DVec3> {
+    let mut r = DVec3::ZERO;
+    for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let (axis, deg) = part.split_once('=').ok_or_else(|| {
+            lapshape::Error::invalid_input(format!("--rotate {part:?}: expected AXIS=DEGREES"))
+        })?;
+        let deg: f64 = deg
+            .trim()
+            .parse()
+            .map_err(|_| lapshape::Error::invalid_input(format!("--rotate {part:?}: bad angle")))?;
+        match axis.trim() {
+            "x" => r.x = deg,
+            "y" => r.y = deg,
+            "z" => r.z = deg,
+            other => bail!(lapshape::Error::invalid_input(format!(
+                "--rotate: unknown axis {other:?}; use x, y or z"
+            ))),
+        }
+    }
+    Ok(r)
+}
+
+fn parse_warp(s: &str) -> Result<(f64, u64)> {
+    let (a, seed) = s.split_once(',').ok_or_else(|| {
+        lapshape::Error::invalid_input(format!("--warp {s:?}: expected AMPLITUDE_MM,SEED"))
+    })?;
+    let a: f64 = a
+        .trim()
+        .parse()
+        .map_err(|_| lapshape::Error::invalid_input(format!("--warp {s:?}: bad amplitude")))?;
+    let seed: u64 = seed
+        .trim()
+        .parse()
+        .map_err(|_| lapshape::Error::invalid_input(format!("--warp {s:?}: bad seed")))?;
+    Ok((a, seed))
+}
+
+/// Run `lapshape synth`.
+pub fn run(args: Args) -> Result<()> {
+    let spec = SynthSpec {
+        scale: parse_scale(&args.scale)?,
+        rotate_deg: parse_rotate(&args.rotate)?,
+        warp: args.warp.as_deref().map(parse_warp).transpose()?,
+        spacing_mm: args.spacing,
+    };
+    let label = args.out.join("label.nii.gz");
+    let truth = args.out.join("truth.vtk");
+    let transform = args.out.join("transform.json");
+    for o in [&label, &truth, &transform] {
+        check_output(o, &[&args.mesh], args.force)?;
+    }
+    let mesh = read_template(&args.mesh)?;
+    let s = synth::synthesize(&mesh, &spec).map_err(|e| e.with_path(&args.mesh))?;
+    create_dir(&args.out)?;
+    image_io::write_image(&label, &s.mask)?;
+    mesh_io::write_mesh(&truth, &s.truth, &mesh_io::PointData::default())?;
+    write_json(&transform, &serde_json::to_value(&s.transform)?)?;
+    eprintln!(
+        "wrote {}, {}, {} ({} voxels)",
+        label.display(),
+        truth.display(),
+        transform.display(),
+        s.mask.data().iter().filter(|&&v| v > 0).count()
+    );
+    Ok(())
+}
