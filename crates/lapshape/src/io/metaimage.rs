@@ -224,14 +224,17 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
                 None => 0,
             };
             let total = n as u64 * dtype.size() as u64;
-            let skip = if hs == -1 && !compressed {
+            let skip = match hs {
+            -1 if compressed => return Err(Error::format(
+                "MetaImage HeaderSize = -1 (data at the end) cannot be used with CompressedData",
+            )),
+            -1 => {
                 check_file_holds(len, 0, n, dtype)?;
                 len - total
-            } else if hs >= 0 {
-                hs as u64
-            } else {
-                return Err(Error::format("MetaImage HeaderSize must be -1 or ≥ 0"));
-            };
+            }
+            h if h >= 0 => h as u64,
+            _ => return Err(Error::format("MetaImage HeaderSize must be -1 or ≥ 0")),
+        };
             crate::io::image::skip(&mut br, skip, "MetaImage HeaderSize")?;
             (Box::new(br), len, skip)
         };
@@ -272,6 +275,7 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
             big_endian,
             affine_source: "TransformMatrix, ElementSpacing, Offset (LPS)".to_string(),
             header: fields,
+            nifti: None,
         },
     })
 }
