@@ -65,7 +65,7 @@ pub fn read_config(path: Option<&Path>) -> Result<FitConfig> {
 
 /// Parse a `--label` argument.
 pub fn parse_selector(text: &str) -> Result<LabelSelector> {
-    Ok(text.parse::<LabelSelector>().context("invalid --label")?)
+    text.parse::<LabelSelector>().context("invalid --label")
 }
 
 /// Read the target mask, with a clear error when the selection is empty.
