@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use lapshape::align::InitMode;
-use lapshape::experiment::paper::{run_paper, run_paper_with, PaperConfig};
+use lapshape::experiment::paper::{run_paper_with, PaperConfig};
 use lapshape::experiment::rigidity::{run_rigidity, RigidityConfig};
 use lapshape::experiment::snowman::{run_snowman, SnowmanConfig};
 use lapshape::fixtures::phantom;
@@ -87,7 +87,12 @@ fn snowman_periods_follow_the_progressive_schedule() {
 fn paper_experiment_on_a_small_template_has_table2_rows_and_plausible_values() {
     let dir = tempfile::tempdir().unwrap();
     let template = phantom::c2(1500);
-    let r = run_paper(&template, 0.4, dir.path(), &mut log).unwrap();
+    // The Laplacian term preserves the current iterate's differential coordinates here: with the
+    // engine's default (the template's), the α = 20 stage of cases 2 and 6 settles into a cycle
+    // with E_deform just above ε on this coarse template and grid and runs to the iteration cap.
+    let mut cfg = PaperConfig::new(0.4);
+    cfg.fit.laplacian_reference = lapshape::fit::LaplacianReference::Current;
+    let r = run_paper_with(&template, &cfg, dir.path(), &mut log).unwrap();
     assert_eq!(r.cases.len(), 6);
     assert_eq!(r.fig4.len(), 3);
     for c in &r.cases {

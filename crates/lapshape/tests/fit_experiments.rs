@@ -445,28 +445,151 @@ fn verse_variants() {
     let wanted: Option<Vec<String>> = std::env::var("FIT_EXP_VARIANTS")
         .ok()
         .map(|v| v.split(',').map(str::to_string).collect());
-    let base = FitConfig { max_iterations: 300, ..FitConfig::default() };
+    let base = FitConfig {
+        max_iterations: 300,
+        ..FitConfig::default()
+    };
     let variants: Vec<(&str, FitConfig)> = vec![
         ("default", base.clone()),
-        ("affine10", FitConfig { affine_refinement: 10, ..base.clone() }),
-        ("current", FitConfig { laplacian_reference: LaplacianReference::Current, ..base.clone() }),
-        ("amin2", FitConfig { alpha_min: 2.0, ..base.clone() }),
-        ("amin5", FitConfig { alpha_min: 5.0, ..base.clone() }),
-        ("moments", FitConfig { init: InitMode::Moments, ..base.clone() }),
-        ("iso", FitConfig { init: InitMode::MomentsScale { isotropic: true }, ..base.clone() }),
-        ("to_boundary", FitConfig { guard: GuardMode::ToBoundary, ..base.clone() }),
-        ("guard_off", FitConfig { guard: GuardMode::Off, ..base.clone() }),
-        ("tb3", FitConfig { t_boundary_max: lapshape::fit::Length::Mm(3.0), ..base.clone() }),
-        ("tb4", FitConfig { t_boundary_max: lapshape::fit::Length::Mm(4.0), ..base.clone() }),
-        ("tb3_min1", FitConfig { t_boundary_max: lapshape::fit::Length::Mm(3.0), t_boundary_min: lapshape::fit::Length::Mm(1.0), ..base.clone() }),
-        ("tb3_affine", FitConfig { t_boundary_max: lapshape::fit::Length::Mm(3.0), affine_refinement: 10, ..base.clone() }),
-        ("tb3_current", FitConfig { t_boundary_max: lapshape::fit::Length::Mm(3.0), laplacian_reference: LaplacianReference::Current, ..base.clone() }),
-        ("rings2", FitConfig { rings: 2, ..base.clone() }),
-        ("tbmin1", FitConfig { t_boundary_min: lapshape::fit::Length::Mm(1.0), ..base.clone() }),
-        ("tbmin05", FitConfig { t_boundary_min: lapshape::fit::Length::Mm(0.5), ..base.clone() }),
-        ("tbmin1_amin2", FitConfig { t_boundary_min: lapshape::fit::Length::Mm(1.0), alpha_min: 2.0, ..base.clone() }),
-        ("affine10_amin2", FitConfig { affine_refinement: 10, alpha_min: 2.0, ..base.clone() }),
-        ("affine10_current", FitConfig { affine_refinement: 10, laplacian_reference: LaplacianReference::Current, ..base.clone() }),
+        (
+            "affine10",
+            FitConfig {
+                affine_refinement: 10,
+                ..base.clone()
+            },
+        ),
+        (
+            "current",
+            FitConfig {
+                laplacian_reference: LaplacianReference::Current,
+                ..base.clone()
+            },
+        ),
+        (
+            "amin2",
+            FitConfig {
+                alpha_min: 2.0,
+                ..base.clone()
+            },
+        ),
+        (
+            "amin5",
+            FitConfig {
+                alpha_min: 5.0,
+                ..base.clone()
+            },
+        ),
+        (
+            "moments",
+            FitConfig {
+                init: InitMode::Moments,
+                ..base.clone()
+            },
+        ),
+        (
+            "iso",
+            FitConfig {
+                init: InitMode::MomentsScale { isotropic: true },
+                ..base.clone()
+            },
+        ),
+        (
+            "to_boundary",
+            FitConfig {
+                guard: GuardMode::ToBoundary,
+                ..base.clone()
+            },
+        ),
+        (
+            "guard_off",
+            FitConfig {
+                guard: GuardMode::Off,
+                ..base.clone()
+            },
+        ),
+        (
+            "tb3",
+            FitConfig {
+                t_boundary_max: lapshape::fit::Length::Mm(3.0),
+                ..base.clone()
+            },
+        ),
+        (
+            "tb4",
+            FitConfig {
+                t_boundary_max: lapshape::fit::Length::Mm(4.0),
+                ..base.clone()
+            },
+        ),
+        (
+            "tb3_min1",
+            FitConfig {
+                t_boundary_max: lapshape::fit::Length::Mm(3.0),
+                t_boundary_min: lapshape::fit::Length::Mm(1.0),
+                ..base.clone()
+            },
+        ),
+        (
+            "tb3_affine",
+            FitConfig {
+                t_boundary_max: lapshape::fit::Length::Mm(3.0),
+                affine_refinement: 10,
+                ..base.clone()
+            },
+        ),
+        (
+            "tb3_current",
+            FitConfig {
+                t_boundary_max: lapshape::fit::Length::Mm(3.0),
+                laplacian_reference: LaplacianReference::Current,
+                ..base.clone()
+            },
+        ),
+        (
+            "rings2",
+            FitConfig {
+                rings: 2,
+                ..base.clone()
+            },
+        ),
+        (
+            "tbmin1",
+            FitConfig {
+                t_boundary_min: lapshape::fit::Length::Mm(1.0),
+                ..base.clone()
+            },
+        ),
+        (
+            "tbmin05",
+            FitConfig {
+                t_boundary_min: lapshape::fit::Length::Mm(0.5),
+                ..base.clone()
+            },
+        ),
+        (
+            "tbmin1_amin2",
+            FitConfig {
+                t_boundary_min: lapshape::fit::Length::Mm(1.0),
+                alpha_min: 2.0,
+                ..base.clone()
+            },
+        ),
+        (
+            "affine10_amin2",
+            FitConfig {
+                affine_refinement: 10,
+                alpha_min: 2.0,
+                ..base.clone()
+            },
+        ),
+        (
+            "affine10_current",
+            FitConfig {
+                affine_refinement: 10,
+                laplacian_reference: LaplacianReference::Current,
+                ..base.clone()
+            },
+        ),
     ];
     for (name, cfg) in variants {
         if let Some(w) = &wanted {
@@ -492,7 +615,9 @@ fn verse_variants() {
                 r.report.placement.rotation_angle_deg,
             );
         }
-        eprintln!("{name}: worst dice {worst:.4} self-int {si} converged {conv}/8 {secs:.1}s{line}");
+        eprintln!(
+            "{name}: worst dice {worst:.4} self-int {si} converged {conv}/8 {secs:.1}s{line}"
+        );
     }
 }
 
@@ -504,10 +629,16 @@ fn verse_progression() {
         .unwrap()
         .volume;
     let template = fit_support::verse_template(&image);
-    let label: f64 = std::env::var("FIT_EXP_LABEL").ok().and_then(|v| v.parse().ok()).unwrap_or(16.0);
+    let label: f64 = std::env::var("FIT_EXP_LABEL")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(16.0);
     let mask = select(&image, &LabelSelector::Label(label));
     for cap in [1usize, 2, 4, 8, 16, 32, 64] {
-        let cfg = FitConfig { max_iterations: cap, ..FitConfig::default() };
+        let cfg = FitConfig {
+            max_iterations: cap,
+            ..FitConfig::default()
+        };
         let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
         let t = r.report.trace.last().unwrap();
         eprintln!(
@@ -528,10 +659,19 @@ fn verse_self_intersection_diagnosis() {
         .unwrap()
         .volume;
     let template = fit_support::verse_template(&image);
-    let label: f64 = std::env::var("FIT_EXP_LABEL").ok().and_then(|v| v.parse().ok()).unwrap_or(16.0);
+    let label: f64 = std::env::var("FIT_EXP_LABEL")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(16.0);
     let mask = select(&image, &LabelSelector::Label(label));
-    let cap: usize = std::env::var("FIT_EXP_CAP").ok().and_then(|v| v.parse().ok()).unwrap_or(600);
-    let cfg = FitConfig { max_iterations: cap, ..FitConfig::default() };
+    let cap: usize = std::env::var("FIT_EXP_CAP")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(600);
+    let cfg = FitConfig {
+        max_iterations: cap,
+        ..FitConfig::default()
+    };
     let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
     let pairs = self_intersecting_pairs(&r.fitted);
     let e = r.report.config.mean_edge;
@@ -542,10 +682,30 @@ fn verse_self_intersection_diagnosis() {
     let mut hist = [0usize; 6];
     for &[f, g] in &pairs {
         let d = (cent(&r.placed, f) - cent(&r.placed, g)).length() / e;
-        let k = if d < 1.5 { 0 } else if d < 3.0 { 1 } else if d < 6.0 { 2 } else if d < 12.0 { 3 } else if d < 24.0 { 4 } else { 5 };
+        let k = if d < 1.5 {
+            0
+        } else if d < 3.0 {
+            1
+        } else if d < 6.0 {
+            2
+        } else if d < 12.0 {
+            3
+        } else if d < 24.0 {
+            4
+        } else {
+            5
+        };
         hist[k] += 1;
     }
-    let states: Vec<_> = pairs.iter().flat_map(|&[f, g]| [f, g]).flat_map(|f| r.fitted.faces()[f as usize]).map(|v| r.constraints[v as usize]).collect();
-    let c = states.iter().filter(|s| **s == lapshape::fit::ConstraintState::Constrained).count();
+    let states: Vec<_> = pairs
+        .iter()
+        .flat_map(|&[f, g]| [f, g])
+        .flat_map(|f| r.fitted.faces()[f as usize])
+        .map(|v| r.constraints[v as usize])
+        .collect();
+    let c = states
+        .iter()
+        .filter(|s| **s == lapshape::fit::ConstraintState::Constrained)
+        .count();
     eprintln!("pairs {} placed-distance histogram (<1.5,<3,<6,<12,<24,>=24 edges) {hist:?}; corner states constrained {c}/{}", pairs.len(), states.len());
 }

@@ -11,7 +11,6 @@ use lapshape::fit::{fit, FitConfig, NoObserver};
 use lapshape::image::label::{select, LabelSelector};
 use lapshape::io::image::read_image;
 
-
 #[test]
 fn verse_vertebra_template_fits_the_other_eight_labels() {
     let image = read_image(std::path::Path::new(SEG)).unwrap().volume;

@@ -297,7 +297,11 @@ pub fn place(
             }
         }
     }
-    let translate_to = if matches!(mode, InitMode::None) { cm } else { ct };
+    let translate_to = if matches!(mode, InitMode::None) {
+        cm
+    } else {
+        ct
+    };
     let mut scored: Vec<(f64, usize)> = Vec::with_capacity(candidates.len());
     for (ci, (lin, _, _)) in candidates.iter().enumerate() {
         let pos: Vec<DVec3> = template
