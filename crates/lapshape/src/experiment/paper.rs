@@ -19,7 +19,6 @@ use glam::DVec3;
 use serde::Serialize;
 
 use super::{csv_table, ensure_dir, markdown_table, num, write_text, Progress};
-use crate::align::InitMode;
 use crate::error::{Error, Result};
 use crate::eval::{correspondence_errors, evaluate, EvalReport};
 use crate::fit::{fit, FitConfig, FitObserver, IterationRecord};
@@ -77,13 +76,13 @@ pub struct PaperConfig {
 }
 
 impl PaperConfig {
-    /// The paper's setting at `spacing_mm`: progressive α = 20 → 1, no scaling placement (the
-    /// template starts at its own size, centred on the target).
+    /// The paper's setting at `spacing_mm`: progressive α = 20 → 1, with the engine's default
+    /// placement (centre of mass, principal axes and per-axis size; docs/fit.md measures that
+    /// the centre-of-mass-only and no-scale placements fail on the shrunken cases).
     pub fn new(spacing_mm: f64) -> Self {
         PaperConfig {
             spacing_mm,
             fit: FitConfig {
-                init: InitMode::Com,
                 alpha_max: 20.0,
                 alpha_min: 1.0,
                 ..FitConfig::default()
