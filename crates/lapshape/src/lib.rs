@@ -38,6 +38,7 @@ pub mod io;
 pub mod laplacian;
 pub mod mesh;
 pub mod schedule;
+pub mod template;
 pub mod voxelize;
 
 pub use error::{Error, ErrorKind, Result, ResultExt};

@@ -1,0 +1,407 @@
+//! Template construction (Section II, first paragraphs): the template is the surface of a mean
+//! shape image, extracted by marching cubes, decimated and then regularised for a uniform point
+//! distribution.
+//!
+//! # Pipeline of [`build_template`]
+//! 1. the organ's voxels (a [`LabelSelector`]) as a 0/1 mask, cropped to its bounding box plus a
+//!    margin;
+//! 2. optional Gaussian smoothing of the mask (σ in mm, separable, per-axis σ/spacing voxels:
+//!    [`smooth`]); the genus of the unsmoothed mask's surface is reported too;
+//! 3. extraction of the ½ level ([`crate::extract::marching_cubes::extract`], marching
+//!    tetrahedra: closed, manifold, outward, world coordinates), keeping the largest connected
+//!    component (the others are reported);
+//! 4. decimation to the requested vertex count by meshoptimizer's quadric-error simplifier
+//!    ([`decimate`]); if its output is not a closed manifold of the same genus the remesher starts
+//!    from the dense surface instead (reported);
+//! 5. isotropic remeshing ([`remesh`], Botsch–Kobbelt) with every vertex projected back onto the
+//!    dense extracted surface, to the requested vertex count;
+//! 6. final checks: closed, manifold, the genus of step 3, no self-intersections
+//!    ([`crate::mesh::self_intersections`]) — otherwise an error.
+//!
+//! [`group`] builds the mean shape image of several subjects (moment alignment, resampling,
+//! averaging) and runs the same steps 3–6 on it, optionally refining by fitting.
+//!
+//! # Default smoothing
+//! σ = 1 mm was chosen by measurement on the VerSe verse004 vertebrae (labels 16–24, 1×1×2 mm):
+//! see docs/template.md for the genus and Dice per σ.
+
+pub mod components;
+pub mod decimate;
+pub mod group;
+pub mod remesh;
+pub mod smooth;
+
+use std::time::Instant;
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, ErrorKind, Result};
+use crate::extract::marching_cubes::extract;
+use crate::image::label::{select, LabelSelector};
+use crate::image::Volume;
+use crate::io::landmarks::Landmark;
+use crate::mesh::checks::analyze;
+use crate::mesh::quality::{edge_stats, min_angle_deg, EdgeStats};
+use crate::mesh::self_intersections::count_self_intersections;
+use crate::mesh::Mesh;
+
+pub use group::{group_template, GroupOptions, GroupReport, GroupResult, ReferenceChoice};
+pub use remesh::{remesh, target_edge_length, RemeshOptions, RemeshReport};
+
+/// Default smoothing σ in mm (see the module docs).
+pub const DEFAULT_SIGMA_MM: f64 = 1.0;
+
+/// Parameters of template construction (serde: every field optional in TOML/JSON).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TemplateOptions {
+    /// Requested vertex count of the template (≥ 20). The result is within a few vertices of it.
+    pub target_vertices: usize,
+    /// Gaussian smoothing of the binary mask before extraction, σ in mm (0 = none).
+    pub smoothing_sigma_mm: f64,
+    /// Decimate with meshoptimizer before remeshing (otherwise remesh the dense surface).
+    pub decimate: bool,
+    /// Remesh isotropically (Botsch–Kobbelt) after decimation.
+    pub remesh: bool,
+    /// Remeshing rounds per pass.
+    pub remesh_iterations: usize,
+    /// When set, an extracted surface of another genus is an error (e.g. 1 for a vertebra).
+    pub expected_genus: Option<u32>,
+}
+
+impl Default for TemplateOptions {
+    fn default() -> Self {
+        TemplateOptions {
+            target_vertices: 3000,
+            smoothing_sigma_mm: DEFAULT_SIGMA_MM,
+            decimate: true,
+            remesh: true,
+            remesh_iterations: RemeshOptions::default().iterations,
+            expected_genus: None,
+        }
+    }
+}
+
+impl TemplateOptions {
+    /// Check the values; errors are [`ErrorKind::InvalidInput`] naming the field.
+    pub fn check(&self) -> Result<()> {
+        if self.target_vertices < 20 {
+            return Err(Error::invalid_input(format!(
+                "target_vertices must be at least 20, got {}",
+                self.target_vertices
+            )));
+        }
+        if !(self.smoothing_sigma_mm.is_finite() && self.smoothing_sigma_mm >= 0.0) {
+            return Err(Error::invalid_input(format!(
+                "smoothing_sigma_mm must be a non-negative number of mm, got {}",
+                self.smoothing_sigma_mm
+            )));
+        }
+        if self.remesh && self.remesh_iterations == 0 {
+            return Err(Error::invalid_input(
+                "remesh_iterations must be at least 1 when remeshing",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Size and quality of a mesh at one stage.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StageQuality {
+    /// Vertex count.
+    pub vertices: usize,
+    /// Face count.
+    pub faces: usize,
+    /// Genus (None when not a closed oriented manifold).
+    pub genus: Option<u32>,
+    /// Edge-length statistics (mm).
+    pub edges: EdgeStats,
+    /// Smallest triangle angle, degrees.
+    pub min_angle_deg: f64,
+}
+
+impl StageQuality {
+    /// Measure `mesh`.
+    pub fn of(mesh: &Mesh) -> StageQuality {
+        StageQuality {
+            vertices: mesh.n_vertices(),
+            faces: mesh.n_faces(),
+            genus: analyze(mesh).genus,
+            edges: edge_stats(mesh),
+            min_angle_deg: min_angle_deg(mesh),
+        }
+    }
+}
+
+/// Wall-clock time per stage, milliseconds.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Timings {
+    /// Cropping, the unsmoothed genus and smoothing.
+    pub smooth_ms: f64,
+    /// Extraction and component selection.
+    pub extract_ms: f64,
+    /// Decimation.
+    pub decimate_ms: f64,
+    /// Remeshing.
+    pub remesh_ms: f64,
+    /// Final checks (self-intersections, topology).
+    pub check_ms: f64,
+}
+
+/// Everything [`build_template`] measured.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TemplateReport {
+    /// The options used.
+    pub options: TemplateOptions,
+    /// Genus of the largest component of the unsmoothed mask's surface (None when not defined
+    /// or not computed, e.g. for a group mean image).
+    pub genus_unsmoothed: Option<u32>,
+    /// Genus of the kept component after smoothing.
+    pub genus: u32,
+    /// Connected components of the extracted surface.
+    pub components: usize,
+    /// Vertex counts of the discarded (smaller) components, largest first.
+    pub discarded_component_vertices: Vec<usize>,
+    /// The extracted (dense) surface.
+    pub extracted: StageQuality,
+    /// The decimated surface, when decimation ran and was usable.
+    pub decimated: Option<StageQuality>,
+    /// Why the decimated surface was not used, if it was not.
+    pub decimation_fallback: Option<String>,
+    /// The final template.
+    pub result: StageQuality,
+    /// Remeshing details.
+    pub remesh: Option<RemeshReport>,
+    /// Self-intersecting face pairs of the result (always 0 for a returned template).
+    pub self_intersections: usize,
+    /// Enclosed volume of the result, mm³.
+    pub volume_mm3: f64,
+    /// Surface area of the result, mm².
+    pub area_mm2: f64,
+    /// Stage timings.
+    pub timings: Timings,
+}
+
+/// A template and how it was made.
+#[derive(Debug, Clone)]
+pub struct TemplateResult {
+    /// The template mesh (closed, manifold, outward, no self-intersections).
+    pub mesh: Mesh,
+    /// The construction report.
+    pub report: TemplateReport,
+    /// Landmarks snapped to template vertices ([`snap_landmarks`]); empty unless attached.
+    pub landmarks: Vec<Landmark>,
+}
+
+impl TemplateResult {
+    /// Snap named points (world mm) to the nearest template vertices and keep them as landmarks.
+    pub fn attach_landmarks(&mut self, points: &[(String, DVec3)]) -> Result<()> {
+        self.landmarks = snap_landmarks(&self.mesh, points)?;
+        Ok(())
+    }
+}
+
+/// Each named point (world mm) snapped to the nearest vertex of `mesh` (ties: the lower index),
+/// with the snapping distance.
+///
+/// Errors: [`ErrorKind::InvalidMesh`] for a mesh without vertices,
+/// [`ErrorKind::InvalidInput`] for a non-finite point or an empty name.
+pub fn snap_landmarks(mesh: &Mesh, points: &[(String, DVec3)]) -> Result<Vec<Landmark>> {
+    if mesh.n_vertices() == 0 && !points.is_empty() {
+        return Err(Error::invalid_mesh(
+            "the mesh has no vertex to snap landmarks to",
+        ));
+    }
+    points
+        .iter()
+        .map(|(name, p)| {
+            if name.trim().is_empty() {
+                return Err(Error::invalid_input("a landmark has an empty name"));
+            }
+            if !p.is_finite() {
+                return Err(Error::invalid_input(format!(
+                    "landmark \"{name}\" has a non-finite coordinate"
+                )));
+            }
+            let (vi, d) = mesh
+                .positions()
+                .iter()
+                .enumerate()
+                .map(|(i, q)| (i, (*q - *p).length()))
+                .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+                .expect("checked non-empty above");
+            Ok(Landmark {
+                name: name.clone(),
+                vertex: vi as u32,
+                snap_distance: d,
+            })
+        })
+        .collect()
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Build a template from the voxels of `volume` that `selector` picks (see the module docs).
+///
+/// Errors: [`ErrorKind::InvalidImage`] when the selection is empty;
+/// [`ErrorKind::InvalidInput`] for bad options; [`ErrorKind::InvalidMesh`] when the surface has
+/// an unexpected genus or the result self-intersects; [`ErrorKind::Numerical`] on internal
+/// failures.
+pub fn build_template(
+    volume: &Volume<f32>,
+    selector: &LabelSelector,
+    opts: &TemplateOptions,
+) -> Result<TemplateResult> {
+    let mask = select(volume, selector);
+    if !mask.data().iter().any(|&v| v != 0) {
+        return Err(Error::invalid_image(format!(
+            "{selector} is absent/empty: no voxel of the image is selected; check the label value"
+        )));
+    }
+    build_template_from_mask(&mask, opts)
+}
+
+/// [`build_template`] for a 0/1 mask (voxels ≠ 0 are the organ).
+pub fn build_template_from_mask(mask: &Volume<u8>, opts: &TemplateOptions) -> Result<TemplateResult> {
+    opts.check()?;
+    let t0 = Instant::now();
+    let sp = mask.spacing();
+    let pad: [usize; 3] =
+        std::array::from_fn(|a| smooth::kernel_radius(opts.smoothing_sigma_mm / sp[a]) + 2);
+    let cropped = smooth::crop_to_mask(mask, pad).ok_or_else(|| {
+        Error::invalid_image("the mask is empty: no voxel is set, there is no surface to extract")
+    })?;
+    let raw = extract(&cropped, 0.5)?;
+    let genus_unsmoothed = components::split_components(&raw)?
+        .first()
+        .and_then(|m| analyze(m).genus);
+    drop(raw);
+    let field = smooth::gaussian_smooth(&cropped, opts.smoothing_sigma_mm)?;
+    let smooth_ms = ms(t0);
+    let mut r = surface_from_field(&field, 0.5, opts)?;
+    r.report.genus_unsmoothed = genus_unsmoothed;
+    r.report.timings.smooth_ms = smooth_ms;
+    Ok(r)
+}
+
+/// Steps 3–6 of the pipeline on a scalar field: the surface of {field > iso}, its largest
+/// component, decimated and remeshed to `opts.target_vertices`. The field is used as given (no
+/// smoothing; `opts.smoothing_sigma_mm` is only recorded).
+pub fn surface_from_field(field: &Volume<f32>, iso: f32, opts: &TemplateOptions) -> Result<TemplateResult> {
+    opts.check()?;
+    let t1 = Instant::now();
+    let dense_all = extract(field, iso)?;
+    let parts = components::split_components(&dense_all)?;
+    drop(dense_all);
+    let n_components = parts.len();
+    let mut parts = parts.into_iter();
+    let dense = parts
+        .next()
+        .ok_or_else(|| Error::invalid_image("the extracted surface is empty"))?;
+    let discarded: Vec<usize> = parts.map(|m| m.n_vertices()).collect();
+    let dense_report = analyze(&dense);
+    let genus = dense_report.genus.ok_or_else(|| {
+        Error::new(
+            ErrorKind::Numerical,
+            "the extracted surface is not a closed oriented manifold (a bug in extraction)",
+        )
+    })?;
+    if let Some(g) = opts.expected_genus {
+        if g != genus {
+            return Err(Error::invalid_mesh(format!(
+                "the extracted surface has genus {genus}, expected {g}: the label has spurious \
+                 handles or holes; increase smoothing_sigma_mm (now {} mm) or clean the \
+                 segmentation",
+                opts.smoothing_sigma_mm
+            )));
+        }
+    }
+    let extracted = StageQuality::of(&dense);
+    let extract_ms = ms(t1);
+
+    let t2 = Instant::now();
+    let k = opts.target_vertices;
+    let mut decimated = None;
+    let mut fallback = None;
+    let mut start = dense.clone();
+    if opts.decimate && dense.n_vertices() > k {
+        let d = decimate::decimate(&dense, k, genus, 1.0)?;
+        let rd = analyze(&d);
+        if rd.genus == Some(genus) && rd.consistently_oriented && rd.outward {
+            decimated = Some(StageQuality::of(&d));
+            start = d;
+        } else {
+            fallback = Some(format!(
+                "meshoptimizer's result was not a closed outward manifold of genus {genus} \
+                 (genus {:?}, {} boundary and {} non-manifold edges); remeshed the dense surface",
+                rd.genus, rd.boundary_edges, rd.non_manifold_edges
+            ));
+        }
+    }
+    let decimate_ms = ms(t2);
+
+    let t3 = Instant::now();
+    let (mesh, remesh_report) = if opts.remesh {
+        let ro = RemeshOptions {
+            target_vertices: k,
+            iterations: opts.remesh_iterations,
+            ..RemeshOptions::default()
+        };
+        let (m, rep) = remesh(&start, &dense, &ro)?;
+        (m, Some(rep))
+    } else {
+        (start, None)
+    };
+    let remesh_ms = ms(t3);
+
+    let t4 = Instant::now();
+    let fin = analyze(&mesh);
+    if fin.genus != Some(genus) || !fin.consistently_oriented || !fin.outward {
+        return Err(Error::new(
+            ErrorKind::Numerical,
+            format!(
+                "the template lost its topology (genus {genus} → {:?}); this is a bug",
+                fin.genus
+            ),
+        ));
+    }
+    let si = count_self_intersections(&mesh);
+    if si > 0 {
+        return Err(Error::invalid_mesh(format!(
+            "the template has {si} self-intersecting face pairs after remeshing; the surface has \
+             parts thinner than the edge length — request more vertices or smooth more"
+        )));
+    }
+    let check_ms = ms(t4);
+    let report = TemplateReport {
+        options: opts.clone(),
+        genus_unsmoothed: None,
+        genus,
+        components: n_components,
+        discarded_component_vertices: discarded,
+        extracted,
+        decimated,
+        decimation_fallback: fallback,
+        result: StageQuality::of(&mesh),
+        remesh: remesh_report,
+        self_intersections: si,
+        volume_mm3: fin.signed_volume,
+        area_mm2: fin.area,
+        timings: Timings {
+            smooth_ms: 0.0,
+            extract_ms,
+            decimate_ms,
+            remesh_ms,
+            check_ms,
+        },
+    };
+    Ok(TemplateResult {
+        mesh,
+        report,
+        landmarks: Vec::new(),
+    })
+}

@@ -1,0 +1,73 @@
+//! Templates from the nine VerSe verse004 vertebrae (labels 16–24, 1×1×2 mm) at 3000 vertices:
+//! each is closed, manifold, genus 1 (after smoothing), within 5 % of the requested count, of
+//! regular edge lengths (CV ≤ 0.25), free of self-intersections, and covers its own label with
+//! Dice ≥ 0.90 on the scan's grid.
+
+use lapshape::image::label::LabelSelector;
+use lapshape::io::image::read_image;
+use lapshape::mesh::checks::analyze;
+use lapshape::mesh::self_intersections::count_self_intersections;
+use lapshape::template::{build_template, TemplateOptions};
+use lapshape::voxelize::voxelize_like;
+use lapshape::Volume;
+
+const SEG: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../data/verse004-thoracolumbar/sub-verse004_seg-vert_msk.nii.gz"
+);
+
+fn dice(a: &Volume<u8>, b: &[bool]) -> f64 {
+    let (mut ab, mut na, mut nb) = (0usize, 0usize, 0usize);
+    for (&x, &y) in a.data().iter().zip(b) {
+        ab += (x != 0 && y) as usize;
+        na += (x != 0) as usize;
+        nb += y as usize;
+    }
+    2.0 * ab as f64 / (na + nb) as f64
+}
+
+#[test]
+fn every_verse_vertebra_gives_a_regular_genus_one_template() {
+    let img = read_image(std::path::Path::new(SEG)).unwrap().volume;
+    let opts = TemplateOptions {
+        target_vertices: 3000,
+        ..TemplateOptions::default()
+    };
+    for label in 16..=24 {
+        let t = std::time::Instant::now();
+        let sel = LabelSelector::Label(label as f64);
+        let r = build_template(&img, &sel, &opts).unwrap();
+        let m = &r.mesh;
+        let rep = analyze(m);
+        let truth: Vec<bool> = img.data().iter().map(|&v| sel.matches(v)).collect();
+        let d = dice(&voxelize_like(m, &img).unwrap(), &truth);
+        let q = &r.report;
+        eprintln!(
+            "label {label}: genus raw {:?} → {}, comps {} {:?}, V {} → dec {:?} → {}, CV {:.3} → {:.3}, \
+             min angle {:.2}° → {:.2}°, Dice {d:.4}, {:.2} s ({:?})",
+            q.genus_unsmoothed,
+            q.genus,
+            q.components,
+            q.discarded_component_vertices,
+            q.extracted.vertices,
+            q.decimated.as_ref().map(|s| s.vertices),
+            m.n_vertices(),
+            q.extracted.edges.cv,
+            q.result.edges.cv,
+            q.extracted.min_angle_deg,
+            q.result.min_angle_deg,
+            t.elapsed().as_secs_f64(),
+            q.timings,
+        );
+        assert!(rep.closed && rep.edge_manifold && rep.vertex_manifold, "label {label}");
+        assert!(rep.consistently_oriented && rep.outward, "label {label}");
+        assert_eq!(rep.genus, Some(1), "label {label}");
+        assert_eq!(rep.components, 1, "label {label}");
+        let dv = (m.n_vertices() as f64 / 3000.0 - 1.0).abs();
+        assert!(dv <= 0.05, "label {label}: {} vertices", m.n_vertices());
+        assert!(q.result.edges.cv <= 0.25, "label {label}: CV {}", q.result.edges.cv);
+        assert!(q.result.edges.cv < q.extracted.edges.cv, "label {label}");
+        assert_eq!(count_self_intersections(m), 0, "label {label}");
+        assert!(d >= 0.90, "label {label}: Dice {d}");
+    }
+}
