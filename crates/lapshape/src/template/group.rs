@@ -171,13 +171,22 @@ fn sample(mask: &Volume<u8>, q: DVec3) -> f32 {
 
 /// Resample `mask` through `ref_to_subject` (reference world → subject world) onto the grid
 /// (`dims`, `affine`), taking every `stride`-th voxel along each axis (others 0).
-fn resample(mask: &Volume<u8>, ref_to_subject: DMat4, dims: [usize; 3], affine: DMat4) -> Vec<f32> {
+fn resample(
+    mask: &Volume<u8>,
+    ref_to_subject: DMat4,
+    dims: [usize; 3],
+    affine: DMat4,
+    stride: usize,
+) -> Vec<f32> {
     let to_vox = mask.world_to_voxel_affine() * ref_to_subject * affine;
     let [nx, ny, nz] = dims;
     let mut out = vec![0f32; nx * ny * nz];
     out.par_chunks_mut(nx * ny).enumerate().for_each(|(k, slab)| {
-        for j in 0..ny {
-            for i in 0..nx {
+        if k % stride != 0 {
+            return;
+        }
+        for j in (0..ny).step_by(stride) {
+            for i in (0..nx).step_by(stride) {
                 let q = to_vox.transform_point3(DVec3::new(i as f64, j as f64, k as f64));
                 slab[i + nx * j] = sample(mask, q);
             }
@@ -350,7 +359,7 @@ pub fn group_template(subjects: &[Volume<u8>], opts: &GroupOptions) -> Result<Gr
     let n = ((hi - lo) / h).ceil();
     let dims = [n.x as usize + 1, n.y as usize + 1, n.z as usize + 1];
     let grid_affine = DMat4::from_translation(lo) * DMat4::from_scale(DVec3::splat(h));
-    let ref_field = resample(rmask, DMat4::IDENTITY, dims, grid_affine);
+    let ref_field = resample(rmask, DMat4::IDENTITY, dims, grid_affine, 1);
     let cands = proper_signed_permutations();
 
     let mut sum = vec![0f64; ref_field.len()];
@@ -378,7 +387,7 @@ pub fn group_template(subjects: &[Volume<u8>], opts: &GroupOptions) -> Result<Gr
             let scores: Vec<f64> = maps
                 .iter()
                 .map(|&map| {
-                    let f = resample(mask, map, dims, grid_affine);
+                    let f = resample(mask, map, dims, grid_affine, 2);
                     dice_strided(&f, &ref_field, dims, 2)
                 })
                 .collect();
@@ -389,7 +398,7 @@ pub fn group_template(subjects: &[Volume<u8>], opts: &GroupOptions) -> Result<Gr
                 .filter(|&c| c != best)
                 .map(|c| scores[c])
                 .fold(0.0, f64::max);
-            let f = resample(mask, maps[best], dims, grid_affine);
+            let f = resample(mask, maps[best], dims, grid_affine, 1);
             (maps[best], f, scores[best], runner)
         };
         for (acc, v) in sum.iter_mut().zip(&field) {

@@ -50,7 +50,10 @@ pub use group::{group_template, GroupOptions, GroupReport, GroupResult, Referenc
 pub use remesh::{remesh, target_edge_length, RemeshOptions, RemeshReport};
 
 /// Default smoothing σ in mm (see the module docs).
-pub const DEFAULT_SIGMA_MM: f64 = 1.0;
+pub const DEFAULT_SIGMA_MM: f64 = 1.5;
+
+/// Step by which σ grows while searching for the expected genus, mm.
+pub const SIGMA_STEP_MM: f64 = 0.25;
 
 /// Parameters of template construction (serde: every field optional in TOML/JSON).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -66,8 +69,11 @@ pub struct TemplateOptions {
     pub remesh: bool,
     /// Remeshing rounds per pass.
     pub remesh_iterations: usize,
-    /// When set, an extracted surface of another genus is an error (e.g. 1 for a vertebra).
+    /// When set, σ is increased in steps of [`SIGMA_STEP_MM`] up to `max_sigma_mm` until the
+    /// largest component has this genus (e.g. 1 for a vertebra); if none does, an error.
     pub expected_genus: Option<u32>,
+    /// Largest σ tried when searching for `expected_genus`, mm.
+    pub max_sigma_mm: f64,
 }
 
 impl Default for TemplateOptions {
@@ -79,6 +85,7 @@ impl Default for TemplateOptions {
             remesh: true,
             remesh_iterations: RemeshOptions::default().iterations,
             expected_genus: None,
+            max_sigma_mm: 3.0,
         }
     }
 }
@@ -96,6 +103,12 @@ impl TemplateOptions {
             return Err(Error::invalid_input(format!(
                 "smoothing_sigma_mm must be a non-negative number of mm, got {}",
                 self.smoothing_sigma_mm
+            )));
+        }
+        if !(self.max_sigma_mm.is_finite() && self.max_sigma_mm >= 0.0) {
+            return Err(Error::invalid_input(format!(
+                "max_sigma_mm must be a non-negative number of mm, got {}",
+                self.max_sigma_mm
             )));
         }
         if self.remesh && self.remesh_iterations == 0 {
@@ -160,6 +173,9 @@ pub struct TemplateReport {
     pub genus_unsmoothed: Option<u32>,
     /// Genus of the kept component after smoothing.
     pub genus: u32,
+    /// The smoothing σ actually used, mm (larger than the option's when the genus search
+    /// raised it).
+    pub sigma_used_mm: f64,
     /// Connected components of the extracted surface.
     pub components: usize,
     /// Vertex counts of the discarded (smaller) components, largest first.
@@ -270,8 +286,13 @@ pub fn build_template_from_mask(mask: &Volume<u8>, opts: &TemplateOptions) -> Re
     opts.check()?;
     let t0 = Instant::now();
     let sp = mask.spacing();
-    let pad: [usize; 3] =
-        std::array::from_fn(|a| smooth::kernel_radius(opts.smoothing_sigma_mm / sp[a]) + 2);
+    let max_sigma = opts.max_sigma_mm.max(opts.smoothing_sigma_mm);
+    let pad_sigma = if opts.expected_genus.is_some() {
+        max_sigma
+    } else {
+        opts.smoothing_sigma_mm
+    };
+    let pad: [usize; 3] = std::array::from_fn(|a| smooth::kernel_radius(pad_sigma / sp[a]) + 2);
     let cropped = smooth::crop_to_mask(mask, pad).ok_or_else(|| {
         Error::invalid_image("the mask is empty: no voxel is set, there is no surface to extract")
     })?;
@@ -280,49 +301,100 @@ pub fn build_template_from_mask(mask: &Volume<u8>, opts: &TemplateOptions) -> Re
         .first()
         .and_then(|m| analyze(m).genus);
     drop(raw);
-    let field = smooth::gaussian_smooth(&cropped, opts.smoothing_sigma_mm)?;
-    let smooth_ms = ms(t0);
-    let mut r = surface_from_field(&field, 0.5, opts)?;
-    r.report.genus_unsmoothed = genus_unsmoothed;
-    r.report.timings.smooth_ms = smooth_ms;
-    Ok(r)
+    let mut sigma = opts.smoothing_sigma_mm;
+    let mut tried = Vec::new();
+    loop {
+        let field = smooth::gaussian_smooth(&cropped, sigma)?;
+        let surf = largest_surface(&field, 0.5)?;
+        tried.push((sigma, surf.genus));
+        let ok = opts.expected_genus.is_none_or(|g| g == surf.genus);
+        if ok {
+            let smooth_ms = ms(t0);
+            let mut r = finish_template(surf, sigma, opts)?;
+            r.report.genus_unsmoothed = genus_unsmoothed;
+            r.report.timings.smooth_ms = smooth_ms - r.report.timings.extract_ms;
+            return Ok(r);
+        }
+        if sigma + SIGMA_STEP_MM > max_sigma + 1e-9 {
+            let list: Vec<String> = tried
+                .iter()
+                .map(|(s, g)| format!("σ {s} mm → genus {g}"))
+                .collect();
+            return Err(Error::invalid_mesh(format!(
+                "no smoothing up to max_sigma_mm = {max_sigma} mm gives the expected genus {} \
+                 ({}): the label has handles or holes the template should not have; clean the \
+                 segmentation or raise max_sigma_mm",
+                opts.expected_genus.unwrap_or(0),
+                list.join(", ")
+            )));
+        }
+        sigma += SIGMA_STEP_MM;
+    }
 }
 
-/// Steps 3–6 of the pipeline on a scalar field: the surface of {field > iso}, its largest
-/// component, decimated and remeshed to `opts.target_vertices`. The field is used as given (no
-/// smoothing; `opts.smoothing_sigma_mm` is only recorded).
-pub fn surface_from_field(field: &Volume<f32>, iso: f32, opts: &TemplateOptions) -> Result<TemplateResult> {
-    opts.check()?;
+/// The largest component of an extracted surface and what was discarded.
+struct Surface {
+    dense: Mesh,
+    genus: u32,
+    components: usize,
+    discarded: Vec<usize>,
+    extract_ms: f64,
+}
+
+fn largest_surface(field: &Volume<f32>, iso: f32) -> Result<Surface> {
     let t1 = Instant::now();
     let dense_all = extract(field, iso)?;
     let parts = components::split_components(&dense_all)?;
     drop(dense_all);
-    let n_components = parts.len();
+    let components = parts.len();
     let mut parts = parts.into_iter();
     let dense = parts
         .next()
         .ok_or_else(|| Error::invalid_image("the extracted surface is empty"))?;
     let discarded: Vec<usize> = parts.map(|m| m.n_vertices()).collect();
-    let dense_report = analyze(&dense);
-    let genus = dense_report.genus.ok_or_else(|| {
+    let genus = analyze(&dense).genus.ok_or_else(|| {
         Error::new(
             ErrorKind::Numerical,
             "the extracted surface is not a closed oriented manifold (a bug in extraction)",
         )
     })?;
+    Ok(Surface {
+        dense,
+        genus,
+        components,
+        discarded,
+        extract_ms: ms(t1),
+    })
+}
+
+/// Steps 3–6 of the pipeline on a scalar field: the surface of {field > iso}, its largest
+/// component, decimated and remeshed to `opts.target_vertices`. The field is used as given (no
+/// smoothing; `opts.smoothing_sigma_mm` is only recorded). With `opts.expected_genus` set, a
+/// surface of another genus is an [`ErrorKind::InvalidMesh`] error.
+pub fn surface_from_field(field: &Volume<f32>, iso: f32, opts: &TemplateOptions) -> Result<TemplateResult> {
+    opts.check()?;
+    let surf = largest_surface(field, iso)?;
     if let Some(g) = opts.expected_genus {
-        if g != genus {
+        if g != surf.genus {
             return Err(Error::invalid_mesh(format!(
-                "the extracted surface has genus {genus}, expected {g}: the label has spurious \
-                 handles or holes; increase smoothing_sigma_mm (now {} mm) or clean the \
-                 segmentation",
-                opts.smoothing_sigma_mm
+                "the extracted surface has genus {}, expected {g}: the image has spurious handles \
+                 or holes; smooth more or clean the segmentation",
+                surf.genus
             )));
         }
     }
-    let extracted = StageQuality::of(&dense);
-    let extract_ms = ms(t1);
+    finish_template(surf, opts.smoothing_sigma_mm, opts)
+}
 
+fn finish_template(surf: Surface, sigma_used: f64, opts: &TemplateOptions) -> Result<TemplateResult> {
+    let Surface {
+        dense,
+        genus,
+        components: n_components,
+        discarded,
+        extract_ms,
+    } = surf;
+    let extracted = StageQuality::of(&dense);
     let t2 = Instant::now();
     let k = opts.target_vertices;
     let mut decimated = None;
@@ -381,6 +453,7 @@ pub fn surface_from_field(field: &Volume<f32>, iso: f32, opts: &TemplateOptions)
         options: opts.clone(),
         genus_unsmoothed: None,
         genus,
+        sigma_used_mm: sigma_used,
         components: n_components,
         discarded_component_vertices: discarded,
         extracted,
