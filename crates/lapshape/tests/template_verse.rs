@@ -71,3 +71,41 @@ fn every_verse_vertebra_gives_a_regular_genus_one_template() {
         assert!(d >= 0.90, "label {label}: Dice {d}");
     }
 }
+
+#[test]
+fn the_genus_search_raises_sigma_until_the_vertebra_has_genus_one() {
+    // Label 20 keeps spurious handles at σ = 1 mm (genus 2, measured); asking for genus 1 makes
+    // build_template raise σ in 0.25 mm steps until the handles close (at 1.5 mm, measured).
+    let img = read_image(std::path::Path::new(SEG)).unwrap().volume;
+    let sel = LabelSelector::Label(20.0);
+    let base = TemplateOptions {
+        smoothing_sigma_mm: 1.0,
+        decimate: false,
+        remesh: false,
+        ..TemplateOptions::default()
+    };
+    let plain = build_template(&img, &sel, &base).unwrap();
+    assert!(plain.report.genus > 1, "genus {}", plain.report.genus);
+    assert_eq!(plain.report.sigma_used_mm, 1.0);
+    let searched = TemplateOptions {
+        expected_genus: Some(1),
+        ..base.clone()
+    };
+    let r = build_template(&img, &sel, &searched).unwrap();
+    assert_eq!(r.report.genus, 1);
+    assert_eq!(analyze(&r.mesh).genus, Some(1));
+    assert!(r.report.sigma_used_mm > 1.0 && r.report.sigma_used_mm <= 3.0);
+    // A genus no smoothing can reach is an error that names the tried values.
+    let impossible = TemplateOptions {
+        expected_genus: Some(5),
+        max_sigma_mm: 1.5,
+        ..base
+    };
+    let e = build_template(&img, &sel, &impossible).unwrap_err();
+    assert_eq!(e.kind(), lapshape::ErrorKind::InvalidMesh);
+    assert!(e.message().contains("σ 1.5 mm"), "{}", e.message());
+    // An absent label is an image error.
+    let e = build_template(&img, &LabelSelector::Label(99.0), &TemplateOptions::default())
+        .unwrap_err();
+    assert_eq!(e.kind(), lapshape::ErrorKind::InvalidImage);
+}

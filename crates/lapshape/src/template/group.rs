@@ -66,6 +66,9 @@ pub struct GroupOptions {
     pub refine_rounds: usize,
     /// Stop refining when the mean moves less than this (RMS over vertices), mm.
     pub refine_tolerance_mm: f64,
+    /// Fits whose Dice against their subject is below this are left out of the average (a
+    /// failed fit would distort the mean; reported per round).
+    pub refine_min_dice: f64,
     /// Configuration of the refinement fits.
     pub fit: FitConfig,
 }
@@ -79,6 +82,7 @@ impl Default for GroupOptions {
             spacing_mm: None,
             refine_rounds: 0,
             refine_tolerance_mm: 0.1,
+            refine_min_dice: 0.8,
             fit: FitConfig::default(),
         }
     }
@@ -110,6 +114,8 @@ pub struct RefineRound {
     pub max_change_mm: f64,
     /// Dice (on each subject's grid) of every fit of this round's input template.
     pub fit_dice: Vec<f64>,
+    /// Subjects left out of this round's average (fit Dice below `refine_min_dice`).
+    pub excluded: Vec<usize>,
     /// Whether the round's mean was kept.
     pub accepted: bool,
 }
@@ -129,6 +135,12 @@ pub struct GroupReport {
     pub refine: Vec<RefineRound>,
     /// Why refinement stopped early, if it did.
     pub refine_stopped: Option<String>,
+    /// Wall-clock time of the alignment and averaging, ms.
+    pub align_ms: f64,
+    /// Wall-clock time of extraction and remeshing of the mean image, ms.
+    pub surface_ms: f64,
+    /// Wall-clock time of the refinement, ms.
+    pub refine_ms: f64,
     /// Quality of the final template after refinement (equals the template report's result
     /// without refinement).
     pub refined: Option<StageQuality>,
@@ -323,6 +335,7 @@ pub fn group_template(subjects: &[Volume<u8>], opts: &GroupOptions) -> Result<Gr
             opts.refine_tolerance_mm
         )));
     }
+    let t_align = std::time::Instant::now();
     let moments = subjects
         .iter()
         .enumerate()
@@ -417,8 +430,11 @@ pub fn group_template(subjects: &[Volume<u8>], opts: &GroupOptions) -> Result<Gr
     let ns = subjects.len() as f64;
     let mean_data: Vec<f32> = sum.iter().map(|&v| (v / ns) as f32).collect();
     let mean_image = Volume::new(dims, mean_data, grid_affine)?;
+    let align_ms = t_align.elapsed().as_secs_f64() * 1e3;
+    let t_surface = std::time::Instant::now();
     let smoothed = smooth::gaussian_smooth(&mean_image, opts.template.smoothing_sigma_mm)?;
     let mut template = surface_from_field(&smoothed, 0.5, &opts.template)?;
+    let surface_ms = t_surface.elapsed().as_secs_f64() * 1e3;
 
     let mut report = GroupReport {
         reference,
@@ -427,11 +443,16 @@ pub fn group_template(subjects: &[Volume<u8>], opts: &GroupOptions) -> Result<Gr
         spacing_mm: h,
         refine: Vec::new(),
         refine_stopped: None,
+        align_ms,
+        surface_ms,
+        refine_ms: 0.0,
         refined: None,
     };
     if opts.refine_rounds > 0 {
+        let t_refine = std::time::Instant::now();
         refine(&mut template, subjects, opts, &mut report)?;
         report.refined = Some(StageQuality::of(&template.mesh));
+        report.refine_ms = t_refine.elapsed().as_secs_f64() * 1e3;
     }
     Ok(GroupResult {
         template,
@@ -502,13 +523,34 @@ fn refine(
             .collect::<Result<Vec<f64>>>()?;
         let nv = cur.n_vertices();
         let mut acc = vec![DVec3::ZERO; nv];
-        for f in &fits {
+        let excluded: Vec<usize> = (0..fits.len())
+            .filter(|&i| fit_dice[i] < opts.refine_min_dice)
+            .collect();
+        let used: Vec<&Mesh> = (0..fits.len())
+            .filter(|i| !excluded.contains(i))
+            .map(|i| &fits[i])
+            .collect();
+        if used.is_empty() {
+            report.refine.push(RefineRound {
+                rms_change_mm: 0.0,
+                max_change_mm: 0.0,
+                fit_dice,
+                excluded,
+                accepted: false,
+            });
+            report.refine_stopped = Some(format!(
+                "no fit reached Dice {}; kept the template",
+                opts.refine_min_dice
+            ));
+            break;
+        }
+        for f in &used {
             let (s, r, t) = procrustes_similarity(f.positions(), cur.positions())?;
             for (a, p) in acc.iter_mut().zip(f.positions()) {
                 *a += r * *p * s + t;
             }
         }
-        let mean: Vec<DVec3> = acc.iter().map(|a| *a / fits.len() as f64).collect();
+        let mean: Vec<DVec3> = acc.iter().map(|a| *a / used.len() as f64).collect();
         let d2: Vec<f64> = mean
             .iter()
             .zip(cur.positions())
@@ -527,6 +569,7 @@ fn refine(
             rms_change_mm: rms,
             max_change_mm: max,
             fit_dice,
+            excluded,
             accepted: ok,
         });
         if !ok {
