@@ -66,7 +66,11 @@ fn nine_vertebrae_give_a_genus_one_group_template_that_fits_back() {
         assert!(s.dice > 0.6, "{s:?}");
     }
     // The mean shape image is a fraction in [0, 1].
-    assert!(g.mean_image.data().iter().all(|&v| (0.0..=1.0 + 1e-6).contains(&v)));
+    assert!(g
+        .mean_image
+        .data()
+        .iter()
+        .all(|&v| (0.0..=1.0 + 1e-6).contains(&v)));
     let round = &g.report.refine[0];
     assert_eq!(round.fit_dice.len(), 9);
     // Label 20's mask carries a thinly attached extra piece (its unsmoothed surface has genus

@@ -62,6 +62,11 @@ fn c2_phantom_rebuilt_from_its_voxels_has_genus_three() {
     assert_eq!(lm[0].name, "dens_tip");
     assert!(lm[0].snap_distance < 1.5, "{}", lm[0].snap_distance);
     let tz = r.mesh.positions()[lm[0].vertex as usize].z;
-    let zmax = r.mesh.positions().iter().map(|p| p.z).fold(f64::MIN, f64::max);
+    let zmax = r
+        .mesh
+        .positions()
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::MIN, f64::max);
     assert!(zmax - tz < 1.0);
 }

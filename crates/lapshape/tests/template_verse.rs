@@ -59,13 +59,20 @@ fn every_verse_vertebra_gives_a_regular_genus_one_template() {
             t.elapsed().as_secs_f64(),
             q.timings,
         );
-        assert!(rep.closed && rep.edge_manifold && rep.vertex_manifold, "label {label}");
+        assert!(
+            rep.closed && rep.edge_manifold && rep.vertex_manifold,
+            "label {label}"
+        );
         assert!(rep.consistently_oriented && rep.outward, "label {label}");
         assert_eq!(rep.genus, Some(1), "label {label}");
         assert_eq!(rep.components, 1, "label {label}");
         let dv = (m.n_vertices() as f64 / 3000.0 - 1.0).abs();
         assert!(dv <= 0.05, "label {label}: {} vertices", m.n_vertices());
-        assert!(q.result.edges.cv <= 0.25, "label {label}: CV {}", q.result.edges.cv);
+        assert!(
+            q.result.edges.cv <= 0.25,
+            "label {label}: CV {}",
+            q.result.edges.cv
+        );
         assert!(q.result.edges.cv < q.extracted.edges.cv, "label {label}");
         assert_eq!(count_self_intersections(m), 0, "label {label}");
         assert!(d >= 0.90, "label {label}: Dice {d}");
@@ -105,7 +112,11 @@ fn the_genus_search_raises_sigma_until_the_vertebra_has_genus_one() {
     assert_eq!(e.kind(), lapshape::ErrorKind::InvalidMesh);
     assert!(e.message().contains("σ 1.5 mm"), "{}", e.message());
     // An absent label is an image error.
-    let e = build_template(&img, &LabelSelector::Label(99.0), &TemplateOptions::default())
-        .unwrap_err();
+    let e = build_template(
+        &img,
+        &LabelSelector::Label(99.0),
+        &TemplateOptions::default(),
+    )
+    .unwrap_err();
     assert_eq!(e.kind(), lapshape::ErrorKind::InvalidImage);
 }

@@ -193,17 +193,19 @@ fn resample(
     let to_vox = mask.world_to_voxel_affine() * ref_to_subject * affine;
     let [nx, ny, nz] = dims;
     let mut out = vec![0f32; nx * ny * nz];
-    out.par_chunks_mut(nx * ny).enumerate().for_each(|(k, slab)| {
-        if k % stride != 0 {
-            return;
-        }
-        for j in (0..ny).step_by(stride) {
-            for i in (0..nx).step_by(stride) {
-                let q = to_vox.transform_point3(DVec3::new(i as f64, j as f64, k as f64));
-                slab[i + nx * j] = sample(mask, q);
+    out.par_chunks_mut(nx * ny)
+        .enumerate()
+        .for_each(|(k, slab)| {
+            if k % stride != 0 {
+                return;
             }
-        }
-    });
+            for j in (0..ny).step_by(stride) {
+                for i in (0..nx).step_by(stride) {
+                    let q = to_vox.transform_point3(DVec3::new(i as f64, j as f64, k as f64));
+                    slab[i + nx * j] = sample(mask, q);
+                }
+            }
+        });
     let _ = nz;
     out
 }
@@ -289,9 +291,17 @@ pub fn procrustes_similarity(src: &[DVec3], dst: &[DVec3]) -> Result<(f64, DMat3
     }
     // SVD of cov via the eigen-decomposition of covᵀcov: cov = U Σ Vᵀ.
     let (ev, v) = symmetric_eigen(cov.transpose() * cov);
-    let sig = DVec3::new(ev.x.max(0.0).sqrt(), ev.y.max(0.0).sqrt(), ev.z.max(0.0).sqrt());
+    let sig = DVec3::new(
+        ev.x.max(0.0).sqrt(),
+        ev.y.max(0.0).sqrt(),
+        ev.z.max(0.0).sqrt(),
+    );
     let eps = 1e-12 * sig.x.max(f64::MIN_POSITIVE);
-    let u0 = if sig.x > eps { cov * v.x_axis / sig.x } else { DVec3::X };
+    let u0 = if sig.x > eps {
+        cov * v.x_axis / sig.x
+    } else {
+        DVec3::X
+    };
     let u1 = if sig.y > eps {
         cov * v.y_axis / sig.y
     } else {

@@ -282,7 +282,10 @@ pub fn build_template(
 }
 
 /// [`build_template`] for a 0/1 mask (voxels ≠ 0 are the organ).
-pub fn build_template_from_mask(mask: &Volume<u8>, opts: &TemplateOptions) -> Result<TemplateResult> {
+pub fn build_template_from_mask(
+    mask: &Volume<u8>,
+    opts: &TemplateOptions,
+) -> Result<TemplateResult> {
     opts.check()?;
     let t0 = Instant::now();
     let sp = mask.spacing();
@@ -371,7 +374,11 @@ fn largest_surface(field: &Volume<f32>, iso: f32) -> Result<Surface> {
 /// component, decimated and remeshed to `opts.target_vertices`. The field is used as given (no
 /// smoothing; `opts.smoothing_sigma_mm` is only recorded). With `opts.expected_genus` set, a
 /// surface of another genus is an [`ErrorKind::InvalidMesh`] error.
-pub fn surface_from_field(field: &Volume<f32>, iso: f32, opts: &TemplateOptions) -> Result<TemplateResult> {
+pub fn surface_from_field(
+    field: &Volume<f32>,
+    iso: f32,
+    opts: &TemplateOptions,
+) -> Result<TemplateResult> {
     opts.check()?;
     let surf = largest_surface(field, iso)?;
     if let Some(g) = opts.expected_genus {
@@ -386,7 +393,11 @@ pub fn surface_from_field(field: &Volume<f32>, iso: f32, opts: &TemplateOptions)
     finish_template(surf, opts.smoothing_sigma_mm, opts)
 }
 
-fn finish_template(surf: Surface, sigma_used: f64, opts: &TemplateOptions) -> Result<TemplateResult> {
+fn finish_template(
+    surf: Surface,
+    sigma_used: f64,
+    opts: &TemplateOptions,
+) -> Result<TemplateResult> {
     let Surface {
         dense,
         genus,

@@ -517,12 +517,15 @@ pub fn remesh(mesh: &Mesh, reference: &Mesh, opts: &RemeshOptions) -> Result<(Me
         )));
     }
     let rep = analyze(mesh);
-    let genus = rep.genus.filter(|_| rep.consistently_oriented).ok_or_else(|| {
-        Error::invalid_mesh(
+    let genus = rep
+        .genus
+        .filter(|_| rep.consistently_oriented)
+        .ok_or_else(|| {
+            Error::invalid_mesh(
             "remeshing needs a closed, consistently oriented 2-manifold (boundary, non-manifold \
              or inconsistently wound elements found)",
         )
-    })?;
+        })?;
     let k = opts.target_vertices;
     let surface = projection_surface(reference)?;
     let mut w = Work::new(mesh);
@@ -617,8 +620,7 @@ pub fn remesh(mesh: &Mesh, reference: &Mesh, opts: &RemeshOptions) -> Result<(Me
         .map(|&p| (surface.project_local_point(p, false).point - p).length())
         .reduce(|| 0.0, f64::max);
     let after = analyze(&out);
-    if after.genus != Some(genus) || !after.consistently_oriented || !after.outward && rep.outward
-    {
+    if after.genus != Some(genus) || !after.consistently_oriented || !after.outward && rep.outward {
         return Err(Error::new(
             ErrorKind::Numerical,
             format!(

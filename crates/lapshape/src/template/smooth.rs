@@ -108,14 +108,17 @@ pub fn gaussian_smooth(field: &Volume<f32>, sigma_mm: f64) -> Result<Volume<f32>
             .par_iter_mut()
             .enumerate()
             .for_each(|(idx, o)| {
-                let c = [idx % dims[0], (idx / dims[0]) % dims[1], idx / (dims[0] * dims[1])]
-                    [axis] as isize;
+                let c = [
+                    idx % dims[0],
+                    (idx / dims[0]) % dims[1],
+                    idx / (dims[0] * dims[1]),
+                ][axis] as isize;
                 let mut acc = 0f32;
                 for (t, wt) in w.iter().enumerate() {
                     let cc = c + t as isize - r;
                     if cc >= 0 && cc < n {
-                        acc += wt
-                            * src[(idx as isize + (t as isize - r) * stride as isize) as usize];
+                        acc +=
+                            wt * src[(idx as isize + (t as isize - r) * stride as isize) as usize];
                     }
                 }
                 *o = acc;
