@@ -22,8 +22,9 @@
 //! averaging) and runs the same steps 3–6 on it, optionally refining by fitting.
 //!
 //! # Default smoothing
-//! σ = 1 mm was chosen by measurement on the VerSe verse004 vertebrae (labels 16–24, 1×1×2 mm):
-//! see docs/template.md for the genus and Dice per σ.
+//! σ = 1.5 mm, the smallest σ (in 0.25 mm steps) that gives genus 1 for all nine VerSe verse004
+//! vertebrae (labels 16–24, 1×1×2 mm; at 1.0 and 1.25 mm label 20 keeps genus 2); dense-surface
+//! Dice against the labels 0.959–0.980. See docs/template.md for the genus and Dice per σ.
 
 pub mod components;
 pub mod decimate;

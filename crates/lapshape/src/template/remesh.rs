@@ -75,7 +75,7 @@ pub struct RemeshReport {
     pub passes: usize,
     /// Vertex count after each pass (before the exact adjustment).
     pub pass_vertices: Vec<usize>,
-    /// Edge splits, collapses and flips over all passes.
+    /// Edge splits performed over all passes.
     pub splits: usize,
     /// Edge collapses performed.
     pub collapses: usize,
