@@ -490,3 +490,40 @@ fn finish_template(
         landmarks: Vec::new(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn options_parse_from_partial_toml_and_reject_unknown_fields() {
+        let o: TemplateOptions =
+            toml::from_str("target_vertices = 1234\nexpected_genus = 1\n").unwrap();
+        assert_eq!(o.target_vertices, 1234);
+        assert_eq!(o.expected_genus, Some(1));
+        assert_eq!(o.smoothing_sigma_mm, DEFAULT_SIGMA_MM);
+        assert!(toml::from_str::<TemplateOptions>("target_vertex = 3").is_err());
+        let g: GroupOptions =
+            toml::from_str("reference = \"first\"\n[template]\ntarget_vertices = 500\n").unwrap();
+        assert_eq!(g.reference, ReferenceChoice::First);
+        assert_eq!(g.template.target_vertices, 500);
+        let back: GroupOptions = toml::from_str(&toml::to_string(&g).unwrap()).unwrap();
+        assert_eq!(back, g);
+        let bad = TemplateOptions {
+            smoothing_sigma_mm: -1.0,
+            ..TemplateOptions::default()
+        };
+        assert_eq!(bad.check().unwrap_err().kind(), ErrorKind::InvalidInput);
+    }
+
+    #[test]
+    fn landmarks_snap_to_the_nearest_vertex() {
+        let m = crate::fixtures::icosphere(2, 10.0, DVec3::ZERO);
+        let target = m.positions()[17];
+        let lm = snap_landmarks(&m, &[("a".into(), target * 1.05)]).unwrap();
+        assert_eq!(lm[0].vertex, 17);
+        assert!((lm[0].snap_distance - 0.5).abs() < 1e-9);
+        assert!(snap_landmarks(&m, &[("".into(), target)]).is_err());
+        assert!(snap_landmarks(&m, &[("b".into(), DVec3::NAN)]).is_err());
+    }
+}
