@@ -41,6 +41,7 @@ pub mod mesh;
 pub mod plot;
 pub mod schedule;
 pub mod synth;
+pub mod template;
 pub mod voxelize;
 
 pub use error::{Error, ErrorKind, Result, ResultExt};
