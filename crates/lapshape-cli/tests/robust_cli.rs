@@ -139,9 +139,8 @@ fn run_fit(case: &Case, t: &Path, i: &Path, extra: &[&str]) -> Output {
 fn nifti(dims: &[i16], sform: Option<[[f32; 4]; 3]>, data: &[u8]) -> Vec<u8> {
     let mut h = vec![0u8; 352];
     h[0..4].copy_from_slice(&348i32.to_le_bytes());
-    h[40..42].copy_from_slice(&(dims.len() as i16).to_le_bytes());
     for (i, d) in dims.iter().enumerate() {
-        h[42 + 2 * i..44 + 2 * i].copy_from_slice(&d.to_le_bytes());
+        h[40 + 2 * i..42 + 2 * i].copy_from_slice(&d.to_le_bytes());
     }
     h[70..72].copy_from_slice(&2i16.to_le_bytes());
     h[72..74].copy_from_slice(&8i16.to_le_bytes());
@@ -364,7 +363,7 @@ fn fit_non_manifold_template() {
 fn fit_nan_vertex_template() {
     fit_bad_template(
         "nan.off",
-        Some(b"OFF\n4 4 0\n0 0 0\n1 0 0\n0 nan 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n"),
+        Some(&b"OFF\n4 4 0\n0 0 0\n1 0 0\n0 nan 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n"[..]),
         None,
         2,
     );
@@ -388,7 +387,7 @@ fn fit_zero_area_template() {
 
 #[test]
 fn fit_empty_template_file() {
-    fit_bad_template("empty.stl", Some(b""), None, 2);
+    fit_bad_template("empty.stl", Some(&b""[..]), None, 2);
 }
 
 // ----- lapshape fit: bad images ---------------------------------------------------------------

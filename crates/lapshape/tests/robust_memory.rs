@@ -131,7 +131,8 @@ fn child(path: &Path) {
         Ok(()) => "OK".to_string(),
         Err(e) => format!("{:?}|{}", e.kind(), e),
     };
-    println!("ROBUST-CHILD {before} {after} {dt} {name} {msg}");
+    let line = format!("ROBUST-CHILD {before} {after} {dt} {name} {msg}");
+    std::fs::write(format!("{name}.report"), line).unwrap();
 }
 
 #[test]
@@ -161,7 +162,7 @@ fn huge_declared_sizes_are_rejected_without_allocating() {
             .output()
             .unwrap();
         let wall = t.elapsed().as_secs_f64();
-        let text = String::from_utf8_lossy(&out.stdout);
+        let text = std::fs::read_to_string(format!("{}.report", p.display())).unwrap_or_default();
         assert!(out.status.success(), "{name}: child failed: {text} {}", String::from_utf8_lossy(&out.stderr));
         let line = text
             .lines()
