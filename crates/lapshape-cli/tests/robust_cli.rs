@@ -125,7 +125,16 @@ fn assert_fails(case: &Case, o: &Output, code: i32, name: &str, inputs_before: &
 }
 
 fn fit_args<'a>(t: &'a Path, i: &'a Path, out: &'a Path) -> Vec<&'a str> {
-    vec!["fit", "--template", s(t), "--image", s(i), "-o", s(out), "-q"]
+    vec![
+        "fit",
+        "--template",
+        s(t),
+        "--image",
+        s(i),
+        "-o",
+        s(out),
+        "-q",
+    ]
 }
 
 fn run_fit(case: &Case, t: &Path, i: &Path, extra: &[&str]) -> Output {
@@ -167,7 +176,13 @@ fn nifti(dims: &[i16], sform: Option<[[f32; 4]; 3]>, data: &[u8]) -> Vec<u8> {
 fn info_fails(case: &Case, p: &Path, code: i32) {
     let before = case.inp_files();
     let o = lapshape(&["info", s(p)], None);
-    assert_fails(case, &o, code, p.file_name().unwrap().to_str().unwrap(), &before);
+    assert_fails(
+        case,
+        &o,
+        code,
+        p.file_name().unwrap().to_str().unwrap(),
+        &before,
+    );
 }
 
 #[test]
@@ -315,7 +330,11 @@ fn crc32(b: &[u8]) -> u32 {
     for &x in b {
         c ^= x as u32;
         for _ in 0..8 {
-            c = if c & 1 != 0 { (c >> 1) ^ 0xedb8_8320 } else { c >> 1 };
+            c = if c & 1 != 0 {
+                (c >> 1) ^ 0xedb8_8320
+            } else {
+                c >> 1
+            };
         }
     }
     !c
@@ -363,7 +382,9 @@ fn fit_non_manifold_template() {
 fn fit_nan_vertex_template() {
     fit_bad_template(
         "nan.off",
-        Some(&b"OFF\n4 4 0\n0 0 0\n1 0 0\n0 nan 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n"[..]),
+        Some(
+            &b"OFF\n4 4 0\n0 0 0\n1 0 0\n0 nan 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n"[..],
+        ),
         None,
         2,
     );
@@ -373,12 +394,7 @@ fn fit_nan_vertex_template() {
 fn fit_zero_area_template() {
     // A closed tetrahedron connectivity on four collinear points: every face has zero area.
     let m = Mesh::new(
-        vec![
-            DVec3::ZERO,
-            DVec3::X,
-            DVec3::X * 2.0,
-            DVec3::X * 3.0,
-        ],
+        vec![DVec3::ZERO, DVec3::X, DVec3::X * 2.0, DVec3::X * 3.0],
         vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
     )
     .unwrap();
@@ -418,7 +434,12 @@ fn fit_wrong_magic_image() {
 
 #[test]
 fn fit_4d_image() {
-    fit_bad_image("fourd.nii", &nifti(&[4, 2, 2, 2, 2], None, &[1; 16]), &[], 2);
+    fit_bad_image(
+        "fourd.nii",
+        &nifti(&[4, 2, 2, 2, 2], None, &[1; 16]),
+        &[],
+        2,
+    );
 }
 
 #[test]
@@ -428,18 +449,18 @@ fn fit_singular_affine_image() {
         [1.0, 0.0, 0.0, 0.0],
         [0.0, 0.0, 1.0, 0.0],
     ];
-    fit_bad_image("singular.nii", &nifti(&[3, 2, 2, 2], Some(rows), &[1; 8]), &[], 2);
+    fit_bad_image(
+        "singular.nii",
+        &nifti(&[3, 2, 2, 2], Some(rows), &[1; 8]),
+        &[],
+        2,
+    );
 }
 
 #[test]
 fn fit_empty_label_image() {
     let c = Case::new();
-    let v = Volume::new(
-        [8, 8, 8],
-        vec![0u8; 512],
-        DMat4::from_scale(DVec3::ONE),
-    )
-    .unwrap();
+    let v = Volume::new([8, 8, 8], vec![0u8; 512], DMat4::from_scale(DVec3::ONE)).unwrap();
     let p = c.image("zeros.nii", &v);
     let b = std::fs::read(p).unwrap();
     fit_bad_image("empty_label.nii", &b, &[], 2);
@@ -589,7 +610,11 @@ fn fit_report_equal_to_image_is_refused() {
     let before = c.inp_files();
     let o = run_fit(&c, &t, &img, &["--report", s(&img), "--force"]);
     assert_fails(&c, &o, 2, "target.nii.gz", &before);
-    assert_eq!(std::fs::read(&img).unwrap(), before_bytes, "input untouched");
+    assert_eq!(
+        std::fs::read(&img).unwrap(),
+        before_bytes,
+        "input untouched"
+    );
 }
 
 #[test]
@@ -603,7 +628,11 @@ fn fit_output_exists_without_force() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("fit.vtk") && err.contains("--force"), "{err}");
     assert_eq!(std::fs::read(&out).unwrap(), b"keep me");
-    assert_eq!(c.out_files(), vec!["fit.vtk".to_string()], "nothing else written");
+    assert_eq!(
+        c.out_files(),
+        vec!["fit.vtk".to_string()],
+        "nothing else written"
+    );
 }
 
 #[test]
@@ -633,7 +662,10 @@ fn phantom_output_exists_without_force() {
     let c = Case::new();
     let out = c.out.join("c2.vtk");
     std::fs::write(&out, b"old").unwrap();
-    let o = lapshape(&["phantom", "sphere", "-o", s(&out), "--vertices", "500"], None);
+    let o = lapshape(
+        &["phantom", "sphere", "-o", s(&out), "--vertices", "500"],
+        None,
+    );
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("c2.vtk"), "{}", stderr(&o));
     assert_eq!(std::fs::read(&out).unwrap(), b"old");
@@ -645,7 +677,10 @@ fn phantom_unknown_extension() {
     let c = Case::new();
     let out = c.out.join("shape.xyz");
     let before = c.inp_files();
-    let o = lapshape(&["phantom", "sphere", "-o", s(&out), "--vertices", "500"], None);
+    let o = lapshape(
+        &["phantom", "sphere", "-o", s(&out), "--vertices", "500"],
+        None,
+    );
     assert_fails(&c, &o, 2, "shape.xyz", &before);
 }
 
@@ -654,7 +689,10 @@ fn phantom_missing_folder_is_io() {
     let c = Case::new();
     let out = c.out.join("missing/shape.ply");
     let before = c.inp_files();
-    let o = lapshape(&["phantom", "snowman", "-o", s(&out), "--vertices", "500"], None);
+    let o = lapshape(
+        &["phantom", "snowman", "-o", s(&out), "--vertices", "500"],
+        None,
+    );
     assert_fails(&c, &o, 1, "shape.ply", &before);
 }
 
@@ -713,9 +751,10 @@ fn fit_is_deterministic_across_threads_and_runs() {
         let o = lapshape(&fit_args(&t, &img, &out), Some(threads));
         assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
         let mesh = std::fs::read(&out).unwrap();
-        let mut rep: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(c.out.join(format!("{name}_report.json"))).unwrap())
-                .unwrap();
+        let mut rep: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(c.out.join(format!("{name}_report.json"))).unwrap(),
+        )
+        .unwrap();
         strip_seconds(&mut rep);
         (mesh, rep)
     };
@@ -737,7 +776,14 @@ fn fit_is_deterministic_across_threads_and_runs() {
     names.sort();
     assert_eq!(
         names,
-        ["t1.vtk", "t1_report.json", "t2.vtk", "t2_report.json", "t2b.vtk", "t2b_report.json"],
+        [
+            "t1.vtk",
+            "t1_report.json",
+            "t2.vtk",
+            "t2_report.json",
+            "t2b.vtk",
+            "t2b_report.json"
+        ],
         "only the outputs, no temporary files"
     );
     let _ = DVec4::ZERO;

@@ -18,7 +18,9 @@ use lapshape::{ErrorKind, Volume};
 use proptest::prelude::*;
 
 /// A 64 MiB cap: far above every sample here, far below what a corrupt header might declare.
-const LIMITS: ReadLimits = ReadLimits { max_bytes: 64 << 20 };
+const LIMITS: ReadLimits = ReadLimits {
+    max_bytes: 64 << 20,
+};
 
 /// A small label volume with a non-trivial (rotated, anisotropic) affine.
 fn volume() -> Volume<i16> {
@@ -86,7 +88,13 @@ fn check_read(name: &str, bytes: &[u8]) -> bool {
         }
     }
     // Both entry points must agree on whether the file is readable.
-    assert_eq!(r.is_ok(), m.is_ok(), "{:?} vs {:?}", r.as_ref().err(), m.as_ref().err());
+    assert_eq!(
+        r.is_ok(),
+        m.is_ok(),
+        "{:?} vs {:?}",
+        r.as_ref().err(),
+        m.as_ref().err()
+    );
     r.is_ok()
 }
 
@@ -469,7 +477,8 @@ fn nrrd_bad_headers_are_rejected() {
         assert_kind(&e, kinds, words);
     }
     // 4D.
-    let b = b"NRRD0004\ntype: uchar\ndimension: 4\nsizes: 2 2 2 2\nencoding: raw\n\n\x01\x01".to_vec();
+    let b =
+        b"NRRD0004\ntype: uchar\ndimension: 4\nsizes: 2 2 2 2\nencoding: raw\n\n\x01\x01".to_vec();
     let (e, _) = read_err("fourd.nrrd", &b);
     assert_kind(&e, &[ErrorKind::InvalidImage], &["dimension"]);
 }
@@ -556,7 +565,10 @@ fn valid_samples_read_back_exactly() {
         let got: Vec<i16> = img.volume.data().iter().map(|v| *v as i16).collect();
         assert_eq!(got, vol.data(), "{name}");
         if !name.starts_with('g') {
-            let (a, b) = (img.volume.affine().to_cols_array(), vol.affine().to_cols_array());
+            let (a, b) = (
+                img.volume.affine().to_cols_array(),
+                vol.affine().to_cols_array(),
+            );
             assert!(
                 a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-5),
                 "{name}: {:?}",
@@ -575,5 +587,9 @@ fn valid_samples_read_back_exactly() {
 fn regression_metaimage_header_size_beyond_file() {
     let b = mha_header("DimSize = 2 2 2\nHeaderSize = 99999999999\n", &[1u8; 8]);
     let (e, _) = read_err("h.mha", &b);
-    assert_kind(&e, &[ErrorKind::Format, ErrorKind::TooLarge], &["header", "holds", "truncated"]);
+    assert_kind(
+        &e,
+        &[ErrorKind::Format, ErrorKind::TooLarge],
+        &["header", "holds", "truncated"],
+    );
 }

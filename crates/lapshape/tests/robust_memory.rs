@@ -163,25 +163,43 @@ fn huge_declared_sizes_are_rejected_without_allocating() {
             .unwrap();
         let wall = t.elapsed().as_secs_f64();
         let text = std::fs::read_to_string(format!("{}.report", p.display())).unwrap_or_default();
-        assert!(out.status.success(), "{name}: child failed: {text} {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{name}: child failed: {text} {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let line = text
             .lines()
             .find(|l| l.starts_with("ROBUST-CHILD "))
             .unwrap_or_else(|| panic!("{name}: no child report in {text}"));
         let f: Vec<&str> = line.splitn(6, ' ').collect();
-        let (before, after, dt): (u64, u64, f64) =
-            (f[1].parse().unwrap(), f[2].parse().unwrap(), f[3].parse().unwrap());
+        let (before, after, dt): (u64, u64, f64) = (
+            f[1].parse().unwrap(),
+            f[2].parse().unwrap(),
+            f[3].parse().unwrap(),
+        );
         let msg = f[5];
-        assert!(msg.starts_with("TooLarge|") || msg.starts_with("Format|"), "{name}: {msg}");
-        assert!(msg.contains(name), "{name}: the error names the file: {msg}");
+        assert!(
+            msg.starts_with("TooLarge|") || msg.starts_with("Format|"),
+            "{name}: {msg}"
+        );
+        assert!(
+            msg.contains(name),
+            "{name}: the error names the file: {msg}"
+        );
         assert!(dt < 1.0, "{name}: read took {dt} s");
         if after > 0 {
             let grown_mb = (after.saturating_sub(before)) as f64 / 1024.0;
             // "Unchanged": under 16 MB of growth, against a declared payload of terabytes.
             assert!(grown_mb < 16.0, "{name}: peak RSS grew by {grown_mb} MB");
-            assert!((after as f64) * 1024.0 < declared / 1e4, "{name}: peak {after} kB");
+            assert!(
+                (after as f64) * 1024.0 < declared / 1e4,
+                "{name}: peak {after} kB"
+            );
         }
-        report.push(format!("{name}: {dt:.4} s read, {wall:.3} s process, VmHWM {before}→{after} kB: {msg}"));
+        report.push(format!(
+            "{name}: {dt:.4} s read, {wall:.3} s process, VmHWM {before}→{after} kB: {msg}"
+        ));
     }
     for r in &report {
         eprintln!("{r}");

@@ -130,9 +130,18 @@ fn out_of_range_and_negative_indices_are_invalid_mesh() {
     for idx in ["4", "-1", "99999999999", "4294967296"] {
         let faces = format!("3 0 1 {idx}\n");
         let cases = [
-            (MeshFormat::Vtk, vtk_ascii(TET_POINTS, "4", &format!("POLYGONS 1 4\n{faces}"))),
-            (MeshFormat::Ply, ply_ascii("4", "1", &format!("{TET_POINTS}{faces}"))),
-            (MeshFormat::Off, format!("OFF\n4 1 0\n{TET_POINTS}{faces}").into_bytes()),
+            (
+                MeshFormat::Vtk,
+                vtk_ascii(TET_POINTS, "4", &format!("POLYGONS 1 4\n{faces}")),
+            ),
+            (
+                MeshFormat::Ply,
+                ply_ascii("4", "1", &format!("{TET_POINTS}{faces}")),
+            ),
+            (
+                MeshFormat::Off,
+                format!("OFF\n4 1 0\n{TET_POINTS}{faces}").into_bytes(),
+            ),
         ];
         for (fmt, b) in cases {
             let e = err(&b, fmt);
@@ -158,14 +167,30 @@ fn out_of_range_and_negative_indices_are_invalid_mesh() {
 #[test]
 fn faces_with_fewer_than_three_corners_are_rejected() {
     let cases = [
-        (MeshFormat::Vtk, vtk_ascii(TET_POINTS, "4", "POLYGONS 1 3\n2 0 1\n")),
-        (MeshFormat::Ply, ply_ascii("4", "1", &format!("{TET_POINTS}2 0 1\n"))),
-        (MeshFormat::Off, format!("OFF\n4 1 0\n{TET_POINTS}2 0 1\n").into_bytes()),
-        (MeshFormat::Obj, b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n".to_vec()),
+        (
+            MeshFormat::Vtk,
+            vtk_ascii(TET_POINTS, "4", "POLYGONS 1 3\n2 0 1\n"),
+        ),
+        (
+            MeshFormat::Ply,
+            ply_ascii("4", "1", &format!("{TET_POINTS}2 0 1\n")),
+        ),
+        (
+            MeshFormat::Off,
+            format!("OFF\n4 1 0\n{TET_POINTS}2 0 1\n").into_bytes(),
+        ),
+        (
+            MeshFormat::Obj,
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n".to_vec(),
+        ),
     ];
     for (fmt, b) in cases {
         let e = err(&b, fmt);
-        assert_kind(&e, &[ErrorKind::InvalidMesh, ErrorKind::Format], &["corner", "3"]);
+        assert_kind(
+            &e,
+            &[ErrorKind::InvalidMesh, ErrorKind::Format],
+            &["corner", "3"],
+        );
     }
 }
 
@@ -173,15 +198,31 @@ fn faces_with_fewer_than_three_corners_are_rejected() {
 fn quads_are_fan_triangulated_with_a_warning() {
     let pts = "0 0 0\n1 0 0\n1 1 0\n0 1 0\n";
     let cases = [
-        (MeshFormat::Vtk, vtk_ascii(pts, "4", "POLYGONS 1 5\n4 0 1 2 3\n")),
-        (MeshFormat::Ply, ply_ascii("4", "1", &format!("{pts}4 0 1 2 3\n"))),
-        (MeshFormat::Off, format!("OFF\n4 1 0\n{pts}4 0 1 2 3\n").into_bytes()),
-        (MeshFormat::Obj, b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n".to_vec()),
+        (
+            MeshFormat::Vtk,
+            vtk_ascii(pts, "4", "POLYGONS 1 5\n4 0 1 2 3\n"),
+        ),
+        (
+            MeshFormat::Ply,
+            ply_ascii("4", "1", &format!("{pts}4 0 1 2 3\n")),
+        ),
+        (
+            MeshFormat::Off,
+            format!("OFF\n4 1 0\n{pts}4 0 1 2 3\n").into_bytes(),
+        ),
+        (
+            MeshFormat::Obj,
+            b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n".to_vec(),
+        ),
     ];
     for (fmt, b) in cases {
         let f = read_mesh_bytes(&b, fmt, &LIMITS).unwrap();
         assert_eq!(f.mesh.faces(), &[[0, 1, 2], [0, 2, 3]], "{fmt:?}");
-        assert!(f.warnings.iter().any(|w| w.contains("fan")), "{fmt:?}: {:?}", f.warnings);
+        assert!(
+            f.warnings.iter().any(|w| w.contains("fan")),
+            "{fmt:?}: {:?}",
+            f.warnings
+        );
     }
 }
 
@@ -189,8 +230,14 @@ fn quads_are_fan_triangulated_with_a_warning() {
 fn errors_through_a_path_name_the_file() {
     let dir = tempfile::tempdir().unwrap();
     for (name, b) in [
-        ("nan.obj", b"v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec()),
-        ("idx.off", format!("OFF\n4 1 0\n{TET_POINTS}3 0 1 7\n").into_bytes()),
+        (
+            "nan.obj",
+            b"v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec(),
+        ),
+        (
+            "idx.off",
+            format!("OFF\n4 1 0\n{TET_POINTS}3 0 1 7\n").into_bytes(),
+        ),
         ("huge.ply", ply_ascii("1000000000000", "0", "")),
         ("empty.vtk", Vec::new()),
         ("empty.stl", Vec::new()),

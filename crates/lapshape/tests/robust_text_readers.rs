@@ -45,7 +45,10 @@ fn landmark_malformed_lines_are_format_errors() {
     ] {
         let e = parse_landmarks(text, &m).unwrap_err();
         assert_eq!(e.kind(), ErrorKind::Format, "{text:?}: {e}");
-        assert!(e.message().contains(&format!("line {line}")), "{text:?}: {e}");
+        assert!(
+            e.message().contains(&format!("line {line}")),
+            "{text:?}: {e}"
+        );
     }
 }
 
@@ -91,7 +94,10 @@ fn config_bad_values_are_invalid_input() {
     ] {
         let e = FitConfig::from_toml_str(text).unwrap_err();
         assert_eq!(e.kind(), ErrorKind::InvalidInput, "{text:?}: {e}");
-        assert!(e.message().contains(word), "{text:?} should mention {word}: {e}");
+        assert!(
+            e.message().contains(word),
+            "{text:?} should mention {word}: {e}"
+        );
     }
 }
 
@@ -119,9 +125,22 @@ fn toml_value() -> impl Strategy<Value = String> {
         (-5.0f64..50.0).prop_map(|v| format!("{v:?}")),
         (-3i64..20).prop_map(|v| v.to_string()),
         prop::sample::select(vec![
-            "nan", "inf", "-inf", "\"auto\"", "\"none\"", "true", "[1, 2]", "{ mode = \"none\" }",
-            "{ mode = \"com\" }", "{ mode = \"moments_scale\", isotropic = true }", "\"\"",
-            "1e400", "9223372036854775807", "18446744073709551616", "\"template\"", "{ mm = 1.0 }",
+            "nan",
+            "inf",
+            "-inf",
+            "\"auto\"",
+            "\"none\"",
+            "true",
+            "[1, 2]",
+            "{ mode = \"none\" }",
+            "{ mode = \"com\" }",
+            "{ mode = \"moments_scale\", isotropic = true }",
+            "\"\"",
+            "1e400",
+            "9223372036854775807",
+            "18446744073709551616",
+            "\"template\"",
+            "{ mm = 1.0 }",
         ])
         .prop_map(String::from),
     ]
