@@ -87,8 +87,7 @@ fn template_with_only_zero_area_faces_is_invalid_mesh() {
         None,
         &mut NoObserver,
     )
-    .err()
-    .expect("a template with no area cannot be fitted");
+    .expect_err("a template with no area cannot be fitted");
     assert_eq!(e.kind(), ErrorKind::InvalidMesh, "{e}");
 }
 
@@ -160,8 +159,7 @@ fn template_entirely_outside_the_image_is_fit_failed() {
         None,
         &mut NoObserver,
     )
-    .err()
-    .expect("a template 500 mm away cannot be fitted");
+    .expect_err("a template 500 mm away cannot be fitted");
     assert_eq!(e.kind(), ErrorKind::FitFailed, "{e}");
 }
 
@@ -176,8 +174,7 @@ fn template_inside_the_grid_but_not_overlapping_is_fit_failed() {
         None,
         &mut NoObserver,
     )
-    .err()
-    .expect("no overlap after init none");
+    .expect_err("no overlap after init none");
     assert_eq!(e.kind(), ErrorKind::FitFailed, "{e}");
 }
 
