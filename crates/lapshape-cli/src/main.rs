@@ -25,6 +25,8 @@ enum Command {
     Info(cmd::info::Args),
     /// Fit a template mesh to a segmented image (Laplacian deformation, progressive weighting).
     Fit(cmd::fit::Args),
+    /// Fit a template to every subject of a manifest, in parallel and resumably.
+    Batch(cmd::batch::Args),
     /// Write a generated shape (C2-like genus-3 phantom, sphere, snowman).
     Phantom(cmd::phantom::Args),
     /// Run the built-in demonstration on generated data.
@@ -36,6 +38,7 @@ fn main() {
     let result = match cli.command {
         Command::Info(a) => cmd::info::run(a),
         Command::Fit(a) => cmd::fit::run(a),
+        Command::Batch(a) => cmd::batch::run(a),
         Command::Phantom(a) => cmd::phantom::run(a),
         Command::Demo(a) => cmd::demo::run(a),
     };

@@ -5,11 +5,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use lapshape::fit::{self, ConstraintState, FitConfig, FitObserver, FitResult, IterationRecord};
+use lapshape::fit::{self, FitConfig, FitObserver, FitResult, IterationRecord};
 use lapshape::image::label::LabelSelector;
 use lapshape::io::{self, image as image_io, landmarks, mesh as mesh_io};
 use lapshape::{Error, ErrorKind, Mesh, Volume};
-use serde_json::json;
 
 use crate::outputs::check_output;
 
@@ -140,52 +139,23 @@ impl FitObserver for Progress {
     }
 }
 
-/// The point data written with a fitted mesh: displacement from the placed template and the
-/// last constraint state (0 constrained, 1 dropped by the guard, 2 no boundary).
+/// The point data written with a fitted mesh (shared with `lapshape batch`, so both write the
+/// same bytes): displacement from the placed template and the last constraint state (0
+/// constrained, 1 dropped by the guard, 2 no boundary).
 pub fn point_data(result: &FitResult) -> mesh_io::PointData {
-    let disp: Vec<_> = result
-        .fitted
-        .positions()
-        .iter()
-        .zip(result.placed.positions())
-        .map(|(f, p)| *f - *p)
-        .collect();
-    let mag = disp.iter().map(|d| d.length()).collect();
-    let state = result
-        .constraints
-        .iter()
-        .map(|c| match c {
-            ConstraintState::Constrained => 0.0,
-            ConstraintState::DroppedByGuard => 1.0,
-            ConstraintState::NoBoundary => 2.0,
-        })
-        .collect();
-    mesh_io::PointData::default()
-        .with_vectors("displacement", disp)
-        .with_scalars("displacement_mm", mag)
-        .with_scalars("constraint_state", state)
+    lapshape::batch::outputs::point_data(result)
 }
 
-/// The report JSON with the inputs recorded.
+/// The report JSON with the inputs recorded (shared with `lapshape batch`).
 pub fn report_json(
     result: &FitResult,
     template: &Path,
     image: &Path,
     label: &LabelSelector,
 ) -> Result<serde_json::Value> {
-    let mut v = serde_json::to_value(&result.report)?;
-    if let Some(obj) = v.as_object_mut() {
-        obj.insert(
-            "inputs".into(),
-            json!({
-                "template": template.display().to_string(),
-                "image": image.display().to_string(),
-                "label": label.to_string(),
-                "lapshape_version": env!("CARGO_PKG_VERSION"),
-            }),
-        );
-    }
-    Ok(v)
+    Ok(lapshape::batch::outputs::report_json(
+        result, template, image, label,
+    )?)
 }
 
 /// Write JSON atomically.

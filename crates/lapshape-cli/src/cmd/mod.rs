@@ -1,6 +1,7 @@
 //! One file per subcommand: argument struct (clap) and `run`, which resolves the arguments and
 //! calls the library.
 
+pub mod batch;
 pub mod demo;
 pub mod fit;
 pub mod info;

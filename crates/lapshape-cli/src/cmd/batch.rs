@@ -1,0 +1,221 @@
+//! `lapshape batch --manifest M --template T -o DIR [--jobs N] [--config C] [--landmarks L]
+//! [--label N] [--dice-threshold 0.9] [--force] [--strict]`: fit a template to every subject
+//! of a manifest (see `lapshape::batch`), and `lapshape batch --summary-only --manifest M -o DIR`:
+//! write DIR/summary.csv and summary.json from the outputs already in DIR (the last step of the
+//! Snakemake workflow).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use lapshape::batch::{self, BatchObserver, BatchSpec, BatchSummary, Manifest, Status, SubjectSummary};
+
+use crate::cmd::fit::{parse_selector, read_config};
+use crate::exit;
+
+/// Arguments of `lapshape batch`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Manifest CSV with a header: `id,image` required; `label`, `group` and covariate columns
+    /// optional; relative paths resolve against the manifest's folder.
+    #[arg(long)]
+    pub manifest: PathBuf,
+    /// Template mesh (closed, manifold, any genus).
+    #[arg(long, required_unless_present = "summary_only")]
+    pub template: Option<PathBuf>,
+    /// Output folder: DIR/<id>/{fit.vtk, report.json, landmarks.csv, done.json},
+    /// DIR/summary.csv, DIR/summary.json.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Subjects fitted in parallel, each on one core (default: the number of cores).
+    #[arg(long, short)]
+    pub jobs: Option<usize>,
+    /// Fit parameters (TOML), the same for every subject; see `lapshape fit --print-config`.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Template landmarks (CSV: `name,index` or `name,x,y,z`), written per subject at their
+    /// fitted positions.
+    #[arg(long)]
+    pub landmarks: Option<PathBuf>,
+    /// Label selector for rows without a `label` value: a label (`16`), `nonzero` or `>=0.5`.
+    #[arg(long, default_value = "nonzero")]
+    pub label: String,
+    /// Flag fits whose Dice is below this.
+    #[arg(long, default_value_t = 0.9)]
+    pub dice_threshold: f64,
+    /// Refit every subject, even those already done with the same inputs.
+    #[arg(long)]
+    pub force: bool,
+    /// Abort before any work if an image of the manifest is missing (default: record those
+    /// subjects as failed and fit the others).
+    #[arg(long)]
+    pub strict: bool,
+    /// Only write the summary from the outputs already in DIR (fits nothing).
+    #[arg(long)]
+    pub summary_only: bool,
+    /// No progress bar and no per-subject lines.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// The progress bar and the per-subject lines.
+struct Progress {
+    bar: ProgressBar,
+    quiet: bool,
+}
+
+impl Progress {
+    fn line(&self, text: String) {
+        if self.quiet {
+            return;
+        }
+        if self.bar.is_hidden() {
+            eprintln!("{text}");
+        } else {
+            self.bar.println(text);
+        }
+    }
+}
+
+/// The line printed for a finished subject.
+fn subject_line(s: &SubjectSummary, seconds: f64) -> String {
+    match (&s.qc, s.status) {
+        (Some(q), _) => {
+            let flags = s.flags.joined();
+            format!(
+                "{}: {}, Dice {:.4}, {} after {} iterations, {:.1} s{}",
+                s.id,
+                s.status.as_str(),
+                q.dice,
+                if q.converged { "converged" } else { "NOT converged" },
+                q.iterations,
+                seconds,
+                if flags.is_empty() {
+                    String::new()
+                } else {
+                    format!(" [flags: {flags}]")
+                }
+            )
+        }
+        (None, _) => format!(
+            "{}: FAILED ({}) after {:.1} s: {}",
+            s.id,
+            s.error_kind.as_deref().unwrap_or("error"),
+            seconds,
+            s.error.as_deref().unwrap_or("")
+        ),
+    }
+}
+
+impl BatchObserver for Progress {
+    fn planned(&self, total: usize, to_run: usize) {
+        self.bar.set_length(to_run as u64);
+        if total > to_run {
+            self.line(format!(
+                "{} of {total} subjects already done with the same inputs: skipped",
+                total - to_run
+            ));
+        }
+        self.bar.reset_eta();
+    }
+
+    fn finished(&self, s: &SubjectSummary, seconds: f64) {
+        self.line(subject_line(s, seconds));
+        self.bar.inc(1);
+    }
+}
+
+fn print_totals(summary: &BatchSummary, out: &std::path::Path, quiet: bool, seconds: f64) {
+    if quiet {
+        return;
+    }
+    let flagged = summary.subjects.iter().filter(|s| s.flags.any()).count();
+    eprintln!(
+        "batch: {} ok, {} failed, {} skipped, {flagged} flagged, {:.1} s; summary in {}",
+        summary.count(Status::Ok),
+        summary.count(Status::Failed),
+        summary.count(Status::Skipped),
+        seconds,
+        out.join(batch::SUMMARY_CSV).display()
+    );
+}
+
+/// Run `lapshape batch`. Exits with code 4 (partial failure) when some subjects failed.
+pub fn run(args: Args) -> Result<()> {
+    let t0 = Instant::now();
+    let manifest = Manifest::read(&args.manifest)?;
+    let default_label = parse_selector(&args.label)?;
+    if args.summary_only {
+        std::fs::create_dir_all(&args.output)
+            .map_err(|e| lapshape::Error::io(&args.output, e))?;
+        let template = args.template.clone().unwrap_or_default();
+        let summary = batch::summarize_dir(
+            &manifest,
+            &template,
+            &args.output,
+            &default_label,
+            args.dice_threshold,
+        );
+        summary.write(&args.output)?;
+        for s in summary.subjects.iter().filter(|s| s.status == Status::Failed) {
+            if !args.quiet {
+                eprintln!("{}", subject_line(s, 0.0));
+            }
+        }
+        print_totals(&summary, &args.output, args.quiet, t0.elapsed().as_secs_f64());
+        if summary.count(Status::Failed) > 0 {
+            std::process::exit(exit::PARTIAL);
+        }
+        return Ok(());
+    }
+    if args.strict {
+        manifest.require_images()?;
+    } else if !args.quiet {
+        for (_, msg) in manifest.missing_images() {
+            eprintln!(
+                "lapshape: warning: {}: {msg}; this subject will be recorded as failed",
+                args.manifest.display()
+            );
+        }
+    }
+    let jobs = match args.jobs {
+        Some(0) => anyhow::bail!(lapshape::Error::invalid_input("--jobs must be at least 1")),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let spec = BatchSpec {
+        manifest,
+        template: args.template.clone().expect("clap requires --template"),
+        out_dir: args.output.clone(),
+        config: read_config(args.config.as_deref())?,
+        landmarks: args.landmarks.clone(),
+        default_label,
+        jobs,
+        dice_threshold: args.dice_threshold,
+        force: args.force,
+    };
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(spec.manifest.subjects.len() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "batch [{elapsed_precise}] {bar:30} {pos}/{len} subjects, ETA {eta}",
+        )
+        .expect("valid template"),
+    );
+    let progress = Progress {
+        bar,
+        quiet: args.quiet,
+    };
+    let summary = batch::run(&spec, &progress)
+        .with_context(|| format!("batch of {}", args.manifest.display()))?;
+    progress.bar.finish_and_clear();
+    print_totals(&summary, &args.output, args.quiet, t0.elapsed().as_secs_f64());
+    if summary.count(Status::Failed) > 0 {
+        std::process::exit(exit::PARTIAL);
+    }
+    Ok(())
+}

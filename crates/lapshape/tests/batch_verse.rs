@@ -1,0 +1,166 @@
+//! Acceptance test of the batch runner on real data: the nine VerSe vertebrae of verse004
+//! (labels 16–24 of one segmentation, one manifest row per label) plus a missing image and a
+//! corrupt .nii.gz, fitted with a ≈3000-vertex template made from label 20.
+//!
+//! - nine fits succeed, two subjects fail with their errors recorded (summary and error.json);
+//! - every written mesh reads back with the template's vertex count and faces, every JSON
+//!   parses, summary.csv has one row per manifest row in manifest order;
+//! - a second run with nothing changed skips every fitted subject and takes < 10 % of the first;
+//! - changing one subject's label reruns that subject only.
+
+mod batch_support;
+
+use std::path::Path;
+use std::time::Instant;
+
+use lapshape::batch::{self, BatchSpec, Manifest, NoBatchObserver, Status};
+use lapshape::fit::{FitConfig, FitReport};
+use lapshape::image::label::LabelSelector;
+use lapshape::io::image::read_image;
+use lapshape::io::mesh::{read_mesh, write_mesh};
+
+use batch_support::{verse_template, SEG};
+
+fn spec(manifest: &Path, template: &Path, out: &Path, jobs: usize) -> BatchSpec {
+    BatchSpec {
+        manifest: Manifest::read(manifest).unwrap(),
+        template: template.to_path_buf(),
+        out_dir: out.to_path_buf(),
+        config: FitConfig::default(),
+        landmarks: None,
+        default_label: LabelSelector::NonZero,
+        jobs,
+        dice_threshold: 0.9,
+        force: false,
+    }
+}
+
+#[test]
+fn nine_vertebrae_two_broken_entries_resume_and_rerun() {
+    let dir = tempfile::tempdir().unwrap();
+    let image = read_image(Path::new(SEG)).unwrap().volume;
+    let template = verse_template(&image);
+    let template_path = dir.path().join("template.vtk");
+    write_mesh(&template_path, &template, &Default::default()).unwrap();
+    // A corrupt image: the first half of the real file (a truncated gzip stream).
+    let bytes = std::fs::read(SEG).unwrap();
+    std::fs::write(dir.path().join("corrupt.nii.gz"), &bytes[..bytes.len() / 2]).unwrap();
+    let mut text = String::from("id,image,label,group,level\n");
+    for l in 16..=24 {
+        text.push_str(&format!("v{l},\"{SEG}\",{l},verse004,{}\n", l - 7));
+    }
+    text.push_str("missing,no-such-file.nii.gz,16,broken,0\n");
+    text.push_str("corrupt,corrupt.nii.gz,16,broken,0\n");
+    let manifest = dir.path().join("manifest.csv");
+    std::fs::write(&manifest, &text).unwrap();
+    let out = dir.path().join("out");
+
+    let t = Instant::now();
+    let s1 = batch::run(&spec(&manifest, &template_path, &out, 2), &NoBatchObserver).unwrap();
+    let first = t.elapsed().as_secs_f64();
+    eprintln!(
+        "first run: {first:.1} s, template {} vertices",
+        template.n_vertices()
+    );
+    let ids: Vec<&str> = s1.subjects.iter().map(|s| s.id.as_str()).collect();
+    assert_eq!(
+        ids,
+        ["v16", "v17", "v18", "v19", "v20", "v21", "v22", "v23", "v24", "missing", "corrupt"]
+    );
+    assert_eq!(s1.count(Status::Ok), 9);
+    assert_eq!(s1.count(Status::Failed), 2);
+    for s in &s1.subjects[..9] {
+        let q = s.qc.as_ref().unwrap();
+        eprintln!(
+            "{}: Dice {:.4} mean {:.3} p95 {:.3} it {} {:.1} s",
+            s.id, q.dice, q.mean_surface_distance, q.p95_surface_distance, q.iterations, q.seconds
+        );
+        assert!(q.dice > 0.8, "{}: Dice {}", s.id, q.dice);
+        assert_eq!(s.flags.low_dice, q.dice < 0.9);
+        assert_eq!(s.flags.not_converged, !q.converged);
+        let d = out.join(&s.id);
+        let m = read_mesh(&d.join(batch::MESH_FILE)).unwrap();
+        assert_eq!(m.n_vertices(), template.n_vertices());
+        assert_eq!(m.faces(), template.faces());
+        let r: FitReport =
+            serde_json::from_str(&std::fs::read_to_string(d.join(batch::REPORT_FILE)).unwrap())
+                .unwrap();
+        assert_eq!(r.qc.dice, q.dice);
+        assert!(d.join(batch::DONE_FILE).is_file());
+        assert!(!d.join(batch::ERROR_FILE).exists());
+    }
+    let missing = &s1.subjects[9];
+    assert_eq!(missing.error_kind.as_deref(), Some("io"));
+    let msg = missing.error.as_deref().unwrap();
+    assert!(
+        msg.contains("no-such-file.nii.gz") && msg.contains("no such file"),
+        "{msg}"
+    );
+    let corrupt = &s1.subjects[10];
+    assert_eq!(corrupt.status, Status::Failed);
+    assert_ne!(corrupt.error_kind.as_deref(), Some("io"));
+    assert!(corrupt.error.as_deref().unwrap().contains("corrupt.nii.gz"));
+    let rec: batch::ErrorRecord = serde_json::from_str(
+        &std::fs::read_to_string(out.join("corrupt").join(batch::ERROR_FILE)).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(Some(rec.message.as_str()), corrupt.error.as_deref());
+    assert!(!out.join("corrupt").join(batch::DONE_FILE).exists());
+
+    // summary.csv: header + 11 rows in manifest order, covariate last; summary.json parses.
+    let csv = std::fs::read_to_string(out.join(batch::SUMMARY_CSV)).unwrap();
+    let mut rd = csv::Reader::from_reader(csv.as_bytes());
+    let header = rd.headers().unwrap().clone();
+    assert_eq!(&header[0], "id");
+    assert_eq!(header.iter().last(), Some("level"));
+    let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 11);
+    assert_eq!(&rows[0][0], "v16");
+    assert_eq!(&rows[0][1], "ok");
+    assert_eq!(&rows[0][header.len() - 1], "9");
+    assert_eq!(&rows[9][1], "failed");
+    let json: batch::BatchSummary =
+        serde_json::from_str(&std::fs::read_to_string(out.join(batch::SUMMARY_JSON)).unwrap())
+            .unwrap();
+    assert_eq!(json.subjects, s1.subjects);
+
+    // Nothing changed: every fitted subject is skipped, much faster.
+    let meshes: Vec<Vec<u8>> = (16..=24)
+        .map(|l| std::fs::read(out.join(format!("v{l}")).join(batch::MESH_FILE)).unwrap())
+        .collect();
+    let t = Instant::now();
+    let s2 = batch::run(&spec(&manifest, &template_path, &out, 2), &NoBatchObserver).unwrap();
+    let second = t.elapsed().as_secs_f64();
+    eprintln!(
+        "second run: {second:.2} s = {:.1} % of the first",
+        100.0 * second / first
+    );
+    assert!(second < 0.1 * first, "{second} s vs {first} s");
+    assert_eq!(s2.count(Status::Skipped), 9);
+    assert_eq!(s2.count(Status::Failed), 2);
+    for (a, b) in s1.subjects[..9].iter().zip(&s2.subjects[..9]) {
+        assert_eq!(a.qc, b.qc, "skipped subjects keep their QC");
+    }
+    for (l, m) in (16..=24).zip(&meshes) {
+        assert_eq!(
+            &std::fs::read(out.join(format!("v{l}")).join(batch::MESH_FILE)).unwrap(),
+            m
+        );
+    }
+
+    // One changed input (v24 now fitted to label 23) reruns that subject only.
+    let text = text.replace("v24,\"", "v24x,\"").replace(
+        &format!("v24x,\"{SEG}\",24,"),
+        &format!("v24,\"{SEG}\",23,"),
+    );
+    std::fs::write(&manifest, &text).unwrap();
+    let s3 = batch::run(&spec(&manifest, &template_path, &out, 2), &NoBatchObserver).unwrap();
+    assert_eq!(s3.count(Status::Skipped), 8);
+    assert_eq!(s3.subjects[8].status, Status::Ok);
+    assert_eq!(s3.subjects[8].label, "label 23");
+    assert_eq!(
+        std::fs::read(out.join("v23").join(batch::MESH_FILE)).unwrap(),
+        std::fs::read(out.join("v24").join(batch::MESH_FILE)).unwrap(),
+        "the same template, image, label and config give the same bytes"
+    );
+}
