@@ -115,7 +115,11 @@ fn sigkill_midway_then_rerun_completes() {
         .arg(&single)
         .output()
         .unwrap();
-    assert!(fit.status.success(), "{}", String::from_utf8_lossy(&fit.stderr));
+    assert!(
+        fit.status.success(),
+        "{}",
+        String::from_utf8_lossy(&fit.stderr)
+    );
     assert_eq!(
         std::fs::read(&single).unwrap(),
         std::fs::read(out.join("sub-05").join("fit.vtk")).unwrap()
@@ -141,7 +145,11 @@ fn exit_codes_manifest_errors_and_summary_only() {
     };
     // One good subject and one missing image: partial failure, exit 4.
     let m = dir.path().join("cohort").join("with-missing.csv");
-    std::fs::write(&m, "id,image,label\ngood,sub-01.nii.gz,1\ngone,nope.nii.gz,1\n").unwrap();
+    std::fs::write(
+        &m,
+        "id,image,label\ngood,sub-01.nii.gz,1\ngone,nope.nii.gz,1\n",
+    )
+    .unwrap();
     let out = dir.path().join("out");
     let r = run(&m, &out, &["--jobs", "1"]);
     let err = String::from_utf8_lossy(&r.stderr);
@@ -170,7 +178,10 @@ fn exit_codes_manifest_errors_and_summary_only() {
         .unwrap();
     assert_eq!(r.status.code(), Some(4));
     let again = std::fs::read_to_string(out.join("summary.csv")).unwrap();
-    assert_eq!(again, csv, "same rows: the fitted subject ok, the failed one failed");
+    assert_eq!(
+        again, csv,
+        "same rows: the fitted subject ok, the failed one failed"
+    );
 
     // A broken manifest: every problem at once, exit 2, nothing written.
     let bad = dir.path().join("bad.csv");

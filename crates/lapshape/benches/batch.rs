@@ -50,7 +50,11 @@ fn main() {
         let s = batch::run(&spec, &NoBatchObserver).expect("batch");
         let secs = t.elapsed().as_secs_f64();
         assert_eq!(s.count(Status::Ok), subjects, "every subject fits");
-        let fit_secs: f64 = s.subjects.iter().map(|r| r.qc.as_ref().unwrap().seconds).sum();
+        let fit_secs: f64 = s
+            .subjects
+            .iter()
+            .map(|r| r.qc.as_ref().unwrap().seconds)
+            .sum();
         let dice_min = s
             .subjects
             .iter()

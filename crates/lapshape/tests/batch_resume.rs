@@ -41,10 +41,16 @@ fn jobs_independent_resumable_and_input_sensitive() {
     let ids = ["sub-01", "sub-02", "sub-03"];
     let out1 = dir.path().join("out1");
     let out2 = dir.path().join("out2");
-    let s1 = batch::run(&spec(&cohort.manifest, &cohort.template, &out1, 1), &NoBatchObserver)
-        .unwrap();
-    let s2 = batch::run(&spec(&cohort.manifest, &cohort.template, &out2, 2), &NoBatchObserver)
-        .unwrap();
+    let s1 = batch::run(
+        &spec(&cohort.manifest, &cohort.template, &out1, 1),
+        &NoBatchObserver,
+    )
+    .unwrap();
+    let s2 = batch::run(
+        &spec(&cohort.manifest, &cohort.template, &out2, 2),
+        &NoBatchObserver,
+    )
+    .unwrap();
     assert_eq!(statuses(&s1), [Status::Ok; 3]);
     assert_eq!(statuses(&s2), [Status::Ok; 3]);
     for (a, b) in s1.subjects.iter().zip(&s2.subjects) {
@@ -57,7 +63,11 @@ fn jobs_independent_resumable_and_input_sensitive() {
         assert_eq!(a.covariates["scale_x"], b.covariates["scale_x"]);
     }
     for id in ids {
-        assert_eq!(mesh_bytes(&out1, id), mesh_bytes(&out2, id), "{id}: jobs 1 vs 2");
+        assert_eq!(
+            mesh_bytes(&out1, id),
+            mesh_bytes(&out2, id),
+            "{id}: jobs 1 vs 2"
+        );
     }
     assert_eq!(s1.subjects[1].group, "b");
 
@@ -70,12 +80,19 @@ fn jobs_independent_resumable_and_input_sensitive() {
     // sub-03's report was altered after the fact (done.json still present).
     let d3 = out1.join("sub-03");
     std::fs::write(d3.join(batch::REPORT_FILE), b"{}").unwrap();
-    let s = batch::run(&spec(&cohort.manifest, &cohort.template, &out1, 2), &NoBatchObserver)
-        .unwrap();
+    let s = batch::run(
+        &spec(&cohort.manifest, &cohort.template, &out1, 2),
+        &NoBatchObserver,
+    )
+    .unwrap();
     assert_eq!(statuses(&s), [Status::Skipped, Status::Ok, Status::Ok]);
     assert!(!d2.join(".fit.vtk.99999.tmp").exists());
     for id in ids {
-        assert_eq!(mesh_bytes(&out1, id), mesh_bytes(&out2, id), "{id} after resume");
+        assert_eq!(
+            mesh_bytes(&out1, id),
+            mesh_bytes(&out2, id),
+            "{id} after resume"
+        );
     }
     assert_eq!(s.subjects[0].qc, s1.subjects[0].qc, "skipped keeps its QC");
 
@@ -102,8 +119,11 @@ fn jobs_independent_resumable_and_input_sensitive() {
     )
     .unwrap();
     write_mesh(&cohort.template, &moved, &Default::default()).unwrap();
-    let s = batch::run(&spec(&cohort.manifest, &cohort.template, &out2, 2), &NoBatchObserver)
-        .unwrap();
+    let s = batch::run(
+        &spec(&cohort.manifest, &cohort.template, &out2, 2),
+        &NoBatchObserver,
+    )
+    .unwrap();
     assert_eq!(statuses(&s), [Status::Ok; 3]);
 
     // The summary of a folder matches the run's QC (status ok).
@@ -136,14 +156,24 @@ fn landmarks_are_written_and_hashed_and_bad_shared_inputs_abort() {
     let fitted = read_mesh(&d.join(batch::MESH_FILE)).unwrap();
     let tip = fitted.positions()[5];
     let line = text.lines().find(|l| l.starts_with("tip,")).unwrap();
-    let xyz: Vec<f64> = line.split(',').skip(1).map(|v| v.parse().unwrap()).collect();
+    let xyz: Vec<f64> = line
+        .split(',')
+        .skip(1)
+        .map(|v| v.parse().unwrap())
+        .collect();
     assert!((lapshape::glam::DVec3::new(xyz[0], xyz[1], xyz[2]) - tip).length() < 1e-6);
     let done = DoneRecord::read(&d.join(batch::DONE_FILE)).unwrap();
     assert!(done.outputs.contains_key(batch::LANDMARKS_FILE));
     // Changed landmarks rerun the subject.
     std::fs::write(&lm, "name,index\ntip,6\n").unwrap();
-    assert_eq!(statuses(&batch::run(&sp, &NoBatchObserver).unwrap()), [Status::Ok]);
-    assert_eq!(statuses(&batch::run(&sp, &NoBatchObserver).unwrap()), [Status::Skipped]);
+    assert_eq!(
+        statuses(&batch::run(&sp, &NoBatchObserver).unwrap()),
+        [Status::Ok]
+    );
+    assert_eq!(
+        statuses(&batch::run(&sp, &NoBatchObserver).unwrap()),
+        [Status::Skipped]
+    );
 
     // Shared inputs abort the batch: a template that is not closed, zero jobs.
     let t = read_mesh(&cohort.template).unwrap();
@@ -153,16 +183,25 @@ fn landmarks_are_written_and_hashed_and_bad_shared_inputs_abort() {
     let e = batch::run(&spec(&cohort.manifest, &bad, &out, 1), &NoBatchObserver).unwrap_err();
     assert_eq!(e.kind(), lapshape::ErrorKind::InvalidMesh);
     assert_eq!(e.path(), Some(bad.as_path()));
-    let e = batch::run(&spec(&cohort.manifest, &cohort.template, &out, 0), &NoBatchObserver)
-        .unwrap_err();
+    let e = batch::run(
+        &spec(&cohort.manifest, &cohort.template, &out, 0),
+        &NoBatchObserver,
+    )
+    .unwrap_err();
     assert_eq!(e.kind(), lapshape::ErrorKind::InvalidInput);
     // An output that is an input is refused: the template stored as OUT/sub-01/fit.vtk.
     let clash_out = dir.path().join("clash");
     std::fs::create_dir_all(clash_out.join("sub-01")).unwrap();
     let clash_t = clash_out.join("sub-01").join(batch::MESH_FILE);
     std::fs::copy(&cohort.template, &clash_t).unwrap();
-    let e = batch::run(&spec(&cohort.manifest, &clash_t, &clash_out, 1), &NoBatchObserver)
-        .unwrap_err();
+    let e = batch::run(
+        &spec(&cohort.manifest, &clash_t, &clash_out, 1),
+        &NoBatchObserver,
+    )
+    .unwrap_err();
     assert_eq!(e.kind(), lapshape::ErrorKind::OutputExists);
-    assert_eq!(std::fs::read(&clash_t).unwrap(), std::fs::read(&cohort.template).unwrap());
+    assert_eq!(
+        std::fs::read(&clash_t).unwrap(),
+        std::fs::read(&cohort.template).unwrap()
+    );
 }

@@ -9,7 +9,9 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use lapshape::batch::{self, BatchObserver, BatchSpec, BatchSummary, Manifest, Status, SubjectSummary};
+use lapshape::batch::{
+    self, BatchObserver, BatchSpec, BatchSummary, Manifest, Status, SubjectSummary,
+};
 
 use crate::cmd::fit::{parse_selector, read_config};
 use crate::exit;
@@ -80,15 +82,19 @@ impl Progress {
 
 /// The line printed for a finished subject.
 fn subject_line(s: &SubjectSummary, seconds: f64) -> String {
-    match (&s.qc, s.status) {
-        (Some(q), _) => {
+    match &s.qc {
+        Some(q) => {
             let flags = s.flags.joined();
             format!(
                 "{}: {}, Dice {:.4}, {} after {} iterations, {:.1} s{}",
                 s.id,
                 s.status.as_str(),
                 q.dice,
-                if q.converged { "converged" } else { "NOT converged" },
+                if q.converged {
+                    "converged"
+                } else {
+                    "NOT converged"
+                },
                 q.iterations,
                 seconds,
                 if flags.is_empty() {
@@ -98,7 +104,7 @@ fn subject_line(s: &SubjectSummary, seconds: f64) -> String {
                 }
             )
         }
-        (None, _) => format!(
+        None => format!(
             "{}: FAILED ({}) after {:.1} s: {}",
             s.id,
             s.error_kind.as_deref().unwrap_or("error"),
@@ -147,8 +153,7 @@ pub fn run(args: Args) -> Result<()> {
     let manifest = Manifest::read(&args.manifest)?;
     let default_label = parse_selector(&args.label)?;
     if args.summary_only {
-        std::fs::create_dir_all(&args.output)
-            .map_err(|e| lapshape::Error::io(&args.output, e))?;
+        std::fs::create_dir_all(&args.output).map_err(|e| lapshape::Error::io(&args.output, e))?;
         let template = args.template.clone().unwrap_or_default();
         let summary = batch::summarize_dir(
             &manifest,
@@ -158,12 +163,21 @@ pub fn run(args: Args) -> Result<()> {
             args.dice_threshold,
         );
         summary.write(&args.output)?;
-        for s in summary.subjects.iter().filter(|s| s.status == Status::Failed) {
+        for s in summary
+            .subjects
+            .iter()
+            .filter(|s| s.status == Status::Failed)
+        {
             if !args.quiet {
                 eprintln!("{}", subject_line(s, 0.0));
             }
         }
-        print_totals(&summary, &args.output, args.quiet, t0.elapsed().as_secs_f64());
+        print_totals(
+            &summary,
+            &args.output,
+            args.quiet,
+            t0.elapsed().as_secs_f64(),
+        );
         if summary.count(Status::Failed) > 0 {
             std::process::exit(exit::PARTIAL);
         }
@@ -213,7 +227,12 @@ pub fn run(args: Args) -> Result<()> {
     let summary = batch::run(&spec, &progress)
         .with_context(|| format!("batch of {}", args.manifest.display()))?;
     progress.bar.finish_and_clear();
-    print_totals(&summary, &args.output, args.quiet, t0.elapsed().as_secs_f64());
+    print_totals(
+        &summary,
+        &args.output,
+        args.quiet,
+        t0.elapsed().as_secs_f64(),
+    );
     if summary.count(Status::Failed) > 0 {
         std::process::exit(exit::PARTIAL);
     }

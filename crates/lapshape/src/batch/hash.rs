@@ -159,7 +159,10 @@ mod tests {
             }
             x.finish()
         };
-        assert_ne!(h(&[("a", b"xy"), ("b", b"z")]), h(&[("a", b"x"), ("b", b"yz")]));
+        assert_ne!(
+            h(&[("a", b"xy"), ("b", b"z")]),
+            h(&[("a", b"x"), ("b", b"yz")])
+        );
         assert_eq!(h(&[("a", b"xy")]), h(&[("a", b"xy")]));
         let mut none = InputHasher::new();
         none.optional("lm", None);

@@ -75,10 +75,12 @@ impl Manifest {
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        Manifest::parse(&bytes, base).map_err(|e| e.with_path(path)).map(|mut m| {
-            m.path = path.to_path_buf();
-            m
-        })
+        Manifest::parse(&bytes, base)
+            .map_err(|e| e.with_path(path))
+            .map(|mut m| {
+                m.path = path.to_path_buf();
+                m
+            })
     }
 
     /// Parse and validate manifest bytes; relative image paths resolve against `base`. The
@@ -90,12 +92,24 @@ impl Manifest {
             .trim(csv::Trim::All)
             .from_reader(bytes);
         let mut records = Vec::new();
+        let (mut line_count, mut counted) = (0usize, 0usize);
         for rec in reader.records() {
             let rec = rec.map_err(|e| {
                 let line = e.position().map(|p| p.line()).unwrap_or(0);
                 Error::invalid_input(format!("line {line}: not valid CSV: {e}"))
             })?;
-            let line = rec.position().map(|p| p.line() as usize).unwrap_or(0);
+            // The line from the byte offset (csv's own line count skips blank lines).
+            let mut byte = rec
+                .position()
+                .map_or(0, |p| p.byte() as usize)
+                .min(bytes.len());
+            // The position may precede blank lines the reader skipped.
+            while byte < bytes.len() && matches!(bytes[byte], b'\n' | b'\r') {
+                byte += 1;
+            }
+            line_count += bytes[counted..byte].iter().filter(|&&b| b == b'\n').count();
+            counted = byte;
+            let line = line_count + 1;
             if rec.iter().all(|f| f.is_empty()) {
                 continue;
             }
@@ -119,7 +133,7 @@ impl Manifest {
                     i + 1
                 ));
             } else {
-                seen_cols.insert(n, i);
+                seen_cols.insert(n.as_str(), i);
             }
         }
         let col = |name: &str| names.iter().position(|n| n == name);
@@ -330,7 +344,11 @@ mod tests {
         let e = Manifest::parse(b"subject,image\nx,y\n", Path::new(".")).unwrap_err();
         assert!(e.message().contains("no \"id\" column"), "{}", e.message());
         let e = Manifest::parse(b"id,image,id\nx,y,z\n", Path::new(".")).unwrap_err();
-        assert!(e.message().contains("\"id\" appears twice"), "{}", e.message());
+        assert!(
+            e.message().contains("\"id\" appears twice"),
+            "{}",
+            e.message()
+        );
         let e = Manifest::parse(b"", Path::new(".")).unwrap_err();
         assert!(e.message().contains("empty"));
         let e = Manifest::parse(b"id,image\n", Path::new(".")).unwrap_err();
@@ -357,13 +375,18 @@ mod tests {
         let m = Manifest::read(&path).unwrap();
         let missing = m.missing_images();
         assert_eq!(
-            missing.iter().map(|(s, _)| s.id.as_str()).collect::<Vec<_>>(),
+            missing
+                .iter()
+                .map(|(s, _)| s.id.as_str())
+                .collect::<Vec<_>>(),
             ["b", "c"]
         );
         let e = m.require_images().unwrap_err();
         assert_eq!(e.path(), Some(path.as_path()));
         assert!(e.message().contains("2 problems"));
-        assert!(e.message().contains("line 3: subject \"b\": image \"gone.nii\" not found"));
+        assert!(e
+            .message()
+            .contains("line 3: subject \"b\": image \"gone.nii\" not found"));
         assert!(e.message().contains("line 4: subject \"c\""));
     }
 }

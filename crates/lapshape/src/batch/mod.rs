@@ -197,7 +197,13 @@ fn check_outputs_are_not_inputs(spec: &BatchSpec) -> Result<()> {
     }
     inputs.sort();
     for s in &spec.manifest.subjects {
-        for name in [MESH_FILE, REPORT_FILE, LANDMARKS_FILE, DONE_FILE, ERROR_FILE] {
+        for name in [
+            MESH_FILE,
+            REPORT_FILE,
+            LANDMARKS_FILE,
+            DONE_FILE,
+            ERROR_FILE,
+        ] {
             let out = spec.out_dir.join(&s.id).join(name);
             if let Some(c) = canon(&out) {
                 if inputs.binary_search(&c).is_ok() {
@@ -253,7 +259,7 @@ fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
         .unwrap_or_else(|| "unknown panic".to_string())
 }
 
-/// Fit one subject and write its outputs; returns the written output names.
+/// Fit one subject and write its outputs, `done.json` last; returns the report.
 fn fit_subject(
     spec: &BatchSpec,
     shared: &Shared,
@@ -298,15 +304,15 @@ fn fit_subject(
         landmarks::write_landmarks(&dir.join(LANDMARKS_FILE), lms, &result.fitted)?;
         written.push(LANDMARKS_FILE);
     }
-    let mut outputs = std::collections::BTreeMap::new();
+    let mut output_hashes = std::collections::BTreeMap::new();
     for name in written {
-        outputs.insert(name.to_string(), hash::file_sha256(&dir.join(name))?);
+        output_hashes.insert(name.to_string(), hash::file_sha256(&dir.join(name))?);
     }
     DoneRecord {
         id: subject.id.clone(),
         input_hash: input_hash.to_string(),
         lapshape_version: env!("CARGO_PKG_VERSION").to_string(),
-        outputs,
+        outputs: output_hashes,
     }
     .write(&dir.join(DONE_FILE))?;
     Ok(result.report)
@@ -393,6 +399,7 @@ pub fn run(spec: &BatchSpec, observer: &dyn BatchObserver) -> Result<BatchSummar
     let hashes = plan_hashes(spec, &shared);
     let mut rows: Vec<Option<SubjectSummary>> = vec![None; subjects.len()];
     let mut todo: Vec<(usize, String)> = Vec::new();
+    let mut failed_early: Vec<usize> = Vec::new();
     for (i, (s, h)) in subjects.iter().zip(hashes).enumerate() {
         let label = s.label.unwrap_or(spec.default_label);
         let dir = spec.out_dir.join(&s.id);
@@ -404,7 +411,8 @@ pub fn run(spec: &BatchSpec, observer: &dyn BatchObserver) -> Result<BatchSummar
                     &label,
                     e.kind().as_str(),
                     &e.to_string(),
-                ))
+                ));
+                failed_early.push(i);
             }
             Ok(h) => {
                 let done = (!spec.force)
@@ -425,7 +433,12 @@ pub fn run(spec: &BatchSpec, observer: &dyn BatchObserver) -> Result<BatchSummar
             }
         }
     }
-    observer.planned(subjects.len(), todo.len());
+    observer.planned(subjects.len(), todo.len() + failed_early.len());
+    for &i in &failed_early {
+        if let Some(row) = &rows[i] {
+            observer.finished(row, 0.0);
+        }
+    }
 
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<(usize, SubjectSummary)>> = Mutex::new(Vec::new());

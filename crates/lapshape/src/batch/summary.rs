@@ -158,7 +158,7 @@ impl SubjectSummary {
             seconds: report.wall_seconds,
         });
         s.flags = Flags {
-            low_dice: !(report.qc.dice >= dice_threshold),
+            low_dice: report.qc.dice.is_nan() || report.qc.dice < dice_threshold,
             not_converged: !report.converged,
             placement_ambiguous: report.placement.ambiguous,
         };

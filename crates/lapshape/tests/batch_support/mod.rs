@@ -102,4 +102,3 @@ pub fn verse_template(image: &Volume<f32>) -> Mesh {
     }
     panic!("no manifold decimation of the label-20 surface near 3000 vertices")
 }
-
