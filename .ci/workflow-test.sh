@@ -62,10 +62,20 @@ done
 python3 - "$WORK/smk/results/summary.csv" "$WORK/batch/summary.csv" <<'PY' || fail=1
 import csv, sys
 a, b = ([r for r in csv.DictReader(open(p, newline=""))] for p in sys.argv[1:3])
-strip = lambda rows: [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
-if strip(a) != strip(b) or not a:
+# Dice of `lapshape fit` (threaded) and `lapshape batch` (one thread per fit) may differ in the
+# last bit (a parallel reduction in the QC); the meshes themselves are compared byte by byte.
+def same(x, y):
+    try:
+        fx, fy = float(x), float(y)
+        return abs(fx - fy) <= 1e-12 * max(1.0, abs(fx))
+    except ValueError:
+        return x == y
+ok = len(a) == len(b) and a and all(
+    ra.keys() == rb.keys() and all(same(ra[k], rb[k]) for k in ra if k != "seconds")
+    for ra, rb in zip(a, b))
+if not ok:
     sys.exit(f"summaries differ:\n{a}\n{b}")
-print(f"same summary rows: {len(a)} subjects, all columns but seconds")
+print(f"same summary rows: {len(a)} subjects, all columns but seconds (numbers to 1e-12)")
 PY
 n=$(echo "$ids" | wc -w)
 echo "workflow-test: $(( $(date +%s) - start )) s"
