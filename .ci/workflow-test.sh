@@ -62,8 +62,8 @@ done
 python3 - "$WORK/smk/results/summary.csv" "$WORK/batch/summary.csv" <<'PY' || fail=1
 import csv, sys
 a, b = ([r for r in csv.DictReader(open(p, newline=""))] for p in sys.argv[1:3])
-# Dice of `lapshape fit` (threaded) and `lapshape batch` (one thread per fit) may differ in the
-# last bit (a parallel reduction in the QC); the meshes themselves are compared byte by byte.
+# Numbers to 1e-12 (both read them back from report.json, so they should agree exactly); the
+# meshes themselves are compared byte by byte.
 def same(x, y):
     try:
         fx, fy = float(x), float(y)

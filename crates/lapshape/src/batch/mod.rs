@@ -337,13 +337,15 @@ fn run_subject(
     }));
     let (kind, message) = match attempt {
         Ok(Ok(report)) => {
-            return SubjectSummary::fitted(
-                subject,
-                &label,
-                Status::Ok,
-                &report,
-                spec.dice_threshold,
-            )
+            // The row from the report as written (and parsed back), so that this run, a
+            // later skip and `summarize_dir` give bitwise the same numbers.
+            let row =
+                SubjectSummary::from_dir(subject, &label, &dir, Status::Ok, spec.dice_threshold);
+            return if row.qc.is_some() {
+                row
+            } else {
+                SubjectSummary::fitted(subject, &label, Status::Ok, &report, spec.dice_threshold)
+            };
         }
         Ok(Err(e)) => (e.kind().as_str().to_string(), e.to_string()),
         Err(p) => (
