@@ -31,6 +31,8 @@ enum Command {
     Synth(cmd::synth::Args),
     /// Run one of the paper's experiments.
     Experiment(cmd::experiment::Args),
+    /// Fit a template to every subject of a manifest, in parallel and resumably.
+    Batch(cmd::batch::Args),
     /// Write a generated shape (C2-like genus-3 phantom, sphere, snowman).
     Phantom(cmd::phantom::Args),
     /// Run the built-in demonstration on generated data.
@@ -45,6 +47,7 @@ fn main() {
         Command::Eval(a) => cmd::eval::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::Experiment(a) => cmd::experiment::run(a),
+        Command::Batch(a) => cmd::batch::run(a),
         Command::Phantom(a) => cmd::phantom::run(a),
         Command::Demo(a) => cmd::demo::run(a),
     };
