@@ -33,6 +33,8 @@ enum Command {
     Experiment(cmd::experiment::Args),
     /// Fit a template to every subject of a manifest, in parallel and resumably.
     Batch(cmd::batch::Args),
+    /// Build a template surface from a segmentation (marching cubes, decimation, remeshing).
+    Template(cmd::template::Args),
     /// Write a generated shape (C2-like genus-3 phantom, sphere, snowman).
     Phantom(cmd::phantom::Args),
     /// Run the built-in demonstration on generated data.
@@ -48,6 +50,7 @@ fn main() {
         Command::Synth(a) => cmd::synth::run(a),
         Command::Experiment(a) => cmd::experiment::run(a),
         Command::Batch(a) => cmd::batch::run(a),
+        Command::Template(a) => cmd::template::run(a),
         Command::Phantom(a) => cmd::phantom::run(a),
         Command::Demo(a) => cmd::demo::run(a),
     };

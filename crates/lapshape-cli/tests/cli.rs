@@ -308,3 +308,42 @@ fn fit_print_config_round_trips_and_bad_inputs_fail_cleanly() {
     assert_eq!(std::fs::read(&t).unwrap(), before);
     assert!(!out.exists(), "no output after failures");
 }
+
+#[test]
+fn template_from_a_verse_label_is_a_closed_genus_one_surface() {
+    let dir = tempfile::tempdir().unwrap();
+    let img = data("verse004-thoracolumbar/sub-verse004_seg-vert_msk.nii.gz");
+    let out = dir.path().join("t17.vtk");
+    let o = lapshape(&[
+        "template",
+        "--image",
+        img.to_str().unwrap(),
+        "--label",
+        "17",
+        "--vertices",
+        "1500",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = json(&lapshape(&["info", out.to_str().unwrap(), "--json"]));
+    assert_eq!(v["topology"]["closed"], true);
+    assert_eq!(v["topology"]["genus"], 1);
+    let n = v["topology"]["n_vertices"].as_u64().unwrap();
+    assert!((1425..=1575).contains(&n), "{n}");
+    assert!(v["edge_length_mm"]["cv"].as_f64().unwrap() <= 0.25);
+    assert!(dir.path().join("t17_report.json").is_file());
+    // An absent label is bad input and writes nothing.
+    let out2 = dir.path().join("t99.vtk");
+    let o = lapshape(&[
+        "template",
+        "--image",
+        img.to_str().unwrap(),
+        "--label",
+        "99",
+        "-o",
+        out2.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(!out2.exists());
+}

@@ -9,3 +9,4 @@ pub mod fit;
 pub mod info;
 pub mod phantom;
 pub mod synth;
+pub mod template;
