@@ -8,7 +8,7 @@
 //! - a second run with nothing changed skips every fitted subject and takes < 10 % of the first;
 //! - changing one subject's label reruns that subject only.
 
-mod batch_support;
+mod fit_support;
 
 use std::path::Path;
 use std::time::Instant;
@@ -19,7 +19,7 @@ use lapshape::image::label::LabelSelector;
 use lapshape::io::image::read_image;
 use lapshape::io::mesh::{read_mesh, write_mesh};
 
-use batch_support::{verse_template, SEG};
+use fit_support::{verse_template, VERSE_SEG as SEG};
 
 fn spec(manifest: &Path, template: &Path, out: &Path, jobs: usize) -> BatchSpec {
     BatchSpec {
