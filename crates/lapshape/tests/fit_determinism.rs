@@ -15,6 +15,7 @@ fn strip_timings(mut r: FitReport) -> FitReport {
         t.search_seconds = 0.0;
         t.guard_seconds = 0.0;
         t.solve_seconds = 0.0;
+        t.fold_seconds = 0.0;
     }
     r
 }

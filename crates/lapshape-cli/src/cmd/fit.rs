@@ -141,7 +141,7 @@ impl FitObserver for Progress {
 
 /// The point data written with a fitted mesh (shared with `lapshape batch`, so both write the
 /// same bytes): displacement from the placed template and the last constraint state (0
-/// constrained, 1 dropped by the guard, 2 no boundary).
+/// constrained, 1 dropped by the guard, 2 no boundary, 3 dropped by the fold check).
 pub fn point_data(result: &FitResult) -> mesh_io::PointData {
     lapshape::batch::outputs::point_data(result)
 }

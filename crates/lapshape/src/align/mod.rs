@@ -5,13 +5,20 @@
 //! c_m, c_t and two covariance eigen-decompositions U Λ_m Uᵀ, W Λ_t Wᵀ (eigenvalues descending).
 //! A placement maps x ↦ c_t + A (x − c_m) with A = W · diag(s) · P · Uᵀ, where P is a signed
 //! permutation assigning template axes to target axes. Every assignment with det(W P Uᵀ) = +1 is a
-//! candidate (24 proper rotations); each is scored by the overlap of the placed template with the
-//! mask — the fraction of (subsampled) vertices whose inward offset lies inside the mask plus the
-//! fraction whose outward offset lies outside, halved — and the best is taken. When two
-//! eigenvalues of either solid are nearly equal (relative gap below
-//! [`AMBIGUITY_GAP`]) the axes are not determined by the moments: the placement is flagged
-//! ambiguous and among the candidates whose score is within [`TIE_TOLERANCE`] of the best the one
-//! with the smallest rotation angle (closest to the identity) is chosen.
+//! candidate (24 proper rotations); each is scored by the volume overlap of the placed template
+//! with the mask ([`VolumeOverlap`]: the fraction of the template's interior samples that land
+//! inside the mask and the fraction of the mask's voxels that land inside the template, averaged
+//! — an estimate of the Dice overlap) and the best is taken. A volume score, unlike a probe of
+//! the surface at about one edge length, still separates the right assignment from a flipped one
+//! when the template and the target differ in shape by more than an edge (a vertebra of another
+//! level: the surface probe scored a 167° flip best on one VerSe vertebra).
+//!
+//! Among the candidates whose score is within [`TIE_TOLERANCE`] of the best the one with the
+//! smallest rotation angle (closest to the identity) is chosen: the template and the subjects
+//! of a study are normally imaged in the same anatomical frame, so a near-tie is resolved toward
+//! no rotation rather than by noise. When two eigenvalues of either solid are nearly equal
+//! (relative gap below [`AMBIGUITY_GAP`]) the axes are not determined by the moments and the
+//! placement is flagged ambiguous; the tie window is then [`AMBIGUOUS_TIE_TOLERANCE`].
 //!
 //! [`InitMode`] selects what is matched: centre and axes ([`InitMode::Moments`], the paper),
 //! additionally the size ([`InitMode::MomentsScale`]; per axis s_k = sqrt(λ_t,k / λ_m,P(k)) or
@@ -34,8 +41,92 @@ use crate::mesh::Mesh;
 
 /// Relative eigenvalue gap (λ_a − λ_b)/λ_a below which two principal axes count as undetermined.
 pub const AMBIGUITY_GAP: f64 = 0.05;
-/// Candidates scoring within this of the best count as tied when the placement is ambiguous.
-pub const TIE_TOLERANCE: f64 = 0.02;
+/// Candidates scoring within this of the best count as tied (the one closest to the identity
+/// is taken).
+pub const TIE_TOLERANCE: f64 = 0.01;
+/// The tie window when the placement is ambiguous (nearly equal principal variances).
+pub const AMBIGUOUS_TIE_TOLERANCE: f64 = 0.02;
+/// Interior samples of the template and of the mask used by [`VolumeOverlap`] (at most).
+pub const OVERLAP_SAMPLES: usize = 20_000;
+
+/// Volume overlap of a template (in its own frame) with a mask, for scoring placements:
+/// interior samples of the template (voxel centres of its voxelisation on a grid with about
+/// [`OVERLAP_SAMPLES`] interior voxels) and of the mask (every k-th set voxel centre), with the
+/// template's voxelisation for the reverse test.
+pub struct VolumeOverlap<'a> {
+    template_samples: Vec<DVec3>,
+    template_inside: Volume<u8>,
+    mask_samples: Vec<DVec3>,
+    field: MaskField<'a>,
+}
+
+impl<'a> VolumeOverlap<'a> {
+    /// Prepare the samples. `volume` is the template's enclosed volume (mm³, > 0).
+    pub fn new(template: &Mesh, volume: f64, mask: &'a Volume<u8>) -> Result<VolumeOverlap<'a>> {
+        let spacing = (volume / OVERLAP_SAMPLES as f64).cbrt();
+        let grid = crate::voxelize::grid_around(template, spacing, spacing)?;
+        let template_inside = crate::voxelize::voxelize(template, grid.dims, grid.affine)?;
+        let [nx, ny, _] = template_inside.dims();
+        let mut template_samples: Vec<DVec3> = Vec::new();
+        for (idx, &v) in template_inside.data().iter().enumerate() {
+            if v > 0 {
+                let ijk = DVec3::new(
+                    (idx % nx) as f64,
+                    ((idx / nx) % ny) as f64,
+                    (idx / (nx * ny)) as f64,
+                );
+                template_samples.push(template_inside.voxel_to_world(ijk));
+            }
+        }
+        let [mx, my, _] = mask.dims();
+        let set = mask.data().iter().filter(|&&v| v > 0).count();
+        let stride = set.div_ceil(OVERLAP_SAMPLES).max(1);
+        let mask_samples: Vec<DVec3> = mask
+            .data()
+            .iter()
+            .enumerate()
+            .filter(|(_, &v)| v > 0)
+            .step_by(stride)
+            .map(|(idx, _)| {
+                mask.voxel_to_world(DVec3::new(
+                    (idx % mx) as f64,
+                    ((idx / mx) % my) as f64,
+                    (idx / (mx * my)) as f64,
+                ))
+            })
+            .collect();
+        Ok(VolumeOverlap {
+            template_samples,
+            template_inside,
+            mask_samples,
+            field: MaskField::new(mask),
+        })
+    }
+
+    /// The score in [0, 1] of the placement x ↦ `to` + `lin` (x − `from`) (`lin` invertible):
+    /// the mean of the fraction of template samples mapped inside the mask and the fraction of
+    /// mask samples whose preimage is inside the template.
+    pub fn score(&self, lin: DMat3, from: DVec3, to: DVec3) -> f64 {
+        let inv = lin.inverse();
+        if !inv.is_finite() || self.template_samples.is_empty() || self.mask_samples.is_empty() {
+            return 0.0;
+        }
+        let t_in = self
+            .template_samples
+            .iter()
+            .filter(|&&x| self.field.inside(to + lin * (x - from)))
+            .count() as f64
+            / self.template_samples.len() as f64;
+        let tf = MaskField::new(&self.template_inside);
+        let m_in = self
+            .mask_samples
+            .iter()
+            .filter(|&&p| tf.inside(from + inv * (p - to)))
+            .count() as f64
+            / self.mask_samples.len() as f64;
+        0.5 * (t_in + m_in)
+    }
+}
 
 /// What the initial placement matches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -219,38 +310,29 @@ fn ambiguous_gap(l: DVec3) -> bool {
         || (l.y - l.z) / l.y.abs().max(f64::MIN_POSITIVE) < AMBIGUITY_GAP
 }
 
-/// Overlap score of `positions` (with unit `normals`) against the mask: the mean of "inward
-/// offset inside" and "outward offset outside" over every `stride`-th vertex.
-pub fn overlap_score(
-    field: &MaskField<'_>,
-    positions: &[DVec3],
-    normals: &[DVec3],
-    offset: f64,
-    stride: usize,
-) -> f64 {
-    let mut hits = 0usize;
-    let mut total = 0usize;
-    for i in (0..positions.len()).step_by(stride.max(1)) {
-        let (p, n) = (positions[i], normals[i]);
-        hits += field.inside(p - n * offset) as usize;
-        hits += (!field.inside(p + n * offset)) as usize;
-        total += 2;
-    }
-    if total == 0 {
-        0.0
-    } else {
-        hits as f64 / total as f64
-    }
-}
-
-/// Place `template` on `mask` by `mode`. `offset` is the inward/outward probe distance of the
-/// overlap score, mm. Errors: the template encloses no volume (InvalidMesh), the mask is empty
+/// Place `template` on `mask` by `mode`. Errors: the template encloses no volume (InvalidMesh), the mask is empty
 /// (InvalidImage).
 pub fn place(
     template: &Mesh,
     mask: &Volume<u8>,
     mode: InitMode,
-    offset: f64,
+) -> Result<(Mesh, Placement)> {
+    let volume = volume_moments(template).map_or(0.0, |m| m.volume);
+    if !(volume > 0.0) || mask_moments(mask).is_none() {
+        // Let `place_scored` report which input is at fault.
+        return place_scored(template, mask, mode, None);
+    }
+    let overlap = VolumeOverlap::new(template, volume, mask)?;
+    place_scored(template, mask, mode, Some(&overlap))
+}
+
+/// [`place`] with the volume overlap of `template` and `mask` prepared by the caller (so it can
+/// be used again, e.g. by the affine refinement); `None` only when the inputs are invalid.
+pub fn place_scored(
+    template: &Mesh,
+    mask: &Volume<u8>,
+    mode: InitMode,
+    overlap: Option<&VolumeOverlap<'_>>,
 ) -> Result<(Mesh, Placement)> {
     let tm = volume_moments(template)
         .filter(|m| m.volume > 0.0)
@@ -267,10 +349,16 @@ pub fn place(
     let cm = tm.centroid;
     let ct = target.centroid;
     let field = MaskField::new(mask);
-    let normals0 = template.vertex_normals();
-    let stride = (template.n_vertices() / 2000).max(1);
     let ambiguous = matches!(mode, InitMode::Moments | InitMode::MomentsScale { .. })
         && (ambiguous_gap(lm) || ambiguous_gap(lt));
+    let local;
+    let overlap = match overlap {
+        Some(o) => o,
+        None => {
+            local = VolumeOverlap::new(template, tm.volume, mask)?;
+            &local
+        }
+    };
 
     // (linear map scored, rotation, final scale): the rotation is chosen on the template scaled
     // isotropically (by the volume ratio for the scaling modes), because with one scale per axis
@@ -307,40 +395,31 @@ pub fn place(
     } else {
         ct
     };
-    let mut scored: Vec<(f64, usize)> = Vec::with_capacity(candidates.len());
-    for (ci, (lin, _, _)) in candidates.iter().enumerate() {
-        let pos: Vec<DVec3> = template
-            .positions()
-            .iter()
-            .map(|&x| translate_to + *lin * (x - cm))
-            .collect();
-        // Normals transform by the inverse transpose (the map is a scaled rotation here).
-        let nt = lin.inverse().transpose();
-        let nrm: Vec<DVec3> = normals0
-            .iter()
-            .map(|&n| (nt * n).normalize_or_zero())
-            .collect();
-        scored.push((overlap_score(&field, &pos, &nrm, offset, stride), ci));
-    }
+    let scored: Vec<(f64, usize)> = candidates
+        .iter()
+        .enumerate()
+        .map(|(ci, (lin, _, _))| (overlap.score(*lin, cm, translate_to), ci))
+        .collect();
     let best = scored
         .iter()
         .copied()
         .max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)))
         .expect("at least one candidate");
-    let chosen = if ambiguous {
-        scored
-            .iter()
-            .copied()
-            .filter(|s| s.0 >= best.0 - TIE_TOLERANCE)
-            .min_by(|a, b| {
-                rotation_angle(candidates[a.1].1)
-                    .total_cmp(&rotation_angle(candidates[b.1].1))
-                    .then(a.1.cmp(&b.1))
-            })
-            .expect("best is among the ties")
+    let tolerance = if ambiguous {
+        AMBIGUOUS_TIE_TOLERANCE
     } else {
-        best
+        TIE_TOLERANCE
     };
+    let chosen = scored
+        .iter()
+        .copied()
+        .filter(|s| s.0 >= best.0 - tolerance)
+        .min_by(|a, b| {
+            rotation_angle(candidates[a.1].1)
+                .total_cmp(&rotation_angle(candidates[b.1].1))
+                .then(a.1.cmp(&b.1))
+        })
+        .expect("best is among the ties");
     let (_, rot, scale) = candidates[chosen.1];
     let lin = match mode {
         InitMode::None | InitMode::Com => DMat3::IDENTITY,
@@ -361,13 +440,7 @@ pub fn place(
     let translation = translate_to - lin * cm;
     let mut placed = template.clone();
     placed.set_positions(pos)?;
-    let final_score = overlap_score(
-        &field,
-        placed.positions(),
-        &placed.vertex_normals(),
-        offset,
-        stride,
-    );
+    let final_score = overlap.score(lin, cm, translate_to);
     // Overlap check: no vertex sample inside the image means the placement is useless.
     if chosen.0 <= 0.5 && !placed.positions().iter().any(|&p| field.value(p) > 0.0) {
         return Err(Error::new(
@@ -482,7 +555,6 @@ mod tests {
             &sphere,
             &mask,
             InitMode::MomentsScale { isotropic: false },
-            0.5,
         )
         .unwrap();
         // The sphere is fully ambiguous; the placed vertices land on the ellipsoid surface.
@@ -494,7 +566,7 @@ mod tests {
         }
         assert!(pl.score > 0.95);
         // Com mode only translates.
-        let (placed, pl) = place(&sphere, &mask, InitMode::Com, 0.5).unwrap();
+        let (placed, pl) = place(&sphere, &mask, InitMode::Com).unwrap();
         assert_eq!(pl.scale, [1.0; 3]);
         let d = placed.positions()[0] - sphere.positions()[0];
         assert!((d - (c - DVec3::new(-20.0, 4.0, 0.0))).length() < 0.05);
@@ -504,13 +576,13 @@ mod tests {
     fn empty_mask_and_far_template_are_rejected() {
         let mask = Volume::new([4, 4, 4], vec![0u8; 64], DMat4::IDENTITY).unwrap();
         let s = icosphere(1, 1.0, DVec3::ZERO);
-        let e = place(&s, &mask, InitMode::Com, 0.5).unwrap_err();
+        let e = place(&s, &mask, InitMode::Com).unwrap_err();
         assert_eq!(e.kind(), ErrorKind::InvalidImage);
         let mut d = vec![0u8; 64];
         d[21] = 1;
         let mask = Volume::new([4, 4, 4], d, DMat4::IDENTITY).unwrap();
         let far = icosphere(1, 1.0, DVec3::splat(500.0));
-        let e = place(&far, &mask, InitMode::None, 0.5).unwrap_err();
+        let e = place(&far, &mask, InitMode::None).unwrap_err();
         assert_eq!(e.kind(), ErrorKind::FitFailed);
     }
 }

@@ -12,7 +12,8 @@ use crate::io::mesh::PointData;
 
 /// The point data written with a fitted mesh: `displacement` (vector from the placed template
 /// to the fitted vertex, mm), `displacement_mm` (its length) and `constraint_state` of the last
-/// iteration (0 constrained, 1 dropped by the guard, 2 no boundary).
+/// iteration (0 constrained, 1 dropped by the guard, 2 no boundary, 3 dropped by the fold
+/// check).
 pub fn point_data(result: &FitResult) -> PointData {
     let disp: Vec<_> = result
         .fitted
@@ -29,6 +30,7 @@ pub fn point_data(result: &FitResult) -> PointData {
             ConstraintState::Constrained => 0.0,
             ConstraintState::DroppedByGuard => 1.0,
             ConstraintState::NoBoundary => 2.0,
+            ConstraintState::DroppedByFoldCheck => 3.0,
         })
         .collect();
     PointData::default()

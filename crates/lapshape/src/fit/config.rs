@@ -138,6 +138,19 @@ pub struct FitConfig {
     /// Normal-equation solver: "refactor" (a factorization every iteration, default; measured
     /// faster) or "per_level" (one factorization per α level, PCG in between).
     pub solver: SolveStrategy,
+    /// Keep a vertex the guard dropped unconstrained for the rest of its α stage. Without it a
+    /// vertex can alternate: constrained, it moves so that its search segment crosses the mesh;
+    /// dropped, it relaxes back and its segment is clear again; and the stage never converges.
+    /// Default true.
+    pub sticky_guard: bool,
+    /// After each solve, test the new mesh for self-intersecting face pairs it did not have
+    /// before; drop the constraints of the vertices of those faces (for the rest of the stage)
+    /// and solve again; if that does not remove them within `fold_repair_rounds` rounds, keep
+    /// the previous mesh (which ends the stage). The paper's guard tests search segments; this
+    /// tests the result, so a fit never introduces a self-intersection. Default true.
+    pub fold_check: bool,
+    /// Re-solves per iteration the fold check may spend (≥ 1). Default 4.
+    pub fold_repair_rounds: usize,
 }
 
 impl Default for FitConfig {
@@ -158,6 +171,9 @@ impl Default for FitConfig {
             t_boundary_min: Length::Auto,
             guard: GuardMode::default(),
             solver: SolveStrategy::default(),
+            sticky_guard: true,
+            fold_check: true,
+            fold_repair_rounds: 4,
         }
     }
 }
@@ -187,6 +203,12 @@ pub struct ResolvedConfig {
     pub guard: GuardMode,
     /// Solver strategy.
     pub solver: SolveStrategy,
+    /// Guard drops last for the rest of the stage.
+    pub sticky_guard: bool,
+    /// Reject new self-intersections after each solve.
+    pub fold_check: bool,
+    /// Re-solves per iteration of the fold check.
+    pub fold_repair_rounds: usize,
     /// Smallest voxel spacing of the image, mm (input to the auto rules).
     pub min_spacing: f64,
     /// Mean edge length of the placed template, mm (input to the auto rules).
@@ -236,6 +258,9 @@ impl FitConfig {
         positive("beta", self.beta)?;
         if self.rings == 0 {
             return Err(Error::invalid_input("rings must be at least 1"));
+        }
+        if self.fold_repair_rounds == 0 {
+            return Err(Error::invalid_input("fold_repair_rounds must be at least 1"));
         }
         for (n, l) in [
             ("epsilon", self.epsilon),
@@ -294,6 +319,9 @@ impl FitConfig {
             t_boundary_min: t_bmin,
             guard: self.guard,
             solver: self.solver,
+            sticky_guard: self.sticky_guard,
+            fold_check: self.fold_check,
+            fold_repair_rounds: self.fold_repair_rounds,
             min_spacing: h,
             mean_edge,
             size,

@@ -30,7 +30,8 @@ pub use config::{FitConfig, GuardMode, LaplacianReference, Length, ResolvedConfi
 pub use report::{ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord};
 pub use solver::{NormalSystem, SolveStrategy, SolverStats};
 
-use crate::align::{place, Placement};
+use crate::align::{place_scored, Placement, VolumeOverlap};
+use crate::mesh::moments::volume_moments;
 use crate::boundary::{search_all, Hit, MaskField, SearchParams};
 use crate::error::{Error, ErrorKind, Result};
 use crate::image::Volume;
@@ -90,12 +91,15 @@ fn mean_edge_and_size(mesh: &Mesh) -> (f64, f64) {
 }
 
 /// Affine refinement of the placement ([`crate::align::refine`]): point-to-plane steps on the
-/// guarded boundary hits at t_boundary_max until the mean step falls below ε or the configured
-/// number of steps is reached. Updates the mesh and the placement's affine map.
+/// guarded boundary hits at t_boundary_max until the mean step falls below ε, a step would lower
+/// the volume overlap with the mask ([`VolumeOverlap`], the placement's own score; that step is
+/// not taken), or the configured number of steps is reached. Updates the mesh and the
+/// placement's affine map.
 fn refine_placement(
     placed: &mut Mesh,
     placement: &mut Placement,
     field: &MaskField<'_>,
+    overlap: Option<&VolumeOverlap<'_>>,
     bvh: &mut TriangleBvh,
     cfg: &ResolvedConfig,
     min_spacing: f64,
@@ -107,6 +111,8 @@ fn refine_placement(
     };
     let mut lin = glam::DMat3::from_cols_array_2d(&placement.linear).transpose();
     let mut tr = DVec3::from_array(placement.translation);
+    let score = |lin: glam::DMat3, tr: DVec3| overlap.map_or(0.0, |o| o.score(lin, DVec3::ZERO, tr));
+    let mut best = score(lin, tr);
     let mut steps = 0;
     for _ in 0..cfg.affine_refinement {
         let positions = placed.positions().to_vec();
@@ -137,8 +143,13 @@ fn refine_placement(
         let step = e_deform(&positions, &next);
         // x ↦ lin x + tr, then p ↦ (I + D)(p − mean) + mean + t.
         let m = glam::DMat3::IDENTITY + d;
-        lin = m * lin;
-        tr = m * (tr - mean) + mean + t;
+        let (lin_next, tr_next) = (m * lin, m * (tr - mean) + mean + t);
+        let s = score(lin_next, tr_next);
+        if s < best {
+            break;
+        }
+        best = s;
+        (lin, tr) = (lin_next, tr_next);
         placed.set_positions(next).expect("same vertex count");
         steps += 1;
         if step < cfg.schedule.epsilon {
@@ -148,6 +159,9 @@ fn refine_placement(
     placement.linear = lin.transpose().to_cols_array_2d();
     placement.translation = tr.to_array();
     placement.refinement_steps = steps;
+    if steps > 0 {
+        placement.score = best;
+    }
 }
 
 /// The self-intersection guard: for each vertex with a hit, whether the segment from
@@ -191,6 +205,34 @@ fn guard(
     out
 }
 
+/// The self-intersecting face pairs of the mesh (`faces`, `positions`) that are not in `allowed`
+/// (both sorted as [`crate::mesh::self_intersections::self_intersecting_pairs`] returns them).
+fn new_intersections(faces: &[[u32; 3]], positions: &[DVec3], allowed: &[[u32; 2]]) -> Vec<[u32; 2]> {
+    crate::mesh::self_intersections::pairs_of(faces, positions)
+        .into_iter()
+        .filter(|p| allowed.binary_search(p).is_err())
+        .collect()
+}
+
+/// The vertices within `rings` edges of `seeds` (sorted, seeds included).
+fn rings_around(topo: &crate::mesh::topology::Topology, seeds: &[usize], rings: usize) -> Vec<usize> {
+    let mut set: Vec<usize> = seeds.to_vec();
+    let mut frontier = set.clone();
+    for _ in 0..rings {
+        let mut next: Vec<usize> = frontier
+            .iter()
+            .flat_map(|&v| topo.neighbors(v).iter().map(|&u| u as usize))
+            .collect();
+        next.sort_unstable();
+        next.dedup();
+        next.retain(|v| set.binary_search(v).is_err());
+        set.extend(&next);
+        set.sort_unstable();
+        frontier = next;
+    }
+    set
+}
+
 /// Fit `template` to the object of the binary `mask` (voxels > 0) by `config`. `landmarks`
 /// (template vertices) are reported at their fitted positions. Errors: template not a closed
 /// manifold (InvalidMesh), empty mask (InvalidImage), template not overlapping the image after
@@ -224,10 +266,11 @@ pub fn fit(
         ));
     }
     let min_spacing = mask.spacing().min_element();
-    let (mean_edge0, _) = mean_edge_and_size(template);
-    // The overlap probe of the placement score: about one edge, at least a voxel.
-    let probe = mean_edge0.max(min_spacing);
-    let (placed, placement) = place(template, mask, config.init, probe)?;
+    let overlap = match volume_moments(template) {
+        Some(m) if m.volume > 0.0 => Some(VolumeOverlap::new(template, m.volume, mask)?),
+        _ => None,
+    };
+    let (placed, placement) = place_scored(template, mask, config.init, overlap.as_ref())?;
     let (mean_edge, size) = mean_edge_and_size(&placed);
     let cfg = config.resolve(min_spacing, mean_edge, size)?;
     let field = MaskField::new(mask);
@@ -247,6 +290,7 @@ pub fn fit(
             &mut placed,
             &mut placement,
             &field,
+            overlap.as_ref(),
             &mut bvh,
             &cfg,
             min_spacing,
@@ -266,6 +310,16 @@ pub fn fit(
     let mut converged = false;
     let mut s = vec![0.0f64; n];
     let mut targets = vec![DVec3::ZERO; n];
+    // Vertices dropped for the rest of the current stage: by the guard (with
+    // `FitConfig::sticky_guard`) or by the fold check.
+    let mut stage_dropped: Vec<Option<ConstraintState>> = vec![None; n];
+    // Self-intersecting face pairs the current mesh already has (none for a clean template):
+    // the fold check rejects only new ones.
+    let mut allowed_pairs = if cfg.fold_check {
+        crate::mesh::self_intersections::self_intersecting_pairs(&mesh)
+    } else {
+        Vec::new()
+    };
     loop {
         let t_iter = Instant::now();
         let alpha = state.alpha();
@@ -294,20 +348,34 @@ pub fn fit(
         let before = sys.stats();
         let mut m = 0usize;
         let mut dropped = 0usize;
+        let mut fold_dropped = 0usize;
+        let faces = mesh.faces().to_vec();
         for i in 0..n {
-            match hits[i] {
-                Some(h) if !guard_hits[i] => {
+            if hits[i].is_some() && guard_hits[i] && cfg.sticky_guard {
+                stage_dropped[i].get_or_insert(ConstraintState::DroppedByGuard);
+            }
+            match (hits[i], stage_dropped[i]) {
+                (Some(_), Some(state)) => {
+                    s[i] = 0.0;
+                    constraints[i] = state;
+                    if state == ConstraintState::DroppedByFoldCheck {
+                        fold_dropped += 1;
+                    } else {
+                        dropped += 1;
+                    }
+                }
+                (Some(h), None) if !guard_hits[i] => {
                     s[i] = 1.0;
                     targets[i] = positions[i] + h.c * cfg.beta;
                     constraints[i] = ConstraintState::Constrained;
                     m += 1;
                 }
-                Some(_) => {
+                (Some(_), None) => {
                     s[i] = 0.0;
                     constraints[i] = ConstraintState::DroppedByGuard;
                     dropped += 1;
                 }
-                None => {
+                (None, _) => {
                     s[i] = 0.0;
                     constraints[i] = ConstraintState::NoBoundary;
                 }
@@ -317,9 +385,66 @@ pub fn fit(
             Some(t) => t.clone(),
             None => sys.ltl_apply(&positions),
         };
-        let next = sys.solve(alpha, &s, &targets, &ltl_vref, &positions)?;
-        let after = sys.stats();
+        let mut next = sys.solve(alpha, &s, &targets, &ltl_vref, &positions)?;
         let solve_seconds = t_solve.elapsed().as_secs_f64();
+        let t_fold = Instant::now();
+        let mut rejected = false;
+        if cfg.fold_check {
+            let mut round = 0;
+            loop {
+                let new_pairs = new_intersections(&faces, &next, &allowed_pairs);
+                if new_pairs.is_empty() {
+                    break;
+                }
+                round += 1;
+                if round > cfg.fold_repair_rounds {
+                    // Dropping constraints did not remove the new intersections: take the
+                    // largest part of the step (1/2, 1/4, …, 1/16) that adds none, or keep the
+                    // previous, intersection-free mesh (E_deform = 0 then ends the stage).
+                    let full = next.clone();
+                    rejected = true;
+                    next = positions.clone();
+                    for k in 1..=4 {
+                        let lambda = 0.5f64.powi(k);
+                        let partial: Vec<DVec3> = positions
+                            .iter()
+                            .zip(&full)
+                            .map(|(&p, &q)| p + (q - p) * lambda)
+                            .collect();
+                        if new_intersections(&faces, &partial, &allowed_pairs).is_empty() {
+                            next = partial;
+                            rejected = false;
+                            break;
+                        }
+                    }
+                    break;
+                }
+                // Drop the constraints within `round` rings of the offending faces' vertices
+                // and solve again.
+                let mut seeds: Vec<usize> = new_pairs
+                    .iter()
+                    .flat_map(|&[f, g]| faces[f as usize].into_iter().chain(faces[g as usize]))
+                    .map(|v| v as usize)
+                    .collect();
+                seeds.sort_unstable();
+                seeds.dedup();
+                for v in rings_around(mesh.topology(), &seeds, round - 1) {
+                    if s[v] != 0.0 {
+                        s[v] = 0.0;
+                        constraints[v] = ConstraintState::DroppedByFoldCheck;
+                        stage_dropped[v] = Some(ConstraintState::DroppedByFoldCheck);
+                        m -= 1;
+                        fold_dropped += 1;
+                    }
+                }
+                next = sys.solve(alpha, &s, &targets, &ltl_vref, &positions)?;
+            }
+            if !rejected {
+                allowed_pairs = crate::mesh::self_intersections::pairs_of(&faces, &next);
+            }
+        }
+        let fold_seconds = t_fold.elapsed().as_secs_f64();
+        let after = sys.stats();
         let e = e_deform(&positions, &next);
         mesh.set_positions(next)?;
         let record = IterationRecord {
@@ -336,12 +461,18 @@ pub fn fit(
             search_seconds,
             guard_seconds,
             solve_seconds,
+            dropped_by_fold_check: fold_dropped,
+            step_rejected: rejected,
+            fold_seconds,
         };
         observer.iteration(&record);
         trace.push(record);
         match state.record(e) {
             Step::Continue => {}
-            Step::NextStage { .. } => sys.invalidate(),
+            Step::NextStage { .. } => {
+                sys.invalidate();
+                stage_dropped.iter_mut().for_each(|d| *d = None);
+            }
             Step::Converged => {
                 converged = true;
                 break;

@@ -36,6 +36,16 @@ pub struct IterationRecord {
     pub guard_seconds: f64,
     /// Of which: assembling and solving the normal equations, s.
     pub solve_seconds: f64,
+    /// Vertices whose cᵢ the fold check dropped (this iteration or earlier in the stage).
+    #[serde(default)]
+    pub dropped_by_fold_check: usize,
+    /// Whether the step was rejected (the mesh kept) because the fold check could not remove a
+    /// new self-intersection by dropping constraints.
+    #[serde(default)]
+    pub step_rejected: bool,
+    /// Of which: the fold check (self-intersection test and re-solves), s.
+    #[serde(default)]
+    pub fold_seconds: f64,
 }
 
 /// The state of one vertex's external reference after the last iteration.
@@ -48,6 +58,9 @@ pub enum ConstraintState {
     DroppedByGuard,
     /// No boundary within t_boundary along ±n.
     NoBoundary,
+    /// A boundary was found and passed the guard, but using it made the mesh intersect itself
+    /// (the fold check, [`crate::fit::FitConfig::fold_check`]).
+    DroppedByFoldCheck,
 }
 
 /// Edge-length statistics, mm.

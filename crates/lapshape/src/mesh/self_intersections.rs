@@ -492,13 +492,31 @@ fn testable(mesh: &Mesh, f: usize) -> bool {
 /// intersect (touching counts), decided exactly. Degenerate faces are skipped (see the module
 /// documentation).
 pub fn self_intersecting_pairs(mesh: &Mesh) -> Vec<[u32; 2]> {
-    let nf = mesh.n_faces();
-    let tris: Vec<[DVec3; 3]> = (0..nf).map(|f| mesh.triangle(f)).collect();
+    pairs_of(mesh.faces(), mesh.positions())
+}
+
+/// [`self_intersecting_pairs`] of the triangles `faces` over `positions` (indices in range).
+pub fn pairs_of(faces: &[[u32; 3]], positions: &[DVec3]) -> Vec<[u32; 2]> {
+    let nf = faces.len();
+    let tri = |f: usize| {
+        let [a, b, c] = faces[f];
+        [
+            positions[a as usize],
+            positions[b as usize],
+            positions[c as usize],
+        ]
+    };
+    let tris: Vec<[DVec3; 3]> = (0..nf).map(tri).collect();
     let boxes: Vec<Aabb> = tris.iter().map(Aabb::of).collect();
-    let ok: Vec<bool> = (0..nf).into_par_iter().map(|f| testable(mesh, f)).collect();
+    let ok: Vec<bool> = (0..nf)
+        .into_par_iter()
+        .map(|f| {
+            let [a, b, c] = faces[f];
+            a != b && b != c && a != c && !is_degenerate_triangle(&tris[f])
+        })
+        .collect();
     let items: Vec<u32> = (0..nf as u32).filter(|&f| ok[f as usize]).collect();
     let tree = Tree::build(&boxes, items.clone());
-    let faces = mesh.faces();
     let per_face: Vec<Vec<u32>> = items
         .par_iter()
         .map(|&f| {
