@@ -98,15 +98,11 @@ fn table1_cases_on_the_c2_phantom() {
             rep.placement.score,
             rep.placement.ambiguous
         );
-        // Issue 3's targets are Dice ≥ 0.99 and a mean correspondence error ≤ 0.3 mean edges.
-        // The current engine measures Dice 0.9899 and 0.47 edges on cases 4 and 6 (the 0.5×
-        // shrunken ones), so those two bounds guard against regressions at the measured values
-        // while the targets stay open on the issue; the other criteria are the targets.
         if !(rep.converged
-            && qc.dice >= 0.985
+            && qc.dice >= 0.99
             && qc.self_intersecting_pairs == 0
             && (rel - rel_truth).abs().max_element() <= 0.02
-            && corr <= 0.5 * edge)
+            && corr <= 0.3 * edge)
         {
             failures.push(k + 1);
         }

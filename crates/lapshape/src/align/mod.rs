@@ -252,6 +252,10 @@ pub struct Placement {
     /// Affine refinement steps applied after the moment placement ([`refine`]); `linear` and
     /// `translation` include them, `rotation` and `scale` describe the moment placement alone.
     pub refinement_steps: usize,
+    /// Volume overlap the affine refinement reached, when it ran; the refinement is kept only
+    /// when this is at least the configured `affine_min_overlap` (then `refinement_steps` > 0).
+    #[serde(default)]
+    pub refinement_score: Option<f64>,
 }
 
 impl Placement {
@@ -468,6 +472,7 @@ pub fn place_scored(
             candidate: chosen.1,
             rotation_angle_deg: rotation_angle(rot).to_degrees(),
             refinement_steps: 0,
+            refinement_score: None,
         },
     ))
 }

@@ -107,7 +107,8 @@ pub struct FitConfig {
     /// false }` (default), `{ mode = "com" }` or `{ mode = "none" }`.
     pub init: InitMode,
     /// Affine refinement steps after the moment placement (point-to-plane least squares on the
-    /// boundary hits, see [`crate::align::refine`]); 0 = the paper's placement only. Default 0.
+    /// boundary hits, see [`crate::align::refine`]), kept only when it reaches
+    /// `affine_min_overlap`; 0 = the paper's placement only. Default 10.
     pub affine_refinement: usize,
     /// Starting rigidity α_max of the progressive weighting (Eq. 5). Default 20 (the paper's
     /// case 6: α = 20 → 1).
@@ -151,13 +152,20 @@ pub struct FitConfig {
     pub fold_check: bool,
     /// Re-solves per iteration the fold check may spend (≥ 1). Default 4.
     pub fold_repair_rounds: usize,
+    /// The affine refinement is kept only when the volume overlap (an estimate of the Dice
+    /// overlap of the placed template with the mask) it reaches is at least this; otherwise
+    /// the moment placement is used. A target that is an affine image of the template reaches
+    /// 0.97 (Table 1); real vertebrae of other levels reach 0.65–0.72, where an affine fit of
+    /// the boundary distorts the template and the deformation then fits worse (docs/fit.md).
+    /// Default 0.9.
+    pub affine_min_overlap: f64,
 }
 
 impl Default for FitConfig {
     fn default() -> Self {
         FitConfig {
             init: InitMode::default(),
-            affine_refinement: 0,
+            affine_refinement: 10,
             alpha_max: 20.0,
             alpha_min: 1.0,
             kappa_max: 8,
@@ -174,6 +182,7 @@ impl Default for FitConfig {
             sticky_guard: true,
             fold_check: true,
             fold_repair_rounds: 4,
+            affine_min_overlap: 0.9,
         }
     }
 }
@@ -209,6 +218,8 @@ pub struct ResolvedConfig {
     pub fold_check: bool,
     /// Re-solves per iteration of the fold check.
     pub fold_repair_rounds: usize,
+    /// Least volume overlap for keeping the affine refinement.
+    pub affine_min_overlap: f64,
     /// Smallest voxel spacing of the image, mm (input to the auto rules).
     pub min_spacing: f64,
     /// Mean edge length of the placed template, mm (input to the auto rules).
@@ -258,6 +269,12 @@ impl FitConfig {
         positive("beta", self.beta)?;
         if self.rings == 0 {
             return Err(Error::invalid_input("rings must be at least 1"));
+        }
+        if !(0.0..=1.0).contains(&self.affine_min_overlap) {
+            return Err(Error::invalid_input(format!(
+                "affine_min_overlap must be a number in [0, 1], got {}",
+                self.affine_min_overlap
+            )));
         }
         if self.fold_repair_rounds == 0 {
             return Err(Error::invalid_input("fold_repair_rounds must be at least 1"));
@@ -322,6 +339,7 @@ impl FitConfig {
             sticky_guard: self.sticky_guard,
             fold_check: self.fold_check,
             fold_repair_rounds: self.fold_repair_rounds,
+            affine_min_overlap: self.affine_min_overlap,
             min_spacing: h,
             mean_edge,
             size,

@@ -114,6 +114,7 @@ fn refine_placement(
     let score = |lin: glam::DMat3, tr: DVec3| overlap.map_or(0.0, |o| o.score(lin, DVec3::ZERO, tr));
     let mut best = score(lin, tr);
     let mut steps = 0;
+    let start_mesh = placed.clone();
     for _ in 0..cfg.affine_refinement {
         let positions = placed.positions().to_vec();
         let normals = placed.vertex_normals();
@@ -156,12 +157,20 @@ fn refine_placement(
             break;
         }
     }
+    if steps == 0 {
+        return;
+    }
+    placement.refinement_score = Some(best);
+    if best < cfg.affine_min_overlap {
+        // The target is not (close to) an affine image of the template: keep the moment
+        // placement (see `FitConfig::affine_min_overlap`).
+        *placed = start_mesh;
+        return;
+    }
     placement.linear = lin.transpose().to_cols_array_2d();
     placement.translation = tr.to_array();
     placement.refinement_steps = steps;
-    if steps > 0 {
-        placement.score = best;
-    }
+    placement.score = best;
 }
 
 /// The self-intersection guard: for each vertex with a hit, whether the segment from
@@ -212,6 +221,49 @@ fn new_intersections(faces: &[[u32; 3]], positions: &[DVec3], allowed: &[[u32; 2
         .into_iter()
         .filter(|p| allowed.binary_search(p).is_err())
         .collect()
+}
+
+/// Rings over which the fold check blends a held region into the full step.
+const BLEND_RINGS: usize = 2;
+/// How many times the fold check grows a held region (by one ring) before rejecting the step.
+const FREEZE_ROUNDS: usize = 8;
+
+/// The vertices of the faces of `pairs`, sorted and without repeats.
+fn pair_vertices(faces: &[[u32; 3]], pairs: &[[u32; 2]]) -> Vec<usize> {
+    let mut v: Vec<usize> = pairs
+        .iter()
+        .flat_map(|&[f, g]| faces[f as usize].into_iter().chain(faces[g as usize]))
+        .map(|v| v as usize)
+        .collect();
+    v.sort_unstable();
+    v.dedup();
+    v
+}
+
+/// For every vertex, its distance in edges from `seeds` if at most `max`, else `None`.
+fn ring_distance(
+    topo: &crate::mesh::topology::Topology,
+    seeds: &[usize],
+    max: usize,
+) -> Vec<Option<usize>> {
+    let mut dist = vec![None; topo.n_vertices()];
+    let mut frontier = seeds.to_vec();
+    for &v in seeds {
+        dist[v] = Some(0);
+    }
+    for d in 1..=max {
+        let mut next = Vec::new();
+        for &v in &frontier {
+            for &u in topo.neighbors(v) {
+                if dist[u as usize].is_none() {
+                    dist[u as usize] = Some(d);
+                    next.push(u as usize);
+                }
+            }
+        }
+        frontier = next;
+    }
+    dist
 }
 
 /// The vertices within `rings` edges of `seeds` (sorted, seeds included).
@@ -389,6 +441,7 @@ pub fn fit(
         let solve_seconds = t_solve.elapsed().as_secs_f64();
         let t_fold = Instant::now();
         let mut rejected = false;
+        let mut held = 0usize;
         if cfg.fold_check {
             let mut round = 0;
             loop {
@@ -398,36 +451,43 @@ pub fn fit(
                 }
                 round += 1;
                 if round > cfg.fold_repair_rounds {
-                    // Dropping constraints did not remove the new intersections: take the
-                    // largest part of the step (1/2, 1/4, …, 1/16) that adds none, or keep the
-                    // previous, intersection-free mesh (E_deform = 0 then ends the stage).
-                    let full = next.clone();
+                    // Dropping constraints did not remove the new intersections: hold the
+                    // offending vertices (and a growing neighbourhood) at their current
+                    // positions, blending to the full step over two rings, until the mesh adds
+                    // no intersection; at worst everything is held (the step is rejected and
+                    // E_deform = 0 ends the stage).
+                    let full = std::mem::take(&mut next);
+                    let mut seeds = pair_vertices(&faces, &new_pairs);
                     rejected = true;
                     next = positions.clone();
-                    for k in 1..=4 {
-                        let lambda = 0.5f64.powi(k);
-                        let partial: Vec<DVec3> = positions
-                            .iter()
-                            .zip(&full)
-                            .map(|(&p, &q)| p + (q - p) * lambda)
+                    for grow in 0..FREEZE_ROUNDS {
+                        let dist = ring_distance(mesh.topology(), &seeds, grow + BLEND_RINGS);
+                        let partial: Vec<DVec3> = (0..n)
+                            .map(|i| {
+                                let lambda = match dist[i] {
+                                    Some(d) if d <= grow => 0.0,
+                                    Some(d) => (d - grow) as f64 / (BLEND_RINGS + 1) as f64,
+                                    None => 1.0,
+                                };
+                                positions[i] + (full[i] - positions[i]) * lambda
+                            })
                             .collect();
-                        if new_intersections(&faces, &partial, &allowed_pairs).is_empty() {
+                        let left = new_intersections(&faces, &partial, &allowed_pairs);
+                        if left.is_empty() {
+                            held = dist.iter().filter(|d| d.is_some_and(|d| d <= grow)).count();
                             next = partial;
                             rejected = false;
                             break;
                         }
+                        seeds.extend(pair_vertices(&faces, &left));
+                        seeds.sort_unstable();
+                        seeds.dedup();
                     }
                     break;
                 }
                 // Drop the constraints within `round` rings of the offending faces' vertices
                 // and solve again.
-                let mut seeds: Vec<usize> = new_pairs
-                    .iter()
-                    .flat_map(|&[f, g]| faces[f as usize].into_iter().chain(faces[g as usize]))
-                    .map(|v| v as usize)
-                    .collect();
-                seeds.sort_unstable();
-                seeds.dedup();
+                let seeds = pair_vertices(&faces, &new_pairs);
                 for v in rings_around(mesh.topology(), &seeds, round - 1) {
                     if s[v] != 0.0 {
                         s[v] = 0.0;
@@ -463,6 +523,7 @@ pub fn fit(
             solve_seconds,
             dropped_by_fold_check: fold_dropped,
             step_rejected: rejected,
+            held_by_fold_check: held,
             fold_seconds,
         };
         observer.iteration(&record);

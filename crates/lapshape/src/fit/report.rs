@@ -43,6 +43,10 @@ pub struct IterationRecord {
     /// new self-intersection by dropping constraints.
     #[serde(default)]
     pub step_rejected: bool,
+    /// Vertices the fold check held at their previous positions (the step was taken elsewhere)
+    /// because dropping constraints did not remove a new self-intersection.
+    #[serde(default)]
+    pub held_by_fold_check: usize,
     /// Of which: the fold check (self-intersection test and re-solves), s.
     #[serde(default)]
     pub fold_seconds: f64,
