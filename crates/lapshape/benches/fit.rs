@@ -1,13 +1,18 @@
 //! Fit benchmark: the genus-3 C2 phantom (≈8k and ≈20k vertices) fitted to Table 1 case 6
 //! (scale [0.5, 0.7, 0.9], rotation x 10°, y 10° about the centroid) voxelised at 0.2 mm.
 //!
-//! Prints, for each size, the wall seconds, iterations and numeric factorizations of the default
-//! per-level strategy and of the naive strategy (a factorization every iteration) and their
-//! ratio, then runs criterion on the default fit.
+//! Prints, for each size and each solver strategy (low_rank = default, adaptive, per_level,
+//! refactor = the naive factorization every iteration), the wall seconds, iterations, numeric
+//! factorizations (and per α level), the ratio of each wall time to the naive one, and the peak
+//! heap in use during the fit (a counting global allocator; the mask and template are live
+//! throughout) against the budget 4 × voxels + mesh bytes; then runs criterion on the default
+//! fit. Set `FIT_BENCH_QUICK=1` to skip criterion.
 //!
 //! `cargo bench -p lapshape --bench fit`
 
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -17,6 +22,43 @@ use lapshape::fixtures::phantom::c2;
 use lapshape::mesh::moments::volume_moments;
 use lapshape::voxelize::{grid_around, voxelize};
 use lapshape::{Mesh, Volume};
+
+/// Counts live heap bytes and their peak.
+struct Counting;
+
+static LIVE: AtomicUsize = AtomicUsize::new(0);
+static PEAK: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let p = unsafe { System.alloc(layout) };
+        if !p.is_null() {
+            let now = LIVE.fetch_add(layout.size(), Ordering::Relaxed) + layout.size();
+            PEAK.fetch_max(now, Ordering::Relaxed);
+        }
+        p
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) };
+        LIVE.fetch_sub(layout.size(), Ordering::Relaxed);
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let p = unsafe { System.realloc(ptr, layout, new_size) };
+        if !p.is_null() {
+            if new_size >= layout.size() {
+                let now = LIVE.fetch_add(new_size - layout.size(), Ordering::Relaxed) + new_size
+                    - layout.size();
+                PEAK.fetch_max(now, Ordering::Relaxed);
+            } else {
+                LIVE.fetch_sub(layout.size() - new_size, Ordering::Relaxed);
+            }
+        }
+        p
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
 
 /// Case 6 of Table 1 applied to `template` about its centroid, voxelised at 0.2 mm.
 fn case6(template: &Mesh) -> Volume<u8> {
@@ -37,19 +79,48 @@ fn case6(template: &Mesh) -> Volume<u8> {
     voxelize(&target, grid.dims, grid.affine).expect("voxelise")
 }
 
-fn run(template: &Mesh, mask: &Volume<u8>, solver: SolveStrategy) -> (f64, usize, usize, bool) {
+struct Run {
+    wall: f64,
+    iterations: usize,
+    factorizations: usize,
+    levels: usize,
+    converged: bool,
+    /// Peak heap during the fit, bytes (inputs included).
+    peak: usize,
+}
+
+fn run(template: &Mesh, mask: &Volume<u8>, solver: SolveStrategy) -> Run {
     let cfg = FitConfig {
         solver,
         ..FitConfig::default()
     };
+    PEAK.store(LIVE.load(Ordering::Relaxed), Ordering::Relaxed);
     let t = Instant::now();
     let r = fit(template, mask, &cfg, None, &mut NoObserver).expect("fit");
-    (
-        t.elapsed().as_secs_f64(),
-        r.report.iterations,
-        r.report.numeric_factorizations,
-        r.report.converged,
-    )
+    let wall = t.elapsed().as_secs_f64();
+    let peak = PEAK.load(Ordering::Relaxed);
+    let mut levels = 0;
+    let mut last = f64::NAN;
+    for rec in &r.report.trace {
+        if rec.alpha != last {
+            levels += 1;
+            last = rec.alpha;
+        }
+    }
+    Run {
+        wall,
+        iterations: r.report.iterations,
+        factorizations: r.report.numeric_factorizations,
+        levels,
+        converged: r.report.converged,
+        peak,
+    }
+}
+
+fn load() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "?".into())
 }
 
 fn bench(c: &mut Criterion) {
@@ -57,17 +128,51 @@ fn bench(c: &mut Criterion) {
     for n in [8000usize, 20000] {
         let template = c2(n);
         let mask = case6(&template);
-        let (tp, ip, fp, cp) = run(&template, &mask, SolveStrategy::PerLevel);
-        let (tn, in_, fn_, cn) = run(&template, &mask, SolveStrategy::Refactor);
+        let [nx, ny, nz] = mask.dims();
+        let voxels = nx * ny * nz;
+        let mesh_bytes = template.n_vertices() * 24 + template.n_faces() * 12;
+        let budget = 4 * voxels + mesh_bytes;
+        // Inputs live before the fit: the mask (1 byte per voxel) and the template.
+        let inputs = LIVE.load(Ordering::Relaxed);
         println!(
-            "c2 {} vertices, case 6 at 0.2 mm ({:?} voxels): per-level {tp:.3} s ({ip} iterations, \
-             {fp} factorizations, converged {cp}); naive {tn:.3} s ({in_} iterations, {fn_} \
-             factorizations, converged {cn}); naive/per-level = {:.2}",
+            "c2 {} vertices, case 6 at 0.2 mm ({nx}×{ny}×{nz} = {voxels} voxels), load {}: \
+             budget 4×voxels + mesh = {:.1} MB (heap before the fit {:.1} MB)",
             template.n_vertices(),
-            mask.dims(),
-            tn / tp
+            load(),
+            budget as f64 / 1e6,
+            inputs as f64 / 1e6
         );
+        let variants = [
+            ("low_rank (default)", SolveStrategy::LowRank),
+            ("adaptive", SolveStrategy::Adaptive),
+            ("per_level", SolveStrategy::PerLevel),
+            ("refactor (naive)", SolveStrategy::Refactor),
+        ];
+        let runs: Vec<(&str, Run)> = variants
+            .iter()
+            .map(|&(name, s)| (name, run(&template, &mask, s)))
+            .collect();
+        let naive = runs.last().expect("refactor run").1.wall;
+        for (name, r) in &runs {
+            println!(
+                "  {name:20} {:7.3} s  {:3} iterations  {:3} factorizations ({:.1} per α level, \
+                 {} levels)  converged {}  wall/naive {:.2}  peak heap {:.1} MB ({:.2} × budget)",
+                r.wall,
+                r.iterations,
+                r.factorizations,
+                r.factorizations as f64 / r.levels.max(1) as f64,
+                r.levels,
+                r.converged,
+                r.wall / naive,
+                r.peak as f64 / 1e6,
+                r.peak as f64 / budget as f64
+            );
+        }
+        println!("  load after: {}", load());
         cases.push((n, template, mask));
+    }
+    if std::env::var_os("FIT_BENCH_QUICK").is_some() {
+        return;
     }
     let mut g = c.benchmark_group("fit_c2_case6");
     g.sample_size(10);

@@ -79,6 +79,30 @@ impl<'a> MaskField<'a> {
         let f = q.floor();
         let (i, j, k) = (f.x as isize, f.y as isize, f.z as isize);
         let d = q - f;
+        let [nx, ny, nz] = self.dims;
+        if i >= 0
+            && j >= 0
+            && k >= 0
+            && (i as usize) + 1 < nx
+            && (j as usize) + 1 < ny
+            && (k as usize) + 1 < nz
+        {
+            // All eight corners inside the grid: index directly. Same products in the same
+            // order as below (a zero weight or an unset corner adds +0), so bitwise the same.
+            let base = i as usize + nx * (j as usize + ny * k as usize);
+            let (sy, sz) = (nx, nx * ny);
+            let at = |o: usize| -> f64 { (self.data[base + o] > 0) as u8 as f64 };
+            let (wx, wy, wz) = ([1.0 - d.x, d.x], [1.0 - d.y, d.y], [1.0 - d.z, d.z]);
+            let mut acc = 0.0;
+            for dk in 0..2 {
+                for dj in 0..2 {
+                    for di in 0..2 {
+                        acc += wx[di] * wy[dj] * wz[dk] * at(di + sy * dj + sz * dk);
+                    }
+                }
+            }
+            return acc;
+        }
         let mut acc = 0.0;
         for (dk, wk) in [(0, 1.0 - d.z), (1, d.z)] {
             if wk == 0.0 {

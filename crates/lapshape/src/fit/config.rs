@@ -135,8 +135,8 @@ pub struct FitConfig {
     pub t_boundary_min: Length,
     /// Self-intersection guard: "full" (the paper's, default), "to_boundary" or "off".
     pub guard: GuardMode,
-    /// Normal-equation solver: "refactor" (a factorization every iteration, default; measured
-    /// faster) or "per_level" (one factorization per α level, PCG in between).
+    /// Normal-equation solver: "low_rank" (default: a factorization per α level, exact Woodbury
+    /// corrections in between), "adaptive" / "per_level" (PCG in between) or "refactor".
     pub solver: SolveStrategy,
 }
 

@@ -19,6 +19,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::error::Result;
+use crate::eval::overlap_masks;
 use crate::fit::report::{EdgeSummary, FitQc};
 use crate::image::Volume;
 use crate::mesh::quality::{edge_stats, flipped_faces, relative_sd};
@@ -27,18 +28,13 @@ use crate::mesh::Mesh;
 use crate::voxelize::voxelize_like;
 
 /// Dice (Eq. 6) of two masks on the same grid: 2|A∩B| / (|A| + |B|); 1 for two empty masks.
+/// The counting is [`crate::eval::overlap_masks`]'s (the evaluation's single source of Dice).
 pub fn dice(a: &Volume<u8>, b: &Volume<u8>) -> f64 {
-    let (mut na, mut nb, mut both) = (0u64, 0u64, 0u64);
-    for (&x, &y) in a.data().iter().zip(b.data()) {
-        let (x, y) = (x > 0, y > 0);
-        na += x as u64;
-        nb += y as u64;
-        both += (x && y) as u64;
-    }
-    if na + nb == 0 {
-        1.0
-    } else {
-        2.0 * both as f64 / (na + nb) as f64
+    match overlap_masks(a, b) {
+        Ok(o) if o.mesh_voxels + o.mask_voxels == 0 => 1.0,
+        Ok(o) => o.dice(),
+        // Different grids share no voxel.
+        Err(_) => 0.0,
     }
 }
 

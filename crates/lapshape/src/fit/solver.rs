@@ -15,18 +15,25 @@
 //!
 //! The sparsity pattern — that of LᵀL, which contains the diagonal — never changes, so the
 //! symbolic analysis (fill-reducing ordering, elimination tree) runs once per fit. The numeric
-//! matrix changes with α and with the constrained set. [`SolveStrategy::PerLevel`] factors once
-//! per α level and solves the other iterations of the level by conjugate gradients
-//! preconditioned with that factor (exact up to a tight relative residual, so the iterate is the
-//! normal-equation solution the paper prescribes), refactoring if CG needs too many iterations;
-//! [`SolveStrategy::Refactor`] factors every iteration. Measured on the C2 phantom the latter is
-//! faster (docs/fit.md) and is the default.
+//! matrix changes with α and, within an α level, only on the diagonal (the constrained set).
+//! [`SolveStrategy::LowRank`] (default) factors at the first iteration of a level and answers the
+//! following iterations exactly by a Woodbury correction for the flipped diagonal entries
+//! (module `lowrank`), refactoring when the correction would cost more than a factorization;
+//! [`SolveStrategy::PerLevel`] and [`SolveStrategy::Adaptive`] use conjugate gradients
+//! preconditioned with the level's factor instead (exact up to a tight residual);
+//! [`SolveStrategy::Refactor`] factors every iteration. Measurements: docs/fit.md.
 
 // Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
+mod lowrank;
+
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, LltRef, SymbolicCholesky};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
+    SymbolicCholeskyRaw,
+};
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 use glam::DVec3;
@@ -42,14 +49,22 @@ pub const TIKHONOV_MU: f64 = 1e-6;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum SolveStrategy {
+    /// Factor when α changes, or when the constrained set differs from the factored one
+    /// in more than [`NormalSystem::refactor_flips`] vertices, or when CG stalls; otherwise
+    /// preconditioned conjugate gradients with the current factor (a few iterations when only a
+    /// few constraints changed). See docs/fit.md for the measurements behind the threshold.
+    Adaptive,
     /// One numeric factorization per α level (or when CG stalls); other iterations by
     /// preconditioned conjugate gradients with that factor.
     PerLevel,
-    /// A fresh numeric factorization at every iteration (default: measured faster, because the
-    /// constrained set changes from iteration to iteration and CG then needs 10–20 iterations,
-    /// each costing a pair of triangular solves; see docs/fit.md).
-    #[default]
+    /// A fresh numeric factorization at every iteration (the naive cost, kept for comparison).
     Refactor,
+    /// Factor when α changes or when more than [`NormalSystem::max_rank`] constraints flipped
+    /// since the factorization; otherwise an exact Woodbury correction of the factor for the
+    /// flipped diagonal entries (`lowrank` module: one pair of triangular solves plus sparse
+    /// columns cached per factor). Default: measured fastest (docs/fit.md), and exact.
+    #[default]
+    LowRank,
 }
 
 /// Counters of the work the solver did.
@@ -63,6 +78,12 @@ pub struct SolverStats {
     pub pcg_solves: usize,
     /// Total preconditioned CG iterations (over all solves, counting the three columns together).
     pub pcg_iterations: usize,
+    /// Solves answered by a low-rank (Woodbury) correction of the factor.
+    #[serde(default)]
+    pub lowrank_solves: usize,
+    /// Sparse columns L⁻¹eᵢ computed for low-rank corrections.
+    #[serde(default)]
+    pub lowrank_columns: usize,
 }
 
 /// The normal-equation matrix of Eq. (3) for one mesh, with its symbolic factorization.
@@ -89,6 +110,27 @@ pub struct NormalSystem {
     pub pcg_tolerance: f64,
     /// CG iterations after which the solver refactors instead.
     pub pcg_max_iterations: usize,
+    /// [`SolveStrategy::Adaptive`]: refactor when more than this many vertices changed their
+    /// constraint (S) since the factorization.
+    pub refactor_flips: usize,
+    /// [`SolveStrategy::Adaptive`]: refactor when the previous CG solve needed more than this
+    /// many iterations.
+    pub refactor_cg_iterations: usize,
+    /// [`SolveStrategy::LowRank`]: the largest number of flipped constraints corrected by
+    /// Woodbury before refactoring.
+    pub max_rank: usize,
+    /// [`SolveStrategy::LowRank`]: refactor when the sparse solves of one correction's new
+    /// columns would touch more than this multiple of nnz(L) entries.
+    pub max_new_column_work: f64,
+    /// Fill-reducing permutation: permuted position p holds original index `perm_fwd[p]`.
+    perm_fwd: Vec<usize>,
+    perm_inv: Vec<usize>,
+    /// Interleaved scratch of the low-rank solve.
+    lr_scratch: Vec<[f64; 3]>,
+    /// CG iterations of the previous solve answered by CG (0 after a direct solve).
+    last_cg_iterations: usize,
+    /// CG work vectors (3n each), kept between solves.
+    work: Vec<Vec<f64>>,
     stats: SolverStats,
 }
 
@@ -96,6 +138,8 @@ struct Factor {
     l_vals: Vec<f64>,
     alpha: f64,
     s: Vec<f64>,
+    /// Woodbury column cache of this factor ([`SolveStrategy::LowRank`]).
+    lowrank: Option<lowrank::LowRank>,
 }
 
 impl NormalSystem {
@@ -150,14 +194,30 @@ impl NormalSystem {
             col_ptr.push(row_idx.len());
         }
         let sym = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
-        let symbolic =
-            factorize_symbolic_cholesky(sym, Side::Lower, Default::default(), Default::default())
-                .map_err(|e| {
+        // The low-rank correction works on the supernodal layout, so it forces it (faer picks it
+        // anyway beyond a few hundred vertices).
+        let params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: if strategy == SolveStrategy::LowRank {
+                SupernodalThreshold::FORCE_SUPERNODAL
+            } else {
+                SupernodalThreshold::AUTO
+            },
+            ..Default::default()
+        };
+        let symbolic = factorize_symbolic_cholesky(sym, Side::Lower, Default::default(), params)
+            .map_err(|e| {
                 Error::new(
                     ErrorKind::Numerical,
                     format!("symbolic Cholesky analysis of the {n}×{n} system failed: {e:?}"),
                 )
             })?;
+        let (perm_fwd, perm_inv) = match symbolic.perm() {
+            Some(p) => {
+                let (f, i) = p.arrays();
+                (f.to_vec(), i.to_vec())
+            }
+            None => ((0..n).collect(), (0..n).collect()),
+        };
         let nnz = row_idx.len();
         let solve_mem = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(3, Par::Seq))
             .map_err(|_| Error::new(ErrorKind::Numerical, "out of memory for the solver"))?;
@@ -177,6 +237,15 @@ impl NormalSystem {
                 .and_then(|v| v.parse().ok())
                 .unwrap_or(1e-7),
             pcg_max_iterations: 60,
+            refactor_flips: 64,
+            refactor_cg_iterations: usize::MAX,
+            max_rank: 256,
+            max_new_column_work: 16.0,
+            perm_fwd,
+            perm_inv,
+            lr_scratch: Vec::new(),
+            last_cg_iterations: 0,
+            work: Vec::new(),
             stats: SolverStats::default(),
         })
     }
@@ -234,18 +303,28 @@ impl NormalSystem {
             b[n + i] = r.y;
             b[2 * n + i] = r.z;
         }
-        let reuse = match (&self.factor, self.strategy) {
-            (Some(f), SolveStrategy::PerLevel) => f.alpha == alpha,
+        let flips = match &self.factor {
+            Some(f) if f.alpha == alpha => Some(f.s.iter().zip(s).filter(|(a, b)| a != b).count()),
+            _ => None,
+        };
+        let reuse = match (flips, self.strategy) {
+            (Some(_), SolveStrategy::PerLevel) => true,
+            (Some(k), SolveStrategy::Adaptive) => {
+                k <= self.refactor_flips && self.last_cg_iterations <= self.refactor_cg_iterations
+            }
             _ => false,
         };
-        let exact_factor = matches!(&self.factor, Some(f) if f.alpha == alpha && f.s == s);
-        let x = if exact_factor {
+        let lowrank_ok = self.strategy == SolveStrategy::LowRank
+            && matches!(self.symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_))
+            && flips.is_some_and(|k| k <= self.max_rank);
+        let x = if flips == Some(0) {
+            self.last_cg_iterations = 0;
             self.stats.direct_solves += 1;
             self.factor_solve(b)
-        } else if reuse {
-            match self.pcg(a2, s, &b, v_cur) {
+        } else if lowrank_ok {
+            match self.lowrank_solve(s, &b) {
                 Some(x) => {
-                    self.stats.pcg_solves += 1;
+                    self.stats.lowrank_solves += 1;
                     x
                 }
                 None => {
@@ -254,7 +333,25 @@ impl NormalSystem {
                     self.factor_solve(b)
                 }
             }
+        } else if reuse {
+            let before = self.stats.pcg_iterations;
+            let res = self.pcg(a2, s, &b, v_cur);
+            let its = self.stats.pcg_iterations - before;
+            match res {
+                Some(x) => {
+                    self.last_cg_iterations = its;
+                    self.stats.pcg_solves += 1;
+                    x
+                }
+                None => {
+                    self.last_cg_iterations = 0;
+                    self.refactor(alpha, s)?;
+                    self.stats.direct_solves += 1;
+                    self.factor_solve(b)
+                }
+            }
         } else {
+            self.last_cg_iterations = 0;
             self.refactor(alpha, s)?;
             self.stats.direct_solves += 1;
             self.factor_solve(b)
@@ -282,9 +379,9 @@ impl NormalSystem {
     fn refactor(&mut self, alpha: f64, s: &[f64]) -> Result<()> {
         self.fill_matrix(alpha * alpha, s);
         let n = self.n;
-        let mut l_vals = match self.factor.take() {
-            Some(f) => f.l_vals,
-            None => vec![0.0f64; self.symbolic.len_val()],
+        let (mut l_vals, mut lowrank) = match self.factor.take() {
+            Some(f) => (f.l_vals, f.lowrank),
+            None => (vec![0.0f64; self.symbolic.len_val()], None),
         };
         let sym = SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
         let a = SparseColMatRef::new(sym, &self.m_vals);
@@ -315,10 +412,14 @@ impl NormalSystem {
                 )
             })?;
         self.stats.numeric_factorizations += 1;
+        if let Some(lr) = lowrank.as_mut() {
+            lr.clear();
+        }
         self.factor = Some(Factor {
             l_vals,
             alpha,
             s: s.to_vec(),
+            lowrank,
         });
         Ok(())
     }
@@ -331,25 +432,72 @@ impl NormalSystem {
         llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.solve_mem));
     }
 
+    /// Exact solve for the flipped diagonal by a Woodbury correction of the stored factor
+    /// (column-major `b`, three columns); `None` if the capacitance matrix is singular.
+    fn lowrank_solve(&mut self, s: &[f64], b: &[f64]) -> Option<Vec<f64>> {
+        let n = self.n;
+        let SymbolicCholeskyRaw::Supernodal(sn) = self.symbolic.raw() else {
+            return None;
+        };
+        let f = self.factor.as_mut()?;
+        let flips: Vec<(usize, f64)> = (0..n)
+            .filter(|&i| f.s[i] != s[i])
+            .map(|i| (i, s[i] - f.s[i]))
+            .collect();
+        let lr = f.lowrank.get_or_insert_with(|| lowrank::LowRank::new(sn));
+        // Measured on the C2 phantom (docs/fit.md): a numeric factorization costs about as much
+        // as sparse column solves touching 16–20 × nnz(L) entries (by this upper bound). Refactor
+        // (which also resets the flip set) once this solve's new columns would cost more.
+        if lr.new_column_cost(&flips, &self.perm_inv)
+            > self.max_new_column_work * f.l_vals.len() as f64
+        {
+            return None;
+        }
+        let before = lr.cached();
+        let mut x: Vec<[f64; 3]> = (0..n).map(|i| [b[i], b[n + i], b[2 * n + i]]).collect();
+        let ok = lr.solve(
+            sn,
+            &f.l_vals,
+            &self.perm_fwd,
+            &self.perm_inv,
+            &flips,
+            &mut x,
+            &mut self.lr_scratch,
+        );
+        self.stats.lowrank_columns += lr.cached() - before;
+        ok?;
+        let mut out = vec![0.0f64; 3 * n];
+        for i in 0..n {
+            out[i] = x[i][0];
+            out[n + i] = x[i][1];
+            out[2 * n + i] = x[i][2];
+        }
+        Some(out)
+    }
+
     fn factor_solve(&mut self, mut b: Vec<f64>) -> Vec<f64> {
         self.factor_apply(&mut b);
         b
     }
 
-    /// y = M x for the current matrix values `a2`, `s` (three columns).
+    /// y = M x for the current matrix values `a2`, `s` (three columns, one pass over LᵀL).
     fn matvec(&self, a2: f64, s: &[f64], x: &[f64], y: &mut [f64]) {
         let n = self.n;
-        for c in 0..3 {
-            let xc = &x[c * n..(c + 1) * n];
-            let yc = &mut y[c * n..(c + 1) * n];
-            for j in 0..n {
-                let r = self.col_ptr[j]..self.col_ptr[j + 1];
-                let mut acc = 0.0;
-                for (&k, &v) in self.row_idx[r.clone()].iter().zip(&self.ltl[r]) {
-                    acc += v * xc[k];
-                }
-                yc[j] = a2 * acc + (s[j] + TIKHONOV_MU) * xc[j];
+        let (x0, x1, x2) = (&x[..n], &x[n..2 * n], &x[2 * n..3 * n]);
+        let (y0, rest) = y.split_at_mut(n);
+        let (y1, y2) = rest.split_at_mut(n);
+        for j in 0..n {
+            let r = self.col_ptr[j]..self.col_ptr[j + 1];
+            let (mut a0, mut a1, mut a2_) = (0.0, 0.0, 0.0);
+            for (&k, &v) in self.row_idx[r.clone()].iter().zip(&self.ltl[r]) {
+                a0 += v * x0[k];
+                a1 += v * x1[k];
+                a2_ += v * x2[k];
             }
+            let d = s[j] + TIKHONOV_MU;
+            y0[j] = a2 * a0 + d * x0[j];
+            y1[j] = a2 * a1 + d * x1[j];
+            y2[j] = a2 * a2_ + d * x2[j];
         }
     }
 
@@ -357,14 +505,35 @@ impl NormalSystem {
     /// `x0`. `None` if they did not reach the tolerance within the iteration cap.
     fn pcg(&mut self, a2: f64, s: &[f64], b: &[f64], x0: &[DVec3]) -> Option<Vec<f64>> {
         let n = self.n;
+        let mut work = std::mem::take(&mut self.work);
+        work.resize_with(4, Vec::new);
+        for w in work.iter_mut() {
+            w.resize(3 * n, 0.0);
+        }
+        let out = self.pcg_with(a2, s, b, x0, &mut work);
+        self.work = work;
+        out
+    }
+
+    fn pcg_with(
+        &mut self,
+        a2: f64,
+        s: &[f64],
+        b: &[f64],
+        x0: &[DVec3],
+        work: &mut [Vec<f64>],
+    ) -> Option<Vec<f64>> {
+        let n = self.n;
+        let [r, z, p, q] = work else {
+            unreachable!("four work vectors")
+        };
         let mut x = vec![0.0f64; 3 * n];
         for i in 0..n {
             x[i] = x0[i].x;
             x[n + i] = x0[i].y;
             x[2 * n + i] = x0[i].z;
         }
-        let mut r = vec![0.0f64; 3 * n];
-        self.matvec(a2, s, &x, &mut r);
+        self.matvec(a2, s, &x, r);
         for (ri, bi) in r.iter_mut().zip(b) {
             *ri = bi - *ri;
         }
@@ -372,9 +541,9 @@ impl NormalSystem {
             v[c * n..(c + 1) * n].iter().map(|a| a * a).sum::<f64>()
         };
         let bnorm: [f64; 3] = [(n as f64).sqrt(); 3];
-        let mut z = r.clone();
-        self.factor_apply(&mut z);
-        let mut p = z.clone();
+        z.copy_from_slice(r);
+        self.factor_apply(z);
+        p.copy_from_slice(z);
         let dot = |u: &[f64], v: &[f64], c: usize| -> f64 {
             u[c * n..(c + 1) * n]
                 .iter()
@@ -382,10 +551,9 @@ impl NormalSystem {
                 .map(|(a, b)| a * b)
                 .sum::<f64>()
         };
-        let mut rz: [f64; 3] = std::array::from_fn(|c| dot(&r, &z, c));
+        let mut rz: [f64; 3] = std::array::from_fn(|c| dot(r, z, c));
         let mut done: [bool; 3] =
-            std::array::from_fn(|c| col(&r, c).sqrt() <= self.pcg_tolerance * bnorm[c]);
-        let mut q = vec![0.0f64; 3 * n];
+            std::array::from_fn(|c| col(r, c).sqrt() <= self.pcg_tolerance * bnorm[c]);
         let mut it = 0;
         while !done.iter().all(|&d| d) {
             if it >= self.pcg_max_iterations {
@@ -393,12 +561,12 @@ impl NormalSystem {
                 return None;
             }
             it += 1;
-            self.matvec(a2, s, &p, &mut q);
+            self.matvec(a2, s, p, q);
             for c in 0..3 {
                 if done[c] {
                     continue;
                 }
-                let pq = dot(&p, &q, c);
+                let pq = dot(p, q, c);
                 if pq.is_nan() || pq <= 0.0 {
                     done[c] = true;
                     continue;
@@ -409,17 +577,17 @@ impl NormalSystem {
                     r[i] -= a * q[i];
                 }
             }
-            z.copy_from_slice(&r);
-            self.factor_apply(&mut z);
+            z.copy_from_slice(r);
+            self.factor_apply(z);
             for c in 0..3 {
                 if done[c] {
                     continue;
                 }
-                if col(&r, c).sqrt() <= self.pcg_tolerance * bnorm[c] {
+                if col(r, c).sqrt() <= self.pcg_tolerance * bnorm[c] {
                     done[c] = true;
                     continue;
                 }
-                let rz_new = dot(&r, &z, c);
+                let rz_new = dot(r, z, c);
                 let beta = rz_new / rz[c];
                 rz[c] = rz_new;
                 for i in c * n..(c + 1) * n {
@@ -510,8 +678,15 @@ mod tests {
         let vcur: Vec<DVec3> = vref.iter().map(|p| *p * 1.1).collect();
         let s: Vec<f64> = (0..n).map(|i| if i % 3 == 0 { 1.0 } else { 0.0 }).collect();
         let c: Vec<DVec3> = vref.iter().map(|p| *p * 1.3 + DVec3::X).collect();
-        for strat in [SolveStrategy::Refactor, SolveStrategy::PerLevel] {
+        for strat in [
+            SolveStrategy::Refactor,
+            SolveStrategy::PerLevel,
+            SolveStrategy::Adaptive,
+            SolveStrategy::LowRank,
+        ] {
             let mut sys = NormalSystem::new(&lap, strat).unwrap();
+            // Exercise the correction however many columns it needs on this tiny mesh.
+            sys.max_new_column_work = f64::INFINITY;
             let ltlv = sys.ltl_apply(&vref);
             let x = sys.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
             let want = dense_solve(&lap, 3.0, &s, &c, &vref, &vcur);
@@ -522,13 +697,37 @@ mod tests {
             let s2: Vec<f64> = (0..n).map(|i| if i % 4 == 1 { 1.0 } else { 0.0 }).collect();
             let x2 = sys.solve(3.0, &s2, &c, &ltlv, &x).unwrap();
             let want2 = dense_solve(&lap, 3.0, &s2, &c, &vref, &x);
+            // Woodbury is exact up to round-off; CG up to its residual tolerance.
+            let tol = if strat == SolveStrategy::LowRank {
+                1e-9
+            } else {
+                1e-7
+            };
             for (a, b) in x2.iter().zip(&want2) {
-                assert!((*a - *b).length() < 1e-7, "{a:?} vs {b:?}");
+                assert!((*a - *b).length() < tol, "{strat:?}: {a:?} vs {b:?}");
+            }
+            // A third constrained set: the cached columns are reused, still exact.
+            if strat == SolveStrategy::LowRank {
+                let s3: Vec<f64> = (0..n)
+                    .map(|i| if i % 4 == 2 { 1.0 } else { s[i] })
+                    .collect();
+                let x3 = sys.solve(3.0, &s3, &c, &ltlv, &x2).unwrap();
+                let want3 = dense_solve(&lap, 3.0, &s3, &c, &vref, &x2);
+                for (a, b) in x3.iter().zip(&want3) {
+                    assert!((*a - *b).length() < 1e-9, "{a:?} vs {b:?}");
+                }
+                assert_eq!(sys.stats().numeric_factorizations, 1);
+                assert_eq!(sys.stats().lowrank_solves, 2);
+                continue;
             }
             let st = sys.stats();
             match strat {
+                SolveStrategy::LowRank => {
+                    assert_eq!(st.numeric_factorizations, 1);
+                    assert_eq!(st.lowrank_solves, 1);
+                }
                 SolveStrategy::Refactor => assert_eq!(st.numeric_factorizations, 2),
-                SolveStrategy::PerLevel => {
+                SolveStrategy::PerLevel | SolveStrategy::Adaptive => {
                     assert_eq!(st.numeric_factorizations, 1);
                     assert_eq!(st.pcg_solves, 1);
                 }

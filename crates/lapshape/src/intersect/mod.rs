@@ -111,25 +111,21 @@ impl TriangleBvh {
         }
         let d = b - a;
         let inv = DVec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
-        // The tree is balanced (median splits), so its depth is about log2(#F / LEAF_SIZE) and a
-        // fixed stack suffices; fall back to a heap stack for pathological depths.
-        let mut fixed = [0u32; 96];
-        let mut heap: Vec<u32> = Vec::new();
-        let mut top = 1usize;
-        fixed[0] = 0;
-        loop {
-            let ni = if let Some(v) = heap.pop() {
-                v
-            } else if top > 0 {
-                top -= 1;
-                fixed[top]
-            } else {
-                break;
-            };
+        let hits_box = |ni: u32| {
             let nd = &self.nodes[ni as usize];
-            if !segment_box(a, inv, nd.lo, nd.hi) {
-                continue;
-            }
+            segment_box(a, inv, nd.lo, nd.hi)
+        };
+        if !hits_box(0) {
+            return false;
+        }
+        // Depth-first, testing both children's boxes before descending, so only nodes whose box
+        // the segment meets are visited. The tree is balanced (median splits halve the face
+        // count), so its depth is at most log2(#F) + 1 and a fixed stack of 64 always suffices.
+        let mut stack = [0u32; 64];
+        let mut top = 0usize;
+        let mut ni = 0u32;
+        loop {
+            let nd = &self.nodes[ni as usize];
             if nd.count > 0 {
                 for &f in &self.order[nd.start as usize..(nd.start + nd.count) as usize] {
                     let tri = self.faces[f as usize];
@@ -142,17 +138,30 @@ impl TriangleBvh {
                     }
                 }
             } else {
-                for child in [nd.left, nd.right] {
-                    if top < fixed.len() && heap.is_empty() {
-                        fixed[top] = child;
+                match (hits_box(nd.left), hits_box(nd.right)) {
+                    (true, true) => {
+                        stack[top] = nd.right;
                         top += 1;
-                    } else {
-                        heap.push(child);
+                        ni = nd.left;
+                        continue;
                     }
+                    (true, false) => {
+                        ni = nd.left;
+                        continue;
+                    }
+                    (false, true) => {
+                        ni = nd.right;
+                        continue;
+                    }
+                    (false, false) => {}
                 }
             }
+            if top == 0 {
+                return false;
+            }
+            top -= 1;
+            ni = stack[top];
         }
-        false
     }
 
     /// Test many segments in parallel; results in input order.
