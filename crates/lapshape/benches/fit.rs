@@ -154,9 +154,12 @@ fn bench(c: &mut Criterion) {
             .collect();
         let naive = runs.last().expect("refactor run").1.wall;
         for (name, r) in &runs {
+            let own = r.peak - inputs + voxels + mesh_bytes;
             println!(
                 "  {name:20} {:7.3} s  {:3} iterations  {:3} factorizations ({:.1} per α level, \
-                 {} levels)  converged {}  wall/naive {:.2}  peak heap {:.1} MB ({:.2} × budget)",
+                 {} levels)  converged {}  wall/naive {:.2}  peak heap {:.1} MB, of which this fit's \
+                 own (above the heap before it, plus this case's mask and template) {:.1} MB = \
+                 {:.2} × budget",
                 r.wall,
                 r.iterations,
                 r.factorizations,
@@ -165,7 +168,8 @@ fn bench(c: &mut Criterion) {
                 r.converged,
                 r.wall / naive,
                 r.peak as f64 / 1e6,
-                r.peak as f64 / budget as f64
+                own as f64 / 1e6,
+                own as f64 / budget as f64
             );
         }
         println!("  load after: {}", load());
