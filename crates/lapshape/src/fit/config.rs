@@ -135,8 +135,9 @@ pub struct FitConfig {
     pub t_boundary_min: Length,
     /// Self-intersection guard: "full" (the paper's, default), "to_boundary" or "off".
     pub guard: GuardMode,
-    /// Normal-equation solver: "low_rank" (default: a factorization per α level, exact Woodbury
-    /// corrections in between), "adaptive" / "per_level" (PCG in between) or "refactor".
+    /// Normal-equation solver: "low_rank" (default: refactor when α changes or many constraints
+    /// flipped, exact Woodbury corrections otherwise), "adaptive" / "per_level" (PCG) or
+    /// "refactor" (every iteration).
     pub solver: SolveStrategy,
 }
 
