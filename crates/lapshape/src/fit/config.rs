@@ -136,8 +136,9 @@ pub struct FitConfig {
     pub t_boundary_min: Length,
     /// Self-intersection guard: "full" (the paper's, default), "to_boundary" or "off".
     pub guard: GuardMode,
-    /// Normal-equation solver: "refactor" (a factorization every iteration, default; measured
-    /// faster) or "per_level" (one factorization per α level, PCG in between).
+    /// Normal-equation solver: "low_rank" (default: refactor when α changes or many constraints
+    /// flipped, exact Woodbury corrections otherwise), "adaptive" / "per_level" (PCG) or
+    /// "refactor" (every iteration).
     pub solver: SolveStrategy,
     /// Keep a vertex the guard dropped unconstrained for the rest of its α stage. Without it a
     /// vertex can alternate: constrained, it moves so that its search segment crosses the mesh;
