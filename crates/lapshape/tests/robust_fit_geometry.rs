@@ -179,15 +179,14 @@ fn template_inside_the_grid_but_not_overlapping_is_fit_failed() {
 }
 
 #[test]
-#[ignore = "reason: fit::fit with one of these configs (max_iterations = 40) runs > 40 s on a 642-vertex sphere: hang or runaway cost in fit/ (fit helper's files)"]
 fn extreme_weights_do_not_give_nan() {
-    // Huge α (boundary weights dwarf the Laplacian) and tiny β: the solve may be badly
-    // conditioned; it must produce a finite mesh or a Numerical/FitFailed error.
+    // Huge α (the Laplacian dwarfs the boundary terms: the matrix is numerically singular) and
+    // tiny α or β: the solve is badly conditioned or does almost nothing; each must produce a
+    // finite mesh or a Numerical/FitFailed error, quickly.
     for text in [
         "alpha_max = 1e12\nalpha_min = 1e10\nmax_iterations = 40\n",
         "alpha_max = 1e-8\nalpha_min = 1e-10\nmax_iterations = 40\n",
         "beta = 1e-12\nmax_iterations = 40\n",
-        "beta = 1e12\nmax_iterations = 40\n",
     ] {
         let cfg = FitConfig::from_toml_str(text).unwrap();
         check(
@@ -196,6 +195,13 @@ fn extreme_weights_do_not_give_nan() {
             &cfg,
             &[ErrorKind::Numerical, ErrorKind::FitFailed],
         );
+    }
+    // β > 1 aims past the boundary (β = 1e12 once sent the mesh to 1e12 mm and the QC's
+    // surface sampling never finished): rejected as a bad configuration.
+    for text in ["beta = 1e12\n", "beta = 1.5\n", "beta = 0\n"] {
+        let e = FitConfig::from_toml_str(text).unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::InvalidInput, "{e}");
+        assert!(e.message().contains("beta"), "{e}");
     }
 }
 

@@ -122,7 +122,9 @@ pub struct FitConfig {
     pub epsilon: Length,
     /// Iteration cap over all stages; reaching it reports the fit as not converged. Default 600.
     pub max_iterations: usize,
-    /// Weight β of the external reference cᵢ in Cᵢ = vᵢ + β cᵢ (Eq. 2–3). Default 1.
+    /// Weight β of the external reference cᵢ in Cᵢ = vᵢ + β cᵢ (Eq. 2–3), in (0, 1]: the
+    /// fraction of the way to the boundary a constrained vertex is pulled (more than 1 would
+    /// aim past the boundary). Default 1.
     pub beta: f64,
     /// Neighbourhood of the uniform Laplacian (Eq. 1): 1 = 1-ring (default), N = N-ring.
     pub rings: usize,
@@ -267,7 +269,12 @@ impl FitConfig {
 
     /// Check the values that do not depend on the data.
     pub fn check(&self) -> Result<()> {
-        positive("beta", self.beta)?;
+        if !(self.beta > 0.0 && self.beta <= 1.0) {
+            return Err(Error::invalid_input(format!(
+                "beta must be in (0, 1] (the fraction of the way to the boundary), got {}",
+                self.beta
+            )));
+        }
         if self.rings == 0 {
             return Err(Error::invalid_input("rings must be at least 1"));
         }

@@ -223,6 +223,39 @@ fn new_intersections(faces: &[[u32; 3]], positions: &[DVec3], allowed: &[[u32; 2
         .collect()
 }
 
+/// The image's bounding box grown by its diagonal on every side: a vertex outside it has left
+/// the image for good (the fit diverged).
+struct Domain {
+    lo: DVec3,
+    hi: DVec3,
+}
+
+impl Domain {
+    fn around(mask: &Volume<u8>) -> Domain {
+        let d = mask.dims();
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for c in 0..8 {
+            let ijk = DVec3::new(
+                if c & 1 == 0 { -0.5 } else { d[0] as f64 - 0.5 },
+                if c & 2 == 0 { -0.5 } else { d[1] as f64 - 0.5 },
+                if c & 4 == 0 { -0.5 } else { d[2] as f64 - 0.5 },
+            );
+            let p = mask.voxel_to_world(ijk);
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+        let diag = (hi - lo).length();
+        Domain {
+            lo: lo - DVec3::splat(diag),
+            hi: hi + DVec3::splat(diag),
+        }
+    }
+
+    fn contains(&self, p: DVec3) -> bool {
+        p.cmpge(self.lo).all() && p.cmple(self.hi).all()
+    }
+}
+
 /// Rings over which the fold check blends a held region into the full step.
 const BLEND_RINGS: usize = 2;
 /// How many times the fold check grows a held region (by one ring) before rejecting the step.
@@ -326,6 +359,7 @@ pub fn fit(
     let (mean_edge, size) = mean_edge_and_size(&placed);
     let cfg = config.resolve(min_spacing, mean_edge, size)?;
     let field = MaskField::new(mask);
+    let domain = Domain::around(mask);
     if !placed.positions().iter().any(|&p| field.value(p) > 0.0) {
         return Err(Error::new(
             ErrorKind::FitFailed,
@@ -505,6 +539,17 @@ pub fn fit(
         }
         let fold_seconds = t_fold.elapsed().as_secs_f64();
         let after = sys.stats();
+        if let Some(i) = next.iter().position(|p| !domain.contains(*p)) {
+            return Err(Error::new(
+                ErrorKind::FitFailed,
+                format!(
+                    "the fit diverged at iteration {}: vertex {i} moved to {:?} mm, more than the \
+                     image's diagonal outside the image (are alpha and beta sensible?)",
+                    state.iterations() + 1,
+                    next[i].to_array()
+                ),
+            ));
+        }
         let e = e_deform(&positions, &next);
         mesh.set_positions(next)?;
         let record = IterationRecord {
