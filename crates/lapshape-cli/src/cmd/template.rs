@@ -1,33 +1,73 @@
 //! `lapshape template --image I [--label N] [--smooth SIGMA_MM] [--vertices K] -o T.vtk`:
-//! a template surface from one segmentation (marching cubes, decimation, isotropic remeshing).
+//! a template surface from one segmentation (marching cubes, decimation, isotropic remeshing),
+//! and `lapshape template --manifest M.csv [--rounds R] ... -o T.vtk`: the group template of a
+//! cohort (moment alignment to a reference, mean shape image, its surface; optional
+//! fit-and-average refinement rounds).
 
-use std::path::PathBuf;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use lapshape::batch::Manifest;
+use lapshape::image::label::{select, LabelSelector};
 use lapshape::io::{image as image_io, landmarks, mesh as mesh_io};
-use lapshape::template::{build_template, TemplateOptions};
+use lapshape::template::{
+    build_template, group_template_with, GroupObserver, GroupOptions, ReferenceChoice, RefineRound,
+    SubjectAlignment, TemplateOptions, TemplateResult,
+};
+use lapshape::{Error, Volume};
 
-use crate::cmd::fit::{parse_selector, sibling, write_json};
+use crate::cmd::fit::{parse_selector, read_config, sibling, write_json};
 use crate::outputs::check_output;
 
 /// Arguments of `lapshape template`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Segmented image (NIfTI, NRRD or MetaImage).
+    /// Segmented image (NIfTI, NRRD or MetaImage): a template from this one image.
+    #[arg(
+        long,
+        required_unless_present = "manifest",
+        conflicts_with = "manifest"
+    )]
+    pub image: Option<PathBuf>,
+    /// Manifest CSV (`id,image` required, optional `label` column; relative paths resolve
+    /// against the manifest's folder): the group template of all its subjects.
     #[arg(long)]
-    pub image: PathBuf,
-    /// Which voxels form the object (`16`, `nonzero`, `>=0.5`).
+    pub manifest: Option<PathBuf>,
+    /// Which voxels form the object (`16`, `nonzero`, `>=0.5`); with --manifest, for rows
+    /// without a `label` value.
     #[arg(long, default_value = "nonzero")]
     pub label: String,
-    /// Gaussian smoothing of the label before extraction, σ in mm (removes voxel-bridge handles).
+    /// Gaussian smoothing of the label (or of the mean shape image) before extraction, σ in mm
+    /// (removes voxel-bridge handles). Default 1.5.
     #[arg(long)]
     pub smooth: Option<f64>,
-    /// Requested number of vertices.
+    /// Requested number of vertices. Default 3000.
     #[arg(long)]
     pub vertices: Option<usize>,
     /// Required genus: σ is raised stepwise until the surface has it.
     #[arg(long)]
     pub genus: Option<u32>,
+    /// Group template: fit-and-average refinement rounds (fit the template to every subject,
+    /// Procrustes-align the fitted meshes, average). Default 0.
+    #[arg(long)]
+    pub rounds: Option<usize>,
+    /// Group template: stop refining when the mean surface moves less than this, mm.
+    #[arg(long)]
+    pub tolerance: Option<f64>,
+    /// Group template: the reference subject, `closest` (volume closest to the mean, default)
+    /// or `first`.
+    #[arg(long)]
+    pub reference: Option<String>,
+    /// Group template: fit parameters (TOML) of the refinement fits; see
+    /// `lapshape fit --print-config`.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Group template: also write the mean shape image (fraction of subjects inside, reference
+    /// frame) to this image file.
+    #[arg(long)]
+    pub mean_image: Option<PathBuf>,
     /// Landmarks (CSV `name,x,y,z`) snapped to the template's nearest vertices and written next
     /// to it as `name,index,x,y,z`.
     #[arg(long)]
@@ -35,18 +75,25 @@ pub struct Args {
     /// Output template mesh.
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Construction report (default: OUT with `_report.json`).
+    /// Construction report, JSON (default: OUT with `_report.json`).
     #[arg(long)]
     pub report: Option<PathBuf>,
     /// Replace existing outputs.
     #[arg(long)]
     pub force: bool,
+    /// No progress bar and no per-round lines.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
-/// Run `lapshape template`.
-pub fn run(args: Args) -> Result<()> {
-    let selector = parse_selector(&args.label)?;
-    let report_path = args
+/// Output paths, checked before any work.
+struct Outputs {
+    report: PathBuf,
+    landmarks: Option<PathBuf>,
+}
+
+fn plan_outputs(args: &Args, inputs: &[&Path], extra: &[&Path]) -> Result<Outputs> {
+    let report = args
         .report
         .clone()
         .unwrap_or_else(|| sibling(&args.output, "_report.json"));
@@ -54,14 +101,26 @@ pub fn run(args: Args) -> Result<()> {
         .landmarks
         .as_ref()
         .map(|_| sibling(&args.output, "_landmarks.csv"));
-    let mut inputs = vec![args.image.as_path()];
-    inputs.extend(args.landmarks.as_deref());
-    for o in [Some(&args.output), Some(&report_path), lm_out.as_ref()]
-        .into_iter()
-        .flatten()
-    {
-        check_output(o, &inputs, args.force)?;
+    let mut all: Vec<&Path> = vec![args.output.as_path(), report.as_path()];
+    all.extend(lm_out.as_deref());
+    all.extend(extra.iter().copied());
+    for (i, o) in all.iter().enumerate() {
+        if all[..i].iter().any(|p| p == o) {
+            return Err(Error::invalid_input(format!(
+                "{} is given as two different outputs",
+                o.display()
+            ))
+            .into());
+        }
+        check_output(o, inputs, args.force)?;
     }
+    Ok(Outputs {
+        report,
+        landmarks: lm_out,
+    })
+}
+
+fn template_options(args: &Args) -> TemplateOptions {
     let mut opts = TemplateOptions::default();
     if let Some(s) = args.smooth {
         opts.smoothing_sigma_mm = s;
@@ -70,21 +129,264 @@ pub fn run(args: Args) -> Result<()> {
         opts.target_vertices = k;
     }
     opts.expected_genus = args.genus;
-    let image = image_io::read_image(&args.image)?;
-    let result =
-        build_template(&image.volume, &selector, &opts).map_err(|e| e.with_path(&args.image))?;
-    mesh_io::write_mesh(&args.output, &result.mesh, &mesh_io::PointData::default())?;
-    write_json(&report_path, &serde_json::to_value(&result.report)?)?;
-    if let (Some(src), Some(dst)) = (&args.landmarks, &lm_out) {
-        let lms = landmarks::read_landmarks(src, &result.mesh)?;
-        landmarks::write_landmarks(dst, &lms, &result.mesh)?;
+    opts
+}
+
+/// Run `lapshape template`.
+pub fn run(args: Args) -> Result<()> {
+    match args.manifest.clone() {
+        Some(m) => run_group(&args, &m),
+        None => run_single(&args),
     }
-    eprintln!(
-        "wrote {} ({} vertices, {} faces); report {}",
-        args.output.display(),
-        result.mesh.n_vertices(),
-        result.mesh.n_faces(),
-        report_path.display()
+}
+
+fn run_single(args: &Args) -> Result<()> {
+    let image = args.image.as_deref().expect("clap requires --image");
+    for (given, flag) in [
+        (args.rounds.is_some(), "--rounds"),
+        (args.tolerance.is_some(), "--tolerance"),
+        (args.reference.is_some(), "--reference"),
+        (args.config.is_some(), "--config"),
+        (args.mean_image.is_some(), "--mean-image"),
+    ] {
+        if given {
+            return Err(Error::invalid_input(format!(
+                "{flag} applies to a group template only: use it with --manifest"
+            ))
+            .into());
+        }
+    }
+    let selector = parse_selector(&args.label)?;
+    let mut inputs = vec![image];
+    inputs.extend(args.landmarks.as_deref());
+    let out = plan_outputs(args, &inputs, &[])?;
+    let opts = template_options(args);
+    let img = image_io::read_image(image)?;
+    let result = build_template(&img.volume, &selector, &opts).map_err(|e| e.with_path(image))?;
+    // Landmarks are read (and validated) before anything is written.
+    let lms = match &args.landmarks {
+        Some(p) => Some(landmarks::read_landmarks(p, &result.mesh)?),
+        None => None,
+    };
+    mesh_io::write_mesh(&args.output, &result.mesh, &mesh_io::PointData::default())?;
+    write_json(&out.report, &serde_json::to_value(&result.report)?)?;
+    if let (Some(lms), Some(dst)) = (&lms, &out.landmarks) {
+        landmarks::write_landmarks(dst, lms, &result.mesh)?;
+    }
+    if !args.quiet {
+        eprintln!(
+            "wrote {} ({} vertices, {} faces, genus {}); report {}",
+            args.output.display(),
+            result.mesh.n_vertices(),
+            result.mesh.n_faces(),
+            result.report.genus,
+            out.report.display()
+        );
+    }
+    Ok(())
+}
+
+/// The progress bar over the per-subject work and the per-round lines.
+struct Progress {
+    bar: ProgressBar,
+    quiet: bool,
+    ids: Vec<String>,
+}
+
+impl Progress {
+    fn line(&self, text: String) {
+        if self.quiet {
+            return;
+        }
+        if self.bar.is_hidden() {
+            eprintln!("{text}");
+        } else {
+            self.bar.println(text);
+        }
+    }
+}
+
+impl GroupObserver for Progress {
+    fn planned(&self, subjects: usize, rounds: usize) {
+        self.bar.set_length((subjects * (1 + rounds)) as u64);
+        self.bar.set_message("aligning");
+        self.bar.reset_eta();
+    }
+
+    fn aligned(&self, subject: usize, a: &SubjectAlignment) {
+        self.line(format!(
+            "{}: aligned, Dice with the reference {:.3}, scale {:.3}",
+            self.ids[subject], a.dice, a.scale
+        ));
+        self.bar.inc(1);
+    }
+
+    fn surface(&self, t: &TemplateResult) {
+        self.line(format!(
+            "mean shape surface: {} vertices, genus {} (σ {} mm; unsmoothed mean image genus {})",
+            t.mesh.n_vertices(),
+            t.report.genus,
+            t.report.sigma_used_mm,
+            t.report
+                .genus_unsmoothed
+                .map_or_else(|| "-".to_string(), |g| g.to_string())
+        ));
+        self.bar.set_message("refining");
+    }
+
+    fn fitted(&self, round: usize, subject: usize, dice: f64, converged: bool) {
+        self.line(format!(
+            "round {}: {}: fit Dice {dice:.4}{}",
+            round + 1,
+            self.ids[subject],
+            if converged { "" } else { ", NOT converged" }
+        ));
+        self.bar.inc(1);
+    }
+
+    fn round(&self, round: usize, r: &RefineRound) {
+        self.line(format!(
+            "round {}: mean surface change {:.4} mm (max {:.3}), vertex RMS change {:.4} mm \
+             (max {:.3}), {} of {} fits averaged{}, {:.1} s",
+            round + 1,
+            r.surface_change_mm,
+            r.max_surface_change_mm,
+            r.rms_change_mm,
+            r.max_change_mm,
+            r.fit_dice.len() - r.excluded.len(),
+            r.fit_dice.len(),
+            if r.accepted { "" } else { ", REJECTED" },
+            r.ms / 1e3
+        ));
+    }
+}
+
+/// Read every subject's mask; each distinct image file is read once.
+fn read_subjects(manifest: &Manifest, default_label: &LabelSelector) -> Result<Vec<Volume<u8>>> {
+    let mut images: BTreeMap<PathBuf, Volume<f32>> = BTreeMap::new();
+    let mut masks = Vec::with_capacity(manifest.subjects.len());
+    for s in &manifest.subjects {
+        if !images.contains_key(&s.image) {
+            let img = image_io::read_image(&s.image).with_context(|| {
+                format!(
+                    "{}: line {}: subject \"{}\"",
+                    manifest.path.display(),
+                    s.line,
+                    s.id
+                )
+            })?;
+            images.insert(s.image.clone(), img.volume);
+        }
+        let sel = s.label.clone().unwrap_or_else(|| default_label.clone());
+        let mask = select(&images[&s.image], &sel);
+        if !mask.data().iter().any(|&v| v != 0) {
+            return Err(Error::invalid_image(format!(
+                "line {}: subject \"{}\": {sel} selects no voxel of {}; list the labels present \
+                 with `lapshape info {}`",
+                s.line,
+                s.id,
+                s.image.display(),
+                s.image.display()
+            ))
+            .with_path(&manifest.path)
+            .into());
+        }
+        masks.push(mask);
+    }
+    Ok(masks)
+}
+
+fn run_group(args: &Args, manifest_path: &Path) -> Result<()> {
+    let default_label = parse_selector(&args.label)?;
+    let reference = match args.reference.as_deref().unwrap_or("closest") {
+        "closest" => ReferenceChoice::ClosestToMeanVolume,
+        "first" => ReferenceChoice::First,
+        other => {
+            return Err(Error::invalid_input(format!(
+                "--reference must be `closest` or `first`, got `{other}`"
+            ))
+            .into())
+        }
+    };
+    let manifest = Manifest::read(manifest_path)?;
+    manifest.require_images()?;
+    let mut inputs: Vec<&Path> = vec![manifest_path];
+    inputs.extend(manifest.subjects.iter().map(|s| s.image.as_path()));
+    inputs.extend(args.landmarks.as_deref());
+    inputs.extend(args.config.as_deref());
+    let extra: Vec<&Path> = args.mean_image.iter().map(|p| p.as_path()).collect();
+    let out = plan_outputs(args, &inputs, &extra)?;
+    let mut opts = GroupOptions {
+        template: template_options(args),
+        reference,
+        refine_rounds: args.rounds.unwrap_or(0),
+        fit: read_config(args.config.as_deref())?,
+        ..GroupOptions::default()
+    };
+    if let Some(t) = args.tolerance {
+        opts.refine_tolerance_mm = t;
+    }
+    let masks = read_subjects(&manifest, &default_label)?;
+    let ids: Vec<String> = manifest.subjects.iter().map(|s| s.id.clone()).collect();
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(masks.len() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "template [{elapsed_precise}] {bar:30} {pos}/{len} {msg}, ETA {eta}",
+        )
+        .expect("valid template"),
     );
+    let progress = Progress {
+        bar,
+        quiet: args.quiet,
+        ids: ids.clone(),
+    };
+    let result = group_template_with(&masks, &opts, &progress)
+        .map_err(|e| e.with_path(manifest_path))
+        .with_context(|| format!("group template of {}", manifest_path.display()))?;
+    progress.bar.finish_and_clear();
+    let mesh = &result.template.mesh;
+    // Landmarks are read (and validated) before anything is written.
+    let lms = match &args.landmarks {
+        Some(p) => Some(landmarks::read_landmarks(p, mesh)?),
+        None => None,
+    };
+    mesh_io::write_mesh(&args.output, mesh, &mesh_io::PointData::default())?;
+    if let Some(p) = &args.mean_image {
+        image_io::write_image(p, &result.mean_image)?;
+    }
+    let report = serde_json::json!({
+        "manifest": manifest_path,
+        "subjects": ids,
+        "reference_id": ids[result.report.reference],
+        "group": result.report,
+        "template": result.template.report,
+    });
+    write_json(&out.report, &report)?;
+    if let (Some(lms), Some(dst)) = (&lms, &out.landmarks) {
+        landmarks::write_landmarks(dst, lms, mesh)?;
+    }
+    if !args.quiet {
+        eprintln!(
+            "wrote {} ({} vertices, {} faces, genus {}) from {} subjects (reference {}, {} \
+             refinement round{}); report {}",
+            args.output.display(),
+            mesh.n_vertices(),
+            mesh.n_faces(),
+            result.template.report.genus,
+            masks.len(),
+            ids[result.report.reference],
+            result.report.refine.len(),
+            if result.report.refine.len() == 1 {
+                ""
+            } else {
+                "s"
+            },
+            out.report.display()
+        );
+    }
     Ok(())
 }

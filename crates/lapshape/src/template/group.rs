@@ -14,22 +14,35 @@
 //!    principal axes;
 //! 4. the 0/1 masks are resampled (trilinear, outside the subject's grid = 0) onto an axis-aligned
 //!    grid of the reference (spacing = the reference's smallest spacing unless given, covering its
-//!    bounding box plus 25 % of its largest extent), averaged, smoothed with the template σ, and
-//!    the ½ level is extracted and remeshed as in [`super::surface_from_field`].
+//!    bounding box plus 25 % of its largest extent) and averaged: the mean shape image, the
+//!    fraction of subjects inside each voxel;
+//! 5. the mean image goes through [`super::template_from_field`]: smoothed with the template σ
+//!    (raised until the ½ level has `expected_genus`, when set), extracted at ½ (the voxels
+//!    inside for at least half of the subjects), decimated and remeshed.
 //!
 //! # Refinement (optional, `refine_rounds` > 0)
 //! The template is fitted to every subject ([`crate::fit::fit`]); the fitted meshes, in vertex
-//! correspondence, are aligned to the current template by a least-squares similarity (Umeyama's
-//! Procrustes), averaged vertex by vertex, and the mean becomes the next template. The RMS and
-//! maximum vertex displacement of the mean per round are reported; the loop stops when the RMS
-//! change falls below `refine_tolerance_mm`. A round whose mean is not a closed manifold free of
-//! self-intersections is rejected and ends the refinement (reported).
+//! correspondence, are aligned onto the reference subject's fitted mesh by a least-squares
+//! similarity (Umeyama's Procrustes; onto the current template if the reference's fit is left
+//! out), averaged vertex by vertex, and the mean becomes the next template. It thus keeps the
+//! reference's position and size, as the mean shape image does. The RMS and
+//! maximum vertex displacement of the mean per round are reported, and the change of its
+//! *surface* (the mean and maximum distance of the new mean's vertices from the previous
+//! template's surface: vertices also slide along the surface from round to round, which moves
+//! vertices without changing the shape). The loop stops when the mean surface change falls
+//! below `refine_tolerance_mm`. A round whose mean is not a closed manifold of the template's
+//! genus free of self-intersections is rejected and ends the refinement (reported). The fits of
+//! a round run in parallel (rayon); each is deterministic, so the result does not depend on the
+//! thread count.
 
 use glam::{DMat3, DMat4, DVec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::{smooth, surface_from_field, StageQuality, TemplateOptions, TemplateResult};
+use parry3d_f64::query::PointQuery;
+
+use super::remesh::projection_surface;
+use super::{template_from_field, StageQuality, TemplateOptions, TemplateResult};
 use crate::align::symmetric_eigen;
 use crate::error::{Error, Result};
 use crate::fit::{fit, FitConfig, NoObserver};
@@ -64,7 +77,8 @@ pub struct GroupOptions {
     pub spacing_mm: Option<f64>,
     /// Fit-and-average refinement rounds (0 = none).
     pub refine_rounds: usize,
-    /// Stop refining when the mean moves less than this (RMS over vertices), mm.
+    /// Stop refining when the mean's surface moves less than this (mean distance of its
+    /// vertices from the previous template's surface), mm.
     pub refine_tolerance_mm: f64,
     /// Fits whose Dice against their subject is below this are left out of the average (a
     /// failed fit would distort the mean; reported per round).
@@ -112,8 +126,19 @@ pub struct RefineRound {
     pub rms_change_mm: f64,
     /// Maximum displacement, mm.
     pub max_change_mm: f64,
+    /// Mean distance of the new mean's vertices from the round's input template surface, mm
+    /// (the change of the shape, without the sliding of vertices along the surface).
+    pub surface_change_mm: f64,
+    /// Maximum of those distances, mm.
+    pub max_surface_change_mm: f64,
     /// Dice (on each subject's grid) of every fit of this round's input template.
     pub fit_dice: Vec<f64>,
+    /// Whether each fit converged.
+    pub fit_converged: Vec<bool>,
+    /// Self-intersecting face pairs of each fitted mesh.
+    pub fit_self_intersections: Vec<usize>,
+    /// Wall-clock time of the round, ms.
+    pub ms: f64,
     /// Subjects left out of this round's average (fit Dice below `refine_min_dice`).
     pub excluded: Vec<usize>,
     /// Whether the round's mean was kept.
@@ -156,6 +181,27 @@ pub struct GroupResult {
     /// Alignment and refinement details.
     pub report: GroupReport,
 }
+
+/// Receives the progress of [`group_template_with`] (e.g. for a progress bar). Called from
+/// worker threads.
+pub trait GroupObserver: Sync {
+    /// Called once with the number of subjects and the number of refinement rounds requested.
+    fn planned(&self, _subjects: usize, _rounds: usize) {}
+    /// Called when a subject has been aligned to the reference.
+    fn aligned(&self, _subject: usize, _alignment: &SubjectAlignment) {}
+    /// Called when the mean image's surface has been extracted and remeshed.
+    fn surface(&self, _template: &TemplateResult) {}
+    /// Called when a refinement fit of `subject` in `round` (0-based) has finished.
+    fn fitted(&self, _round: usize, _subject: usize, _dice: f64, _converged: bool) {}
+    /// Called at the end of every refinement round.
+    fn round(&self, _round: usize, _report: &RefineRound) {}
+}
+
+/// An observer that ignores everything.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct NoGroupObserver;
+
+impl GroupObserver for NoGroupObserver {}
 
 /// Trilinear sample of a 0/1 mask at voxel coordinates `q` (0 outside the grid).
 fn sample(mask: &Volume<u8>, q: DVec3) -> f32 {
@@ -326,6 +372,15 @@ pub fn procrustes_similarity(src: &[DVec3], dst: &[DVec3]) -> Result<(f64, DMat3
 /// [`crate::ErrorKind::InvalidImage`] for an empty mask (naming the subject), and the errors of
 /// [`super::surface_from_field`] and [`crate::fit::fit`].
 pub fn group_template(subjects: &[Volume<u8>], opts: &GroupOptions) -> Result<GroupResult> {
+    group_template_with(subjects, opts, &NoGroupObserver)
+}
+
+/// [`group_template`] reporting its progress to `observer`.
+pub fn group_template_with(
+    subjects: &[Volume<u8>],
+    opts: &GroupOptions,
+    observer: &dyn GroupObserver,
+) -> Result<GroupResult> {
     if subjects.is_empty() {
         return Err(Error::invalid_input(
             "a group template needs at least one subject mask",
@@ -345,6 +400,14 @@ pub fn group_template(subjects: &[Volume<u8>], opts: &GroupOptions) -> Result<Gr
             opts.refine_tolerance_mm
         )));
     }
+    if !(opts.refine_min_dice.is_finite() && (0.0..=1.0).contains(&opts.refine_min_dice)) {
+        return Err(Error::invalid_input(format!(
+            "refine_min_dice must be a number in [0, 1], got {}",
+            opts.refine_min_dice
+        )));
+    }
+    opts.fit.check()?;
+    observer.planned(subjects.len(), opts.refine_rounds);
     let t_align = std::time::Instant::now();
     let moments = subjects
         .iter()
@@ -436,14 +499,15 @@ pub fn group_template(subjects: &[Volume<u8>], opts: &GroupOptions) -> Result<Gr
             dice,
             runner_up_dice: runner,
         });
+        observer.aligned(s, aligns.last().expect("just pushed"));
     }
     let ns = subjects.len() as f64;
     let mean_data: Vec<f32> = sum.iter().map(|&v| (v / ns) as f32).collect();
     let mean_image = Volume::new(dims, mean_data, grid_affine)?;
     let align_ms = t_align.elapsed().as_secs_f64() * 1e3;
     let t_surface = std::time::Instant::now();
-    let smoothed = smooth::gaussian_smooth(&mean_image, opts.template.smoothing_sigma_mm)?;
-    let mut template = surface_from_field(&smoothed, 0.5, &opts.template)?;
+    let mut template = template_from_field(&mean_image, &opts.template)?;
+    observer.surface(&template);
     let surface_ms = t_surface.elapsed().as_secs_f64() * 1e3;
 
     let mut report = GroupReport {
@@ -460,7 +524,7 @@ pub fn group_template(subjects: &[Volume<u8>], opts: &GroupOptions) -> Result<Gr
     };
     if opts.refine_rounds > 0 {
         let t_refine = std::time::Instant::now();
-        refine(&mut template, subjects, opts, &mut report)?;
+        refine(&mut template, subjects, opts, &mut report, observer)?;
         report.refined = Some(StageQuality::of(&template.mesh));
         report.refine_ms = t_refine.elapsed().as_secs_f64() * 1e3;
     }
@@ -496,21 +560,18 @@ fn world_bbox(mask: &Volume<u8>) -> (DVec3, DVec3) {
     (lo, hi)
 }
 
-/// Dice of a closed mesh against a mask on the mask's grid.
-fn mesh_dice(mesh: &Mesh, mask: &Volume<u8>) -> Result<f64> {
-    let v = crate::voxelize::voxelize_like(mesh, mask)?;
-    let (mut ab, mut na, mut nb) = (0usize, 0usize, 0usize);
-    for (&x, &y) in v.data().iter().zip(mask.data()) {
-        let (x, y) = (x != 0, y != 0);
-        ab += (x && y) as usize;
-        na += x as usize;
-        nb += y as usize;
-    }
-    Ok(if na + nb == 0 {
-        0.0
-    } else {
-        2.0 * ab as f64 / (na + nb) as f64
-    })
+/// Mean and maximum distance of `points` from the surface `to`.
+fn surface_change(points: &[DVec3], to: &Mesh) -> Result<(f64, f64)> {
+    let surf = projection_surface(to)?;
+    let d: Vec<f64> = points
+        .par_iter()
+        .map(|p| (surf.project_local_point(*p, false).point - *p).length())
+        .collect();
+    let n = d.len().max(1) as f64;
+    Ok((
+        d.iter().sum::<f64>() / n,
+        d.iter().copied().fold(0.0, f64::max),
+    ))
 }
 
 fn refine(
@@ -518,19 +579,36 @@ fn refine(
     subjects: &[Volume<u8>],
     opts: &GroupOptions,
     report: &mut GroupReport,
+    observer: &dyn GroupObserver,
 ) -> Result<()> {
     let genus = template.report.genus;
-    for _round in 0..opts.refine_rounds {
+    for round in 0..opts.refine_rounds {
+        let t_round = std::time::Instant::now();
         let cur = template.mesh.clone();
         let fits = subjects
+            .par_iter()
+            .enumerate()
+            .map(|(i, m)| {
+                let r = fit(&cur, m, &opts.fit, None, &mut NoObserver).map_err(|e| {
+                    Error::new(
+                        e.kind(),
+                        format!(
+                            "refinement round {}, fit to subject {i}: {}",
+                            round + 1,
+                            e.message()
+                        ),
+                    )
+                })?;
+                observer.fitted(round, i, r.report.qc.dice, r.report.converged);
+                Ok(r)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let fit_dice: Vec<f64> = fits.iter().map(|r| r.report.qc.dice).collect();
+        let fit_converged: Vec<bool> = fits.iter().map(|r| r.report.converged).collect();
+        let fit_self_intersections: Vec<usize> = fits
             .iter()
-            .map(|m| fit(&cur, m, &opts.fit, None, &mut NoObserver).map(|r| r.fitted))
-            .collect::<Result<Vec<Mesh>>>()?;
-        let fit_dice = fits
-            .iter()
-            .zip(subjects)
-            .map(|(f, m)| mesh_dice(f, m))
-            .collect::<Result<Vec<f64>>>()?;
+            .map(|r| r.report.qc.self_intersecting_pairs)
+            .collect();
         let nv = cur.n_vertices();
         let mut acc = vec![DVec3::ZERO; nv];
         let excluded: Vec<usize> = (0..fits.len())
@@ -538,24 +616,40 @@ fn refine(
             .collect();
         let used: Vec<&Mesh> = (0..fits.len())
             .filter(|i| !excluded.contains(i))
-            .map(|i| &fits[i])
+            .map(|i| &fits[i].fitted)
             .collect();
+        let mut rr = RefineRound {
+            rms_change_mm: 0.0,
+            max_change_mm: 0.0,
+            surface_change_mm: 0.0,
+            max_surface_change_mm: 0.0,
+            fit_dice,
+            fit_converged,
+            fit_self_intersections,
+            excluded,
+            accepted: false,
+            ms: 0.0,
+        };
         if used.is_empty() {
-            report.refine.push(RefineRound {
-                rms_change_mm: 0.0,
-                max_change_mm: 0.0,
-                fit_dice,
-                excluded,
-                accepted: false,
-            });
+            rr.ms = t_round.elapsed().as_secs_f64() * 1e3;
+            observer.round(round, &rr);
+            report.refine.push(rr);
             report.refine_stopped = Some(format!(
                 "no fit reached Dice {}; kept the template",
                 opts.refine_min_dice
             ));
             break;
         }
+        // The fits are aligned onto the reference subject's fit (when it is among those
+        // averaged): the mean then lives in the reference's frame and has its size, as the mean
+        // shape image does, and the shrinkage of the smoothed first template is not carried on.
+        let target = if rr.excluded.contains(&report.reference) {
+            &cur
+        } else {
+            &fits[report.reference].fitted
+        };
         for f in &used {
-            let (s, r, t) = procrustes_similarity(f.positions(), cur.positions())?;
+            let (s, r, t) = procrustes_similarity(f.positions(), target.positions())?;
             for (a, p) in acc.iter_mut().zip(f.positions()) {
                 *a += r * *p * s + t;
             }
@@ -566,23 +660,21 @@ fn refine(
             .zip(cur.positions())
             .map(|(a, b)| (*a - *b).length_squared())
             .collect();
-        let rms = (d2.iter().sum::<f64>() / nv as f64).sqrt();
-        let max = d2.iter().copied().fold(0.0, f64::max).sqrt();
+        rr.rms_change_mm = (d2.iter().sum::<f64>() / nv as f64).sqrt();
+        rr.max_change_mm = d2.iter().copied().fold(0.0, f64::max).sqrt();
+        (rr.surface_change_mm, rr.max_surface_change_mm) = surface_change(&mean, &cur)?;
         let mut next = cur.clone();
         next.set_positions(mean)?;
         let rep = analyze(&next);
-        let ok = rep.genus == Some(genus)
+        rr.accepted = rep.genus == Some(genus)
             && rep.outward
             && rep.degenerate_faces == 0
             && count_self_intersections(&next) == 0;
-        report.refine.push(RefineRound {
-            rms_change_mm: rms,
-            max_change_mm: max,
-            fit_dice,
-            excluded,
-            accepted: ok,
-        });
-        if !ok {
+        rr.ms = t_round.elapsed().as_secs_f64() * 1e3;
+        observer.round(round, &rr);
+        let (accepted, change) = (rr.accepted, rr.surface_change_mm);
+        report.refine.push(rr);
+        if !accepted {
             report.refine_stopped = Some(
                 "the averaged mesh self-intersects or lost its topology; kept the previous template"
                     .into(),
@@ -590,7 +682,11 @@ fn refine(
             break;
         }
         template.mesh = next;
-        if rms < opts.refine_tolerance_mm {
+        if change < opts.refine_tolerance_mm {
+            report.refine_stopped = Some(format!(
+                "the mean surface moved {change:.4} mm (< refine_tolerance_mm = {} mm)",
+                opts.refine_tolerance_mm
+            ));
             break;
         }
     }

@@ -47,7 +47,10 @@ use crate::mesh::quality::{edge_stats, min_angle_deg, EdgeStats};
 use crate::mesh::self_intersections::count_self_intersections;
 use crate::mesh::Mesh;
 
-pub use group::{group_template, GroupOptions, GroupReport, GroupResult, ReferenceChoice};
+pub use group::{
+    group_template, group_template_with, GroupObserver, GroupOptions, GroupReport, GroupResult,
+    NoGroupObserver, ReferenceChoice, RefineRound, SubjectAlignment,
+};
 pub use remesh::{remesh, target_edge_length, RemeshOptions, RemeshReport};
 
 /// Default smoothing σ in mm (see the module docs).
@@ -300,7 +303,27 @@ pub fn build_template_from_mask(
     let cropped = smooth::crop_to_mask(mask, pad).ok_or_else(|| {
         Error::invalid_image("the mask is empty: no voxel is set, there is no surface to extract")
     })?;
-    let raw = extract(&cropped, 0.5)?;
+    let crop_ms = ms(t0);
+    let mut r = template_from_field(&cropped, opts)?;
+    // Cropping counts as part of the smoothing stage.
+    r.report.timings.smooth_ms += crop_ms;
+    Ok(r)
+}
+
+/// Steps 2–6 of the pipeline on a field in [0, 1] (a cropped 0/1 mask, or a group's mean shape
+/// image: the fraction of subjects inside): the genus of the unsmoothed ½ level is reported,
+/// the field is smoothed with `opts.smoothing_sigma_mm` and, with `opts.expected_genus`, σ is
+/// raised in [`SIGMA_STEP_MM`] steps up to `opts.max_sigma_mm` until the largest component of
+/// the ½ level has that genus (an [`ErrorKind::InvalidMesh`] error listing every σ tried
+/// otherwise); the surface is then decimated, remeshed and checked.
+///
+/// The field should have background (≤ ½) margins of about 3σ_max so the blur is not cut by the
+/// grid's edge.
+pub fn template_from_field(field: &Volume<f32>, opts: &TemplateOptions) -> Result<TemplateResult> {
+    opts.check()?;
+    let t0 = Instant::now();
+    let max_sigma = opts.max_sigma_mm.max(opts.smoothing_sigma_mm);
+    let raw = extract(field, 0.5)?;
     let genus_unsmoothed = components::split_components(&raw)?
         .first()
         .and_then(|m| analyze(m).genus);
@@ -308,8 +331,8 @@ pub fn build_template_from_mask(
     let mut sigma = opts.smoothing_sigma_mm;
     let mut tried = Vec::new();
     loop {
-        let field = smooth::gaussian_smooth(&cropped, sigma)?;
-        let surf = largest_surface(&field, 0.5)?;
+        let smoothed = smooth::gaussian_smooth(field, sigma)?;
+        let surf = largest_surface(&smoothed, 0.5)?;
         tried.push((sigma, surf.genus));
         let ok = opts.expected_genus.is_none_or(|g| g == surf.genus);
         if ok {
