@@ -1,23 +1,41 @@
 //! A group template from the nine VerSe verse004 vertebrae (labels 16–24): moment alignment to
-//! the reference, mean shape image, extraction and remeshing give a closed genus-1 manifold; the
-//! alignment recovers a known similarity; a refinement round (two vertebrae, a coarse template, to
-//! keep the test fast) fits the group template back to each with Dice ≥ 0.85 and averages.
+//! the reference, mean shape image, extraction and remeshing give a closed genus-1 manifold, and
+//! (the acceptance test of issue 5) it fits back to every one of the nine — converged, Dice ≥ 0.90
+//! on the scan's grid, no self-intersections — before and after one refinement round; the
+//! alignment recovers a known similarity; refinement on two vertebrae at a coarse resolution
+//! averages and reports its change per round.
 
 use glam::{DMat3, DMat4, DVec3};
+use lapshape::fit::{fit, FitConfig, NoObserver};
 use lapshape::image::label::{select, LabelSelector};
 use lapshape::io::image::read_image;
 use lapshape::mesh::checks::analyze;
 use lapshape::mesh::self_intersections::count_self_intersections;
 use lapshape::template::{group_template, GroupOptions, ReferenceChoice, TemplateOptions};
-use lapshape::Volume;
+use lapshape::voxelize::voxelize_like;
+use lapshape::{Mesh, Volume};
 
 const SEG: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../../data/verse004-thoracolumbar/sub-verse004_seg-vert_msk.nii.gz"
 );
 
+/// Dice of a closed mesh against a mask, on the mask's grid (the mesh voxelised at the voxel
+/// centres).
+fn dice(mesh: &Mesh, mask: &Volume<u8>) -> f64 {
+    let v = voxelize_like(mesh, mask).unwrap();
+    let (mut ab, mut n) = (0usize, 0usize);
+    for (&x, &y) in v.data().iter().zip(mask.data()) {
+        ab += (x != 0 && y != 0) as usize;
+        n += (x != 0) as usize + (y != 0) as usize;
+    }
+    2.0 * ab as f64 / n as f64
+}
+
+/// One test function so the group template (alignment, mean image, surface, one refinement
+/// round of nine fits) is built once for all its assertions.
 #[test]
-fn nine_vertebrae_give_a_genus_one_group_template() {
+fn nine_vertebrae_give_a_genus_one_group_template_that_fits_back_to_each() {
     let img = read_image(std::path::Path::new(SEG)).unwrap().volume;
     let masks: Vec<Volume<u8>> = (16..=24)
         .map(|l| select(&img, &LabelSelector::Label(l as f64)))
@@ -28,31 +46,48 @@ fn nine_vertebrae_give_a_genus_one_group_template() {
             expected_genus: Some(1),
             ..TemplateOptions::default()
         },
+        refine_rounds: 1,
         ..GroupOptions::default()
     };
     let t = std::time::Instant::now();
     let g = group_template(&masks, &opts).unwrap();
+    let build_s = t.elapsed().as_secs_f64();
     let m = &g.template.mesh;
     let a = analyze(m);
     let q = &g.template.report;
     eprintln!(
-        "group: ref {}, dice {:?}, V {}, CV {:.3} → {:.3}, min angle {:.2}° → {:.2}°, refine {:?}, \
-         align {:.0} ms, surface {:.0} ms, refine {:.0} ms, {:.1} s",
+        "group: ref {}, dice {:?}, mean image genus {:?} → {} (σ {} mm), V {}, CV {:.3} → {:.3} \
+         (refined {:.3}), min angle {:.2}° → {:.2}° (refined {:.2}°), align {:.0} ms, \
+         surface {:.0} ms, refine {:.0} ms, {:.1} s",
         g.report.reference,
-        g.report.subjects.iter().map(|s| (s.dice * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+        g.report
+            .subjects
+            .iter()
+            .map(|s| (s.dice * 1000.0).round() / 1000.0)
+            .collect::<Vec<_>>(),
+        q.genus_unsmoothed,
+        q.genus,
+        q.sigma_used_mm,
         m.n_vertices(),
         q.extracted.edges.cv,
+        g.report.surface.edges.cv,
         q.result.edges.cv,
         q.extracted.min_angle_deg,
+        g.report.surface.min_angle_deg,
         q.result.min_angle_deg,
-        g.report.refine,
         g.report.align_ms,
         g.report.surface_ms,
         g.report.refine_ms,
-        t.elapsed().as_secs_f64()
+        build_s
     );
     assert!(a.closed && a.edge_manifold && a.vertex_manifold && a.outward);
     assert_eq!(a.genus, Some(1));
+    assert_eq!(q.genus, 1);
+    // The template before refinement: regular (as a single-label template) and genus 1.
+    assert_eq!(g.report.surface.genus, Some(1));
+    assert!(g.report.surface.edges.cv <= 0.25 && q.result.edges.cv <= 0.25);
+    assert!((g.report.surface.vertices as f64 / 3000.0 - 1.0).abs() <= 0.05);
+    assert_eq!(g.report.refined.as_ref(), Some(&q.result));
     assert_eq!(count_self_intersections(m), 0);
     // The reference is the vertebra closest to the mean volume.
     let vols: Vec<f64> = g.report.subjects.iter().map(|s| s.volume_mm3).collect();
@@ -76,7 +111,59 @@ fn nine_vertebrae_give_a_genus_one_group_template() {
         .data()
         .iter()
         .all(|&v| (0.0..=1.0 + 1e-6).contains(&v)));
-    assert!(g.report.refine.is_empty() && g.report.refined.is_none());
+
+    // Fit-back of the group template (before refinement): the refinement round's fits are
+    // exactly that — the mean-image template fitted to each of the nine.
+    assert_eq!(g.report.refine.len(), 1);
+    let r0 = &g.report.refine[0];
+    eprintln!(
+        "fit-back of the mean-image template: Dice {:?}, converged {:?}, self-intersections {:?}; \
+         round: RMS change {:.3} mm (max {:.3}), surface change {:.3} mm (max {:.3}), {:.1} s",
+        r0.fit_dice
+            .iter()
+            .map(|d| (d * 1e4).round() / 1e4)
+            .collect::<Vec<_>>(),
+        r0.fit_converged,
+        r0.fit_self_intersections,
+        r0.rms_change_mm,
+        r0.max_change_mm,
+        r0.surface_change_mm,
+        r0.max_surface_change_mm,
+        r0.ms / 1e3
+    );
+    for (i, l) in (16..=24).enumerate() {
+        assert!(r0.fit_converged[i], "label {l}: not converged");
+        assert!(r0.fit_dice[i] >= 0.90, "label {l}: Dice {}", r0.fit_dice[i]);
+        assert_eq!(r0.fit_self_intersections[i], 0, "label {l}");
+    }
+    assert!(r0.excluded.is_empty() && r0.accepted);
+    assert!(r0.surface_change_mm > 0.0 && r0.max_surface_change_mm >= r0.surface_change_mm);
+    assert!(r0.max_change_mm >= r0.rms_change_mm);
+
+    // Fit-back of the refined template, with Dice measured here on each scan grid.
+    let refined = &g.template.mesh;
+    let ra = analyze(refined);
+    assert!(ra.closed && ra.vertex_manifold && ra.outward);
+    assert_eq!(ra.genus, Some(1));
+    assert_eq!(count_self_intersections(refined), 0);
+    let t = std::time::Instant::now();
+    let mut rows = Vec::new();
+    for (mask, l) in masks.iter().zip(16..=24) {
+        let r = fit(refined, mask, &FitConfig::default(), None, &mut NoObserver).unwrap();
+        let d = dice(&r.fitted, mask);
+        let si = count_self_intersections(&r.fitted);
+        rows.push((l, r.report.converged, r.report.iterations, d, si));
+        assert!(r.report.converged, "label {l}: not converged");
+        assert!(d >= 0.90, "label {l}: Dice {d}");
+        assert_eq!(si, 0, "label {l}: self-intersections");
+        assert_eq!(r.fitted.faces(), refined.faces(), "correspondence kept");
+        assert!((d - r.report.qc.dice).abs() < 1e-9, "label {l}");
+    }
+    eprintln!(
+        "fit-back of the refined template (label, converged, iterations, Dice, self-int.): \
+         {rows:.4?}, {:.1} s",
+        t.elapsed().as_secs_f64()
+    );
 }
 
 #[test]

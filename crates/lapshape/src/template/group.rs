@@ -166,8 +166,10 @@ pub struct GroupReport {
     pub surface_ms: f64,
     /// Wall-clock time of the refinement, ms.
     pub refine_ms: f64,
-    /// Quality of the final template after refinement (equals the template report's result
-    /// without refinement).
+    /// Quality of the mean image's surface before refinement.
+    pub surface: StageQuality,
+    /// Quality of the final template after refinement (None without refinement; then the
+    /// template is `surface`).
     pub refined: Option<StageQuality>,
 }
 
@@ -520,6 +522,7 @@ pub fn group_template_with(
         align_ms,
         surface_ms,
         refine_ms: 0.0,
+        surface: template.report.result.clone(),
         refined: None,
     };
     if opts.refine_rounds > 0 {
