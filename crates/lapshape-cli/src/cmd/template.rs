@@ -277,7 +277,7 @@ fn read_subjects(manifest: &Manifest, default_label: &LabelSelector) -> Result<V
             })?;
             images.insert(s.image.clone(), img.volume);
         }
-        let sel = s.label.clone().unwrap_or_else(|| default_label.clone());
+        let sel = s.label.unwrap_or(*default_label);
         let mask = select(&images[&s.image], &sel);
         if !mask.data().iter().any(|&v| v != 0) {
             return Err(Error::invalid_image(format!(
