@@ -372,7 +372,7 @@ pub fn procrustes_similarity(src: &[DVec3], dst: &[DVec3]) -> Result<(f64, DMat3
 ///
 /// Errors: [`crate::ErrorKind::InvalidInput`] for no subjects or bad options,
 /// [`crate::ErrorKind::InvalidImage`] for an empty mask (naming the subject), and the errors of
-/// [`super::surface_from_field`] and [`crate::fit::fit`].
+/// [`super::template_from_field`] and [`crate::fit::fit`].
 pub fn group_template(subjects: &[Volume<u8>], opts: &GroupOptions) -> Result<GroupResult> {
     group_template_with(subjects, opts, &NoGroupObserver)
 }
