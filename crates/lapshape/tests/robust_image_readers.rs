@@ -580,10 +580,9 @@ fn valid_samples_read_back_exactly() {
     let _ = DVec3::ZERO;
 }
 
-/// metaimage.rs: `HeaderSize = 99999999999` (far beyond the file's 100 bytes) in an attached
-/// `.mha` is accepted and the voxels are read from right after the header instead.
+/// metaimage.rs accepted `HeaderSize = 99999999999` (far beyond the file's 100 bytes) in an
+/// attached `.mha` and read the voxels from right after the header instead.
 #[test]
-#[ignore = "reason: io/metaimage.rs ignores a HeaderSize larger than the file for LOCAL data; not fixed before the deadline"]
 fn regression_metaimage_header_size_beyond_file() {
     let b = mha_header("DimSize = 2 2 2\nHeaderSize = 99999999999\n", &[1u8; 8]);
     let (e, _) = read_err("h.mha", &b);
@@ -592,4 +591,69 @@ fn regression_metaimage_header_size_beyond_file() {
         &[ErrorKind::Format, ErrorKind::TooLarge],
         &["header", "holds", "truncated"],
     );
+}
+
+/// HeaderSize values that cannot hold in an attached `.mha`: not an integer, below -1.
+#[test]
+fn metaimage_malformed_header_size_is_rejected() {
+    for (hs, words) in [("abc", &["integer"][..]), ("-5", &["-1", "≥ 0"][..])] {
+        let b = mha_header(&format!("DimSize = 2 2 2\nHeaderSize = {hs}\n"), &[1u8; 8]);
+        let (e, _) = read_err("hs.mha", &b);
+        assert_kind(&e, &[ErrorKind::Format], words);
+        assert!(e.message().contains("HeaderSize"), "{e}");
+    }
+    // A HeaderSize within the file is ignored for attached data (as ITK does): the voxels
+    // are the 8 bytes after the header.
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("ok.mha");
+    let data = [0u8, 1, 2, 3, 4, 5, 6, 7];
+    std::fs::write(&p, mha_header("DimSize = 2 2 2\nHeaderSize = 10\n", &data)).unwrap();
+    let img = read_image_with_limits(&p, &LIMITS).unwrap();
+    assert_eq!(img.volume.data(), &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
+}
+
+/// A detached `.mhd` whose HeaderSize lies beyond the end of its data file (raw and
+/// zlib-compressed) is refused with a message naming the data file; the HeaderSize bytes
+/// before the data are skipped when they are there.
+#[test]
+fn metaimage_detached_header_size_beyond_data_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let hdr = |fields: &str, data: &str| {
+        format!(
+            "ObjectType = Image\nNDims = 3\nElementType = MET_UCHAR\nDimSize = 2 2 2\n{fields}ElementDataFile = {data}\n"
+        )
+    };
+    std::fs::write(dir.path().join("d.raw"), [9u8; 8]).unwrap();
+    std::fs::write(dir.path().join("d.zraw"), zlib(&[9u8; 8])).unwrap();
+    for (fields, data) in [
+        ("HeaderSize = 4096\n", "d.raw"),
+        ("CompressedData = True\nHeaderSize = 4096\n", "d.zraw"),
+    ] {
+        let p = dir.path().join("d.mhd");
+        std::fs::write(&p, hdr(fields, data)).unwrap();
+        let e = read_image_with_limits(&p, &LIMITS).expect_err("must be rejected");
+        assert_kind(&e, &[ErrorKind::Format], &["HeaderSize"]);
+        assert!(e.to_string().contains(data), "names the data file: {e}");
+        assert!(e.to_string().contains("d.mhd"), "names the header: {e}");
+    }
+    // Four leading bytes skipped, then the eight voxels.
+    std::fs::write(
+        dir.path().join("s.raw"),
+        [0xffu8, 0xff, 0xff, 0xff, 1, 2, 3, 4, 5, 6, 7, 8],
+    )
+    .unwrap();
+    let p = dir.path().join("s.mhd");
+    std::fs::write(&p, hdr("HeaderSize = 4\n", "s.raw")).unwrap();
+    let img = read_image_with_limits(&p, &LIMITS).unwrap();
+    assert_eq!(img.volume.data(), &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
+}
+
+/// A gzip-encoded NRRD declaring a byte skip beyond the memory cap is refused before the
+/// decoder inflates anything (its length cannot be checked against the file).
+#[test]
+fn nrrd_gzip_byte_skip_beyond_the_cap_is_too_large() {
+    let mut b = b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: gzip\nbyte skip: 99999999999\n\n".to_vec();
+    b.extend_from_slice(&gzip(&[1u8; 8]));
+    let (e, _) = read_err("skip.nrrd", &b);
+    assert_kind(&e, &[ErrorKind::TooLarge], &["byte skip", "cap"]);
 }

@@ -2,6 +2,11 @@
 //! (detached data file relative to the header), raw or zlib-compressed (`CompressedData = True`),
 //! element types `MET_CHAR` … `MET_DOUBLE`, 3D scalar only.
 //!
+//! `HeaderSize` (bytes to skip, or -1: the data ends the file) applies to a detached data file,
+//! as in ITK's MetaIO; attached (`LOCAL`) data starts right after the `ElementDataFile` line. A
+//! `HeaderSize` beyond the end of the file it refers to is an error either way, and every
+//! declared size is checked against the file length and [`ReadLimits`] before allocation.
+//!
 //! Geometry follows ITK's `MetaImageIO`: world (LPS) = D · diag(ElementSpacing) · ijk + Offset,
 //! where `TransformMatrix` lists the direction matrix D column by column — element `3·i + j`
 //! is D\[j\]\[i\], the j-th world component of voxel axis i. LPS is converted to RAS on read
@@ -197,34 +202,51 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
     check_affine(&affine)
         .map_err(|e| Error::invalid_image(format!("MetaImage geometry: {}", e.message())))?;
     let data_name = require("ElementDataFile")?.trim().to_string();
-    let (reader, data_len, data_offset): (Box<dyn Read>, u64, u64) =
-        if data_name.eq_ignore_ascii_case("LOCAL") {
-            (Box::new(r), file_len, offset)
-        } else {
-            if data_name.starts_with("LIST") || data_name.split_whitespace().count() > 1 {
-                return Err(Error::new(
-                    ErrorKind::UnsupportedFormat,
-                    "MetaImage data split over several files is not supported",
-                ));
+    let header_size: Option<i64> = match get(&["HeaderSize"]) {
+        Some(v) => Some(v.trim().parse().map_err(|_| {
+            Error::format(format!("MetaImage HeaderSize = '{v}' is not an integer"))
+        })?),
+        None => None,
+    };
+    if let Some(hs) = header_size {
+        if hs < -1 {
+            return Err(Error::format(format!(
+                "MetaImage HeaderSize = {hs} must be -1 (data at the end) or ≥ 0"
+            )));
+        }
+    }
+    let total = n as u64 * dtype.size() as u64;
+    let (reader, data_len, data_offset): (Box<dyn Read>, u64, u64) = if data_name
+        .eq_ignore_ascii_case("LOCAL")
+    {
+        // ITK's MetaIO applies HeaderSize to detached data files only; attached data starts
+        // right after the ElementDataFile line. A HeaderSize that no part of this file could
+        // satisfy still says the header is wrong, so it is refused rather than ignored.
+        if let Some(hs) = header_size {
+            if hs > 0 && hs as u64 > file_len {
+                return Err(Error::format(format!(
+                        "MetaImage HeaderSize = {hs} but the file holds only {file_len} bytes; the header is wrong or the file is truncated"
+                    )));
             }
-            let dp = data_path(path, &data_name);
-            let f = File::open(&dp).map_err(|e| {
-                Error::new(
-                    ErrorKind::Io,
-                    format!("cannot open the MetaImage data file {}: {e}", dp.display()),
-                )
-            })?;
-            let len = f.metadata().map_err(|e| Error::io(&dp, e))?.len();
-            let mut br = BufReader::with_capacity(1 << 16, f);
-            let hs: i64 = match get(&["HeaderSize"]) {
-                Some(v) => v
-                    .trim()
-                    .parse()
-                    .map_err(|_| Error::format("MetaImage HeaderSize is not an integer"))?,
-                None => 0,
-            };
-            let total = n as u64 * dtype.size() as u64;
-            let skip = match hs {
+        }
+        (Box::new(r), file_len, offset)
+    } else {
+        if data_name.starts_with("LIST") || data_name.split_whitespace().count() > 1 {
+            return Err(Error::new(
+                ErrorKind::UnsupportedFormat,
+                "MetaImage data split over several files is not supported",
+            ));
+        }
+        let dp = data_path(path, &data_name);
+        let f = File::open(&dp).map_err(|e| {
+            Error::new(
+                ErrorKind::Io,
+                format!("cannot open the MetaImage data file {}: {e}", dp.display()),
+            )
+        })?;
+        let len = f.metadata().map_err(|e| Error::io(&dp, e))?.len();
+        let mut br = BufReader::with_capacity(1 << 16, f);
+        let skip = match header_size.unwrap_or(0) {
             -1 if compressed => return Err(Error::format(
                 "MetaImage HeaderSize = -1 (data at the end) cannot be used with CompressedData",
             )),
@@ -232,12 +254,20 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
                 check_file_holds(len, 0, n, dtype)?;
                 len - total
             }
-            h if h >= 0 => h as u64,
-            _ => return Err(Error::format("MetaImage HeaderSize must be -1 or ≥ 0")),
+            h => {
+                let h = h as u64;
+                if h > len {
+                    return Err(Error::format(format!(
+                            "MetaImage HeaderSize = {h} but the data file {} holds only {len} bytes; the header is wrong or the data file is truncated",
+                            dp.display()
+                        )));
+                }
+                h
+            }
         };
-            crate::io::image::skip(&mut br, skip, "MetaImage HeaderSize")?;
-            (Box::new(br), len, skip)
-        };
+        crate::io::image::skip(&mut br, skip, "MetaImage HeaderSize")?;
+        (Box::new(br), len, skip)
+    };
     let reader: Box<dyn Read> = if compressed {
         let limited: Box<dyn Read> = match get(&["CompressedDataSize"]) {
             Some(v) => {

@@ -371,6 +371,16 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
         return Err(Error::format(
             "NRRD 'byte skip: -1' is only allowed with raw encoding",
         ));
+    } else if skip_bytes > limits.max_bytes {
+        // Compressed or text data: the length cannot be checked up front, so bound the bytes
+        // the decoder would inflate just to skip them.
+        return Err(Error::new(
+            ErrorKind::TooLarge,
+            format!(
+                "NRRD 'byte skip: {skip_bytes}' exceeds the memory cap of {} bytes",
+                limits.max_bytes
+            ),
+        ));
     }
     if gz {
         reader = Box::new(MultiGzDecoder::new(reader));
