@@ -141,6 +141,28 @@ fn jobs_independent_resumable_and_input_sensitive() {
     assert_eq!(sd.subjects[2].error_kind.as_deref(), Some("missing"));
 }
 
+/// The fitted landmarks of `id`: (name, index, position) rows of landmarks.csv, each checked
+/// to be bitwise the position of its vertex in fit.vtk.
+fn landmarks_match_mesh(out: &Path, id: &str) -> Vec<(String, usize)> {
+    let d = out.join(id);
+    let mesh = read_mesh(&d.join(batch::MESH_FILE)).unwrap();
+    let text = std::fs::read_to_string(d.join(batch::LANDMARKS_FILE)).unwrap();
+    let mut rows = Vec::new();
+    for line in text.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let k: usize = f[1].parse().unwrap();
+        let p: Vec<f64> = f[2..5].iter().map(|v| v.parse().unwrap()).collect();
+        assert_eq!(
+            p,
+            mesh.positions()[k].to_array(),
+            "{id}: landmark {} vs vertex {k} of fit.vtk",
+            f[0]
+        );
+        rows.push((f[0].to_string(), k));
+    }
+    rows
+}
+
 #[test]
 fn landmarks_are_written_and_hashed_and_bad_shared_inputs_abort() {
     let dir = tempfile::tempdir().unwrap();
@@ -153,23 +175,58 @@ fn landmarks_are_written_and_hashed_and_bad_shared_inputs_abort() {
     let s = batch::run(&sp, &NoBatchObserver).unwrap();
     assert_eq!(statuses(&s), [Status::Ok]);
     let d = out.join("sub-01");
-    let text = std::fs::read_to_string(d.join(batch::LANDMARKS_FILE)).unwrap();
-    // name,index,x,y,z; the coordinates are not checked against fit.vtk here (see the
-    // batch report: a 16 mm mismatch was seen and is not yet explained).
-    let line = text.lines().find(|l| l.starts_with("tip,")).unwrap();
-    assert_eq!(line.split(',').nth(1), Some("5"));
+    // The landmarks are the fitted mesh's vertices, bitwise, and the fit moved them.
+    assert_eq!(
+        landmarks_match_mesh(&out, "sub-01"),
+        [("tip".to_string(), 5), ("base".to_string(), 100)]
+    );
+    let template = read_mesh(&cohort.template).unwrap();
+    let fitted = read_mesh(&d.join(batch::MESH_FILE)).unwrap();
+    assert_ne!(fitted.positions()[5], template.positions()[5]);
     let done = DoneRecord::read(&d.join(batch::DONE_FILE)).unwrap();
     assert!(done.outputs.contains_key(batch::LANDMARKS_FILE));
-    // Changed landmarks rerun the subject.
+    // Changed landmarks rerun the subject; the file follows the new landmarks.
     std::fs::write(&lm, "name,index\ntip,6\n").unwrap();
     assert_eq!(
         statuses(&batch::run(&sp, &NoBatchObserver).unwrap()),
         [Status::Ok]
     );
     assert_eq!(
+        landmarks_match_mesh(&out, "sub-01"),
+        [("tip".to_string(), 6)]
+    );
+    assert_eq!(
         statuses(&batch::run(&sp, &NoBatchObserver).unwrap()),
         [Status::Skipped]
     );
+    // Without landmarks the subject reruns and the earlier landmarks.csv is gone (a stale
+    // file would disagree with the next mesh as soon as anything else changes).
+    sp.landmarks = None;
+    sp.config.beta = 0.9;
+    assert_eq!(
+        statuses(&batch::run(&sp, &NoBatchObserver).unwrap()),
+        [Status::Ok]
+    );
+    assert!(!d.join(batch::LANDMARKS_FILE).exists());
+    let done = DoneRecord::read(&d.join(batch::DONE_FILE)).unwrap();
+    assert!(!done.outputs.contains_key(batch::LANDMARKS_FILE));
+
+    // A refit that fails leaves no earlier result behind: the folder (and a summary made
+    // from it) says failed, not the old fit.
+    let image = &cohort.images[0];
+    let good = std::fs::read(image).unwrap();
+    std::fs::write(image, &good[..good.len() / 2]).unwrap();
+    let s = batch::run(&sp, &NoBatchObserver).unwrap();
+    assert_eq!(statuses(&s), [Status::Failed]);
+    for name in [batch::MESH_FILE, batch::REPORT_FILE, batch::DONE_FILE] {
+        assert!(!d.join(name).exists(), "stale {name}");
+    }
+    assert!(d.join(batch::ERROR_FILE).is_file());
+    let m = Manifest::read(&cohort.manifest).unwrap();
+    let sd = batch::summarize_dir(&m, &cohort.template, &out, &LabelSelector::NonZero, 0.9);
+    assert_eq!(sd.subjects[0].status, Status::Failed);
+    assert_eq!(sd.subjects[0].error, s.subjects[0].error);
+    std::fs::write(image, &good).unwrap();
 
     // Shared inputs abort the batch: a template that is not closed, zero jobs.
     let t = read_mesh(&cohort.template).unwrap();

@@ -252,6 +252,14 @@ fn remove_if_exists(path: &Path) -> Result<()> {
     }
 }
 
+/// Remove a subject's outputs other than `done.json` (mesh, report, landmarks, error record).
+fn remove_outputs(dir: &Path) -> Result<()> {
+    for name in [MESH_FILE, REPORT_FILE, LANDMARKS_FILE, ERROR_FILE] {
+        remove_if_exists(&dir.join(name))?;
+    }
+    Ok(())
+}
+
 fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
     p.downcast_ref::<&str>()
         .map(|s| s.to_string())
@@ -332,7 +340,10 @@ fn run_subject(
         remove_stale_temporaries(&dir);
         // The old completion record goes first: from here on, the folder is "not done".
         remove_if_exists(&dir.join(DONE_FILE))?;
-        remove_if_exists(&dir.join(ERROR_FILE))?;
+        // Then the outputs of an earlier run with other inputs: none may outlive this run
+        // (a stale landmarks.csv next to a new mesh, or an old report that `--summary-only`
+        // would take for this run's result after the refit failed).
+        remove_outputs(&dir)?;
         fit_subject(spec, shared, subject, &label, &dir, input_hash)
     }));
     let (kind, message) = match attempt {
@@ -368,9 +379,11 @@ fn record_failure(
         kind: kind.to_string(),
         message: message.to_string(),
     };
-    // Best effort: the summary carries the error either way.
+    // Best effort: the summary carries the error either way. Outputs of an earlier run are
+    // removed so that the folder says "failed", not the old result.
     if std::fs::create_dir_all(dir).is_ok() {
         let _ = remove_if_exists(&dir.join(DONE_FILE));
+        let _ = remove_outputs(dir);
         let _ = outputs::write_json(&dir.join(ERROR_FILE), &rec);
     }
     SubjectSummary::failed(subject, label, kind, message)
