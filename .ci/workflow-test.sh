@@ -1,36 +1,72 @@
 #!/usr/bin/env bash
 # Workflow test: the Snakemake workflow (workflow/Snakefile, one `lapshape fit` job per subject
-# plus `lapshape batch --summary-only`) and `lapshape batch` on the same synthetic manifest must
-# write byte-identical meshes and the same summary rows (all columns but the timings).
+# plus `lapshape batch --summary-only`) and `lapshape batch` on the same synthetic manifest, with
+# template landmarks, must write byte-identical meshes, byte-identical fitted landmarks and the
+# same summary rows (all columns but the timings).
 #
-# Creates a venv with snakemake from PyPI, builds the release binary and the cohort generator
-# (example batch_cohort: 3 transformed C2 phantoms voxelised to NIfTI), runs both with 2 cores.
-# Environment: CARGO_TARGET_DIR (default: <repo>/target), WORKFLOW_VENV (reuse a venv there),
-# SNAKEMAKE_VERSION (default 9.27.1).
+# Creates a venv with snakemake from PyPI, builds the binary and the cohort generator (example
+# batch_cohort: 3 transformed C2 phantoms voxelised to NIfTI), runs both with 2 cores.
+# Environment:
+#   CARGO_TARGET_DIR    default <repo>/target
+#   WORKFLOW_PROFILE    cargo profile of the binaries (default release; .ci/run passes `test`
+#                       to reuse the build of `cargo test`, which already holds both)
+#   WORKFLOW_VENV       reuse a venv there (created when it lacks snakemake)
+#   SNAKEMAKE_VERSION   default 9.27.1
+#   WORKFLOW_COHORT     "SUBJECTS VERTICES SPACING_MM" of the synthetic cohort (default "3 3000 0.5")
+#   WORKFLOW_KEEP=1     keep the work folder (printed) for inspection
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 TARGET=${CARGO_TARGET_DIR:-$ROOT/target}
+PROFILE=${WORKFLOW_PROFILE:-release}
 WORK=$(mktemp -d "${TMPDIR:-/tmp}/lapshape-workflow.XXXXXX")
-trap 'rm -rf "$WORK"' EXIT
+if [ "${WORKFLOW_KEEP:-0}" = 1 ]; then
+    echo "work folder: $WORK"
+else
+    trap 'rm -rf "$WORK"' EXIT
+fi
 VENV=${WORKFLOW_VENV:-$WORK/venv}
 SNAKEMAKE_VERSION=${SNAKEMAKE_VERSION:-9.27.1}
 start=$(date +%s)
 
 echo "== workflow-test: snakemake $SNAKEMAKE_VERSION in $VENV"
 if [ ! -x "$VENV/bin/snakemake" ]; then
-    python3 -m venv "$VENV"
+    if ! python3 -m venv "$VENV"; then
+        # Debian/Ubuntu ship the venv module (ensurepip) separately.
+        if command -v apt-get >/dev/null && [ "$(id -u)" = 0 ]; then
+            echo "python3 -m venv failed: installing python3-venv"
+            rm -rf "$VENV"
+            apt-get install -y -qq python3-venv >/dev/null
+            python3 -m venv "$VENV"
+        else
+            echo "workflow-test: python3 -m venv failed; install the venv module (Debian: apt-get install python3-venv)" >&2
+            exit 1
+        fi
+    fi
     "$VENV/bin/pip" install --quiet --disable-pip-version-check "snakemake==$SNAKEMAKE_VERSION"
 fi
 "$VENV/bin/snakemake" --version
+t_venv=$(date +%s)
 
-echo "== workflow-test: building the release binary and the cohort generator"
-(cd "$ROOT" && cargo build --release --quiet -p lapshape-cli && \
-    cargo build --release --quiet -p lapshape --example batch_cohort)
-BIN=$TARGET/release/lapshape
-"$TARGET/release/examples/batch_cohort" "$WORK/cohort" 3 3000 0.5 >/dev/null
+echo "== workflow-test: building the binary and the cohort generator (profile $PROFILE)"
+(cd "$ROOT" && cargo build --profile "$PROFILE" --locked --quiet -p lapshape-cli --bin lapshape && \
+    cargo build --profile "$PROFILE" --locked --quiet -p lapshape --example batch_cohort)
+case "$PROFILE" in
+    dev | test) OUTDIR=$TARGET/debug ;;
+    bench) OUTDIR=$TARGET/release ;;
+    *) OUTDIR=$TARGET/$PROFILE ;;
+esac
+BIN=$OUTDIR/lapshape
+read -r n_subjects n_vertices spacing <<<"${WORKFLOW_COHORT:-3 3000 0.5}"
+"$OUTDIR/examples/batch_cohort" "$WORK/cohort" "$n_subjects" "$n_vertices" "$spacing" >/dev/null
 MANIFEST=$WORK/cohort/manifest.csv
 TEMPLATE=$WORK/cohort/template.vtk
+# Template landmarks in both accepted forms: vertex indices and a point snapped to a vertex.
+LANDMARKS=$WORK/cohort/landmarks.csv
+nv=$(grep -a -m1 '^POINTS ' "$TEMPLATE" | cut -d' ' -f2)
+printf 'name,index\nfirst,0\nmiddle,%d\nlast,%d\n' $((nv / 2)) $((nv - 1)) > "$LANDMARKS"
+printf 'snapped,1.5,-2.25,3\n' >> "$LANDMARKS"
+t_build=$(date +%s)
 
 cat > "$WORK/config.yaml" <<YAML
 manifest: $MANIFEST
@@ -38,7 +74,7 @@ template: $TEMPLATE
 outdir: $WORK/smk/results
 lapshape: $BIN
 fit_config: ""
-landmarks: ""
+landmarks: $LANDMARKS
 label: nonzero
 dice_threshold: 0.9
 YAML
@@ -47,36 +83,79 @@ echo "== workflow-test: snakemake --cores 2"
 mkdir -p "$WORK/smk"
 "$VENV/bin/snakemake" -s "$ROOT/workflow/Snakefile" --configfile "$WORK/config.yaml" \
     --directory "$WORK/smk" --cores 2 --quiet rules
+t_smk=$(date +%s)
 echo "== workflow-test: lapshape batch --jobs 2"
-"$BIN" batch --manifest "$MANIFEST" --template "$TEMPLATE" -o "$WORK/batch" --jobs 2
+"$BIN" batch --manifest "$MANIFEST" --template "$TEMPLATE" --landmarks "$LANDMARKS" \
+    -o "$WORK/batch" --jobs 2
+t_batch=$(date +%s)
 
 fail=0
+checks=0
 ids=$(tail -n +2 "$MANIFEST" | cut -d, -f1)
 for id in $ids; do
-    if cmp -s "$WORK/smk/results/$id/fit.vtk" "$WORK/batch/$id/fit.vtk"; then
-        echo "same mesh: $id"
-    else
-        echo "DIFFERENT mesh: $id"; fail=1
-    fi
+    for f in fit.vtk landmarks.csv; do
+        checks=$((checks + 1))
+        if cmp -s "$WORK/smk/results/$id/$f" "$WORK/batch/$id/$f"; then
+            echo "same $f: $id"
+        else
+            echo "DIFFERENT $f: $id"; fail=1
+            diff "$WORK/smk/results/$id/$f" "$WORK/batch/$id/$f" | head -8 || true
+        fi
+    done
 done
+# The fitted landmarks are the fitted mesh's vertices: check them against the mesh, and that
+# they are not the template's positions (the fit moved them).
+checks=$((checks + 1))
+python3 - "$WORK/batch" "$TEMPLATE" $ids <<'PY' || fail=1
+import csv, struct, sys
+
+def vtk_points(path):
+    b = open(path, "rb").read()
+    i = b.index(b"POINTS ")
+    line_end = b.index(b"\n", i)
+    n = int(b[i:line_end].split()[1])
+    if b"BINARY" in b[:i]:
+        raw = b[line_end + 1: line_end + 1 + 24 * n]
+        xs = struct.unpack(f">{3 * n}d", raw)
+    else:
+        xs = [float(v) for v in b[line_end + 1:].split()[: 3 * n]]
+    return [tuple(xs[3 * k: 3 * k + 3]) for k in range(n)]
+
+out, template, ids = sys.argv[1], sys.argv[2], sys.argv[3:]
+tpl = vtk_points(template)
+for sid in ids:
+    pts = vtk_points(f"{out}/{sid}/fit.vtk")
+    rows = list(csv.DictReader(open(f"{out}/{sid}/landmarks.csv", newline="")))
+    if [r["name"] for r in rows] != ["first", "middle", "last", "snapped"]:
+        sys.exit(f"{sid}: landmark names {[r['name'] for r in rows]}")
+    for r in rows:
+        k = int(r["index"])
+        got = (float(r["x"]), float(r["y"]), float(r["z"]))
+        if got != pts[k]:
+            sys.exit(f"{sid}: landmark {r['name']} at {got}, fitted vertex {k} at {pts[k]}")
+    if all(pts[int(r["index"])] == tpl[int(r["index"])] for r in rows):
+        sys.exit(f"{sid}: the landmarks did not move")
+print(f"landmarks = fitted vertices: {len(ids)} subjects")
+PY
+checks=$((checks + 1))
 python3 - "$WORK/smk/results/summary.csv" "$WORK/batch/summary.csv" <<'PY' || fail=1
 import csv, sys
 a, b = ([r for r in csv.DictReader(open(p, newline=""))] for p in sys.argv[1:3])
-# Numbers to 1e-12 (both read them back from report.json, so they should agree exactly); the
-# meshes themselves are compared byte by byte.
-def same(x, y):
-    try:
-        fx, fy = float(x), float(y)
-        return abs(fx - fy) <= 1e-12 * max(1.0, abs(fx))
-    except ValueError:
-        return x == y
+# Both read the numbers back from the same report.json bytes, so everything but the wall time
+# must agree exactly (the meshes and landmarks themselves are compared byte by byte above).
 ok = len(a) == len(b) and a and all(
-    ra.keys() == rb.keys() and all(same(ra[k], rb[k]) for k in ra if k != "seconds")
+    ra.keys() == rb.keys() and all(ra[k] == rb[k] for k in ra if k != "seconds")
     for ra, rb in zip(a, b))
 if not ok:
     sys.exit(f"summaries differ:\n{a}\n{b}")
-print(f"same summary rows: {len(a)} subjects, all columns but seconds (numbers to 1e-12)")
+if any(r["status"] != "ok" for r in a):
+    sys.exit(f"not every subject fitted:\n{a}")
+print(f"same summary rows: {len(a)} subjects, all columns but seconds")
 PY
-n=$(echo "$ids" | wc -w)
-echo "workflow-test: $(( $(date +%s) - start )) s"
-if [ "$fail" = 0 ]; then echo "$((n + 1)) passed, 0 failed"; else echo "0 passed, 1 failed"; exit 1; fi
+end=$(date +%s)
+echo "workflow-test: $((end - start)) s (venv $((t_venv - start)) s, build+cohort $((t_build - t_venv)) s, snakemake $((t_smk - t_build)) s, batch $((t_batch - t_smk)) s)"
+if [ "$fail" = 0 ]; then
+    echo "$checks passed, 0 failed"
+else
+    echo "some of $checks checks failed"; exit 1
+fi

@@ -4,9 +4,12 @@
 //! |---|---|
 //! | 0 | success |
 //! | 1 | I/O or unexpected failure |
-//! | 2 | bad input: usage, unreadable/malformed file, invalid mesh or image, refused output |
-//! | 3 | the fit ran but failed (numerical failure, template outside the image, no convergence when required) |
+//! | 2 | bad input: usage, an unreadable or malformed file, an invalid mesh or image, a refused output (exists without `--force`, or equals an input) |
+//! | 3 | the fit ran but failed (numerical failure, template outside the image) |
 //! | 4 | a batch finished with some subjects failed |
+//!
+//! A fit that reaches the iteration cap without converging is not a failure: it exits 0 with a
+//! warning (and `flag_not_converged` in a batch summary).
 
 use lapshape::ErrorKind;
 

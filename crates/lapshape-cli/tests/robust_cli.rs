@@ -523,6 +523,59 @@ fn fit_template_not_overlapping_with_init_none() {
     assert_fails(&c, &o, 3, "template.vtk", &before);
 }
 
+/// A weight so large that α² overflows (α = 1e200, fixed): the normal-equation matrix is no
+/// longer positive definite, a numerical failure (exit 3) naming both inputs, nothing written.
+#[test]
+fn fit_numerical_failure_with_overflowing_alpha() {
+    let c = Case::new();
+    let (t, img) = c.fixture();
+    let cfg = c.file(
+        "overflow.toml",
+        b"alpha_max = 1e200\nalpha_min = 1e200\nmax_iterations = 2\n",
+    );
+    let before = c.inp_files();
+    let o = run_fit(&c, &t, &img, &["--config", s(&cfg)]);
+    let err = stderr(&o);
+    assert_fails(&c, &o, 3, "template.vtk", &before);
+    assert!(err.contains("target.nii.gz"), "{err}");
+    assert!(
+        err.contains("positive definite"),
+        "names the problem: {err}"
+    );
+}
+
+/// The FitFailed cases also leave no report when one is asked for explicitly.
+#[test]
+fn fit_failed_writes_no_report_or_landmarks() {
+    let c = Case::new();
+    let far = lapshape::fixtures::icosphere(3, 5.0, DVec3::new(500.0, 0.0, 0.0));
+    let t = c.mesh("far.vtk", &far);
+    let img = c.image("target.nii.gz", &target_mask(DVec3::ZERO));
+    let cfg = c.file("none.toml", b"init = { mode = \"none\" }\n");
+    let lm = c.file("lm.csv", b"name,index\ntip,0\n");
+    let before = c.inp_files();
+    let rep = c.out.join("r.json");
+    let lmo = c.out.join("lm-out.csv");
+    let o = run_fit(
+        &c,
+        &t,
+        &img,
+        &[
+            "--config",
+            s(&cfg),
+            "--report",
+            s(&rep),
+            "--landmarks",
+            s(&lm),
+            "--landmarks-out",
+            s(&lmo),
+        ],
+    );
+    let err = stderr(&o);
+    assert_fails(&c, &o, 3, "far.vtk", &before);
+    assert!(err.contains("do not overlap"), "names the problem: {err}");
+}
+
 // ----- lapshape fit: bad configuration --------------------------------------------------------
 
 fn fit_bad_config(text: &str, word: &str) {
