@@ -9,7 +9,7 @@
 # Environment:
 #   CARGO_TARGET_DIR    default <repo>/target
 #   WORKFLOW_PROFILE    cargo profile of the binaries (default release; .ci/run passes `test`
-#                       to reuse the build of `cargo test`, which already holds both)
+#                       to reuse the build of `cargo test --workspace`, which holds both)
 #   WORKFLOW_VENV       reuse a venv there (created when it lacks snakemake)
 #   SNAKEMAKE_VERSION   default 9.27.1
 #   WORKFLOW_COHORT     "SUBJECTS VERTICES SPACING_MM" of the synthetic cohort (default "3 3000 0.5")
@@ -49,8 +49,15 @@ fi
 t_venv=$(date +%s)
 
 echo "== workflow-test: building the binary and the cohort generator (profile $PROFILE)"
-(cd "$ROOT" && cargo build --profile "$PROFILE" --locked --quiet -p lapshape-cli --bin lapshape && \
-    cargo build --profile "$PROFILE" --locked --quiet -p lapshape --example batch_cohort)
+if [ "$PROFILE" = test ]; then
+    # Exactly the build of `cargo test --workspace` (same targets, same features: a no-op right
+    # after the tests). `cargo build --bin` alone would resolve the dependencies' features
+    # without the dev-dependencies and recompile the library.
+    (cd "$ROOT" && cargo test --workspace --locked --no-run --quiet)
+else
+    (cd "$ROOT" && cargo build --profile "$PROFILE" --locked --quiet -p lapshape-cli --bin lapshape && \
+        cargo build --profile "$PROFILE" --locked --quiet -p lapshape --example batch_cohort)
+fi
 case "$PROFILE" in
     dev | test) OUTDIR=$TARGET/debug ;;
     bench) OUTDIR=$TARGET/release ;;
