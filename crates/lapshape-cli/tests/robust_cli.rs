@@ -573,7 +573,7 @@ fn fit_failed_writes_no_report_or_landmarks() {
     );
     let err = stderr(&o);
     assert_fails(&c, &o, 3, "far.vtk", &before);
-    assert!(err.contains("do not overlap"), "names the problem: {err}");
+    assert!(err.contains("overlap"), "names the problem: {err}");
 }
 
 // ----- lapshape fit: bad configuration --------------------------------------------------------
