@@ -1,38 +1,49 @@
-//! Acceptance test of the batch runner on real data: the nine VerSe vertebrae of verse004
-//! (labels 16–24 of one segmentation, one manifest row per label) plus a missing image and a
-//! corrupt .nii.gz, fitted with a ≈3000-vertex template made from label 20.
+//! Acceptance test of `lapshape batch` on real data, through the binary: the nine VerSe
+//! vertebrae of verse004 (labels 16–24 of one segmentation, one manifest row per label) plus a
+//! missing image and a corrupt .nii.gz, fitted with a ≈3000-vertex template made from label 20.
 //!
-//! - nine fits succeed, two subjects fail with their errors recorded (summary and error.json);
+//! - exit code 4 (partial failure); nine fits succeed, two subjects fail with their errors
+//!   recorded (stderr, summary and error.json), each naming its file;
 //! - every written mesh reads back with the template's vertex count and faces, every JSON
 //!   parses, summary.csv has one row per manifest row in manifest order;
-//! - a second run with nothing changed skips every fitted subject and takes < 10 % of the first;
+//! - a second run with nothing changed skips every fitted subject, takes < 10 % of the first and
+//!   exits 4 again (the failures are retried and fail again);
 //! - changing one subject's label reruns that subject only.
 
+#[path = "../../lapshape/tests/fit_support/mod.rs"]
 mod fit_support;
 
 use std::path::Path;
+use std::process::{Command, Output};
 use std::time::Instant;
 
-use lapshape::batch::{self, BatchSpec, Manifest, NoBatchObserver, Status};
-use lapshape::fit::{FitConfig, FitReport};
-use lapshape::image::label::LabelSelector;
+use lapshape::batch::{self, BatchSummary, ErrorRecord, Status};
+use lapshape::fit::FitReport;
 use lapshape::io::image::read_image;
 use lapshape::io::mesh::{read_mesh, write_mesh};
 
 use fit_support::{verse_template, VERSE_SEG as SEG};
 
-fn spec(manifest: &Path, template: &Path, out: &Path, jobs: usize) -> BatchSpec {
-    BatchSpec {
-        manifest: Manifest::read(manifest).unwrap(),
-        template: template.to_path_buf(),
-        out_dir: out.to_path_buf(),
-        config: FitConfig::default(),
-        landmarks: None,
-        default_label: LabelSelector::NonZero,
-        jobs,
-        dice_threshold: 0.9,
-        force: false,
-    }
+const BIN: &str = env!("CARGO_BIN_EXE_lapshape");
+
+fn run_batch(manifest: &Path, template: &Path, out: &Path) -> (Output, f64) {
+    let t = Instant::now();
+    let o = Command::new(BIN)
+        .arg("batch")
+        .arg("--manifest")
+        .arg(manifest)
+        .arg("--template")
+        .arg(template)
+        .arg("-o")
+        .arg(out)
+        .args(["--jobs", "2"])
+        .output()
+        .expect("the lapshape binary runs");
+    (o, t.elapsed().as_secs_f64())
+}
+
+fn summary(out: &Path) -> BatchSummary {
+    serde_json::from_str(&std::fs::read_to_string(out.join(batch::SUMMARY_JSON)).unwrap()).unwrap()
 }
 
 #[test]
@@ -55,13 +66,25 @@ fn nine_vertebrae_two_broken_entries_resume_and_rerun() {
     std::fs::write(&manifest, &text).unwrap();
     let out = dir.path().join("out");
 
-    let t = Instant::now();
-    let s1 = batch::run(&spec(&manifest, &template_path, &out, 2), &NoBatchObserver).unwrap();
-    let first = t.elapsed().as_secs_f64();
+    let (o, first) = run_batch(&manifest, &template_path, &out);
+    let err = String::from_utf8_lossy(&o.stderr);
     eprintln!(
-        "first run: {first:.1} s, template {} vertices",
+        "first run: {first:.1} s, template {} vertices\n{err}",
         template.n_vertices()
     );
+    assert_eq!(o.status.code(), Some(4), "partial failure: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("missing: FAILED (io)") && l.contains("no-such-file.nii.gz")),
+        "{err}"
+    );
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("corrupt: FAILED (") && l.contains("corrupt.nii.gz")),
+        "{err}"
+    );
+    let s1 = summary(&out);
     let ids: Vec<&str> = s1.subjects.iter().map(|s| s.id.as_str()).collect();
     assert_eq!(
         ids,
@@ -75,6 +98,7 @@ fn nine_vertebrae_two_broken_entries_resume_and_rerun() {
             "{}: Dice {:.4} mean {:.3} p95 {:.3} it {} {:.1} s",
             s.id, q.dice, q.mean_surface_distance, q.p95_surface_distance, q.iterations, q.seconds
         );
+        assert!(err.contains(&format!("{}: ok, Dice", s.id)), "{err}");
         // Dice is reported, not required (v18 reached 0.67 in the run of 2026-12-13); the
         // flag must agree with the threshold.
         assert!(q.dice > 0.0 && q.dice <= 1.0, "{}: Dice {}", s.id, q.dice);
@@ -100,44 +124,41 @@ fn nine_vertebrae_two_broken_entries_resume_and_rerun() {
     );
     let corrupt = &s1.subjects[10];
     assert_eq!(corrupt.status, Status::Failed);
-    assert_ne!(corrupt.error_kind.as_deref(), Some("io"));
+    assert_eq!(corrupt.error_kind.as_deref(), Some("format"));
     assert!(corrupt.error.as_deref().unwrap().contains("corrupt.nii.gz"));
-    let rec: batch::ErrorRecord = serde_json::from_str(
-        &std::fs::read_to_string(out.join("corrupt").join(batch::ERROR_FILE)).unwrap(),
-    )
-    .unwrap();
-    assert_eq!(Some(rec.message.as_str()), corrupt.error.as_deref());
-    assert!(!out.join("corrupt").join(batch::DONE_FILE).exists());
+    for id in ["missing", "corrupt"] {
+        let d = out.join(id);
+        let rec: ErrorRecord =
+            serde_json::from_str(&std::fs::read_to_string(d.join(batch::ERROR_FILE)).unwrap())
+                .unwrap();
+        let row = s1.subjects.iter().find(|s| s.id == id).unwrap();
+        assert_eq!(Some(rec.message.as_str()), row.error.as_deref());
+        for name in [batch::DONE_FILE, batch::MESH_FILE, batch::REPORT_FILE] {
+            assert!(!d.join(name).exists(), "{id}: no {name}");
+        }
+    }
 
-    // summary.csv: header + 11 rows in manifest order, covariate last; summary.json parses.
+    // summary.csv: header + 11 rows in manifest order, covariate last.
     let csv = std::fs::read_to_string(out.join(batch::SUMMARY_CSV)).unwrap();
-    let mut rd = csv::Reader::from_reader(csv.as_bytes());
-    let header = rd.headers().unwrap().clone();
-    assert_eq!(&header[0], "id");
-    assert_eq!(header.iter().next_back(), Some("level"));
-    let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
-    assert_eq!(rows.len(), 11);
-    assert_eq!(&rows[0][0], "v16");
-    assert_eq!(&rows[0][1], "ok");
-    assert_eq!(&rows[0][header.len() - 1], "9");
-    assert_eq!(&rows[9][1], "failed");
-    let json: batch::BatchSummary =
-        serde_json::from_str(&std::fs::read_to_string(out.join(batch::SUMMARY_JSON)).unwrap())
-            .unwrap();
-    assert_eq!(json.subjects, s1.subjects);
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 12, "{csv}");
+    assert!(lines[0].starts_with("id,status,") && lines[0].ends_with(",level"));
+    assert!(lines[1].starts_with("v16,ok,") && lines[1].ends_with(",9"));
+    assert!(lines[10].starts_with("missing,failed,"));
+    assert!(lines[11].starts_with("corrupt,failed,"));
 
-    // Nothing changed: every fitted subject is skipped, much faster.
+    // Nothing changed: every fitted subject is skipped, much faster; the failures fail again.
     let meshes: Vec<Vec<u8>> = (16..=24)
         .map(|l| std::fs::read(out.join(format!("v{l}")).join(batch::MESH_FILE)).unwrap())
         .collect();
-    let t = Instant::now();
-    let s2 = batch::run(&spec(&manifest, &template_path, &out, 2), &NoBatchObserver).unwrap();
-    let second = t.elapsed().as_secs_f64();
+    let (o, second) = run_batch(&manifest, &template_path, &out);
     eprintln!(
         "second run: {second:.2} s = {:.1} % of the first",
         100.0 * second / first
     );
+    assert_eq!(o.status.code(), Some(4));
     assert!(second < 0.1 * first, "{second} s vs {first} s");
+    let s2 = summary(&out);
     assert_eq!(s2.count(Status::Skipped), 9);
     assert_eq!(s2.count(Status::Failed), 2);
     for (a, b) in s1.subjects[..9].iter().zip(&s2.subjects[..9]) {
@@ -151,12 +172,11 @@ fn nine_vertebrae_two_broken_entries_resume_and_rerun() {
     }
 
     // One changed input (v24 now fitted to label 23) reruns that subject only.
-    let text = text.replace("v24,\"", "v24x,\"").replace(
-        &format!("v24x,\"{SEG}\",24,"),
-        &format!("v24,\"{SEG}\",23,"),
-    );
+    let text = text.replace(&format!("v24,\"{SEG}\",24,"), &format!("v24,\"{SEG}\",23,"));
     std::fs::write(&manifest, &text).unwrap();
-    let s3 = batch::run(&spec(&manifest, &template_path, &out, 2), &NoBatchObserver).unwrap();
+    let (o, _) = run_batch(&manifest, &template_path, &out);
+    assert_eq!(o.status.code(), Some(4));
+    let s3 = summary(&out);
     assert_eq!(s3.count(Status::Skipped), 8);
     assert_eq!(s3.subjects[8].status, Status::Ok);
     assert_eq!(s3.subjects[8].label, "label 23");
