@@ -7,6 +7,7 @@
 mod cmd;
 mod exit;
 mod outputs;
+mod progress;
 
 use clap::{Parser, Subcommand};
 

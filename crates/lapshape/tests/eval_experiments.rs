@@ -87,15 +87,15 @@ fn snowman_periods_follow_the_progressive_schedule() {
 fn paper_experiment_on_a_small_template_has_table2_rows_and_plausible_values() {
     let dir = tempfile::tempdir().unwrap();
     let template = phantom::c2(1500);
-    // The Laplacian term preserves the current iterate's differential coordinates here: with the
-    // engine's default (the template's), the α = 20 stage of cases 2 and 6 settles into a cycle
-    // with E_deform just above ε on this coarse template and grid and runs to the iteration cap.
-    let mut cfg = PaperConfig::new(0.4);
-    cfg.fit.laplacian_reference = lapshape::fit::LaplacianReference::Current;
+    // The engine's defaults: the α = 20 stage of cases 2 and 6 once settled into a cycle here
+    // (guard drops alternating) and ran to the iteration cap; the sticky guard ends that, so
+    // every case must converge.
+    let cfg = PaperConfig::new(0.4);
     let r = run_paper_with(&template, &cfg, dir.path(), &mut log).unwrap();
     assert_eq!(r.cases.len(), 6);
     assert_eq!(r.fig4.len(), 3);
     for c in &r.cases {
+        assert!(c.converged, "{} did not converge", c.name);
         assert!(c.eval.dice >= 0.95, "{}: Dice {}", c.name, c.eval.dice);
         let rel = c.eval.relative_sd.unwrap();
         // Relative SD (Eq. 7) follows the applied scale: on the same side of 1, and within 0.25

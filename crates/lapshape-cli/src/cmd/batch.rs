@@ -69,14 +69,7 @@ struct Progress {
 
 impl Progress {
     fn line(&self, text: String) {
-        if self.quiet {
-            return;
-        }
-        if self.bar.is_hidden() {
-            eprintln!("{text}");
-        } else {
-            self.bar.println(text);
-        }
+        crate::progress::bar_line(&self.bar, self.quiet, text);
     }
 }
 

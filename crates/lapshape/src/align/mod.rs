@@ -316,13 +316,9 @@ fn ambiguous_gap(l: DVec3) -> bool {
 
 /// Place `template` on `mask` by `mode`. Errors: the template encloses no volume (InvalidMesh), the mask is empty
 /// (InvalidImage).
-pub fn place(
-    template: &Mesh,
-    mask: &Volume<u8>,
-    mode: InitMode,
-) -> Result<(Mesh, Placement)> {
+pub fn place(template: &Mesh, mask: &Volume<u8>, mode: InitMode) -> Result<(Mesh, Placement)> {
     let volume = volume_moments(template).map_or(0.0, |m| m.volume);
-    if !(volume > 0.0) || mask_moments(mask).is_none() {
+    if volume.is_nan() || volume <= 0.0 || mask_moments(mask).is_none() {
         // Let `place_scored` report which input is at fault.
         return place_scored(template, mask, mode, None);
     }
@@ -556,12 +552,8 @@ mod tests {
         let c = DVec3::new(1.0, 2.0, 3.0);
         let mask = ellipsoid_mask(ax, r, c, 0.3);
         let sphere = icosphere(3, 5.0, DVec3::new(-20.0, 4.0, 0.0));
-        let (placed, pl) = place(
-            &sphere,
-            &mask,
-            InitMode::MomentsScale { isotropic: false },
-        )
-        .unwrap();
+        let (placed, pl) =
+            place(&sphere, &mask, InitMode::MomentsScale { isotropic: false }).unwrap();
         // The sphere is fully ambiguous; the placed vertices land on the ellipsoid surface.
         assert!(pl.ambiguous);
         for p in placed.positions() {

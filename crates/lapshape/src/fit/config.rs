@@ -285,7 +285,9 @@ impl FitConfig {
             )));
         }
         if self.fold_repair_rounds == 0 {
-            return Err(Error::invalid_input("fold_repair_rounds must be at least 1"));
+            return Err(Error::invalid_input(
+                "fold_repair_rounds must be at least 1",
+            ));
         }
         for (n, l) in [
             ("epsilon", self.epsilon),

@@ -31,7 +31,6 @@ pub use report::{ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord
 pub use solver::{NormalSystem, SolveStrategy, SolverStats};
 
 use crate::align::{place_scored, Placement, VolumeOverlap};
-use crate::mesh::moments::volume_moments;
 use crate::boundary::{search_all, Hit, MaskField, SearchParams};
 use crate::error::{Error, ErrorKind, Result};
 use crate::image::Volume;
@@ -39,6 +38,7 @@ use crate::intersect::TriangleBvh;
 use crate::io::landmarks::Landmark;
 use crate::laplacian::Laplacian;
 use crate::mesh::checks::require_closed_manifold;
+use crate::mesh::moments::volume_moments;
 use crate::mesh::Mesh;
 use crate::schedule::{e_deform, ScheduleState, Step};
 
@@ -111,7 +111,8 @@ fn refine_placement(
     };
     let mut lin = glam::DMat3::from_cols_array_2d(&placement.linear).transpose();
     let mut tr = DVec3::from_array(placement.translation);
-    let score = |lin: glam::DMat3, tr: DVec3| overlap.map_or(0.0, |o| o.score(lin, DVec3::ZERO, tr));
+    let score =
+        |lin: glam::DMat3, tr: DVec3| overlap.map_or(0.0, |o| o.score(lin, DVec3::ZERO, tr));
     let mut best = score(lin, tr);
     let mut steps = 0;
     let start_mesh = placed.clone();
@@ -216,7 +217,11 @@ fn guard(
 
 /// The self-intersecting face pairs of the mesh (`faces`, `positions`) that are not in `allowed`
 /// (both sorted as [`crate::mesh::self_intersections::self_intersecting_pairs`] returns them).
-fn new_intersections(faces: &[[u32; 3]], positions: &[DVec3], allowed: &[[u32; 2]]) -> Vec<[u32; 2]> {
+fn new_intersections(
+    faces: &[[u32; 3]],
+    positions: &[DVec3],
+    allowed: &[[u32; 2]],
+) -> Vec<[u32; 2]> {
     crate::mesh::self_intersections::pairs_of(faces, positions)
         .into_iter()
         .filter(|p| allowed.binary_search(p).is_err())
@@ -300,7 +305,11 @@ fn ring_distance(
 }
 
 /// The vertices within `rings` edges of `seeds` (sorted, seeds included).
-fn rings_around(topo: &crate::mesh::topology::Topology, seeds: &[usize], rings: usize) -> Vec<usize> {
+fn rings_around(
+    topo: &crate::mesh::topology::Topology,
+    seeds: &[usize],
+    rings: usize,
+) -> Vec<usize> {
     let mut set: Vec<usize> = seeds.to_vec();
     let mut frontier = set.clone();
     for _ in 0..rings {
