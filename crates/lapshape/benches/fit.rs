@@ -89,9 +89,14 @@ struct Run {
     peak: usize,
 }
 
-fn run(template: &Mesh, mask: &Volume<u8>, solver: SolveStrategy) -> Run {
+fn run(template: &Mesh, mask: &Volume<u8>, solver: SolveStrategy, affine: bool) -> Run {
     let cfg = FitConfig {
         solver,
+        affine_refinement: if affine {
+            FitConfig::default().affine_refinement
+        } else {
+            0
+        },
         ..FitConfig::default()
     };
     PEAK.store(LIVE.load(Ordering::Relaxed), Ordering::Relaxed);
@@ -142,15 +147,19 @@ fn bench(c: &mut Criterion) {
             budget as f64 / 1e6,
             inputs as f64 / 1e6
         );
+        // The last two: the paper's placement (no affine refinement), so the deformation has to
+        // remove the tangential error of the moment placement: many more iterations.
         let variants = [
-            ("low_rank (default)", SolveStrategy::LowRank),
-            ("adaptive", SolveStrategy::Adaptive),
-            ("per_level", SolveStrategy::PerLevel),
-            ("refactor (naive)", SolveStrategy::Refactor),
+            ("low_rank (default)", SolveStrategy::LowRank, true),
+            ("adaptive", SolveStrategy::Adaptive, true),
+            ("per_level", SolveStrategy::PerLevel, true),
+            ("low_rank, no affine", SolveStrategy::LowRank, false),
+            ("refactor, no affine", SolveStrategy::Refactor, false),
+            ("refactor (naive)", SolveStrategy::Refactor, true),
         ];
         let runs: Vec<(&str, Run)> = variants
             .iter()
-            .map(|&(name, s)| (name, run(&template, &mask, s)))
+            .map(|&(name, s, affine)| (name, run(&template, &mask, s, affine)))
             .collect();
         let naive = runs.last().expect("refactor run").1.wall;
         for (name, r) in &runs {
