@@ -82,9 +82,13 @@ impl PaperConfig {
     pub fn new(spacing_mm: f64) -> Self {
         PaperConfig {
             spacing_mm,
+            // The paper's method: placement by moments only (no affine refinement, which would
+            // fit these affine targets before the deformation starts), progressive α 20 → 1;
+            // everything else at the engine's defaults.
             fit: FitConfig {
                 alpha_max: 20.0,
                 alpha_min: 1.0,
+                affine_refinement: 0,
                 ..FitConfig::default()
             },
             fixed_alphas: [1.0, 20.0],
