@@ -215,17 +215,134 @@ fn guard(
     out
 }
 
-/// The self-intersecting face pairs of the mesh (`faces`, `positions`) that are not in `allowed`
-/// (both sorted as [`crate::mesh::self_intersections::self_intersecting_pairs`] returns them).
-fn new_intersections(
+/// The self-intersecting face pairs of the mesh (`faces`, `positions`), and those of them that
+/// are not in `allowed` (all sorted as [`crate::mesh::self_intersections::pairs_of`] returns
+/// them).
+fn intersections(
     faces: &[[u32; 3]],
     positions: &[DVec3],
     allowed: &[[u32; 2]],
-) -> Vec<[u32; 2]> {
-    crate::mesh::self_intersections::pairs_of(faces, positions)
-        .into_iter()
+) -> (Vec<[u32; 2]>, Vec<[u32; 2]>) {
+    let all = crate::mesh::self_intersections::pairs_of(faces, positions);
+    let new = all
+        .iter()
+        .copied()
         .filter(|p| allowed.binary_search(p).is_err())
-        .collect()
+        .collect();
+    (all, new)
+}
+
+/// What the fold check decided for one iteration's solution.
+struct FoldOutcome {
+    /// The positions to take: the solution, a re-solve, a partly held step, or the previous
+    /// positions when the step was rejected.
+    next: Vec<DVec3>,
+    /// The self-intersecting pairs of `next` (the allowed set of the next iteration); `None`
+    /// when the step was rejected.
+    pairs: Option<Vec<[u32; 2]>>,
+    /// Vertices whose constraint the check dropped (their `s` is now 0).
+    dropped: Vec<usize>,
+    /// Vertices held at their previous positions.
+    held: usize,
+}
+
+/// The fold check ([`FitConfig::fold_check`]) of the solution `next` of one iteration from
+/// `positions`: while `next` has self-intersecting pairs not in `allowed`, drop the constraints
+/// within r − 1 rings of the offending faces' vertices (round r ≤ `rounds`) and solve again;
+/// then hold a growing neighbourhood of the offenders at `positions`, blended into the step over
+/// [`BLEND_RINGS`] rings, for up to [`FREEZE_ROUNDS`] rings; else reject the step.
+#[allow(clippy::too_many_arguments)]
+fn fold_check(
+    sys: &mut NormalSystem,
+    alpha: f64,
+    targets: &[DVec3],
+    ltl_vref: &[DVec3],
+    topo: &crate::mesh::topology::Topology,
+    faces: &[[u32; 3]],
+    positions: &[DVec3],
+    mut next: Vec<DVec3>,
+    allowed: &[[u32; 2]],
+    rounds: usize,
+    s: &mut [f64],
+) -> Result<FoldOutcome> {
+    let mut dropped = Vec::new();
+    for round in 1..=rounds + 1 {
+        let (all, new_pairs) = intersections(faces, &next, allowed);
+        if new_pairs.is_empty() {
+            return Ok(FoldOutcome {
+                next,
+                pairs: Some(all),
+                dropped,
+                held: 0,
+            });
+        }
+        if round > rounds {
+            return Ok(hold(
+                topo, faces, positions, &next, allowed, new_pairs, dropped,
+            ));
+        }
+        let seeds = pair_vertices(faces, &new_pairs);
+        let dist = ring_distance(topo, &seeds, round - 1);
+        for v in (0..s.len()).filter(|&v| dist[v].is_some()) {
+            if s[v] != 0.0 {
+                s[v] = 0.0;
+                dropped.push(v);
+            }
+        }
+        next = sys.solve(alpha, s, targets, ltl_vref, positions)?;
+    }
+    unreachable!("the last round returns")
+}
+
+/// The hold stage of [`fold_check`]: dropping constraints did not remove the new intersections
+/// `new_pairs` of `full`, so hold the offending vertices (and a neighbourhood growing by one ring
+/// per round) at `positions`, blending to the full step over [`BLEND_RINGS`] rings, until the
+/// mesh adds no intersection; at worst the step is rejected (the previous positions are kept,
+/// E_deform = 0 then ends the stage).
+fn hold(
+    topo: &crate::mesh::topology::Topology,
+    faces: &[[u32; 3]],
+    positions: &[DVec3],
+    full: &[DVec3],
+    allowed: &[[u32; 2]],
+    new_pairs: Vec<[u32; 2]>,
+    dropped: Vec<usize>,
+) -> FoldOutcome {
+    let mut seeds = pair_vertices(faces, &new_pairs);
+    for grow in 0..FREEZE_ROUNDS {
+        let dist = ring_distance(topo, &seeds, grow + BLEND_RINGS);
+        let partial: Vec<DVec3> = positions
+            .iter()
+            .zip(full)
+            .zip(&dist)
+            .map(|((&p, &q), d)| {
+                let lambda = match *d {
+                    Some(d) if d <= grow => 0.0,
+                    Some(d) => (d - grow) as f64 / (BLEND_RINGS + 1) as f64,
+                    None => 1.0,
+                };
+                p + (q - p) * lambda
+            })
+            .collect();
+        let (all, left) = intersections(faces, &partial, allowed);
+        if left.is_empty() {
+            return FoldOutcome {
+                next: partial,
+                pairs: Some(all),
+                dropped,
+                held: dist.iter().filter(|d| d.is_some_and(|d| d <= grow)).count(),
+            };
+        }
+        seeds.extend(pair_vertices(faces, &left));
+        seeds.sort_unstable();
+        seeds.dedup();
+    }
+    FoldOutcome {
+        next: positions.to_vec(),
+        pairs: None,
+        dropped,
+        held: 0,
+    }
 }
 
 /// The image's bounding box grown by its diagonal on every side: a vertex outside it has left
@@ -302,29 +419,6 @@ fn ring_distance(
         frontier = next;
     }
     dist
-}
-
-/// The vertices within `rings` edges of `seeds` (sorted, seeds included).
-fn rings_around(
-    topo: &crate::mesh::topology::Topology,
-    seeds: &[usize],
-    rings: usize,
-) -> Vec<usize> {
-    let mut set: Vec<usize> = seeds.to_vec();
-    let mut frontier = set.clone();
-    for _ in 0..rings {
-        let mut next: Vec<usize> = frontier
-            .iter()
-            .flat_map(|&v| topo.neighbors(v).iter().map(|&u| u as usize))
-            .collect();
-        next.sort_unstable();
-        next.dedup();
-        next.retain(|v| set.binary_search(v).is_err());
-        set.extend(&next);
-        set.sort_unstable();
-        frontier = next;
-    }
-    set
 }
 
 /// Fit `template` to the object of the binary `mask` (voxels > 0) by `config`. `landmarks`
@@ -410,6 +504,7 @@ pub fn fit(
     let mut stage_dropped: Vec<Option<ConstraintState>> = vec![None; n];
     // Self-intersecting face pairs the current mesh already has (none for a clean template):
     // the fold check rejects only new ones.
+    let faces = placed.faces().to_vec();
     let mut allowed_pairs = if cfg.fold_check {
         crate::mesh::self_intersections::self_intersecting_pairs(&mesh)
     } else {
@@ -444,7 +539,6 @@ pub fn fit(
         let mut m = 0usize;
         let mut dropped = 0usize;
         let mut fold_dropped = 0usize;
-        let faces = mesh.faces().to_vec();
         for i in 0..n {
             if hits[i].is_some() && guard_hits[i] && cfg.sticky_guard {
                 stage_dropped[i].get_or_insert(ConstraintState::DroppedByGuard);
@@ -476,74 +570,44 @@ pub fn fit(
                 }
             }
         }
-        let ltl_vref = match &template_ltl {
-            Some(t) => t.clone(),
-            None => sys.ltl_apply(&positions),
+        let ltl_current;
+        let ltl_vref: &[DVec3] = match &template_ltl {
+            Some(t) => t,
+            None => {
+                ltl_current = sys.ltl_apply(&positions);
+                &ltl_current
+            }
         };
-        let mut next = sys.solve(alpha, &s, &targets, &ltl_vref, &positions)?;
+        let mut next = sys.solve(alpha, &s, &targets, ltl_vref, &positions)?;
         let solve_seconds = t_solve.elapsed().as_secs_f64();
         let t_fold = Instant::now();
         let mut rejected = false;
         let mut held = 0usize;
         if cfg.fold_check {
-            let mut round = 0;
-            loop {
-                let new_pairs = new_intersections(&faces, &next, &allowed_pairs);
-                if new_pairs.is_empty() {
-                    break;
-                }
-                round += 1;
-                if round > cfg.fold_repair_rounds {
-                    // Dropping constraints did not remove the new intersections: hold the
-                    // offending vertices (and a growing neighbourhood) at their current
-                    // positions, blending to the full step over two rings, until the mesh adds
-                    // no intersection; at worst everything is held (the step is rejected and
-                    // E_deform = 0 ends the stage).
-                    let full = std::mem::take(&mut next);
-                    let mut seeds = pair_vertices(&faces, &new_pairs);
-                    rejected = true;
-                    next = positions.clone();
-                    for grow in 0..FREEZE_ROUNDS {
-                        let dist = ring_distance(mesh.topology(), &seeds, grow + BLEND_RINGS);
-                        let partial: Vec<DVec3> = (0..n)
-                            .map(|i| {
-                                let lambda = match dist[i] {
-                                    Some(d) if d <= grow => 0.0,
-                                    Some(d) => (d - grow) as f64 / (BLEND_RINGS + 1) as f64,
-                                    None => 1.0,
-                                };
-                                positions[i] + (full[i] - positions[i]) * lambda
-                            })
-                            .collect();
-                        let left = new_intersections(&faces, &partial, &allowed_pairs);
-                        if left.is_empty() {
-                            held = dist.iter().filter(|d| d.is_some_and(|d| d <= grow)).count();
-                            next = partial;
-                            rejected = false;
-                            break;
-                        }
-                        seeds.extend(pair_vertices(&faces, &left));
-                        seeds.sort_unstable();
-                        seeds.dedup();
-                    }
-                    break;
-                }
-                // Drop the constraints within `round` rings of the offending faces' vertices
-                // and solve again.
-                let seeds = pair_vertices(&faces, &new_pairs);
-                for v in rings_around(mesh.topology(), &seeds, round - 1) {
-                    if s[v] != 0.0 {
-                        s[v] = 0.0;
-                        constraints[v] = ConstraintState::DroppedByFoldCheck;
-                        stage_dropped[v] = Some(ConstraintState::DroppedByFoldCheck);
-                        m -= 1;
-                        fold_dropped += 1;
-                    }
-                }
-                next = sys.solve(alpha, &s, &targets, &ltl_vref, &positions)?;
+            let outcome = fold_check(
+                &mut sys,
+                alpha,
+                &targets,
+                ltl_vref,
+                mesh.topology(),
+                &faces,
+                &positions,
+                next,
+                &allowed_pairs,
+                cfg.fold_repair_rounds,
+                &mut s,
+            )?;
+            for &v in &outcome.dropped {
+                constraints[v] = ConstraintState::DroppedByFoldCheck;
+                stage_dropped[v] = Some(ConstraintState::DroppedByFoldCheck);
             }
-            if !rejected {
-                allowed_pairs = crate::mesh::self_intersections::pairs_of(&faces, &next);
+            m -= outcome.dropped.len();
+            fold_dropped += outcome.dropped.len();
+            held = outcome.held;
+            next = outcome.next;
+            match outcome.pairs {
+                Some(pairs) => allowed_pairs = pairs,
+                None => rejected = true,
             }
         }
         let fold_seconds = t_fold.elapsed().as_secs_f64();
