@@ -223,39 +223,12 @@ mod tests {
             }
         }
         let m = Volume::new([5, 5, 5], data, DMat4::IDENTITY).unwrap();
-        let lo = 0.5;
-        let hi = 3.5;
-        let p = |x: f64, y: f64, z: f64| DVec3::new(x, y, z);
-        let v = vec![
-            p(lo, lo, lo),
-            p(hi, lo, lo),
-            p(hi, hi, lo),
-            p(lo, hi, lo),
-            p(lo, lo, hi),
-            p(hi, lo, hi),
-            p(hi, hi, hi),
-            p(lo, hi, hi),
-        ];
-        let f = vec![
-            [0, 2, 1],
-            [0, 3, 2],
-            [4, 5, 6],
-            [4, 6, 7],
-            [0, 1, 5],
-            [0, 5, 4],
-            [1, 2, 6],
-            [1, 6, 5],
-            [2, 3, 7],
-            [2, 7, 6],
-            [3, 0, 4],
-            [3, 4, 7],
-        ];
-        let mesh = Mesh::new(v.clone(), f.clone()).unwrap();
+        let mesh = crate::fixtures::cuboid(3.0, 3.0, 3.0, DVec3::splat(0.5));
         let d = surface_distance(&mesh, &m).unwrap();
         assert_eq!(d.boundary_faces, 54);
         assert!(d.max < 1e-12, "{d:?}");
         // Shift the mesh by 0.25 along x: the +x/−x walls are 0.25 away; the max is 0.25.
-        let shifted = Mesh::new(v.iter().map(|q| *q + DVec3::X * 0.25).collect(), f).unwrap();
+        let shifted = crate::fixtures::cuboid(3.0, 3.0, 3.0, DVec3::new(0.75, 0.5, 0.5));
         let d = surface_distance(&shifted, &m).unwrap();
         assert!((d.max - 0.25).abs() < 1e-12, "{d:?}");
     }

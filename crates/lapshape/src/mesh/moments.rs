@@ -82,35 +82,7 @@ fn reference(mesh: &Mesh) -> DVec3 {
 mod tests {
     use super::*;
 
-    /// Axis-aligned box [0,a]×[0,b]×[0,c] offset by `o`, outward winding.
-    fn cuboid(a: f64, b: f64, c: f64, o: DVec3) -> Mesh {
-        let p = |x: f64, y: f64, z: f64| DVec3::new(x * a, y * b, z * c) + o;
-        let v = vec![
-            p(0., 0., 0.),
-            p(1., 0., 0.),
-            p(1., 1., 0.),
-            p(0., 1., 0.),
-            p(0., 0., 1.),
-            p(1., 0., 1.),
-            p(1., 1., 1.),
-            p(0., 1., 1.),
-        ];
-        let f = vec![
-            [0, 2, 1],
-            [0, 3, 2],
-            [4, 5, 6],
-            [4, 6, 7],
-            [0, 1, 5],
-            [0, 5, 4],
-            [1, 2, 6],
-            [1, 6, 5],
-            [2, 3, 7],
-            [2, 7, 6],
-            [3, 0, 4],
-            [3, 4, 7],
-        ];
-        Mesh::new(v, f).unwrap()
-    }
+    use crate::fixtures::cuboid;
 
     #[test]
     fn cuboid_moments_are_analytic() {

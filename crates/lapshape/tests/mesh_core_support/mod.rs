@@ -66,35 +66,7 @@ pub fn slab_with_holes(nx: i32, holes: &[i32]) -> Mesh {
     voxel_surface(&cells)
 }
 
-/// Axis-aligned box [0,a]×[0,b]×[0,c] + o, 8 vertices, 12 outward triangles.
-pub fn cuboid(a: f64, b: f64, c: f64, o: DVec3) -> Mesh {
-    let p = |x: f64, y: f64, z: f64| DVec3::new(x * a, y * b, z * c) + o;
-    let v = vec![
-        p(0., 0., 0.),
-        p(1., 0., 0.),
-        p(1., 1., 0.),
-        p(0., 1., 0.),
-        p(0., 0., 1.),
-        p(1., 0., 1.),
-        p(1., 1., 1.),
-        p(0., 1., 1.),
-    ];
-    let f = vec![
-        [0, 2, 1],
-        [0, 3, 2],
-        [4, 5, 6],
-        [4, 6, 7],
-        [0, 1, 5],
-        [0, 5, 4],
-        [1, 2, 6],
-        [1, 6, 5],
-        [2, 3, 7],
-        [2, 7, 6],
-        [3, 0, 4],
-        [3, 4, 7],
-    ];
-    Mesh::new(v, f).unwrap()
-}
+pub use lapshape::fixtures::cuboid;
 
 /// All meshes in one, indices offset.
 pub fn concat(meshes: &[&Mesh]) -> Mesh {
