@@ -2,11 +2,14 @@
 //! (scale [0.5, 0.7, 0.9], rotation x 10°, y 10° about the centroid) voxelised at 0.2 mm.
 //!
 //! Prints, for each size and each solver strategy (low_rank = default, adaptive, per_level,
-//! refactor = the naive factorization every iteration), the wall seconds, iterations, numeric
-//! factorizations (and per α level), the ratio of each wall time to the naive one, and the peak
-//! heap in use during the fit (a counting global allocator; the mask and template are live
-//! throughout) against the budget 4 × voxels + mesh bytes; then runs criterion on the default
-//! fit. Set `FIT_BENCH_QUICK=1` to skip criterion.
+//! matrix_free, refactor = the naive factorization every iteration), the wall seconds,
+//! iterations, numeric factorizations (and per α level), the ratio of each wall time to the
+//! naive one, and the peak heap the fit allocates above what was in use when it started (a
+//! counting global allocator), plus the mask and template bytes, against the budget
+//! 4 × voxels + mesh bytes; then runs criterion on the default fit. Set `FIT_BENCH_QUICK=1` to
+//! skip criterion. faer's thread-local dense-kernel buffer (≈ 17 MB) is allocated by the first
+//! direct factorization in the process and then stays, so only the first row (8k, low_rank)
+//! counts it.
 //!
 //! `cargo bench -p lapshape --bench fit`
 
@@ -85,7 +88,7 @@ struct Run {
     factorizations: usize,
     levels: usize,
     converged: bool,
-    /// Peak heap during the fit, bytes (inputs included).
+    /// Peak heap during the fit above the heap in use when it started, bytes.
     peak: usize,
 }
 
@@ -99,11 +102,12 @@ fn run(template: &Mesh, mask: &Volume<u8>, solver: SolveStrategy, affine: bool) 
         },
         ..FitConfig::default()
     };
-    PEAK.store(LIVE.load(Ordering::Relaxed), Ordering::Relaxed);
+    let before = LIVE.load(Ordering::Relaxed);
+    PEAK.store(before, Ordering::Relaxed);
     let t = Instant::now();
     let r = fit(template, mask, &cfg, None, &mut NoObserver).expect("fit");
     let wall = t.elapsed().as_secs_f64();
-    let peak = PEAK.load(Ordering::Relaxed);
+    let peak = PEAK.load(Ordering::Relaxed) - before;
     let mut levels = 0;
     let mut last = f64::NAN;
     for rec in &r.report.trace {
@@ -153,7 +157,9 @@ fn bench(c: &mut Criterion) {
             ("low_rank (default)", SolveStrategy::LowRank, true),
             ("adaptive", SolveStrategy::Adaptive, true),
             ("per_level", SolveStrategy::PerLevel, true),
+            ("matrix_free", SolveStrategy::MatrixFree, true),
             ("low_rank, no affine", SolveStrategy::LowRank, false),
+            ("matrix_free, no aff.", SolveStrategy::MatrixFree, false),
             ("refactor, no affine", SolveStrategy::Refactor, false),
             ("refactor (naive)", SolveStrategy::Refactor, true),
         ];
@@ -163,12 +169,11 @@ fn bench(c: &mut Criterion) {
             .collect();
         let naive = runs.last().expect("refactor run").1.wall;
         for (name, r) in &runs {
-            let own = r.peak - inputs + voxels + mesh_bytes;
+            let own = r.peak + voxels + mesh_bytes;
             println!(
                 "  {name:20} {:7.3} s  {:3} iterations  {:3} factorizations ({:.1} per α level, \
-                 {} levels)  converged {}  wall/naive {:.2}  peak heap {:.1} MB, of which this fit's \
-                 own (above the heap before it, plus this case's mask and template) {:.1} MB = \
-                 {:.2} × budget",
+                 {} levels)  converged {}  wall/naive {:.2}  peak heap above the fit's start \
+                 {:.1} MB; with the mask and template {:.1} MB = {:.2} × budget",
                 r.wall,
                 r.iterations,
                 r.factorizations,

@@ -485,14 +485,21 @@ pub fn fit(
             min_spacing,
         );
     }
+    // The placement's samples are not needed any more (peak memory).
+    drop(overlap);
     let n = placed.n_vertices();
     let lap = Laplacian::uniform(&placed, cfg.rings);
     let mut sys = NormalSystem::new(&lap, cfg.solver)?;
+    drop(lap);
     let template_ltl = match cfg.laplacian_reference {
         LaplacianReference::Template => Some(sys.ltl_apply(placed.positions())),
         LaplacianReference::Current => None,
     };
-    let mut mesh = placed.clone();
+    // The loop's mesh takes over the placed one (and its topology); only the placed positions
+    // are kept, and the placed mesh is rebuilt after the loop (peak memory: one topology).
+    let placed_positions = placed.positions().to_vec();
+    let faces = placed.faces().to_vec();
+    let mut mesh = placed;
     let mut state = ScheduleState::new(cfg.schedule);
     let mut trace = Vec::new();
     let mut constraints = vec![ConstraintState::NoBoundary; n];
@@ -504,7 +511,6 @@ pub fn fit(
     let mut stage_dropped: Vec<Option<ConstraintState>> = vec![None; n];
     // Self-intersecting face pairs the current mesh already has (none for a clean template):
     // the fold check rejects only new ones.
-    let faces = placed.faces().to_vec();
     let mut allowed_pairs = if cfg.fold_check {
         crate::mesh::self_intersections::self_intersecting_pairs(&mesh)
     } else {
@@ -660,6 +666,18 @@ pub fn fit(
         }
     }
     let stats = sys.stats();
+    // Free the solver, the guard's tree and the loop's buffers before the QC allocates its own
+    // (peak memory: the two phases never overlap).
+    drop((
+        sys,
+        bvh,
+        template_ltl,
+        s,
+        targets,
+        stage_dropped,
+        allowed_pairs,
+    ));
+    let placed = Mesh::new(placed_positions, faces)?;
     let final_constraints = [
         constraints
             .iter()

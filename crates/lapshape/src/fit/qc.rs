@@ -222,13 +222,19 @@ fn summary(mesh: &Mesh) -> EdgeSummary {
 
 /// All QC measures of `fitted` (placed from `template` as `placed`) against `mask`.
 pub fn quality(template: &Mesh, placed: &Mesh, fitted: &Mesh, mask: &Volume<u8>) -> Result<FitQc> {
-    let vox = voxelize_like(fitted, mask)?;
-    let boundary = MaskBoundary::new(mask);
-    let mut dist: Vec<f64> = fitted
-        .positions()
-        .par_iter()
-        .map(|&p| boundary.distance(p))
-        .collect();
+    // One measure at a time, each freeing its work space before the next (peak memory).
+    let dice = {
+        let vox = voxelize_like(fitted, mask)?;
+        dice(&vox, mask)
+    };
+    let mut dist: Vec<f64> = {
+        let boundary = MaskBoundary::new(mask);
+        fitted
+            .positions()
+            .par_iter()
+            .map(|&p| boundary.distance(p))
+            .collect()
+    };
     let n = dist.len().max(1) as f64;
     let mean = dist.iter().sum::<f64>() / n;
     dist.sort_by(f64::total_cmp);
@@ -240,7 +246,7 @@ pub fn quality(template: &Mesh, placed: &Mesh, fitted: &Mesh, mask: &Volume<u8>)
         dist[k]
     };
     Ok(FitQc {
-        dice: dice(&vox, mask),
+        dice,
         mean_surface_distance: mean,
         p95_surface_distance: pct(0.95),
         max_surface_distance: dist.last().copied().unwrap_or(0.0),

@@ -27,6 +27,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod lowrank;
+mod matrix_free;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::cholesky::{
@@ -65,6 +66,11 @@ pub enum SolveStrategy {
     /// columns cached per factor). Default: measured fastest (docs/fit.md), and exact.
     #[default]
     LowRank,
+    /// No matrix is assembled and nothing is factored: conjugate gradients on M·x computed from
+    /// the Laplacian's neighbour lists, preconditioned by Jacobi (module `matrix_free`). Needs about 40 bytes per vertex instead of the
+    /// assembled LᵀL and its Cholesky factor (≈ 1 KB per vertex at 20k vertices); exact up to
+    /// [`NormalSystem::cg_tolerance`]. For memory-bound runs; measurements in docs/fit.md.
+    MatrixFree,
 }
 
 /// Counters of the work the solver did.
@@ -84,10 +90,144 @@ pub struct SolverStats {
     /// Sparse columns L⁻¹eᵢ computed for low-rank corrections.
     #[serde(default)]
     pub lowrank_columns: usize,
+    /// Matrix-free CG solves that stopped at the iteration cap before reaching the tolerance
+    /// (their iterate is used).
+    #[serde(default)]
+    pub cg_unconverged: usize,
 }
 
-/// The normal-equation matrix of Eq. (3) for one mesh, with its symbolic factorization.
+/// The normal equations of Eq. (3) for one mesh, solved by the configured [`SolveStrategy`].
 pub struct NormalSystem {
+    backend: Backend,
+    /// [`SolveStrategy::MatrixFree`]: CG stops when the RMS residual of every coordinate column
+    /// is at most this (mm; default [`MATRIX_FREE_TOLERANCE`]).
+    pub cg_tolerance: f64,
+    /// [`SolveStrategy::MatrixFree`]: CG also stops when the RMS residual of every column has
+    /// fallen to this fraction of its initial value (the initial residual is the imbalance of the
+    /// current positions, i.e. of the step to take; default [`MATRIX_FREE_RELATIVE`]).
+    pub cg_relative: f64,
+    /// [`SolveStrategy::MatrixFree`]: CG iteration cap per solve.
+    pub cg_max_iterations: usize,
+    mf_stats: SolverStats,
+}
+
+enum Backend {
+    Direct(Box<Direct>),
+    MatrixFree(matrix_free::MatrixFree),
+}
+
+/// Default residual tolerance of the matrix-free solver (RMS per coordinate, mm).
+pub const MATRIX_FREE_TOLERANCE: f64 = 1e-7;
+/// Default relative residual reduction of the matrix-free solver. Measured on the C2 phantom
+/// fitted to Table 1 case 6 without affine refinement (64 iterations, 8k vertices): the fitted
+/// vertices differ from the exact (low-rank) solver's by 1.1e-5 mm on average and 1.3e-4 mm at
+/// most at 1e-4, against 9.6e-4 / 1.6e-2 mm at 1e-3, and 1e-5 costs 20 % more CG iterations for
+/// no further gain (docs/fit.md).
+pub const MATRIX_FREE_RELATIVE: f64 = 1e-4;
+
+impl NormalSystem {
+    /// Prepare the system of `lap` for `strategy`: LᵀL and its symbolic Cholesky analysis, or
+    /// the matrix-free operator.
+    pub fn new(lap: &Laplacian, strategy: SolveStrategy) -> Result<NormalSystem> {
+        let backend = match strategy {
+            SolveStrategy::MatrixFree => Backend::MatrixFree(matrix_free::MatrixFree::new(lap)?),
+            _ => Backend::Direct(Box::new(Direct::new(lap, strategy)?)),
+        };
+        Ok(NormalSystem {
+            backend,
+            cg_tolerance: MATRIX_FREE_TOLERANCE,
+            cg_relative: MATRIX_FREE_RELATIVE,
+            cg_max_iterations: 5000,
+            mf_stats: SolverStats::default(),
+        })
+    }
+
+    /// Number of unknown vertices.
+    pub fn n(&self) -> usize {
+        match &self.backend {
+            Backend::Direct(d) => d.n(),
+            Backend::MatrixFree(m) => m.n(),
+        }
+    }
+
+    /// Stored entries of the assembled (full, symmetric) LᵀL pattern; 0 for
+    /// [`SolveStrategy::MatrixFree`], which assembles nothing.
+    pub fn nnz(&self) -> usize {
+        match &self.backend {
+            Backend::Direct(d) => d.row_idx.len(),
+            Backend::MatrixFree(_) => 0,
+        }
+    }
+
+    /// Work counters so far.
+    pub fn stats(&self) -> SolverStats {
+        match &self.backend {
+            Backend::Direct(d) => d.stats(),
+            Backend::MatrixFree(_) => self.mf_stats,
+        }
+    }
+
+    /// Forget the current factorization, so the next solve factors (e.g. at a new α level).
+    pub fn invalidate(&mut self) {
+        match &mut self.backend {
+            Backend::Direct(d) => d.invalidate(),
+            // Nothing is factored.
+            Backend::MatrixFree(_) => {}
+        }
+    }
+
+    /// LᵀL·X for one vector per vertex.
+    pub fn ltl_apply(&self, x: &[DVec3]) -> Vec<DVec3> {
+        match &self.backend {
+            Backend::Direct(d) => d.ltl_apply(x),
+            Backend::MatrixFree(m) => m.ltl_apply(x),
+        }
+    }
+
+    /// Solve (α² LᵀL + S + μI) X = α² LᵀL V_ref + S C + μ V_cur, given `ltl_vref` = LᵀL·V_ref,
+    /// the diagonal `s` (1 for a constrained vertex, 0 otherwise), the targets `c` (read only where
+    /// `s` is non-zero) and the current positions `v_cur` (also the CG start).
+    pub fn solve(
+        &mut self,
+        alpha: f64,
+        s: &[f64],
+        c: &[DVec3],
+        ltl_vref: &[DVec3],
+        v_cur: &[DVec3],
+    ) -> Result<Vec<DVec3>> {
+        let x = match &mut self.backend {
+            Backend::Direct(d) => return d.solve(alpha, s, c, ltl_vref, v_cur),
+            Backend::MatrixFree(m) => {
+                let a2 = alpha * alpha;
+                let b: Vec<DVec3> = (0..s.len())
+                    .map(|i| ltl_vref[i] * a2 + c[i] * s[i] + v_cur[i] * TIKHONOV_MU)
+                    .collect();
+                let stop = matrix_free::Stop {
+                    tolerance: self.cg_tolerance,
+                    relative: self.cg_relative,
+                    max_iterations: self.cg_max_iterations,
+                };
+                let out = m.solve(alpha, s, &b, v_cur, stop);
+                let st = &mut self.mf_stats;
+                st.pcg_solves += 1;
+                st.pcg_iterations += out.iterations;
+                st.cg_unconverged += usize::from(!out.converged);
+                out.x
+            }
+        };
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(Error::new(
+                ErrorKind::Numerical,
+                "the Laplacian system produced non-finite vertex positions",
+            ));
+        }
+        Ok(x)
+    }
+}
+
+/// The assembled normal-equation matrix of Eq. (3) for one mesh, with its symbolic
+/// factorization (every strategy but [`SolveStrategy::MatrixFree`]).
+struct Direct {
     n: usize,
     /// Full symmetric CSC pattern of LᵀL (rows sorted in each column, diagonal included).
     col_ptr: Vec<usize>,
@@ -142,9 +282,9 @@ struct Factor {
     lowrank: Option<lowrank::LowRank>,
 }
 
-impl NormalSystem {
+impl Direct {
     /// Build LᵀL of `lap` and its symbolic Cholesky analysis.
-    pub fn new(lap: &Laplacian, strategy: SolveStrategy) -> Result<NormalSystem> {
+    fn new(lap: &Laplacian, strategy: SolveStrategy) -> Result<Direct> {
         let n = lap.n();
         // Columns of L: for a symmetric ring relation the pattern of column j equals that of row
         // j, but the values differ (1/dᵢ), so transpose explicitly.
@@ -221,7 +361,7 @@ impl NormalSystem {
         let nnz = row_idx.len();
         let solve_mem = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(3, Par::Seq))
             .map_err(|_| Error::new(ErrorKind::Numerical, "out of memory for the solver"))?;
-        Ok(NormalSystem {
+        Ok(Direct {
             solve_mem,
             n,
             col_ptr,
@@ -253,11 +393,6 @@ impl NormalSystem {
     /// Number of unknown vertices.
     pub fn n(&self) -> usize {
         self.n
-    }
-
-    /// Stored entries of the (full, symmetric) LᵀL pattern.
-    pub fn nnz(&self) -> usize {
-        self.row_idx.len()
     }
 
     /// Work counters so far.
@@ -684,7 +819,7 @@ mod tests {
             SolveStrategy::Adaptive,
             SolveStrategy::LowRank,
         ] {
-            let mut sys = NormalSystem::new(&lap, strat).unwrap();
+            let mut sys = Direct::new(&lap, strat).unwrap();
             // Exercise the correction however many columns it needs on this tiny mesh.
             sys.max_new_column_work = f64::INFINITY;
             let ltlv = sys.ltl_apply(&vref);
@@ -731,15 +866,105 @@ mod tests {
                     assert_eq!(st.numeric_factorizations, 1);
                     assert_eq!(st.pcg_solves, 1);
                 }
+                SolveStrategy::MatrixFree => unreachable!("not in this test's list"),
             }
         }
+    }
+
+    #[test]
+    fn matrix_free_matches_dense_normal_equations() {
+        let mesh = torus(6.0, 2.0, 10, 6, DVec3::new(1.0, -2.0, 0.5));
+        let n = mesh.n_vertices();
+        let lap = Laplacian::uniform(&mesh, 2);
+        let vref: Vec<DVec3> = mesh.positions().to_vec();
+        let vcur: Vec<DVec3> = vref.iter().map(|p| *p * 1.1).collect();
+        let s: Vec<f64> = (0..n).map(|i| if i % 3 == 0 { 1.0 } else { 0.0 }).collect();
+        let c: Vec<DVec3> = vref.iter().map(|p| *p * 1.3 + DVec3::X).collect();
+        let mut sys = NormalSystem::new(&lap, SolveStrategy::MatrixFree).unwrap();
+        // LᵀL by the gather form equals the explicit product (2-ring: a wider symmetric relation).
+        let want_ltl = lap.apply_transpose(&lap.apply(&vref));
+        for (a, b) in sys.ltl_apply(&vref).iter().zip(&want_ltl) {
+            assert!((*a - *b).length() < 1e-10);
+        }
+        let ltlv = sys.ltl_apply(&vref);
+        for alpha in [20.0, 3.0, 1.0] {
+            let want = dense_solve(&lap, alpha, &s, &c, &vref, &vcur);
+            // Tight tolerance: CG converges to the exact solution.
+            sys.cg_tolerance = 1e-13;
+            sys.cg_relative = 0.0;
+            let x = sys.solve(alpha, &s, &c, &ltlv, &vcur).unwrap();
+            let err = x
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (*a - *b).length())
+                .fold(0.0, f64::max);
+            assert!(err < 1e-8, "alpha {alpha}: max error {err:e}");
+            // Default tolerances: the error is small against the step (≈ 0.6 of the size here).
+            sys.cg_tolerance = MATRIX_FREE_TOLERANCE;
+            sys.cg_relative = MATRIX_FREE_RELATIVE;
+            let x = sys.solve(alpha, &s, &c, &ltlv, &vcur).unwrap();
+            let err = x
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (*a - *b).length())
+                .fold(0.0, f64::max);
+            assert!(
+                err < 1e-3,
+                "alpha {alpha}: max error {err:e} at default tolerances"
+            );
+        }
+        let st = sys.stats();
+        assert_eq!(st.numeric_factorizations, 0);
+        assert_eq!(st.pcg_solves, 6);
+        assert_eq!(st.cg_unconverged, 0);
+        assert!(st.pcg_iterations > 6);
+        // A cap of one iteration is reported as unconverged, and its iterate still returned.
+        sys.cg_max_iterations = 1;
+        sys.cg_relative = 0.0;
+        let x = sys.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
+        assert_eq!(x.len(), n);
+        assert_eq!(sys.stats().cg_unconverged, 1);
+    }
+
+    #[test]
+    fn matrix_free_is_bitwise_identical_on_one_and_two_threads() {
+        // More vertices than one parallel chunk, so the passes really split.
+        let mesh = icosphere(5, 10.0, DVec3::new(1.0, 2.0, 3.0));
+        assert!(mesh.n_vertices() > 4 * 2048);
+        let lap = Laplacian::uniform(&mesh, 1);
+        let n = mesh.n_vertices();
+        let v = mesh.positions().to_vec();
+        let c: Vec<DVec3> = v
+            .iter()
+            .map(|p| *p * (1.0 + 0.05 * (p.x * 0.7).sin()))
+            .collect();
+        let s: Vec<f64> = (0..n).map(|i| if i % 5 != 0 { 1.0 } else { 0.0 }).collect();
+        let run = || {
+            let mut sys = NormalSystem::new(&lap, SolveStrategy::MatrixFree).unwrap();
+            let ltlv = sys.ltl_apply(&v);
+            let x = sys.solve(10.0, &s, &c, &ltlv, &v).unwrap();
+            (x, sys.stats())
+        };
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let two = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let (a, sa) = one.install(run);
+        let (b, sb) = two.install(run);
+        assert_eq!(a, b);
+        assert_eq!(sa, sb);
+        assert!(sa.pcg_iterations > 10);
     }
 
     #[test]
     fn ltl_pattern_and_values_match_explicit_product() {
         let mesh = icosphere(1, 3.0, DVec3::ZERO);
         let lap = Laplacian::uniform(&mesh, 1);
-        let sys = NormalSystem::new(&lap, SolveStrategy::PerLevel).unwrap();
+        let sys = Direct::new(&lap, SolveStrategy::PerLevel).unwrap();
         let x: Vec<DVec3> = (0..mesh.n_vertices())
             .map(|i| DVec3::new(i as f64, (i * i) as f64 * 0.01, (i as f64).cos()))
             .collect();
@@ -755,7 +980,7 @@ mod tests {
         // No constraint: with V_ref = V_cur the Tikhonov term keeps the solution there.
         let mesh = icosphere(2, 4.0, DVec3::new(3.0, 0.0, 0.0));
         let lap = Laplacian::uniform(&mesh, 1);
-        let mut sys = NormalSystem::new(&lap, SolveStrategy::PerLevel).unwrap();
+        let mut sys = Direct::new(&lap, SolveStrategy::PerLevel).unwrap();
         let v = mesh.positions().to_vec();
         let ltlv = sys.ltl_apply(&v);
         let s = vec![0.0; v.len()];

@@ -64,6 +64,9 @@ impl Laplacian {
             }
             offsets.push(cols.len());
         }
+        // The pushes above over-allocate by up to 2×; this operator lives for a whole fit.
+        cols.shrink_to_fit();
+        vals.shrink_to_fit();
         Laplacian {
             n,
             offsets,

@@ -1,0 +1,278 @@
+//! Matrix-free conjugate gradients for the normal equations of Eq. (3)
+//! ([`super::SolveStrategy::MatrixFree`]).
+//!
+//! M = α² LᵀL + S + μI is never assembled: M·x is two passes over the uniform Laplacian of
+//! Eq. (1), t = L·x and then α²·Lᵀt + (S + μ)x. For the uniform weights Lᵢᵢ = 1 and Lᵢⱼ = −wᵢ
+//! (wᵢ = 1/dᵢ) over a symmetric neighbour relation (j ∈ N(i) ⇔ i ∈ N(j), true for N-rings of a
+//! mesh), column j of L holds the same neighbours as row j, so
+//!
+//! ```text
+//! (Lᵀt)ⱼ = Lⱼⱼ tⱼ − Σ_{i ∈ N(j)} wᵢ tᵢ
+//! ```
+//!
+//! is a gather over row j as well: both passes write one output slot per vertex, so they run in
+//! parallel with results independent of the thread count. The storage is the neighbour lists
+//! (u32) and one weight per vertex — about 40 bytes per vertex for the 1-ring, against about
+//! 1 KB per vertex for the assembled LᵀL and its Cholesky factor at 20k vertices.
+//!
+//! The preconditioner is Jacobi, diag(M)ⱼ = α²(Lⱼⱼ² + Σ_{i∈N(j)} wᵢ²) + sⱼ + μ. Measured on the
+//! C2 phantom (docs/fit.md), the iteration count does not grow with the vertex count (≈ 210 at
+//! α = 20, 60 at α = 5.75, 15 at α = 1 for a 0.18 mm step to 1e-6 mm), and a two-level
+//! variant with a Galerkin coarse correction on 64-vertex aggregates saved only 5 % of the
+//! iterations for more than that in coarse solves, so it was not kept.
+//!
+//! All dot products are summed over fixed chunks in index order, so every solve is bitwise
+//! reproducible.
+
+// Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::error::{Error, ErrorKind, Result};
+use crate::laplacian::Laplacian;
+
+use super::TIKHONOV_MU;
+
+/// Vertices per chunk of the parallel passes and of the ordered reductions.
+const CHUNK: usize = 2048;
+
+/// The uniform Laplacian as neighbour lists and per-vertex weights, with CG work space.
+pub(super) struct MatrixFree {
+    n: usize,
+    /// Row i's neighbours are `cols[offsets[i]..offsets[i + 1]]`.
+    offsets: Vec<u32>,
+    cols: Vec<u32>,
+    /// Lᵢᵢ: 1, or 0 for a vertex without neighbours (an all-zero row).
+    diag: Vec<f64>,
+    /// wᵢ = −Lᵢⱼ for j ∈ N(i).
+    w: Vec<f64>,
+    /// Per-vertex Σ-part of diag(LᵀL): Lⱼⱼ² + Σ_{i∈N(j)} wᵢ².
+    ltl_diag: Vec<f64>,
+}
+
+/// When CG stops.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Stop {
+    /// RMS residual per column, mm.
+    pub tolerance: f64,
+    /// Fraction of the initial RMS residual per column.
+    pub relative: f64,
+    /// Iteration cap.
+    pub max_iterations: usize,
+}
+
+/// Result of one CG solve.
+pub(super) struct CgOutcome {
+    pub x: Vec<DVec3>,
+    pub iterations: usize,
+    pub converged: bool,
+}
+
+impl MatrixFree {
+    /// Take the neighbour structure of `lap`. Errors (Numerical) if `lap` is not a uniform
+    /// Laplacian over a symmetric neighbour relation.
+    pub fn new(lap: &Laplacian) -> Result<MatrixFree> {
+        let n = lap.n();
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut cols = Vec::with_capacity(lap.nnz().saturating_sub(n));
+        let mut diag = Vec::with_capacity(n);
+        let mut w = Vec::with_capacity(n);
+        offsets.push(0u32);
+        let bad = |i: usize| {
+            Error::new(
+                ErrorKind::Numerical,
+                format!(
+                    "row {i} of the Laplacian is not a uniform Laplacian row; the matrix-free \
+                     solver needs uniform weights over a symmetric neighbour relation"
+                ),
+            )
+        };
+        for i in 0..n {
+            let (c, v) = lap.row(i);
+            if c.first() != Some(&(i as u32)) {
+                return Err(bad(i));
+            }
+            let d = v[0];
+            let nb = &c[1..];
+            let wi = if nb.is_empty() { 0.0 } else { -v[1] };
+            if v[1..].iter().any(|&x| x != -wi) || (d != 0.0 && d != 1.0) {
+                return Err(bad(i));
+            }
+            diag.push(d);
+            w.push(wi);
+            cols.extend_from_slice(nb);
+            offsets.push(u32::try_from(cols.len()).map_err(|_| bad(i))?);
+        }
+        let mut mf = MatrixFree {
+            n,
+            offsets,
+            cols,
+            diag,
+            w,
+            ltl_diag: Vec::new(),
+        };
+        for i in 0..n {
+            for &j in mf.neighbors(i) {
+                if mf.neighbors(j as usize).binary_search(&(i as u32)).is_err() {
+                    return Err(bad(i));
+                }
+            }
+        }
+        mf.ltl_diag = (0..n)
+            .map(|j| {
+                mf.diag[j] * mf.diag[j]
+                    + mf.neighbors(j)
+                        .iter()
+                        .map(|&i| mf.w[i as usize] * mf.w[i as usize])
+                        .sum::<f64>()
+            })
+            .collect();
+        Ok(mf)
+    }
+
+    fn neighbors(&self, i: usize) -> &[u32] {
+        &self.cols[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    }
+
+    /// Number of unknown vertices.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// t = L·x.
+    fn apply_l(&self, x: &[DVec3], t: &mut [DVec3]) {
+        t.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+            let base = c * CHUNK;
+            for (k, o) in out.iter_mut().enumerate() {
+                let i = base + k;
+                let sum = self
+                    .neighbors(i)
+                    .iter()
+                    .fold(DVec3::ZERO, |a, &j| a + x[j as usize]);
+                *o = x[i] * self.diag[i] - sum * self.w[i];
+            }
+        });
+    }
+
+    /// Lᵀ·t (gather over the symmetric neighbour relation).
+    fn lt_at(&self, t: &[DVec3], j: usize) -> DVec3 {
+        let sum = self
+            .neighbors(j)
+            .iter()
+            .fold(DVec3::ZERO, |a, &i| a + t[i as usize] * self.w[i as usize]);
+        t[j] * self.diag[j] - sum
+    }
+
+    /// LᵀL·x for one vector per vertex.
+    pub fn ltl_apply(&self, x: &[DVec3]) -> Vec<DVec3> {
+        let mut t = vec![DVec3::ZERO; self.n];
+        self.apply_l(x, &mut t);
+        let mut y = vec![DVec3::ZERO; self.n];
+        y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = self.lt_at(&t, c * CHUNK + k);
+            }
+        });
+        y
+    }
+
+    /// y = M·x with M = α²LᵀL + S + μI; `t` is scratch.
+    fn matvec(&self, a2: f64, s: &[f64], x: &[DVec3], t: &mut [DVec3], y: &mut [DVec3]) {
+        self.apply_l(x, t);
+        let t = &*t;
+        y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+            let base = c * CHUNK;
+            for (k, o) in out.iter_mut().enumerate() {
+                let j = base + k;
+                *o = self.lt_at(t, j) * a2 + x[j] * (s[j] + TIKHONOV_MU);
+            }
+        });
+    }
+
+    /// z = D⁻¹r (Jacobi).
+    fn precondition(&self, a2: f64, s: &[f64], r: &[DVec3], z: &mut [DVec3]) {
+        z.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+            let base = c * CHUNK;
+            for (q, o) in out.iter_mut().enumerate() {
+                let j = base + q;
+                *o = r[j] / (a2 * self.ltl_diag[j] + s[j] + TIKHONOV_MU);
+            }
+        });
+    }
+
+    /// Solve M X = B from the start `x0` by preconditioned CG on the three columns, until the
+    /// RMS residual of every column is at most `stop.tolerance` (mm) or at most
+    /// `stop.relative` times its initial RMS residual, or `stop.max_iterations` are done.
+    pub fn solve(&self, alpha: f64, s: &[f64], b: &[DVec3], x0: &[DVec3], stop: Stop) -> CgOutcome {
+        let Stop {
+            tolerance,
+            relative,
+            max_iterations,
+        } = stop;
+        let n = self.n;
+        let a2 = alpha * alpha;
+        let mut x = x0.to_vec();
+        let mut t = vec![DVec3::ZERO; n];
+        let mut q = vec![DVec3::ZERO; n];
+        self.matvec(a2, s, &x, &mut t, &mut q);
+        let mut r: Vec<DVec3> = b.iter().zip(&q).map(|(b, q)| *b - *q).collect();
+        let mut z = vec![DVec3::ZERO; n];
+        self.precondition(a2, s, &r, &mut z);
+        let mut p = z.clone();
+        let mut rz = dot(&r, &z);
+        let mut rr = dot(&r, &r);
+        let limit = (rr * relative * relative).max(DVec3::splat(tolerance * tolerance * n as f64));
+        let mut it = 0;
+        let done = |rr: DVec3| rr.cmple(limit).all();
+        while !done(rr) && it < max_iterations {
+            it += 1;
+            self.matvec(a2, s, &p, &mut t, &mut q);
+            let pq = dot(&p, &q);
+            // Columns already converged (or without curvature) take no step.
+            let active = rr.cmpgt(limit) & pq.cmpgt(DVec3::ZERO);
+            let a = DVec3::select(active, rz / pq, DVec3::ZERO);
+            x.par_chunks_mut(CHUNK)
+                .zip(r.par_chunks_mut(CHUNK))
+                .enumerate()
+                .for_each(|(c, (xs, rs))| {
+                    let base = c * CHUNK;
+                    for k in 0..xs.len() {
+                        xs[k] += a * p[base + k];
+                        rs[k] -= a * q[base + k];
+                    }
+                });
+            rr = dot(&r, &r);
+            if done(rr) {
+                break;
+            }
+            self.precondition(a2, s, &r, &mut z);
+            let rz_new = dot(&r, &z);
+            let beta = DVec3::select(active, rz_new / rz, DVec3::ZERO);
+            rz = DVec3::select(active, rz_new, rz);
+            p.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ps)| {
+                let base = c * CHUNK;
+                for k in 0..ps.len() {
+                    ps[k] = z[base + k] + beta * ps[k];
+                }
+            });
+        }
+        CgOutcome {
+            x,
+            iterations: it,
+            converged: done(rr),
+        }
+    }
+}
+
+/// Column-wise dot products of two per-vertex vector fields, summed over fixed chunks in index
+/// order (bitwise reproducible for any thread count).
+fn dot(u: &[DVec3], v: &[DVec3]) -> DVec3 {
+    let partial: Vec<DVec3> = u
+        .par_chunks(CHUNK)
+        .zip(v.par_chunks(CHUNK))
+        .map(|(a, b)| a.iter().zip(b).fold(DVec3::ZERO, |s, (x, y)| s + *x * *y))
+        .collect();
+    partial.into_iter().fold(DVec3::ZERO, |s, x| s + x)
+}
