@@ -26,6 +26,7 @@
 // Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
+mod ic0;
 mod lowrank;
 mod matrix_free;
 
@@ -66,10 +67,12 @@ pub enum SolveStrategy {
     /// columns cached per factor). Default: measured fastest (docs/fit.md), and exact.
     #[default]
     LowRank,
-    /// No matrix is assembled and nothing is factored: conjugate gradients on M·x computed from
-    /// the Laplacian's neighbour lists, preconditioned by Jacobi (module `matrix_free`). Needs about 40 bytes per vertex instead of the
-    /// assembled LᵀL and its Cholesky factor (≈ 1 KB per vertex at 20k vertices); exact up to
-    /// [`NormalSystem::cg_tolerance`]. For memory-bound runs; measurements in docs/fit.md.
+    /// No matrix is assembled and no complete factor is made: conjugate gradients on M·x
+    /// computed from the Laplacian's neighbour lists, preconditioned by a zero-fill incomplete
+    /// Cholesky factor on LᵀL's pattern (modules `matrix_free`, `ic0`). Needs about 250 bytes per
+    /// vertex instead of the assembled LᵀL, its Cholesky factor and faer's work space (≈ 2 KB per
+    /// vertex at 20k vertices, plus a 17 MB buffer); exact up to [`NormalSystem::cg_tolerance`]
+    /// and [`NormalSystem::cg_relative`]. For memory-bound runs; measurements in docs/fit.md.
     MatrixFree,
 }
 
@@ -113,7 +116,7 @@ pub struct NormalSystem {
 
 enum Backend {
     Direct(Box<Direct>),
-    MatrixFree(matrix_free::MatrixFree),
+    MatrixFree(Box<matrix_free::MatrixFree>),
 }
 
 /// Default residual tolerance of the matrix-free solver (RMS per coordinate, mm).
@@ -130,7 +133,9 @@ impl NormalSystem {
     /// the matrix-free operator.
     pub fn new(lap: &Laplacian, strategy: SolveStrategy) -> Result<NormalSystem> {
         let backend = match strategy {
-            SolveStrategy::MatrixFree => Backend::MatrixFree(matrix_free::MatrixFree::new(lap)?),
+            SolveStrategy::MatrixFree => Backend::MatrixFree(Box::new(
+                matrix_free::MatrixFree::new(lap, matrix_free::Preconditioner::Ic0)?,
+            )),
             _ => Backend::Direct(Box::new(Direct::new(lap, strategy)?)),
         };
         Ok(NormalSystem {
@@ -924,6 +929,61 @@ mod tests {
         let x = sys.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
         assert_eq!(x.len(), n);
         assert_eq!(sys.stats().cg_unconverged, 1);
+    }
+
+    #[test]
+    fn incomplete_cholesky_needs_fewer_cg_iterations_than_jacobi() {
+        let mesh = torus(8.0, 3.0, 60, 24, DVec3::ZERO);
+        let n = mesh.n_vertices();
+        let lap = Laplacian::uniform(&mesh, 1);
+        let v = mesh.positions().to_vec();
+        let normals = mesh.vertex_normals();
+        // Targets off the surface by a wave along the normals: not an affine image of it.
+        let c: Vec<DVec3> = v
+            .iter()
+            .zip(&normals)
+            .map(|(p, nrm)| *p + *nrm * (0.4 * (p.x * 0.5).sin() * (p.y * 0.3).cos()))
+            .collect();
+        // Half the vertices unconstrained, as early in a fit: the hard case for Jacobi.
+        let s: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { 1.0 } else { 0.0 }).collect();
+        let alpha = 20.0;
+        // The exact solution by the sparse Cholesky factor (checked against the dense normal
+        // equations above).
+        let mut direct = Direct::new(&lap, SolveStrategy::Refactor).unwrap();
+        let ltl_direct = direct.ltl_apply(&v);
+        let want = direct.solve(alpha, &s, &c, &ltl_direct, &v).unwrap();
+        let stop = matrix_free::Stop {
+            tolerance: 1e-11,
+            relative: 0.0,
+            max_iterations: 20_000,
+        };
+        let mut its = Vec::new();
+        for pre in [
+            matrix_free::Preconditioner::Jacobi,
+            matrix_free::Preconditioner::Ic0,
+        ] {
+            let mut mf = matrix_free::MatrixFree::new(&lap, pre).unwrap();
+            let ltlv = mf.ltl_apply(&v);
+            let b: Vec<DVec3> = (0..n)
+                .map(|i| ltlv[i] * alpha * alpha + c[i] * s[i] + v[i] * TIKHONOV_MU)
+                .collect();
+            let out = mf.solve(alpha, &s, &b, &v, stop);
+            assert!(out.converged, "{pre:?}");
+            let err = out
+                .x
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (*a - *b).length())
+                .fold(0.0, f64::max);
+            assert!(err < 1e-6, "{pre:?}: max error {err:e}");
+            its.push(out.iterations);
+        }
+        assert!(
+            its[1] * 3 < its[0],
+            "IC(0) {} vs Jacobi {} iterations",
+            its[1],
+            its[0]
+        );
     }
 
     #[test]

@@ -11,15 +11,17 @@
 //! ```
 //!
 //! is a gather over row j as well: both passes write one output slot per vertex, so they run in
-//! parallel with results independent of the thread count. The storage is the neighbour lists
-//! (u32) and one weight per vertex — about 40 bytes per vertex for the 1-ring, against about
-//! 1 KB per vertex for the assembled LᵀL and its Cholesky factor at 20k vertices.
+//! parallel with results independent of the thread count. The operator's storage is the
+//! neighbour lists (u32) and two numbers per vertex, about 50 bytes per vertex for the 1-ring.
 //!
-//! The preconditioner is Jacobi, diag(M)ⱼ = α²(Lⱼⱼ² + Σ_{i∈N(j)} wᵢ²) + sⱼ + μ. Measured on the
-//! C2 phantom (docs/fit.md), the iteration count does not grow with the vertex count (≈ 210 at
-//! α = 20, 60 at α = 5.75, 15 at α = 1 for a 0.18 mm step to 1e-6 mm), and a two-level
-//! variant with a Galerkin coarse correction on 64-vertex aggregates saved only 5 % of the
-//! iterations for more than that in coarse solves, so it was not kept.
+//! The preconditioner is a zero-fill incomplete Cholesky factor of M on the pattern of LᵀL
+//! (module `ic0`, ≈ 200 bytes per vertex, refactored whenever α or the constrained set changes),
+//! with Jacobi, diag(M)ⱼ = α²(Lⱼⱼ² + Σ_{i∈N(j)} wᵢ²) + sⱼ + μ, where IC(0) fails. Measured on the
+//! C2 phantom fit without affine refinement (8k vertices, 64 iterations, docs/fit.md): 2943 CG
+//! iterations in all with IC(0) against 19420 with Jacobi (3.1× less wall time). A two-level
+//! Jacobi with a Galerkin coarse correction on 64-vertex aggregates saved only 5 % of Jacobi's
+//! iterations (piecewise-constant aggregates miss the smooth modes of the biharmonic LᵀL) and
+//! was not kept.
 //!
 //! All dot products are summed over fixed chunks in index order, so every solve is bitwise
 //! reproducible.
@@ -33,6 +35,7 @@ use rayon::prelude::*;
 use crate::error::{Error, ErrorKind, Result};
 use crate::laplacian::Laplacian;
 
+use super::ic0::Ic0;
 use super::TIKHONOV_MU;
 
 /// Vertices per chunk of the parallel passes and of the ordered reductions.
@@ -50,6 +53,19 @@ pub(super) struct MatrixFree {
     w: Vec<f64>,
     /// Per-vertex Σ-part of diag(LᵀL): Lⱼⱼ² + Σ_{i∈N(j)} wᵢ².
     ltl_diag: Vec<f64>,
+    /// The IC(0) preconditioner (`None`: Jacobi).
+    ic: Option<Ic0>,
+}
+
+/// The preconditioner of the matrix-free solver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Preconditioner {
+    /// diag(M)⁻¹ (kept for the comparison in the tests and docs/fit.md).
+    #[cfg_attr(not(test), allow(dead_code))]
+    Jacobi,
+    /// Zero-fill incomplete Cholesky of M on LᵀL's pattern (module `ic0`), Jacobi where it
+    /// fails.
+    Ic0,
 }
 
 /// When CG stops.
@@ -73,7 +89,7 @@ pub(super) struct CgOutcome {
 impl MatrixFree {
     /// Take the neighbour structure of `lap`. Errors (Numerical) if `lap` is not a uniform
     /// Laplacian over a symmetric neighbour relation.
-    pub fn new(lap: &Laplacian) -> Result<MatrixFree> {
+    pub fn new(lap: &Laplacian, pre: Preconditioner) -> Result<MatrixFree> {
         let n = lap.n();
         let mut offsets = Vec::with_capacity(n + 1);
         let mut cols = Vec::with_capacity(lap.nnz().saturating_sub(n));
@@ -112,6 +128,7 @@ impl MatrixFree {
             diag,
             w,
             ltl_diag: Vec::new(),
+            ic: None,
         };
         for i in 0..n {
             for &j in mf.neighbors(i) {
@@ -129,6 +146,14 @@ impl MatrixFree {
                         .sum::<f64>()
             })
             .collect();
+        if pre == Preconditioner::Ic0 {
+            mf.ic = Some(Ic0::new(
+                n,
+                |i| &mf.cols[mf.offsets[i] as usize..mf.offsets[i + 1] as usize],
+                &mf.diag,
+                &mf.w,
+            ));
+        }
         Ok(mf)
     }
 
@@ -191,8 +216,12 @@ impl MatrixFree {
         });
     }
 
-    /// z = D⁻¹r (Jacobi).
-    fn precondition(&self, a2: f64, s: &[f64], r: &[DVec3], z: &mut [DVec3]) {
+    /// z = P⁻¹r: IC(0) when `ic` (a factor of the current α and S), else Jacobi.
+    fn precondition(&self, ic: bool, a2: f64, s: &[f64], r: &[DVec3], z: &mut [DVec3]) {
+        if let Some(f) = self.ic.as_ref().filter(|_| ic) {
+            f.apply(r, z);
+            return;
+        }
         z.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
             let base = c * CHUNK;
             for (q, o) in out.iter_mut().enumerate() {
@@ -205,7 +234,14 @@ impl MatrixFree {
     /// Solve M X = B from the start `x0` by preconditioned CG on the three columns, until the
     /// RMS residual of every column is at most `stop.tolerance` (mm) or at most
     /// `stop.relative` times its initial RMS residual, or `stop.max_iterations` are done.
-    pub fn solve(&self, alpha: f64, s: &[f64], b: &[DVec3], x0: &[DVec3], stop: Stop) -> CgOutcome {
+    pub fn solve(
+        &mut self,
+        alpha: f64,
+        s: &[f64],
+        b: &[DVec3],
+        x0: &[DVec3],
+        stop: Stop,
+    ) -> CgOutcome {
         let Stop {
             tolerance,
             relative,
@@ -213,13 +249,14 @@ impl MatrixFree {
         } = stop;
         let n = self.n;
         let a2 = alpha * alpha;
+        let ic = self.ic.as_mut().is_some_and(|f| f.refresh(alpha, s));
         let mut x = x0.to_vec();
         let mut t = vec![DVec3::ZERO; n];
         let mut q = vec![DVec3::ZERO; n];
         self.matvec(a2, s, &x, &mut t, &mut q);
         let mut r: Vec<DVec3> = b.iter().zip(&q).map(|(b, q)| *b - *q).collect();
         let mut z = vec![DVec3::ZERO; n];
-        self.precondition(a2, s, &r, &mut z);
+        self.precondition(ic, a2, s, &r, &mut z);
         let mut p = z.clone();
         let mut rz = dot(&r, &z);
         let mut rr = dot(&r, &r);
@@ -247,7 +284,7 @@ impl MatrixFree {
             if done(rr) {
                 break;
             }
-            self.precondition(a2, s, &r, &mut z);
+            self.precondition(ic, a2, s, &r, &mut z);
             let rz_new = dot(&r, &z);
             let beta = DVec3::select(active, rz_new / rz, DVec3::ZERO);
             rz = DVec3::select(active, rz_new, rz);
