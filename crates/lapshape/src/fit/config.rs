@@ -377,6 +377,9 @@ mod tests {
         assert_eq!(c.init, InitMode::Com);
         assert_eq!(c.guard, GuardMode::Off);
         assert_eq!(c.beta, 1.0);
+        let c = FitConfig::from_toml_str("solver = \"matrix_free\"\n").unwrap();
+        assert_eq!(c.solver, SolveStrategy::MatrixFree);
+        assert!(FitConfig::from_toml_str("solver = \"cholmod\"\n").is_err());
         let mut d = FitConfig {
             t_boundary_max: Length::Mm(3.5),
             laplacian_reference: LaplacianReference::Template,
