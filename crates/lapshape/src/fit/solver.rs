@@ -112,6 +112,23 @@ pub struct NormalSystem {
     /// [`SolveStrategy::MatrixFree`]: CG iteration cap per solve.
     pub cg_max_iterations: usize,
     mf_stats: SolverStats,
+    /// [`SolveStrategy::MatrixFree`]: a fingerprint of the last solve's current positions and
+    /// its solution. A re-solve from the same positions (the fold check's, with some constraints
+    /// dropped) starts from that solution, which is off only near the change.
+    mf_last: Option<(u64, Vec<DVec3>)>,
+}
+
+/// A fingerprint of the bits of `v` (FNV-1a). Only chooses a CG start, which is used only if its
+/// residual is smaller, so a collision cannot change correctness.
+fn fingerprint(v: &[DVec3]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for p in v {
+        for c in p.to_array() {
+            h ^= c.to_bits();
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    h
 }
 
 enum Backend {
@@ -144,6 +161,7 @@ impl NormalSystem {
             cg_relative: MATRIX_FREE_RELATIVE,
             cg_max_iterations: 5000,
             mf_stats: SolverStats::default(),
+            mf_last: None,
         })
     }
 
@@ -212,7 +230,13 @@ impl NormalSystem {
                     relative: self.cg_relative,
                     max_iterations: self.cg_max_iterations,
                 };
-                let out = m.solve(alpha, s, &b, v_cur, stop);
+                let key = fingerprint(v_cur);
+                let guess = match &self.mf_last {
+                    Some((k, x)) if *k == key => Some(x.as_slice()),
+                    _ => None,
+                };
+                let out = m.solve(alpha, s, &b, v_cur, guess, stop);
+                self.mf_last = Some((key, out.x.clone()));
                 let st = &mut self.mf_stats;
                 st.pcg_solves += 1;
                 st.pcg_iterations += out.iterations;
@@ -967,7 +991,7 @@ mod tests {
             let b: Vec<DVec3> = (0..n)
                 .map(|i| ltlv[i] * alpha * alpha + c[i] * s[i] + v[i] * TIKHONOV_MU)
                 .collect();
-            let out = mf.solve(alpha, &s, &b, &v, stop);
+            let out = mf.solve(alpha, &s, &b, &v, None, stop);
             assert!(out.converged, "{pre:?}");
             let err = out
                 .x

@@ -231,15 +231,17 @@ impl MatrixFree {
         });
     }
 
-    /// Solve M X = B from the start `x0` by preconditioned CG on the three columns, until the
-    /// RMS residual of every column is at most `stop.tolerance` (mm) or at most
-    /// `stop.relative` times its initial RMS residual, or `stop.max_iterations` are done.
+    /// Solve M X = B by preconditioned CG on the three columns, until the RMS residual of every
+    /// column is at most `stop.tolerance` (mm) or at most `stop.relative` times its residual at
+    /// `x0` (the current positions), or `stop.max_iterations` are done. CG starts at `guess` when
+    /// its residual is smaller than at `x0`, else at `x0`.
     pub fn solve(
         &mut self,
         alpha: f64,
         s: &[f64],
         b: &[DVec3],
         x0: &[DVec3],
+        guess: Option<&[DVec3]>,
         stop: Stop,
     ) -> CgOutcome {
         let Stop {
@@ -255,12 +257,23 @@ impl MatrixFree {
         let mut q = vec![DVec3::ZERO; n];
         self.matvec(a2, s, &x, &mut t, &mut q);
         let mut r: Vec<DVec3> = b.iter().zip(&q).map(|(b, q)| *b - *q).collect();
+        let mut rr = dot(&r, &r);
+        // The stop is relative to the residual at `x0` (the current positions) wherever CG starts.
+        let limit = (rr * relative * relative).max(DVec3::splat(tolerance * tolerance * n as f64));
+        if let Some(g) = guess.filter(|g| g.len() == n) {
+            self.matvec(a2, s, g, &mut t, &mut q);
+            let rg: Vec<DVec3> = b.iter().zip(&q).map(|(b, q)| *b - *q).collect();
+            let rrg = dot(&rg, &rg);
+            if rrg.element_sum() < rr.element_sum() {
+                x.copy_from_slice(g);
+                r = rg;
+                rr = rrg;
+            }
+        }
         let mut z = vec![DVec3::ZERO; n];
         self.precondition(ic, a2, s, &r, &mut z);
         let mut p = z.clone();
         let mut rz = dot(&r, &z);
-        let mut rr = dot(&r, &r);
-        let limit = (rr * relative * relative).max(DVec3::splat(tolerance * tolerance * n as f64));
         let mut it = 0;
         let done = |rr: DVec3| rr.cmple(limit).all();
         while !done(rr) && it < max_iterations {
