@@ -19,6 +19,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use super::Mesh;
+use crate::error::{Error, ErrorKind, Result};
 
 // ---------------------------------------------------------------------------------------------
 // Exact orientation predicates.
@@ -385,6 +386,7 @@ impl Node {
     }
 }
 
+#[derive(Debug, Clone)]
 struct Tree {
     nodes: Vec<Node>,
     /// Face indices, permuted so each leaf covers a contiguous range.
@@ -394,17 +396,19 @@ struct Tree {
 impl Tree {
     fn build(boxes: &[Aabb], items: Vec<u32>) -> Tree {
         let mut tree = Tree {
-            nodes: Vec::new(),
+            nodes: Vec::with_capacity(2 * items.len() / LEAF_SIZE + 1),
             order: items,
         };
         if !tree.order.is_empty() {
+            // Twice the box centres (the split key), once per item.
+            let centres: Vec<DVec3> = boxes.iter().map(|b| b.lo + b.hi).collect();
             let n = tree.order.len();
-            tree.build_range(boxes, 0, n);
+            tree.build_range(boxes, &centres, 0, n);
         }
         tree
     }
 
-    fn build_range(&mut self, boxes: &[Aabb], start: usize, end: usize) -> u32 {
+    fn build_range(&mut self, boxes: &[Aabb], centres: &[DVec3], start: usize, end: usize) -> u32 {
         let slice = &mut self.order[start..end];
         let bbox = slice
             .iter()
@@ -421,7 +425,7 @@ impl Tree {
             return id;
         }
         // Split at the median centroid along the widest axis of the centroids.
-        let centre = |f: u32| boxes[f as usize].lo + boxes[f as usize].hi;
+        let centre = |f: u32| centres[f as usize];
         let (clo, chi) = slice.iter().fold(
             (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
             |(lo, hi), &f| (lo.min(centre(f)), hi.max(centre(f))),
@@ -444,24 +448,48 @@ impl Tree {
             start: 0,
             end: 0,
         });
-        let left = self.build_range(boxes, start, start + mid);
-        let right = self.build_range(boxes, start + mid, end);
+        let left = self.build_range(boxes, centres, start, start + mid);
+        let right = self.build_range(boxes, centres, start + mid, end);
         self.nodes[id as usize] = Node::Inner { bbox, left, right };
         id
     }
 
+    /// Recomputes every node's box from the items' `boxes` (same structure): the tree stays
+    /// exact for queries, only looser when the boxes moved a lot.
+    fn refit(&mut self, boxes: &[Aabb]) {
+        // Children come after their parent in `nodes`.
+        for n in (0..self.nodes.len()).rev() {
+            let bbox = match self.nodes[n] {
+                Node::Leaf { start, end, .. } => self.order[start as usize..end as usize]
+                    .iter()
+                    .map(|&f| boxes[f as usize])
+                    .reduce(Aabb::union),
+                Node::Inner { left, right, .. } => Some(
+                    self.nodes[left as usize]
+                        .bbox()
+                        .union(*self.nodes[right as usize].bbox()),
+                ),
+            };
+            if let Some(b) = bbox {
+                match &mut self.nodes[n] {
+                    Node::Leaf { bbox, .. } | Node::Inner { bbox, .. } => *bbox = b,
+                }
+            }
+        }
+    }
+
     /// Calls `visit` for every item whose box overlaps `q`.
     fn query(&self, boxes: &[Aabb], q: &Aabb, mut visit: impl FnMut(u32)) {
-        if self.nodes.is_empty() {
+        if self.nodes.is_empty() || !self.nodes[0].bbox().overlaps(q) {
             return;
         }
-        let mut stack: Vec<u32> = vec![0];
-        while let Some(n) = stack.pop() {
-            let node = &self.nodes[n as usize];
-            if !node.bbox().overlaps(q) {
-                continue;
-            }
-            match *node {
+        // Median splits halve every range, so the depth is at most 33 for u32 items; a node is
+        // pushed only when its box overlaps `q`.
+        let mut stack = [0u32; 64];
+        let mut sp = 1;
+        while sp > 0 {
+            sp -= 1;
+            match self.nodes[stack[sp] as usize] {
                 Node::Leaf { start, end, .. } => {
                     for &f in &self.order[start as usize..end as usize] {
                         if boxes[f as usize].overlaps(q) {
@@ -470,8 +498,12 @@ impl Tree {
                     }
                 }
                 Node::Inner { left, right, .. } => {
-                    stack.push(right);
-                    stack.push(left);
+                    for child in [right, left] {
+                        if self.nodes[child as usize].bbox().overlaps(q) {
+                            stack[sp] = child;
+                            sp += 1;
+                        }
+                    }
                 }
             }
         }
@@ -570,6 +602,466 @@ pub fn self_intersecting_pairs_brute_force(mesh: &Mesh) -> Vec<[u32; 2]> {
     out
 }
 
+// ---------------------------------------------------------------------------------------------
+// Incremental checker: a Verlet (skin) candidate list, updated where vertices leave their boxes.
+
+/// Faces per parallel work item of the checker.
+const CHUNK: usize = 256;
+
+/// Counters of a [`SelfIntersectionCache`] since it was created.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CacheStats {
+    /// Calls of [`SelfIntersectionCache::pairs`].
+    pub calls: usize,
+    /// Calls that rebuilt the whole candidate list (the first call always does).
+    pub rebuilds: usize,
+    /// Calls that updated the candidates of the faces of the vertices that left their boxes.
+    pub updates: usize,
+    /// Faces whose candidates were recomputed by those updates, in total.
+    pub updated_faces: usize,
+    /// Calls answered by the full recomputation [`pairs_of`] (non-finite positions).
+    pub fallbacks: usize,
+    /// Candidate pairs in the list now.
+    pub candidates: usize,
+    /// Exact triangle–triangle tests run, over all calls.
+    pub narrow_tests: usize,
+}
+
+/// The candidate list of a [`SelfIntersectionCache`].
+///
+/// Invariant, for the vertex boxes B_v = [`lo`, `hi`] and the face boxes G_f = `grown` (the
+/// union of the boxes of f's vertices): every pair of faces sharing no vertex, both with three
+/// distinct indices, whose boxes G overlap is in `rows` (`rows` may hold more). While every
+/// vertex is inside its box, a face's current box (the min/max of its corners, exact) lies
+/// inside G_f, so every pair of faces whose current boxes overlap — every pair that can
+/// intersect — is in `rows`.
+#[derive(Debug, Clone)]
+struct Skin {
+    /// Per vertex: its box `[lo, hi]`, its position at the last rebuild or update ± `margin`
+    /// (contains that position: rounding is monotone, `p − m ≤ p ≤ p + m`).
+    lo: Vec<DVec3>,
+    hi: Vec<DVec3>,
+    /// Per face: the union of its vertices' boxes.
+    grown: Vec<Aabb>,
+    /// A tree over `grown` (of the faces with distinct indices), refitted after updates.
+    tree: Tree,
+    /// Per face f: its candidate partners g > f, ascending.
+    rows: Vec<Vec<u32>>,
+    margin: f64,
+    /// Faces updated since the tree was built (a refitted tree loosens; rebuild after F).
+    updated_since_build: usize,
+}
+
+/// An exact self-intersection test for a mesh whose faces are fixed and whose vertices move a
+/// little between calls (the fit's fold check), returning for every call exactly the pairs of
+/// [`pairs_of`] on the same positions.
+///
+/// It keeps a Verlet-style candidate list: every vertex has a box (its position when the box was
+/// made, grown by a margin m = `skin` × mean edge length at the last rebuild), every face the
+/// union of its vertices' boxes, and the list holds all pairs of faces sharing no vertex whose
+/// such boxes overlap. At a call, a vertex outside its box (compared exactly) gets a new box
+/// around its new position and the candidates of its faces are recomputed against the refitted
+/// tree of face boxes (the whole list is rebuilt when more than a quarter of the vertices left
+/// their boxes, or when the updates since the last rebuild touched more faces than the mesh has).
+/// Then every vertex is in its box, so every pair whose current boxes overlap is a candidate, and
+/// only candidates get [`pairs_of`]'s box test, degeneracy test and exact triangle test. A
+/// candidate whose six corners are bitwise those of the previous call keeps its previous answer
+/// (the fit's hold stage changes only the positions near the offending faces). Only the speed
+/// depends on the state: the result is that of the full search for every call, so position sets
+/// may be tested and discarded in any order.
+#[derive(Debug, Clone)]
+pub struct SelfIntersectionCache {
+    faces: Vec<[u32; 3]>,
+    n_vertices: usize,
+    /// Per vertex, in CSR form: the faces using it.
+    vf_start: Vec<u32>,
+    vf: Vec<u32>,
+    skin: f64,
+    list: Option<Skin>,
+    /// The positions of the last call and its pairs: a pair of faces whose six corners are
+    /// bitwise the same has the same answer.
+    last: Option<(Vec<DVec3>, Vec<[u32; 2]>)>,
+    stats: CacheStats,
+}
+
+impl SelfIntersectionCache {
+    /// The default margin, in mean edge lengths.
+    pub const DEFAULT_SKIN: f64 = 0.25;
+
+    /// A checker for the triangles `faces` over `n_vertices` vertices, with the default margin.
+    /// Errors (InvalidMesh) when a face index is out of range.
+    pub fn new(faces: &[[u32; 3]], n_vertices: usize) -> Result<Self> {
+        Self::with_skin(faces, n_vertices, Self::DEFAULT_SKIN)
+    }
+
+    /// [`SelfIntersectionCache::new`] with the margin `skin` in mean edge lengths (finite, ≥ 0;
+    /// 0 updates whenever a vertex moves). The margin changes only the speed, never the result.
+    pub fn with_skin(faces: &[[u32; 3]], n_vertices: usize, skin: f64) -> Result<Self> {
+        if !(skin.is_finite() && skin >= 0.0) {
+            return Err(Error::new(
+                ErrorKind::InvalidInput,
+                format!("the self-intersection skin must be finite and ≥ 0, got {skin}"),
+            ));
+        }
+        if let Some((f, face)) = faces
+            .iter()
+            .enumerate()
+            .find(|(_, face)| face.iter().any(|&v| v as usize >= n_vertices))
+        {
+            return Err(Error::new(
+                ErrorKind::InvalidMesh,
+                format!(
+                    "face {f} {face:?} indexes a vertex outside the {n_vertices} vertices of the \
+                     mesh"
+                ),
+            ));
+        }
+        if faces.len() >= u32::MAX as usize / 3 {
+            return Err(Error::new(
+                ErrorKind::TooLarge,
+                format!(
+                    "{} faces are too many for the self-intersection checker",
+                    faces.len()
+                ),
+            ));
+        }
+        let mut vf_start = vec![0u32; n_vertices + 1];
+        for face in faces {
+            for &v in face {
+                vf_start[v as usize + 1] += 1;
+            }
+        }
+        for v in 0..n_vertices {
+            vf_start[v + 1] += vf_start[v];
+        }
+        let mut fill = vf_start.clone();
+        let mut vf = vec![0u32; 3 * faces.len()];
+        for (f, face) in faces.iter().enumerate() {
+            for &v in face {
+                vf[fill[v as usize] as usize] = f as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        Ok(SelfIntersectionCache {
+            faces: faces.to_vec(),
+            n_vertices,
+            vf_start,
+            vf,
+            skin,
+            list: None,
+            last: None,
+            stats: CacheStats::default(),
+        })
+    }
+
+    /// The counters so far.
+    pub fn stats(&self) -> CacheStats {
+        self.stats
+    }
+
+    /// Exactly [`pairs_of`]`(faces, positions)`: the self-intersecting pairs `[f, g]`, f < g,
+    /// sorted. Errors (InvalidInput) when `positions` does not have one entry per vertex.
+    pub fn pairs(&mut self, positions: &[DVec3]) -> Result<Vec<[u32; 2]>> {
+        if positions.len() != self.n_vertices {
+            return Err(Error::new(
+                ErrorKind::InvalidInput,
+                format!(
+                    "the self-intersection checker was made for {} vertices, got {} positions",
+                    self.n_vertices,
+                    positions.len()
+                ),
+            ));
+        }
+        self.stats.calls += 1;
+        if !positions.iter().all(|p| p.is_finite()) {
+            // No margin is meaningful; the full test decides.
+            self.stats.fallbacks += 1;
+            self.list = None;
+            self.last = None;
+            self.stats.candidates = 0;
+            return Ok(pairs_of(&self.faces, positions));
+        }
+        let out: Vec<u32> = match &self.list {
+            None => Vec::new(),
+            Some(l) => (0..self.n_vertices as u32)
+                .into_par_iter()
+                .filter(|&v| {
+                    let (p, i) = (positions[v as usize], v as usize);
+                    !(p.cmpge(l.lo[i]).all() && p.cmple(l.hi[i]).all())
+                })
+                .collect(),
+        };
+        let rebuild = match &self.list {
+            None => true,
+            Some(l) => 4 * out.len() > self.n_vertices || l.updated_since_build > self.faces.len(),
+        };
+        if rebuild {
+            self.rebuild(positions);
+        } else if !out.is_empty() {
+            self.update(positions, &out);
+        }
+        Ok(self.query(positions))
+    }
+
+    /// The triangle of face `f` at `positions`.
+    fn tri(&self, positions: &[DVec3], f: usize) -> [DVec3; 3] {
+        let [a, b, c] = self.faces[f];
+        [
+            positions[a as usize],
+            positions[b as usize],
+            positions[c as usize],
+        ]
+    }
+
+    /// Whether face `f` has three distinct indices (else it is never tested).
+    fn distinct(&self, f: usize) -> bool {
+        let [a, b, c] = self.faces[f];
+        a != b && b != c && a != c
+    }
+
+    /// The union of the boxes of face `f`'s vertices.
+    fn grown_box(&self, lo: &[DVec3], hi: &[DVec3], f: usize) -> Aabb {
+        let [a, b, c] = self.faces[f].map(|v| v as usize);
+        Aabb {
+            lo: lo[a].min(lo[b]).min(lo[c]),
+            hi: hi[a].max(hi[b]).max(hi[c]),
+        }
+    }
+
+    /// The candidates `(min, max, gap)` of face `f` (with distinct indices) in the tree of `list`:
+    /// partners with distinct indices sharing no vertex whose grown boxes overlap `f`'s, all of
+    /// them (`all_partners`) or only those with a larger index.
+    fn candidates_of(&self, list: &Skin, f: u32, all_partners: bool, out: &mut Vec<(u32, u32)>) {
+        let fi = f as usize;
+        list.tree.query(&list.grown, &list.grown[fi], |g| {
+            if g != f
+                && (all_partners || g > f)
+                && !share_vertex(&self.faces[fi], &self.faces[g as usize])
+            {
+                out.push((f.min(g), f.max(g)));
+            }
+        });
+    }
+
+    /// Rebuilds the whole list at `positions` (the new anchor).
+    fn rebuild(&mut self, positions: &[DVec3]) {
+        self.stats.rebuilds += 1;
+        self.list = None;
+        let nf = self.faces.len();
+        let margin = self.skin * mean_edge_length(&self.faces, positions);
+        let margin = if margin.is_finite() { margin } else { 0.0 };
+        let lo: Vec<DVec3> = positions.iter().map(|&p| p - margin).collect();
+        let hi: Vec<DVec3> = positions.iter().map(|&p| p + margin).collect();
+        let grown: Vec<Aabb> = (0..nf).map(|f| self.grown_box(&lo, &hi, f)).collect();
+        let items: Vec<u32> = (0..nf as u32)
+            .filter(|&f| self.distinct(f as usize))
+            .collect();
+        let tree = Tree::build(&grown, items);
+        let mut list = Skin {
+            lo,
+            hi,
+            grown,
+            tree,
+            rows: Vec::new(),
+            margin,
+            updated_since_build: 0,
+        };
+        let mut rows: Vec<Vec<u32>> = (0..nf as u32)
+            .into_par_iter()
+            .map_init(Vec::new, |found, f| {
+                if !self.distinct(f as usize) {
+                    return Vec::new();
+                }
+                found.clear();
+                self.candidates_of(&list, f, false, found);
+                let mut row: Vec<u32> = found.iter().map(|&(_, g)| g).collect();
+                row.sort_unstable();
+                row
+            })
+            .collect();
+        rows.shrink_to_fit();
+        self.stats.candidates = rows.iter().map(Vec::len).sum();
+        list.rows = rows;
+        self.list = Some(list);
+    }
+
+    /// Moves the vertices `out` (outside their boxes) to `positions`: new anchors and boxes, and
+    /// the candidates (with new gaps) of every face using one of them.
+    fn update(&mut self, positions: &[DVec3], out: &[u32]) {
+        self.stats.updates += 1;
+        let Some(mut list) = self.list.take() else {
+            return;
+        };
+        let m = list.margin;
+        for &v in out {
+            let v = v as usize;
+            list.lo[v] = positions[v] - m;
+            list.hi[v] = positions[v] + m;
+        }
+        let mut touched: Vec<u32> = out
+            .iter()
+            .flat_map(|&v| {
+                let v = v as usize;
+                self.vf[self.vf_start[v] as usize..self.vf_start[v + 1] as usize]
+                    .iter()
+                    .copied()
+            })
+            .filter(|&f| self.distinct(f as usize))
+            .collect();
+        touched.sort_unstable();
+        touched.dedup();
+        for &f in &touched {
+            list.grown[f as usize] = self.grown_box(&list.lo, &list.hi, f as usize);
+        }
+        list.tree.refit(&list.grown);
+        list.updated_since_build += touched.len();
+        self.stats.updated_faces += touched.len();
+        // The new rows of the touched faces (all partners g > f), and the pairs (g, f) with an
+        // untouched g < f, which belong in g's row.
+        let is_touched = |g: u32| touched.binary_search(&g).is_ok();
+        type Part = (Vec<(u32, Vec<u32>)>, Vec<(u32, u32)>);
+        let parts: Vec<Part> = touched
+            .par_chunks(CHUNK)
+            .map(|chunk| {
+                let (mut rows, mut inserts) = (Vec::with_capacity(chunk.len()), Vec::new());
+                let mut found = Vec::new();
+                for &f in chunk {
+                    found.clear();
+                    self.candidates_of(&list, f, true, &mut found);
+                    let mut row: Vec<u32> = found
+                        .iter()
+                        .filter(|&&(lo, _)| lo == f)
+                        .map(|&(_, hi)| hi)
+                        .collect();
+                    row.sort_unstable();
+                    inserts.extend(
+                        found
+                            .iter()
+                            .filter(|&&(lo, _)| lo != f && !is_touched(lo))
+                            .copied(),
+                    );
+                    rows.push((f, row));
+                }
+                (rows, inserts)
+            })
+            .collect();
+        // Touched rows are replaced, untouched ones only get insertions: the result does not
+        // depend on the order.
+        for (rows, inserts) in parts {
+            for (f, row) in rows {
+                self.stats.candidates -= list.rows[f as usize].len();
+                self.stats.candidates += row.len();
+                list.rows[f as usize] = row;
+            }
+            for (g, f) in inserts {
+                let row = &mut list.rows[g as usize];
+                if let Err(k) = row.binary_search(&f) {
+                    row.insert(k, f);
+                    self.stats.candidates += 1;
+                }
+            }
+        }
+        self.list = Some(list);
+    }
+
+    /// The pairs at `positions`, every vertex inside its box.
+    fn query(&mut self, positions: &[DVec3]) -> Vec<[u32; 2]> {
+        let Some(list) = self.list.as_ref() else {
+            return Vec::new();
+        };
+        let faces = &self.faces;
+        let nf = faces.len();
+        let tris: Vec<[DVec3; 3]> = (0..nf)
+            .into_par_iter()
+            .map(|f| self.tri(positions, f))
+            .collect();
+        let boxes: Vec<Aabb> = tris.par_iter().map(Aabb::of).collect();
+        // Faces with a corner that moved (bitwise) since the last call; a pair of unmoved faces
+        // keeps its answer.
+        let changed: Vec<bool> = match &self.last {
+            None => vec![true; nf],
+            Some((prev, _)) => {
+                let moved: Vec<bool> = positions
+                    .par_iter()
+                    .zip(prev)
+                    .map(|(p, q)| p.to_array().map(f64::to_bits) != q.to_array().map(f64::to_bits))
+                    .collect();
+                faces
+                    .par_iter()
+                    .map(|f| f.iter().any(|&v| moved[v as usize]))
+                    .collect()
+            }
+        };
+        // Whether a face is tested, as in `pairs_of`; computed when first needed.
+        let ok: Vec<std::sync::OnceLock<bool>> =
+            (0..nf).map(|_| std::sync::OnceLock::new()).collect();
+        let is_ok =
+            |f: usize| *ok[f].get_or_init(|| self.distinct(f) && !is_degenerate_triangle(&tris[f]));
+        let parts: Vec<(Vec<[u32; 2]>, usize)> = list
+            .rows
+            .par_chunks(CHUNK)
+            .enumerate()
+            .map(|(c, rows)| {
+                let (mut hits, mut narrow) = (Vec::new(), 0usize);
+                for (k, row) in rows.iter().enumerate() {
+                    let fi = c * CHUNK + k;
+                    let cf = changed[fi];
+                    for &g in row {
+                        let gi = g as usize;
+                        if (cf || changed[gi])
+                            && boxes[fi].overlaps(&boxes[gi])
+                            && is_ok(fi)
+                            && is_ok(gi)
+                        {
+                            narrow += 1;
+                            if triangles_intersect(&tris[fi], &tris[gi]) {
+                                hits.push([fi as u32, g]);
+                            }
+                        }
+                    }
+                }
+                (hits, narrow)
+            })
+            .collect();
+        let mut hits = Vec::new();
+        for (h, narrow) in parts {
+            hits.extend_from_slice(&h);
+            self.stats.narrow_tests += narrow;
+        }
+        if let Some((_, prev_hits)) = &self.last {
+            let kept = prev_hits
+                .iter()
+                .filter(|[f, g]| !changed[*f as usize] && !changed[*g as usize]);
+            if kept.clone().next().is_some() {
+                hits.extend(kept);
+                hits.sort_unstable();
+            }
+        }
+        self.last = Some((positions.to_vec(), hits.clone()));
+        hits
+    }
+}
+
+/// The mean length of the faces' edges (each interior edge counted once per face); 0 without
+/// faces.
+fn mean_edge_length(faces: &[[u32; 3]], positions: &[DVec3]) -> f64 {
+    if faces.is_empty() {
+        return 0.0;
+    }
+    let sum: f64 = faces
+        .iter()
+        .map(|&[a, b, c]| {
+            let (a, b, c) = (
+                positions[a as usize],
+                positions[b as usize],
+                positions[c as usize],
+            );
+            a.distance(b) + b.distance(c) + c.distance(a)
+        })
+        .sum();
+    sum / (3 * faces.len()) as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -643,5 +1135,126 @@ mod tests {
             DVec3::X * 3.0
         ]));
         assert!(!is_degenerate_triangle(&t));
+    }
+    /// Where the time of [`pairs_of`] goes at 20k vertices, and the checker's costs on a smooth
+    /// random motion (`cargo test -p lapshape --lib profile_pairs_of -- --ignored --nocapture`).
+    #[test]
+    #[ignore = "timing probe"]
+    fn profile_pairs_of() {
+        use std::time::Instant;
+        let mesh = crate::fixtures::phantom::c2(20000);
+        let (faces, positions) = (mesh.faces(), mesh.positions());
+        let nf = faces.len();
+        for _ in 0..3 {
+            let t = Instant::now();
+            let tris: Vec<[DVec3; 3]> = (0..nf).map(|f| mesh.triangle(f)).collect();
+            let boxes: Vec<Aabb> = tris.iter().map(Aabb::of).collect();
+            let ok: Vec<bool> = (0..nf).map(|f| testable(&mesh, f)).collect();
+            let t_geom = t.elapsed().as_secs_f64();
+            let items: Vec<u32> = (0..nf as u32).filter(|&f| ok[f as usize]).collect();
+            let t = Instant::now();
+            let tree = Tree::build(&boxes, items.clone());
+            let t_build = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let mut cand = Vec::new();
+            for &f in &items {
+                tree.query(&boxes, &boxes[f as usize], |g| {
+                    if g > f && !share_vertex(&faces[f as usize], &faces[g as usize]) {
+                        cand.push([f, g]);
+                    }
+                });
+            }
+            let t_query = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let hits = cand
+                .iter()
+                .filter(|[f, g]| triangles_intersect(&tris[*f as usize], &tris[*g as usize]))
+                .count();
+            let t_narrow = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let all = pairs_of(faces, positions);
+            let t_all = t.elapsed().as_secs_f64();
+            println!(
+                "{nf} faces: geometry {:.1} ms, build {:.1} ms, queries {:.1} ms ({} candidates), \
+                 narrow {:.1} ms ({hits} hits); pairs_of (parallel) {:.1} ms ({} pairs)",
+                t_geom * 1e3,
+                t_build * 1e3,
+                t_query * 1e3,
+                cand.len(),
+                t_narrow * 1e3,
+                t_all * 1e3,
+                all.len()
+            );
+        }
+        let e = mean_edge_length(faces, positions);
+        // Local moves: every k-th vertex by 0.6 edges.
+        for k in [20usize, 200] {
+            let mut cache = SelfIntersectionCache::new(faces, positions.len()).unwrap();
+            let t = Instant::now();
+            cache.pairs(positions).unwrap();
+            let t_build = t.elapsed().as_secs_f64();
+            let q: Vec<DVec3> = positions
+                .iter()
+                .enumerate()
+                .map(|(i, &p)| {
+                    if i % k == 0 {
+                        p + DVec3::new(0.6, -0.3, 0.2) * e
+                    } else {
+                        p
+                    }
+                })
+                .collect();
+            let t = Instant::now();
+            let a = cache.pairs(&q).unwrap();
+            let t_update = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            cache.pairs(&q).unwrap();
+            let t_query = t.elapsed().as_secs_f64();
+            assert_eq!(a, pairs_of(faces, &q));
+            println!(
+                "every {k}th vertex: build {:.1} ms, update + query {:.1} ms, query {:.1} ms; {:?}",
+                t_build * 1e3,
+                t_update * 1e3,
+                t_query * 1e3,
+                cache.stats()
+            );
+        }
+        // A smooth motion: every vertex moves along a fixed random-ish field, step by step.
+        for skin in [0.25, 0.5, 1.0] {
+            let mut cache = SelfIntersectionCache::with_skin(faces, positions.len(), skin).unwrap();
+            let (mut t_cache, mut t_full, mut t_rebuild) = (0.0, 0.0, 0.0);
+            for step in 0..20 {
+                let amp = e * 0.05 * step as f64;
+                let q: Vec<DVec3> = positions
+                    .iter()
+                    .map(|&p| {
+                        p + DVec3::new(
+                            (p.y * 0.7).sin(),
+                            (p.z * 0.5 + 1.0).sin(),
+                            (p.x * 0.6 + 2.0).cos(),
+                        ) * amp
+                    })
+                    .collect();
+                let t = Instant::now();
+                let r0 = cache.stats().rebuilds;
+                let a = cache.pairs(&q).unwrap();
+                let dt = t.elapsed().as_secs_f64();
+                t_cache += dt;
+                if cache.stats().rebuilds > r0 {
+                    t_rebuild += dt;
+                }
+                let t = Instant::now();
+                let b = pairs_of(faces, &q);
+                t_full += t.elapsed().as_secs_f64();
+                assert_eq!(a, b);
+            }
+            println!(
+                "skin {skin}: cache {:.1} ms (rebuilds {:.1} ms), full {:.1} ms over 20 calls; {:?}",
+                t_cache * 1e3,
+                t_rebuild * 1e3,
+                t_full * 1e3,
+                cache.stats()
+            );
+        }
     }
 }
