@@ -39,6 +39,7 @@ use crate::io::landmarks::Landmark;
 use crate::laplacian::Laplacian;
 use crate::mesh::checks::require_closed_manifold;
 use crate::mesh::moments::volume_moments;
+use crate::mesh::self_intersections::SelfIntersectionCache;
 use crate::mesh::Mesh;
 use crate::schedule::{e_deform, ScheduleState, Step};
 
@@ -215,21 +216,24 @@ fn guard(
     out
 }
 
-/// The self-intersecting face pairs of the mesh (`faces`, `positions`), and those of them that
-/// are not in `allowed` (all sorted as [`crate::mesh::self_intersections::pairs_of`] returns
-/// them).
+/// Sorted face pairs `[f, g]`, f < g.
+type FacePairs = Vec<[u32; 2]>;
+
+/// The self-intersecting face pairs of the mesh at `positions` (by the fit's incremental
+/// `checker`, identical to [`crate::mesh::self_intersections::pairs_of`]), and those of them
+/// that are not in `allowed` (all sorted as `pairs_of` returns them).
 fn intersections(
-    faces: &[[u32; 3]],
+    checker: &mut SelfIntersectionCache,
     positions: &[DVec3],
     allowed: &[[u32; 2]],
-) -> (Vec<[u32; 2]>, Vec<[u32; 2]>) {
-    let all = crate::mesh::self_intersections::pairs_of(faces, positions);
+) -> Result<(FacePairs, FacePairs)> {
+    let all = checker.pairs(positions)?;
     let new = all
         .iter()
         .copied()
         .filter(|p| allowed.binary_search(p).is_err())
         .collect();
-    (all, new)
+    Ok((all, new))
 }
 
 /// What the fold check decided for one iteration's solution.
@@ -261,13 +265,14 @@ fn fold_check(
     faces: &[[u32; 3]],
     positions: &[DVec3],
     mut next: Vec<DVec3>,
+    checker: &mut SelfIntersectionCache,
     allowed: &[[u32; 2]],
     rounds: usize,
     s: &mut [f64],
 ) -> Result<FoldOutcome> {
     let mut dropped = Vec::new();
     for round in 1..=rounds + 1 {
-        let (all, new_pairs) = intersections(faces, &next, allowed);
+        let (all, new_pairs) = intersections(checker, &next, allowed)?;
         if new_pairs.is_empty() {
             return Ok(FoldOutcome {
                 next,
@@ -277,9 +282,9 @@ fn fold_check(
             });
         }
         if round > rounds {
-            return Ok(hold(
-                topo, faces, positions, &next, allowed, new_pairs, dropped,
-            ));
+            return hold(
+                topo, faces, positions, &next, checker, allowed, new_pairs, dropped,
+            );
         }
         let seeds = pair_vertices(faces, &new_pairs);
         let dist = ring_distance(topo, &seeds, round - 1);
@@ -299,15 +304,17 @@ fn fold_check(
 /// per round) at `positions`, blending to the full step over [`BLEND_RINGS`] rings, until the
 /// mesh adds no intersection; at worst the step is rejected (the previous positions are kept,
 /// E_deform = 0 then ends the stage).
+#[allow(clippy::too_many_arguments)]
 fn hold(
     topo: &crate::mesh::topology::Topology,
     faces: &[[u32; 3]],
     positions: &[DVec3],
     full: &[DVec3],
+    checker: &mut SelfIntersectionCache,
     allowed: &[[u32; 2]],
     new_pairs: Vec<[u32; 2]>,
     dropped: Vec<usize>,
-) -> FoldOutcome {
+) -> Result<FoldOutcome> {
     let mut seeds = pair_vertices(faces, &new_pairs);
     for grow in 0..FREEZE_ROUNDS {
         let dist = ring_distance(topo, &seeds, grow + BLEND_RINGS);
@@ -324,25 +331,25 @@ fn hold(
                 p + (q - p) * lambda
             })
             .collect();
-        let (all, left) = intersections(faces, &partial, allowed);
+        let (all, left) = intersections(checker, &partial, allowed)?;
         if left.is_empty() {
-            return FoldOutcome {
+            return Ok(FoldOutcome {
                 next: partial,
                 pairs: Some(all),
                 dropped,
                 held: dist.iter().filter(|d| d.is_some_and(|d| d <= grow)).count(),
-            };
+            });
         }
         seeds.extend(pair_vertices(faces, &left));
         seeds.sort_unstable();
         seeds.dedup();
     }
-    FoldOutcome {
+    Ok(FoldOutcome {
         next: positions.to_vec(),
         pairs: None,
         dropped,
         held: 0,
-    }
+    })
 }
 
 /// The image's bounding box grown by its diagonal on every side: a vertex outside it has left
@@ -511,8 +518,10 @@ pub fn fit(
     let mut stage_dropped: Vec<Option<ConstraintState>> = vec![None; n];
     // Self-intersecting face pairs the current mesh already has (none for a clean template):
     // the fold check rejects only new ones.
+    // One incremental checker per fit (its results are exactly those of the full test).
+    let mut checker = SelfIntersectionCache::new(&faces, n)?;
     let mut allowed_pairs = if cfg.fold_check {
-        crate::mesh::self_intersections::self_intersecting_pairs(&mesh)
+        checker.pairs(mesh.positions())?
     } else {
         Vec::new()
     };
@@ -599,6 +608,7 @@ pub fn fit(
                 &faces,
                 &positions,
                 next,
+                &mut checker,
                 &allowed_pairs,
                 cfg.fold_repair_rounds,
                 &mut s,
@@ -676,6 +686,7 @@ pub fn fit(
         targets,
         stage_dropped,
         allowed_pairs,
+        checker,
     ));
     let placed = Mesh::new(placed_positions, faces)?;
     let final_constraints = [
