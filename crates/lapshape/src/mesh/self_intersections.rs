@@ -15,6 +15,8 @@
 //! Degenerate faces (exactly collinear corners, or a repeated index) are skipped: they have no
 //! plane, and [`crate::mesh::checks::analyze`] reports them.
 
+use std::sync::atomic::{AtomicU8, Ordering};
+
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -286,19 +288,32 @@ fn check_min_max(a: [DVec3; 3], b: [DVec3; 3]) -> bool {
     orient3d(p2, r1, r2, p1) <= 0
 }
 
-/// Overlap of two coplanar triangles: project onto the coordinate plane most nearly parallel to
-/// theirs (exact: it drops one coordinate) and test in 2D.
+/// Overlap of two coplanar triangles: project onto a coordinate plane (exact: it drops one
+/// coordinate) in which `t1` is not degenerate — by the exact orientation, trying first the plane
+/// most nearly parallel to theirs by the floating-point normal — and test in 2D. (The rounded
+/// normal alone can pick a plane the triangles' plane is perpendicular to when `t1` is nearly
+/// collinear, where both project to segments on one line and the 2D test says they overlap.)
+/// The projection is then injective on their common plane, so the 2D answer is the 3D one.
 fn coplanar_intersect(t1: &[DVec3; 3], t2: &[DVec3; 3]) -> bool {
     let n = (t1[1] - t1[0]).cross(t1[2] - t1[0]).abs();
-    let (i, j) = if n.x >= n.y && n.x >= n.z {
-        (1, 2)
+    let first = if n.x >= n.y && n.x >= n.z {
+        0
     } else if n.y >= n.z {
-        (2, 0)
+        1
     } else {
-        (0, 1)
+        2
     };
-    let pr = |t: &[DVec3; 3]| t.map(|p| [p[i], p[j]]);
-    triangles_intersect_2d(&pr(t1), &pr(t2))
+    const PLANES: [(usize, usize); 3] = [(1, 2), (2, 0), (0, 1)];
+    for k in 0..3 {
+        let (i, j) = PLANES[(first + k) % 3];
+        let pr = |t: &[DVec3; 3]| t.map(|p| [p[i], p[j]]);
+        let a = pr(t1);
+        if orient2d(a[0], a[1], a[2]) != 0 {
+            return triangles_intersect_2d(&a, &pr(t2));
+        }
+    }
+    // `t1` is degenerate: the answer is unspecified (see `triangles_intersect`).
+    false
 }
 
 fn on_segment_bbox(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> bool {
@@ -971,11 +986,10 @@ impl SelfIntersectionCache {
         };
         let faces = &self.faces;
         let nf = faces.len();
-        let tris: Vec<[DVec3; 3]> = (0..nf)
+        let boxes: Vec<Aabb> = (0..nf)
             .into_par_iter()
-            .map(|f| self.tri(positions, f))
+            .map(|f| Aabb::of(&self.tri(positions, f)))
             .collect();
-        let boxes: Vec<Aabb> = tris.par_iter().map(Aabb::of).collect();
         // Faces with a corner that moved (bitwise) since the last call; a pair of unmoved faces
         // keeps its answer.
         let changed: Vec<bool> = match &self.last {
@@ -993,10 +1007,16 @@ impl SelfIntersectionCache {
             }
         };
         // Whether a face is tested, as in `pairs_of`; computed when first needed.
-        let ok: Vec<std::sync::OnceLock<bool>> =
-            (0..nf).map(|_| std::sync::OnceLock::new()).collect();
-        let is_ok =
-            |f: usize| *ok[f].get_or_init(|| self.distinct(f) && !is_degenerate_triangle(&tris[f]));
+        // 0: not known yet, 1: tested, 2: not (racing threads store the same value).
+        let ok: Vec<AtomicU8> = (0..nf).map(|_| AtomicU8::new(0)).collect();
+        let is_ok = |f: usize| match ok[f].load(Ordering::Relaxed) {
+            0 => {
+                let t = self.distinct(f) && !is_degenerate_triangle(&self.tri(positions, f));
+                ok[f].store(if t { 1 } else { 2 }, Ordering::Relaxed);
+                t
+            }
+            k => k == 1,
+        };
         let parts: Vec<(Vec<[u32; 2]>, usize)> = list
             .rows
             .par_chunks(CHUNK)
@@ -1014,7 +1034,8 @@ impl SelfIntersectionCache {
                             && is_ok(gi)
                         {
                             narrow += 1;
-                            if triangles_intersect(&tris[fi], &tris[gi]) {
+                            let (t1, t2) = (self.tri(positions, fi), self.tri(positions, gi));
+                            if triangles_intersect(&t1, &t2) {
                                 hits.push([fi as u32, g]);
                             }
                         }
@@ -1129,6 +1150,41 @@ mod tests {
             DVec3::new(1.25, 0.25, 1.0),
         ];
         assert!(triangles_intersect(&t, &touch) && triangles_intersect(&touch, &t));
+        // Coplanar (z equal), disjoint (x ranges apart), the first nearly but not exactly
+        // collinear: its rounded normal once picked the (y, z) plane, where both are segments.
+        let nearly = [
+            DVec3::new(
+                -1.0906707959404045,
+                -2.9813415918808084,
+                -0.45626831837616166,
+            ),
+            DVec3::new(
+                0.021865840811918613,
+                -4.093878228633131,
+                -0.45626831837616166,
+            ),
+            DVec3::new(
+                -0.25626831837616215,
+                -3.8157440694450506,
+                -0.45626831837616166,
+            ),
+        ];
+        let apart = [
+            DVec3::new(
+                1.1344024775642416,
+                -2.9813415918808084,
+                -0.45626831837616166,
+            ),
+            DVec3::new(0.8562683183761609, -1.868804955128485, -0.45626831837616166),
+            DVec3::new(
+                2.2469391143165645,
+                -2.9813415918808084,
+                -0.45626831837616166,
+            ),
+        ];
+        assert!(!is_degenerate_triangle(&nearly));
+        assert!(!triangles_intersect(&nearly, &apart));
+        assert!(!triangles_intersect(&apart, &nearly));
         assert!(is_degenerate_triangle(&[
             DVec3::ZERO,
             DVec3::X,
