@@ -471,13 +471,13 @@ impl Tree {
 
     /// Recomputes every node's box from the items' `boxes` (same structure): the tree stays
     /// exact for queries, only looser when the boxes moved a lot.
-    fn refit(&mut self, boxes: &[Aabb]) {
+    fn refit(&mut self, box_of: impl Fn(u32) -> Aabb) {
         // Children come after their parent in `nodes`.
         for n in (0..self.nodes.len()).rev() {
             let bbox = match self.nodes[n] {
                 Node::Leaf { start, end, .. } => self.order[start as usize..end as usize]
                     .iter()
-                    .map(|&f| boxes[f as usize])
+                    .map(|&f| box_of(f))
                     .reduce(Aabb::union),
                 Node::Inner { left, right, .. } => Some(
                     self.nodes[left as usize]
@@ -494,7 +494,7 @@ impl Tree {
     }
 
     /// Calls `visit` for every item whose box overlaps `q`.
-    fn query(&self, boxes: &[Aabb], q: &Aabb, mut visit: impl FnMut(u32)) {
+    fn query(&self, box_of: impl Fn(u32) -> Aabb, q: &Aabb, mut visit: impl FnMut(u32)) {
         if self.nodes.is_empty() || !self.nodes[0].bbox().overlaps(q) {
             return;
         }
@@ -507,7 +507,7 @@ impl Tree {
             match self.nodes[stack[sp] as usize] {
                 Node::Leaf { start, end, .. } => {
                     for &f in &self.order[start as usize..end as usize] {
-                        if boxes[f as usize].overlaps(q) {
+                        if box_of(f).overlaps(q) {
                             visit(f);
                         }
                     }
@@ -569,15 +569,19 @@ pub fn pairs_of(faces: &[[u32; 3]], positions: &[DVec3]) -> Vec<[u32; 2]> {
         .map(|&f| {
             let mut hits = Vec::new();
             let fi = f as usize;
-            tree.query(&boxes, &boxes[fi], |g| {
-                let gi = g as usize;
-                if g > f
-                    && !share_vertex(&faces[fi], &faces[gi])
-                    && triangles_intersect(&tris[fi], &tris[gi])
-                {
-                    hits.push(g);
-                }
-            });
+            tree.query(
+                |g| boxes[g as usize],
+                &boxes[fi],
+                |g| {
+                    let gi = g as usize;
+                    if g > f
+                        && !share_vertex(&faces[fi], &faces[gi])
+                        && triangles_intersect(&tris[fi], &tris[gi])
+                    {
+                        hits.push(g);
+                    }
+                },
+            );
             hits.sort_unstable();
             hits
         })
@@ -644,8 +648,8 @@ pub struct CacheStats {
 
 /// The candidate list of a [`SelfIntersectionCache`].
 ///
-/// Invariant, for the vertex boxes B_v = [`lo`, `hi`] and the face boxes G_f = `grown` (the
-/// union of the boxes of f's vertices): every pair of faces sharing no vertex, both with three
+/// Invariant, for the vertex boxes B_v = [`lo`, `hi`] and the face boxes G_f (the union of the
+/// boxes of f's vertices, computed when needed): every pair of faces sharing no vertex, both with three
 /// distinct indices, whose boxes G overlap is in `rows` (`rows` may hold more). While every
 /// vertex is inside its box, a face's current box (the min/max of its corners, exact) lies
 /// inside G_f, so every pair of faces whose current boxes overlap — every pair that can
@@ -656,9 +660,7 @@ struct Skin {
     /// (contains that position: rounding is monotone, `p − m ≤ p ≤ p + m`).
     lo: Vec<DVec3>,
     hi: Vec<DVec3>,
-    /// Per face: the union of its vertices' boxes.
-    grown: Vec<Aabb>,
-    /// A tree over `grown` (of the faces with distinct indices), refitted after updates.
+    /// A tree over the boxes G_f of the faces with distinct indices, refitted after updates.
     tree: Tree,
     /// Per face f: its candidate partners g > f, ascending.
     rows: Vec<Vec<u32>>,
@@ -848,7 +850,9 @@ impl SelfIntersectionCache {
     /// them (`all_partners`) or only those with a larger index.
     fn candidates_of(&self, list: &Skin, f: u32, all_partners: bool, out: &mut Vec<(u32, u32)>) {
         let fi = f as usize;
-        list.tree.query(&list.grown, &list.grown[fi], |g| {
+        let q = self.grown_box(&list.lo, &list.hi, fi);
+        let box_of = |g: u32| self.grown_box(&list.lo, &list.hi, g as usize);
+        list.tree.query(box_of, &q, |g| {
             if g != f
                 && (all_partners || g > f)
                 && !share_vertex(&self.faces[fi], &self.faces[g as usize])
@@ -872,10 +876,10 @@ impl SelfIntersectionCache {
             .filter(|&f| self.distinct(f as usize))
             .collect();
         let tree = Tree::build(&grown, items);
+        drop(grown);
         let mut list = Skin {
             lo,
             hi,
-            grown,
             tree,
             rows: Vec::new(),
             margin,
@@ -925,10 +929,8 @@ impl SelfIntersectionCache {
             .collect();
         touched.sort_unstable();
         touched.dedup();
-        for &f in &touched {
-            list.grown[f as usize] = self.grown_box(&list.lo, &list.hi, f as usize);
-        }
-        list.tree.refit(&list.grown);
+        list.tree
+            .refit(|f| self.grown_box(&list.lo, &list.hi, f as usize));
         list.updated_since_build += touched.len();
         self.stats.updated_faces += touched.len();
         // The new rows of the touched faces (all partners g > f), and the pairs (g, f) with an
@@ -1214,11 +1216,15 @@ mod tests {
             let t = Instant::now();
             let mut cand = Vec::new();
             for &f in &items {
-                tree.query(&boxes, &boxes[f as usize], |g| {
-                    if g > f && !share_vertex(&faces[f as usize], &faces[g as usize]) {
-                        cand.push([f, g]);
-                    }
-                });
+                tree.query(
+                    |g| boxes[g as usize],
+                    &boxes[f as usize],
+                    |g| {
+                        if g > f && !share_vertex(&faces[f as usize], &faces[g as usize]) {
+                            cand.push([f, g]);
+                        }
+                    },
+                );
             }
             let t_query = t.elapsed().as_secs_f64();
             let t = Instant::now();
