@@ -59,6 +59,17 @@ fn same(a: &FitResult, b: &FitResult) {
     );
 }
 
+/// A one-thread and a two-thread rayon pool.
+fn pools() -> (rayon::ThreadPool, rayon::ThreadPool) {
+    let pool = |k| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(k)
+            .build()
+            .unwrap()
+    };
+    (pool(1), pool(2))
+}
+
 #[test]
 fn repeated_fits_are_identical() {
     let a = run();
@@ -69,14 +80,7 @@ fn repeated_fits_are_identical() {
 
 #[test]
 fn one_and_two_threads_give_identical_fits() {
-    let p1 = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap();
-    let p2 = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .unwrap();
+    let (p1, p2) = pools();
     let a = p1.install(run);
     let b = p2.install(run);
     same(&a, &b);
@@ -86,14 +90,7 @@ fn one_and_two_threads_give_identical_fits() {
 fn matrix_free_fits_are_identical_on_one_and_two_threads_and_agree_with_low_rank() {
     // 4800 vertices: more than one parallel chunk of the matrix-free passes.
     let mf = || run_with(120, 40, SolveStrategy::MatrixFree);
-    let p1 = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap();
-    let p2 = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .unwrap();
+    let (p1, p2) = pools();
     let a = p1.install(mf);
     let b = p2.install(mf);
     same(&a, &b);

@@ -1,28 +1,20 @@
 //! Timing probe of the fold check on the benchmark's 20k no-affine fit (ignored).
 
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 use lapshape::fit::{fit, FitConfig, NoObserver};
 use lapshape::fixtures::phantom::c2;
-use lapshape::mesh::moments::volume_moments;
-use lapshape::voxelize::{grid_around, voxelize};
+use lapshape::synth::{synthesize, SynthSpec};
 use lapshape::{Mesh, Volume};
 
+/// Table 1 case 6 of `template` at 0.2 mm (the library's synthetic-target construction).
 fn case6(template: &Mesh) -> Volume<u8> {
-    let c = volume_moments(template).expect("closed phantom").centroid;
-    let a = DMat3::from_rotation_y(10f64.to_radians())
-        * DMat3::from_rotation_x(10f64.to_radians())
-        * DMat3::from_diagonal(DVec3::new(0.5, 0.7, 0.9));
-    let target = Mesh::new(
-        template
-            .positions()
-            .iter()
-            .map(|&p| c + a * (p - c))
-            .collect(),
-        template.faces().to_vec(),
-    )
-    .expect("transformed phantom");
-    let grid = grid_around(&target, 0.2, 2.0).expect("grid");
-    voxelize(&target, grid.dims, grid.affine).expect("voxelise")
+    let spec = SynthSpec {
+        scale: DVec3::new(0.5, 0.7, 0.9),
+        rotate_deg: DVec3::new(10.0, 10.0, 0.0),
+        warp: None,
+        spacing_mm: 0.2,
+    };
+    synthesize(template, &spec).expect("case 6").mask
 }
 
 #[test]

@@ -447,10 +447,8 @@ impl Direct {
             .collect()
     }
 
-    /// Solve (α² LᵀL + S + μI) X = α² LᵀL V_ref + S C + μ V_cur, given `ltl_vref` = LᵀL·V_ref,
-    /// the diagonal `s` (1 for a constrained vertex, 0 otherwise), the targets `c` (read only where
-    /// `s` is non-zero) and the current positions `v_cur` (also the CG start).
-    pub fn solve(
+    /// [`NormalSystem::solve`] on the assembled matrix.
+    fn solve(
         &mut self,
         alpha: f64,
         s: &[f64],
@@ -833,15 +831,35 @@ mod tests {
         out
     }
 
-    #[test]
-    fn sparse_solution_matches_dense_normal_equations() {
+    /// A small torus problem: its `rings`-ring Laplacian, V_ref (the torus), V_cur, S (every
+    /// third vertex constrained) and C.
+    #[allow(clippy::type_complexity)]
+    fn torus_problem(rings: usize) -> (Laplacian, Vec<DVec3>, Vec<DVec3>, Vec<f64>, Vec<DVec3>) {
         let mesh = torus(6.0, 2.0, 10, 6, DVec3::new(1.0, -2.0, 0.5));
         let n = mesh.n_vertices();
-        let lap = Laplacian::uniform(&mesh, 1);
+        let lap = Laplacian::uniform(&mesh, rings);
         let vref: Vec<DVec3> = mesh.positions().to_vec();
         let vcur: Vec<DVec3> = vref.iter().map(|p| *p * 1.1).collect();
         let s: Vec<f64> = (0..n).map(|i| if i % 3 == 0 { 1.0 } else { 0.0 }).collect();
         let c: Vec<DVec3> = vref.iter().map(|p| *p * 1.3 + DVec3::X).collect();
+        (lap, vref, vcur, s, c)
+    }
+
+    /// A one-thread and a two-thread rayon pool.
+    fn pools() -> (rayon::ThreadPool, rayon::ThreadPool) {
+        let pool = |k| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(k)
+                .build()
+                .unwrap()
+        };
+        (pool(1), pool(2))
+    }
+
+    #[test]
+    fn sparse_solution_matches_dense_normal_equations() {
+        let (lap, vref, vcur, s, c) = torus_problem(1);
+        let n = lap.n();
         for strat in [
             SolveStrategy::Refactor,
             SolveStrategy::PerLevel,
@@ -902,13 +920,8 @@ mod tests {
 
     #[test]
     fn matrix_free_matches_dense_normal_equations() {
-        let mesh = torus(6.0, 2.0, 10, 6, DVec3::new(1.0, -2.0, 0.5));
-        let n = mesh.n_vertices();
-        let lap = Laplacian::uniform(&mesh, 2);
-        let vref: Vec<DVec3> = mesh.positions().to_vec();
-        let vcur: Vec<DVec3> = vref.iter().map(|p| *p * 1.1).collect();
-        let s: Vec<f64> = (0..n).map(|i| if i % 3 == 0 { 1.0 } else { 0.0 }).collect();
-        let c: Vec<DVec3> = vref.iter().map(|p| *p * 1.3 + DVec3::X).collect();
+        let (lap, vref, vcur, s, c) = torus_problem(2);
+        let n = lap.n();
         let mut sys = NormalSystem::new(&lap, SolveStrategy::MatrixFree).unwrap();
         // LᵀL by the gather form equals the explicit product (2-ring: a wider symmetric relation).
         let want_ltl = lap.apply_transpose(&lap.apply(&vref));
@@ -1029,14 +1042,7 @@ mod tests {
             let x = sys.solve(10.0, &s, &c, &ltlv, &v).unwrap();
             (x, sys.stats())
         };
-        let one = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap();
-        let two = rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap();
+        let (one, two) = pools();
         let (a, sa) = one.install(run);
         let (b, sb) = two.install(run);
         assert_eq!(a, b);
