@@ -585,6 +585,8 @@ pub fn fit(
                 }
             }
         }
+        // The search's results are in `s` and `targets` now (peak memory during the solve).
+        drop((hits, guard_hits, normals));
         let ltl_current;
         let ltl_vref: &[DVec3] = match &template_ltl {
             Some(t) => t,

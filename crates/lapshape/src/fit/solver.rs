@@ -69,7 +69,7 @@ pub enum SolveStrategy {
     LowRank,
     /// No matrix is assembled and no complete factor is made: conjugate gradients on M·x
     /// computed from the Laplacian's neighbour lists, preconditioned by a zero-fill incomplete
-    /// Cholesky factor on LᵀL's pattern (modules `matrix_free`, `ic0`). Needs about 250 bytes per
+    /// Cholesky factor on LᵀL's pattern (modules `matrix_free`, `ic0`). Needs about 170 bytes per
     /// vertex instead of the assembled LᵀL, its Cholesky factor and faer's work space (≈ 2 KB per
     /// vertex at 20k vertices, plus a 17 MB buffer); exact up to [`NormalSystem::cg_tolerance`]
     /// and [`NormalSystem::cg_relative`]. For memory-bound runs; measurements in docs/fit.md.

@@ -3,8 +3,8 @@
 //!
 //! Only the lower triangle of the pattern is stored (vertex pairs at most two rings apart, the
 //! diagonal last in each row), with LᵀL's values — which never change — and the factor's values
-//! in the same pattern: 20 bytes per stored entry, about 200 bytes per vertex for the 1-ring
-//! Laplacian. The factor LₙLₙᵀ ≈ M keeps only the entries of the pattern (no fill), so factoring
+//! in the same pattern, both in single precision (the factor only preconditions; the arithmetic is
+//! double): 12 bytes per stored entry, about 120 bytes per vertex for the 1-ring Laplacian. The factor LₙLₙᵀ ≈ M keeps only the entries of the pattern (no fill), so factoring
 //! costs O(Σ row²) and applying it two sparse triangular sweeps; it is recomputed whenever α or the
 //! constrained set changed. M is not an M-matrix (LᵀL has positive entries between vertices two
 //! rings apart), so IC(0) can meet a non-positive pivot; then the diagonal is scaled by 1 + σ
@@ -29,10 +29,10 @@ pub(super) struct Ic0 {
     /// Row i of the lower pattern: `cols[offsets[i]..offsets[i + 1]]`, ascending, ending with i.
     offsets: Vec<u32>,
     cols: Vec<u32>,
-    /// (LᵀL)ᵢₖ in the pattern.
-    ltl: Vec<f64>,
-    /// Factor values in the pattern (valid when `made_for` is set).
-    fac: Vec<f64>,
+    /// (LᵀL)ᵢₖ in the pattern (single precision).
+    ltl: Vec<f32>,
+    /// Factor values in the pattern (single precision; valid when `made_for` is set).
+    fac: Vec<f32>,
     /// α and the diagonal S the factor was made for.
     made_for: Option<(f64, Vec<f64>)>,
     /// Diagonal shift σ of the last successful factorization.
@@ -52,7 +52,7 @@ impl Ic0 {
         let l = |j: usize, i: usize| if j == i { diag[i] } else { -w[j] };
         let mut offsets = Vec::with_capacity(n + 1);
         let mut cols: Vec<u32> = Vec::new();
-        let mut ltl: Vec<f64> = Vec::new();
+        let mut ltl: Vec<f32> = Vec::new();
         let mut acc = vec![0.0f64; n];
         let mut mark = vec![u32::MAX; n];
         let mut touched: Vec<u32> = Vec::new();
@@ -86,13 +86,13 @@ impl Ic0 {
             touched.sort_unstable();
             for &k in &touched {
                 cols.push(k);
-                ltl.push(acc[k as usize]);
+                ltl.push(acc[k as usize] as f32);
             }
             offsets.push(cols.len() as u32);
         }
         cols.shrink_to_fit();
         ltl.shrink_to_fit();
-        let fac = vec![0.0; cols.len()];
+        let fac = vec![0.0f32; cols.len()];
         Ic0 {
             n,
             offsets,
@@ -139,13 +139,13 @@ impl Ic0 {
             for p in start..last {
                 let k = self.cols[p] as usize;
                 // v = a_ik − Σ_{j<k} L_ij L_kj over j in both rows.
-                let mut v = a2 * self.ltl[p];
+                let mut v = a2 * f64::from(self.ltl[p]);
                 let (ks, ke) = (self.offsets[k] as usize, self.offsets[k + 1] as usize - 1);
                 let (mut a, mut b) = (start, ks);
                 while a < p && b < ke {
                     let (ca, cb) = (self.cols[a], self.cols[b]);
                     if ca == cb {
-                        v -= self.fac[a] * self.fac[b];
+                        v -= f64::from(self.fac[a]) * f64::from(self.fac[b]);
                         a += 1;
                         b += 1;
                     } else if ca < cb {
@@ -154,14 +154,18 @@ impl Ic0 {
                         b += 1;
                     }
                 }
-                self.fac[p] = v / self.fac[ke];
+                self.fac[p] = (v / f64::from(self.fac[ke])) as f32;
             }
-            let a_ii = (a2 * self.ltl[last] + s[i] + TIKHONOV_MU) * (1.0 + shift);
-            let d = a_ii - self.fac[start..last].iter().map(|f| f * f).sum::<f64>();
+            let a_ii = (a2 * f64::from(self.ltl[last]) + s[i] + TIKHONOV_MU) * (1.0 + shift);
+            let d = a_ii
+                - self.fac[start..last]
+                    .iter()
+                    .map(|&f| f64::from(f) * f64::from(f))
+                    .sum::<f64>();
             if d.is_nan() || d <= 1e-12 * a_ii {
                 return false;
             }
-            self.fac[last] = d.sqrt();
+            self.fac[last] = d.sqrt() as f32;
         }
         true
     }
@@ -172,16 +176,16 @@ impl Ic0 {
             let (start, last) = (self.offsets[i] as usize, self.offsets[i + 1] as usize - 1);
             let mut v = r[i];
             for p in start..last {
-                v -= z[self.cols[p] as usize] * self.fac[p];
+                v -= z[self.cols[p] as usize] * f64::from(self.fac[p]);
             }
-            z[i] = v / self.fac[last];
+            z[i] = v / f64::from(self.fac[last]);
         }
         for i in (0..self.n).rev() {
             let (start, last) = (self.offsets[i] as usize, self.offsets[i + 1] as usize - 1);
-            let zi = z[i] / self.fac[last];
+            let zi = z[i] / f64::from(self.fac[last]);
             z[i] = zi;
             for p in start..last {
-                z[self.cols[p] as usize] -= zi * self.fac[p];
+                z[self.cols[p] as usize] -= zi * f64::from(self.fac[p]);
             }
         }
     }
@@ -223,7 +227,7 @@ mod tests {
         let entry = |i: usize, k: usize| -> f64 {
             row(i)
                 .find(|&p| ic.cols[p] as usize == k)
-                .map_or(0.0, |p| ic.fac[p])
+                .map_or(0.0, |p| f64::from(ic.fac[p]))
         };
         let mut in_pattern = 0;
         for i in 0..n {
@@ -236,8 +240,10 @@ mod tests {
                 }
                 in_pattern += 1;
                 let llt: f64 = (0..=k).map(|j| entry(i, j) * entry(k, j)).sum();
+                // Single-precision storage: relative to the diagonal's scale.
+                let scale = m(i, i).max(m(k, k));
                 assert!(
-                    (llt - m(i, k)).abs() < 1e-10,
+                    (llt - m(i, k)).abs() < 1e-6 * scale,
                     "({i},{k}): {llt} vs {}",
                     m(i, k)
                 );

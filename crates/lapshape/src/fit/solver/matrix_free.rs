@@ -15,7 +15,7 @@
 //! neighbour lists (u32) and two numbers per vertex, about 50 bytes per vertex for the 1-ring.
 //!
 //! The preconditioner is a zero-fill incomplete Cholesky factor of M on the pattern of LᵀL
-//! (module `ic0`, ≈ 200 bytes per vertex, refactored whenever α or the constrained set changes),
+//! (module `ic0`, ≈ 120 bytes per vertex in single precision, refactored whenever α or the constrained set changes),
 //! with Jacobi, diag(M)ⱼ = α²(Lⱼⱼ² + Σ_{i∈N(j)} wᵢ²) + sⱼ + μ, where IC(0) fails. Measured on the
 //! C2 phantom fit without affine refinement (8k vertices, 64 iterations, docs/fit.md): 2943 CG
 //! iterations in all with IC(0) against 19420 with Jacobi (3.1× less wall time). A two-level
