@@ -139,9 +139,9 @@ pub struct FitConfig {
     /// Self-intersection guard: "full" (the paper's, default), "to_boundary" or "off".
     pub guard: GuardMode,
     /// Normal-equation solver: "low_rank" (default: refactor when α changes or many constraints
-    /// flipped, exact Woodbury corrections otherwise), "matrix_free" (Jacobi-preconditioned
-    /// CG, nothing assembled or factored: least memory), "adaptive" / "per_level" (PCG with the
-    /// level's factor) or "refactor" (every iteration).
+    /// flipped, exact Woodbury corrections otherwise), "matrix_free" (CG preconditioned by an
+    /// incomplete Cholesky factor, no matrix assembled: least memory), "adaptive" /
+    /// "per_level" (PCG with the level's factor) or "refactor" (every iteration).
     pub solver: SolveStrategy,
     /// Keep a vertex the guard dropped unconstrained for the rest of its α stage. Without it a
     /// vertex can alternate: constrained, it moves so that its search segment crosses the mesh;

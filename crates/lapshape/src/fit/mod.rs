@@ -116,7 +116,7 @@ fn refine_placement(
         |lin: glam::DMat3, tr: DVec3| overlap.map_or(0.0, |o| o.score(lin, DVec3::ZERO, tr));
     let mut best = score(lin, tr);
     let mut steps = 0;
-    let start_mesh = placed.clone();
+    let start_positions = placed.positions().to_vec();
     for _ in 0..cfg.affine_refinement {
         let positions = placed.positions().to_vec();
         let normals = placed.vertex_normals();
@@ -166,7 +166,9 @@ fn refine_placement(
     if best < cfg.affine_min_overlap {
         // The target is not (close to) an affine image of the template: keep the moment
         // placement (see `FitConfig::affine_min_overlap`).
-        *placed = start_mesh;
+        placed
+            .set_positions(start_positions)
+            .expect("same vertex count");
         return;
     }
     placement.linear = lin.transpose().to_cols_array_2d();
@@ -516,14 +518,17 @@ pub fn fit(
     // Vertices dropped for the rest of the current stage: by the guard (with
     // `FitConfig::sticky_guard`) or by the fold check.
     let mut stage_dropped: Vec<Option<ConstraintState>> = vec![None; n];
-    // Self-intersecting face pairs the current mesh already has (none for a clean template):
-    // the fold check rejects only new ones.
-    // One incremental checker per fit (its results are exactly those of the full test).
-    let mut checker = SelfIntersectionCache::new(&faces, n)?;
-    let mut allowed_pairs = if cfg.fold_check {
-        checker.pairs(mesh.positions())?
+    // The fold check's incremental checker (one per fit; its results are exactly those of the
+    // full test), and the self-intersecting face pairs the current mesh already has (none for a
+    // clean template): the fold check rejects only new ones.
+    let mut checker = if cfg.fold_check {
+        Some(SelfIntersectionCache::new(&faces, n)?)
     } else {
-        Vec::new()
+        None
+    };
+    let mut allowed_pairs = match checker.as_mut() {
+        Some(c) => c.pairs(mesh.positions())?,
+        None => Vec::new(),
     };
     loop {
         let t_iter = Instant::now();
@@ -600,7 +605,7 @@ pub fn fit(
         let t_fold = Instant::now();
         let mut rejected = false;
         let mut held = 0usize;
-        if cfg.fold_check {
+        if let Some(checker) = checker.as_mut() {
             let outcome = fold_check(
                 &mut sys,
                 alpha,
@@ -610,7 +615,7 @@ pub fn fit(
                 &faces,
                 &positions,
                 next,
-                &mut checker,
+                checker,
                 &allowed_pairs,
                 cfg.fold_repair_rounds,
                 &mut s,

@@ -111,24 +111,6 @@ pub struct NormalSystem {
     pub cg_relative: f64,
     /// [`SolveStrategy::MatrixFree`]: CG iteration cap per solve.
     pub cg_max_iterations: usize,
-    mf_stats: SolverStats,
-    /// [`SolveStrategy::MatrixFree`]: a fingerprint of the last solve's current positions and
-    /// its solution. A re-solve from the same positions (the fold check's, with some constraints
-    /// dropped) starts from that solution, which is off only near the change.
-    mf_last: Option<(u64, Vec<DVec3>)>,
-}
-
-/// A fingerprint of the bits of `v` (FNV-1a). Only chooses a CG start, which is used only if its
-/// residual is smaller, so a collision cannot change correctness.
-fn fingerprint(v: &[DVec3]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for p in v {
-        for c in p.to_array() {
-            h ^= c.to_bits();
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
-    }
-    h
 }
 
 enum Backend {
@@ -160,9 +142,16 @@ impl NormalSystem {
             cg_tolerance: MATRIX_FREE_TOLERANCE,
             cg_relative: MATRIX_FREE_RELATIVE,
             cg_max_iterations: 5000,
-            mf_stats: SolverStats::default(),
-            mf_last: None,
         })
+    }
+
+    /// The assembled backend (tests tune its thresholds).
+    #[cfg(test)]
+    fn direct_mut(&mut self) -> &mut Direct {
+        match &mut self.backend {
+            Backend::Direct(d) => d,
+            Backend::MatrixFree(_) => panic!("not an assembled strategy"),
+        }
     }
 
     /// Number of unknown vertices.
@@ -186,7 +175,7 @@ impl NormalSystem {
     pub fn stats(&self) -> SolverStats {
         match &self.backend {
             Backend::Direct(d) => d.stats(),
-            Backend::MatrixFree(_) => self.mf_stats,
+            Backend::MatrixFree(m) => m.stats(),
         }
     }
 
@@ -218,30 +207,19 @@ impl NormalSystem {
         ltl_vref: &[DVec3],
         v_cur: &[DVec3],
     ) -> Result<Vec<DVec3>> {
+        let a2 = alpha * alpha;
+        let b: Vec<DVec3> = (0..s.len())
+            .map(|i| ltl_vref[i] * a2 + c[i] * s[i] + v_cur[i] * TIKHONOV_MU)
+            .collect();
         let x = match &mut self.backend {
-            Backend::Direct(d) => return d.solve(alpha, s, c, ltl_vref, v_cur),
+            Backend::Direct(d) => d.solve(alpha, s, &b, v_cur)?,
             Backend::MatrixFree(m) => {
-                let a2 = alpha * alpha;
-                let b: Vec<DVec3> = (0..s.len())
-                    .map(|i| ltl_vref[i] * a2 + c[i] * s[i] + v_cur[i] * TIKHONOV_MU)
-                    .collect();
                 let stop = matrix_free::Stop {
                     tolerance: self.cg_tolerance,
                     relative: self.cg_relative,
                     max_iterations: self.cg_max_iterations,
                 };
-                let key = fingerprint(v_cur);
-                let guess = match &self.mf_last {
-                    Some((k, x)) if *k == key => Some(x.as_slice()),
-                    _ => None,
-                };
-                let out = m.solve(alpha, s, &b, v_cur, guess, stop);
-                self.mf_last = Some((key, out.x.clone()));
-                let st = &mut self.mf_stats;
-                st.pcg_solves += 1;
-                st.pcg_iterations += out.iterations;
-                st.cg_unconverged += usize::from(!out.converged);
-                out.x
+                m.solve_system(alpha, s, &b, v_cur, stop)
             }
         };
         if x.iter().any(|v| !v.is_finite()) {
@@ -447,20 +425,20 @@ impl Direct {
             .collect()
     }
 
-    /// [`NormalSystem::solve`] on the assembled matrix.
+    /// [`NormalSystem::solve`] on the assembled matrix, for the right-hand side `rhs` (one vector
+    /// per vertex); `v_cur` starts the CG strategies.
     fn solve(
         &mut self,
         alpha: f64,
         s: &[f64],
-        c: &[DVec3],
-        ltl_vref: &[DVec3],
+        rhs: &[DVec3],
         v_cur: &[DVec3],
     ) -> Result<Vec<DVec3>> {
         let n = self.n;
         let a2 = alpha * alpha;
+        // Column-major n×3, the layout of faer's triangular solves.
         let mut b = vec![0.0f64; 3 * n];
-        for i in 0..n {
-            let r = ltl_vref[i] * a2 + c[i] * s[i] + v_cur[i] * TIKHONOV_MU;
+        for (i, r) in rhs.iter().enumerate() {
             b[i] = r.x;
             b[n + i] = r.y;
             b[2 * n + i] = r.z;
@@ -518,12 +496,6 @@ impl Direct {
             self.stats.direct_solves += 1;
             self.factor_solve(b)
         };
-        if x.iter().any(|v| !v.is_finite()) {
-            return Err(Error::new(
-                ErrorKind::Numerical,
-                "the Laplacian system produced non-finite vertex positions",
-            ));
-        }
         Ok((0..n)
             .map(|i| DVec3::new(x[i], x[n + i], x[2 * n + i]))
             .collect())
@@ -866,9 +838,9 @@ mod tests {
             SolveStrategy::Adaptive,
             SolveStrategy::LowRank,
         ] {
-            let mut sys = Direct::new(&lap, strat).unwrap();
+            let mut sys = NormalSystem::new(&lap, strat).unwrap();
             // Exercise the correction however many columns it needs on this tiny mesh.
-            sys.max_new_column_work = f64::INFINITY;
+            sys.direct_mut().max_new_column_work = f64::INFINITY;
             let ltlv = sys.ltl_apply(&vref);
             let x = sys.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
             let want = dense_solve(&lap, 3.0, &s, &c, &vref, &vcur);
@@ -986,7 +958,7 @@ mod tests {
         let alpha = 20.0;
         // The exact solution by the sparse Cholesky factor (checked against the dense normal
         // equations above).
-        let mut direct = Direct::new(&lap, SolveStrategy::Refactor).unwrap();
+        let mut direct = NormalSystem::new(&lap, SolveStrategy::Refactor).unwrap();
         let ltl_direct = direct.ltl_apply(&v);
         let want = direct.solve(alpha, &s, &c, &ltl_direct, &v).unwrap();
         let stop = matrix_free::Stop {
@@ -1054,7 +1026,7 @@ mod tests {
     fn ltl_pattern_and_values_match_explicit_product() {
         let mesh = icosphere(1, 3.0, DVec3::ZERO);
         let lap = Laplacian::uniform(&mesh, 1);
-        let sys = Direct::new(&lap, SolveStrategy::PerLevel).unwrap();
+        let sys = NormalSystem::new(&lap, SolveStrategy::PerLevel).unwrap();
         let x: Vec<DVec3> = (0..mesh.n_vertices())
             .map(|i| DVec3::new(i as f64, (i * i) as f64 * 0.01, (i as f64).cos()))
             .collect();
@@ -1070,7 +1042,7 @@ mod tests {
         // No constraint: with V_ref = V_cur the Tikhonov term keeps the solution there.
         let mesh = icosphere(2, 4.0, DVec3::new(3.0, 0.0, 0.0));
         let lap = Laplacian::uniform(&mesh, 1);
-        let mut sys = Direct::new(&lap, SolveStrategy::PerLevel).unwrap();
+        let mut sys = NormalSystem::new(&lap, SolveStrategy::PerLevel).unwrap();
         let v = mesh.positions().to_vec();
         let ltlv = sys.ltl_apply(&v);
         let s = vec![0.0; v.len()];

@@ -529,10 +529,21 @@ fn share_vertex(a: &[u32; 3], b: &[u32; 3]) -> bool {
     a.iter().any(|v| b.contains(v))
 }
 
-/// Whether face `f` takes part in the test: no repeated index and not exactly collinear.
-fn testable(mesh: &Mesh, f: usize) -> bool {
-    let [a, b, c] = mesh.faces()[f];
-    a != b && b != c && a != c && !is_degenerate_triangle(&mesh.triangle(f))
+/// Whether `face` has three distinct vertex indices (else it is never tested).
+fn distinct(face: [u32; 3]) -> bool {
+    let [a, b, c] = face;
+    a != b && b != c && a != c
+}
+
+/// Whether `face`, with corners `tri`, takes part in the test: no repeated index and not exactly
+/// collinear.
+fn testable(face: [u32; 3], tri: &[DVec3; 3]) -> bool {
+    distinct(face) && !is_degenerate_triangle(tri)
+}
+
+/// The corners of face `f` of `faces` at `positions`.
+fn triangle_of(faces: &[[u32; 3]], positions: &[DVec3], f: usize) -> [DVec3; 3] {
+    faces[f].map(|v| positions[v as usize])
 }
 
 /// All pairs `[f, g]` (f < g, sorted lexicographically) of faces that share no vertex index and
@@ -545,22 +556,11 @@ pub fn self_intersecting_pairs(mesh: &Mesh) -> Vec<[u32; 2]> {
 /// [`self_intersecting_pairs`] of the triangles `faces` over `positions` (indices in range).
 pub fn pairs_of(faces: &[[u32; 3]], positions: &[DVec3]) -> Vec<[u32; 2]> {
     let nf = faces.len();
-    let tri = |f: usize| {
-        let [a, b, c] = faces[f];
-        [
-            positions[a as usize],
-            positions[b as usize],
-            positions[c as usize],
-        ]
-    };
-    let tris: Vec<[DVec3; 3]> = (0..nf).map(tri).collect();
+    let tris: Vec<[DVec3; 3]> = (0..nf).map(|f| triangle_of(faces, positions, f)).collect();
     let boxes: Vec<Aabb> = tris.iter().map(Aabb::of).collect();
     let ok: Vec<bool> = (0..nf)
         .into_par_iter()
-        .map(|f| {
-            let [a, b, c] = faces[f];
-            a != b && b != c && a != c && !is_degenerate_triangle(&tris[f])
-        })
+        .map(|f| testable(faces[f], &tris[f]))
         .collect();
     let items: Vec<u32> = (0..nf as u32).filter(|&f| ok[f as usize]).collect();
     let tree = Tree::build(&boxes, items.clone());
@@ -603,7 +603,9 @@ pub fn count_self_intersections(mesh: &Mesh) -> usize {
 pub fn self_intersecting_pairs_brute_force(mesh: &Mesh) -> Vec<[u32; 2]> {
     let nf = mesh.n_faces();
     let faces = mesh.faces();
-    let ok: Vec<bool> = (0..nf).map(|f| testable(mesh, f)).collect();
+    let ok: Vec<bool> = (0..nf)
+        .map(|f| testable(faces[f], &mesh.triangle(f)))
+        .collect();
     let mut out = Vec::new();
     for f in 0..nf {
         if !ok[f] {
@@ -822,18 +824,12 @@ impl SelfIntersectionCache {
 
     /// The triangle of face `f` at `positions`.
     fn tri(&self, positions: &[DVec3], f: usize) -> [DVec3; 3] {
-        let [a, b, c] = self.faces[f];
-        [
-            positions[a as usize],
-            positions[b as usize],
-            positions[c as usize],
-        ]
+        triangle_of(&self.faces, positions, f)
     }
 
     /// Whether face `f` has three distinct indices (else it is never tested).
     fn distinct(&self, f: usize) -> bool {
-        let [a, b, c] = self.faces[f];
-        a != b && b != c && a != c
+        distinct(self.faces[f])
     }
 
     /// The union of the boxes of face `f`'s vertices.
@@ -845,7 +841,7 @@ impl SelfIntersectionCache {
         }
     }
 
-    /// The candidates `(min, max, gap)` of face `f` (with distinct indices) in the tree of `list`:
+    /// The candidates `(min, max)` of face `f` (with distinct indices) in the tree of `list`:
     /// partners with distinct indices sharing no vertex whose grown boxes overlap `f`'s, all of
     /// them (`all_partners`) or only those with a larger index.
     fn candidates_of(&self, list: &Skin, f: u32, all_partners: bool, out: &mut Vec<(u32, u32)>) {
@@ -905,7 +901,7 @@ impl SelfIntersectionCache {
     }
 
     /// Moves the vertices `out` (outside their boxes) to `positions`: new anchors and boxes, and
-    /// the candidates (with new gaps) of every face using one of them.
+    /// the candidates of every face using one of them.
     fn update(&mut self, positions: &[DVec3], out: &[u32]) {
         self.stats.updates += 1;
         let Some(mut list) = self.list.take() else {
@@ -1013,7 +1009,7 @@ impl SelfIntersectionCache {
         let ok: Vec<AtomicU8> = (0..nf).map(|_| AtomicU8::new(0)).collect();
         let is_ok = |f: usize| match ok[f].load(Ordering::Relaxed) {
             0 => {
-                let t = self.distinct(f) && !is_degenerate_triangle(&self.tri(positions, f));
+                let t = testable(self.faces[f], &self.tri(positions, f));
                 ok[f].store(if t { 1 } else { 2 }, Ordering::Relaxed);
                 t
             }
@@ -1207,7 +1203,7 @@ mod tests {
             let t = Instant::now();
             let tris: Vec<[DVec3; 3]> = (0..nf).map(|f| mesh.triangle(f)).collect();
             let boxes: Vec<Aabb> = tris.iter().map(Aabb::of).collect();
-            let ok: Vec<bool> = (0..nf).map(|f| testable(&mesh, f)).collect();
+            let ok: Vec<bool> = (0..nf).map(|f| testable(faces[f], &tris[f])).collect();
             let t_geom = t.elapsed().as_secs_f64();
             let items: Vec<u32> = (0..nf as u32).filter(|&f| ok[f as usize]).collect();
             let t = Instant::now();

@@ -36,12 +36,13 @@ use crate::error::{Error, ErrorKind, Result};
 use crate::laplacian::Laplacian;
 
 use super::ic0::Ic0;
-use super::TIKHONOV_MU;
+use super::{SolverStats, TIKHONOV_MU};
 
 /// Vertices per chunk of the parallel passes and of the ordered reductions.
 const CHUNK: usize = 2048;
 
-/// The uniform Laplacian as neighbour lists and per-vertex weights, with CG work space.
+/// The uniform Laplacian as neighbour lists and per-vertex weights, the preconditioner, and the
+/// last solve (for the start of a re-solve).
 pub(super) struct MatrixFree {
     n: usize,
     /// Row i's neighbours are `cols[offsets[i]..offsets[i + 1]]`.
@@ -55,6 +56,24 @@ pub(super) struct MatrixFree {
     ltl_diag: Vec<f64>,
     /// The IC(0) preconditioner (`None`: Jacobi).
     ic: Option<Ic0>,
+    /// A fingerprint of the last solve's current positions and its solution. A re-solve from the
+    /// same positions (the fold check's, with some constraints dropped) starts from that
+    /// solution, which is off only near the change.
+    last: Option<(u64, Vec<DVec3>)>,
+    stats: SolverStats,
+}
+
+/// A fingerprint of the bits of `v` (FNV-1a). Only chooses a CG start, which is used only if its
+/// residual is smaller, so a collision cannot change correctness.
+fn fingerprint(v: &[DVec3]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for p in v {
+        for c in p.to_array() {
+            h ^= c.to_bits();
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    h
 }
 
 /// The preconditioner of the matrix-free solver.
@@ -129,6 +148,8 @@ impl MatrixFree {
             w,
             ltl_diag: Vec::new(),
             ic: None,
+            last: None,
+            stats: SolverStats::default(),
         };
         for i in 0..n {
             for &j in mf.neighbors(i) {
@@ -147,12 +168,8 @@ impl MatrixFree {
             })
             .collect();
         if pre == Preconditioner::Ic0 {
-            mf.ic = Some(Ic0::new(
-                n,
-                |i| &mf.cols[mf.offsets[i] as usize..mf.offsets[i + 1] as usize],
-                &mf.diag,
-                &mf.w,
-            ));
+            let ic = Ic0::new(n, |i| mf.neighbors(i), &mf.diag, &mf.w);
+            mf.ic = Some(ic);
         }
         Ok(mf)
     }
@@ -164,6 +181,36 @@ impl MatrixFree {
     /// Number of unknown vertices.
     pub fn n(&self) -> usize {
         self.n
+    }
+
+    /// Work counters so far (CG solves, iterations, solves stopped by the cap).
+    pub fn stats(&self) -> SolverStats {
+        self.stats
+    }
+
+    /// One solve of the fit: [`MatrixFree::solve`] from the current positions `v_cur`, started
+    /// at the last solution when the last solve was from the same positions; counted in
+    /// [`MatrixFree::stats`].
+    pub fn solve_system(
+        &mut self,
+        alpha: f64,
+        s: &[f64],
+        b: &[DVec3],
+        v_cur: &[DVec3],
+        stop: Stop,
+    ) -> Vec<DVec3> {
+        let key = fingerprint(v_cur);
+        let last = self.last.take();
+        let guess = match &last {
+            Some((k, x)) if *k == key => Some(x.as_slice()),
+            _ => None,
+        };
+        let out = self.solve(alpha, s, b, v_cur, guess, stop);
+        self.stats.pcg_solves += 1;
+        self.stats.pcg_iterations += out.iterations;
+        self.stats.cg_unconverged += usize::from(!out.converged);
+        self.last = Some((key, out.x.clone()));
+        out.x
     }
 
     /// t = L·x.
