@@ -66,19 +66,13 @@ impl<'a> VolumeOverlap<'a> {
         let spacing = (volume / OVERLAP_SAMPLES as f64).cbrt();
         let grid = crate::voxelize::grid_around(template, spacing, spacing)?;
         let template_inside = crate::voxelize::voxelize(template, grid.dims, grid.affine)?;
-        let [nx, ny, _] = template_inside.dims();
-        let mut template_samples: Vec<DVec3> = Vec::new();
-        for (idx, &v) in template_inside.data().iter().enumerate() {
-            if v > 0 {
-                let ijk = DVec3::new(
-                    (idx % nx) as f64,
-                    ((idx / nx) % ny) as f64,
-                    (idx / (nx * ny)) as f64,
-                );
-                template_samples.push(template_inside.voxel_to_world(ijk));
-            }
-        }
-        let [mx, my, _] = mask.dims();
+        let template_samples: Vec<DVec3> = template_inside
+            .data()
+            .iter()
+            .enumerate()
+            .filter(|(_, &v)| v > 0)
+            .map(|(idx, _)| template_inside.voxel_to_world(template_inside.ijk_of(idx)))
+            .collect();
         let set = mask.data().iter().filter(|&&v| v > 0).count();
         let stride = set.div_ceil(OVERLAP_SAMPLES).max(1);
         let mask_samples: Vec<DVec3> = mask
@@ -87,13 +81,7 @@ impl<'a> VolumeOverlap<'a> {
             .enumerate()
             .filter(|(_, &v)| v > 0)
             .step_by(stride)
-            .map(|(idx, _)| {
-                mask.voxel_to_world(DVec3::new(
-                    (idx % mx) as f64,
-                    ((idx / mx) % my) as f64,
-                    (idx / (mx * my)) as f64,
-                ))
-            })
+            .map(|(idx, _)| mask.voxel_to_world(mask.ijk_of(idx)))
             .collect();
         Ok(VolumeOverlap {
             template_samples,
@@ -314,20 +302,14 @@ fn ambiguous_gap(l: DVec3) -> bool {
         || (l.y - l.z) / l.y.abs().max(f64::MIN_POSITIVE) < AMBIGUITY_GAP
 }
 
-/// Place `template` on `mask` by `mode`. Errors: the template encloses no volume (InvalidMesh), the mask is empty
-/// (InvalidImage).
+/// Place `template` on `mask` by `mode`. Errors: the template encloses no volume (InvalidMesh),
+/// the mask is empty (InvalidImage).
 pub fn place(template: &Mesh, mask: &Volume<u8>, mode: InitMode) -> Result<(Mesh, Placement)> {
-    let volume = volume_moments(template).map_or(0.0, |m| m.volume);
-    if volume.is_nan() || volume <= 0.0 || mask_moments(mask).is_none() {
-        // Let `place_scored` report which input is at fault.
-        return place_scored(template, mask, mode, None);
-    }
-    let overlap = VolumeOverlap::new(template, volume, mask)?;
-    place_scored(template, mask, mode, Some(&overlap))
+    place_scored(template, mask, mode, None)
 }
 
 /// [`place`] with the volume overlap of `template` and `mask` prepared by the caller (so it can
-/// be used again, e.g. by the affine refinement); `None` only when the inputs are invalid.
+/// be used again, e.g. by the affine refinement), or `None` to prepare it here.
 pub fn place_scored(
     template: &Mesh,
     mask: &Volume<u8>,

@@ -170,14 +170,12 @@ pub struct MaskMoments {
 
 /// The moments of the non-zero voxels of `mask`, or `None` if it is empty.
 pub fn mask_moments(mask: &Volume<u8>) -> Option<MaskMoments> {
-    let [nx, ny, _] = mask.dims();
     // Pass 1: mean voxel index.
     let mut count = 0usize;
     let mut sum = DVec3::ZERO;
     for (idx, &m) in mask.data().iter().enumerate() {
         if m != 0 {
-            let (i, j, k) = (idx % nx, (idx / nx) % ny, idx / (nx * ny));
-            sum += DVec3::new(i as f64, j as f64, k as f64);
+            sum += mask.ijk_of(idx);
             count += 1;
         }
     }
@@ -189,8 +187,7 @@ pub fn mask_moments(mask: &Volume<u8>) -> Option<MaskMoments> {
     let mut c = [[0.0f64; 3]; 3];
     for (idx, &m) in mask.data().iter().enumerate() {
         if m != 0 {
-            let (i, j, k) = (idx % nx, (idx / nx) % ny, idx / (nx * ny));
-            let d = [i as f64 - mean.x, j as f64 - mean.y, k as f64 - mean.z];
+            let d = (mask.ijk_of(idx) - mean).to_array();
             for a in 0..3 {
                 for b in a..3 {
                     c[a][b] += d[a] * d[b];

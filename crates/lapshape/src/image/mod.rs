@@ -108,6 +108,17 @@ impl<T> Volume<T> {
         i + self.dims[0] * (j + self.dims[1] * k)
     }
 
+    /// Voxel coordinates (i, j, k) of the linear index `idx` (the inverse of [`Volume::index`]).
+    #[inline]
+    pub fn ijk_of(&self, idx: usize) -> DVec3 {
+        let [nx, ny, _] = self.dims;
+        DVec3::new(
+            (idx % nx) as f64,
+            ((idx / nx) % ny) as f64,
+            (idx / (nx * ny)) as f64,
+        )
+    }
+
     /// The value at voxel (i, j, k).
     #[inline]
     pub fn get(&self, i: usize, j: usize, k: usize) -> &T {
@@ -172,6 +183,15 @@ mod tests {
             DVec4::new(10.0, 20.0, 30.0, 1.0),
         );
         let v = Volume::new([2, 3, 4], vec![0u8; 24], aff).unwrap();
+        // ijk_of inverts index over the whole grid.
+        for k in 0..4 {
+            for j in 0..3 {
+                for i in 0..2 {
+                    let want = DVec3::new(i as f64, j as f64, k as f64);
+                    assert_eq!(v.ijk_of(v.index(i, j, k)), want);
+                }
+            }
+        }
         assert_eq!(v.spacing(), DVec3::new(1.0, 1.0, 2.0));
         assert_eq!(v.voxel_volume(), 2.0);
         assert_eq!(v.index(1, 2, 3), 1 + 2 * (2 + 3 * 3));
