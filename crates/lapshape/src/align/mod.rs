@@ -420,8 +420,8 @@ pub fn place_scored(
         .map(|&x| translate_to + lin * (x - cm))
         .collect();
     let translation = translate_to - lin * cm;
-    let mut placed = template.clone();
-    placed.set_positions(pos)?;
+    // A new mesh, not a clone: the template's connectivity cache is not copied.
+    let placed = Mesh::new(pos, template.faces().to_vec())?;
     let final_score = overlap.score(lin, cm, translate_to);
     // Overlap check: no vertex sample inside the image means the placement is useless.
     if chosen.0 <= 0.5 && !placed.positions().iter().any(|&p| field.value(p) > 0.0) {

@@ -25,6 +25,7 @@ pub mod solver;
 use std::time::Instant;
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 pub use config::{FitConfig, GuardMode, LaplacianReference, Length, ResolvedConfig};
 pub use report::{ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord};
@@ -37,10 +38,11 @@ use crate::image::Volume;
 use crate::intersect::TriangleBvh;
 use crate::io::landmarks::Landmark;
 use crate::laplacian::Laplacian;
-use crate::mesh::checks::require_closed_manifold;
+use crate::mesh::checks::require_closed_manifold_with;
 use crate::mesh::moments::volume_moments;
 use crate::mesh::self_intersections::SelfIntersectionCache;
-use crate::mesh::Mesh;
+use crate::mesh::topology::{Csr, Topology};
+use crate::mesh::{vertex_normals_of, Mesh};
 use crate::schedule::{e_deform, ScheduleState, Step};
 
 /// Receives the fit's progress (e.g. for a progress bar).
@@ -72,8 +74,8 @@ pub struct FitResult {
     pub report: FitReport,
 }
 
-fn mean_edge_and_size(mesh: &Mesh) -> (f64, f64) {
-    let e = mesh.edge_lengths();
+fn mean_edge_and_size(mesh: &Mesh, topology: &Topology) -> (f64, f64) {
+    let e = topology.edge_lengths(mesh.positions());
     let mean_edge = if e.is_empty() {
         0.0
     } else {
@@ -124,6 +126,7 @@ fn refine_placement(
         let dropped = guard(
             bvh,
             cfg.guard,
+            placed.faces(),
             &positions,
             &normals,
             &hits,
@@ -180,9 +183,11 @@ fn refine_placement(
 /// The self-intersection guard: for each vertex with a hit, whether the segment from
 /// vᵢ + nᵢ t_sampling to vᵢ + nᵢ t_boundary (or to the hit, for [`GuardMode::ToBoundary`]) in the
 /// searched direction crosses the current mesh (faces containing vᵢ excluded).
+#[allow(clippy::too_many_arguments)]
 fn guard(
     bvh: &mut TriangleBvh,
     mode: GuardMode,
+    faces: &[[u32; 3]],
     positions: &[DVec3],
     normals: &[DVec3],
     hits: &[Option<Hit>],
@@ -192,30 +197,27 @@ fn guard(
     if mode == GuardMode::Off {
         return vec![false; hits.len()];
     }
-    bvh.refit(positions);
-    let idx: Vec<usize> = (0..hits.len()).filter(|&i| hits[i].is_some()).collect();
-    let segs: Vec<(DVec3, DVec3, u32)> = idx
-        .iter()
-        .map(|&i| {
-            let h = hits[i].expect("filtered");
+    bvh.refit(faces, positions);
+    (0..hits.len())
+        .into_par_iter()
+        .map(|i| {
+            let Some(h) = hits[i] else {
+                return false;
+            };
             let dir = normals[i] * h.t.signum();
             let end = match mode {
                 GuardMode::ToBoundary => h.t.abs().max(t_sampling),
                 _ => t_boundary,
             };
-            (
+            bvh.segment_hits(
+                faces,
+                positions,
                 positions[i] + dir * t_sampling,
                 positions[i] + dir * end,
                 i as u32,
             )
         })
-        .collect();
-    let flags = bvh.segments_hit(&segs);
-    let mut out = vec![false; hits.len()];
-    for (&i, f) in idx.iter().zip(flags) {
-        out[i] = f;
-    }
-    out
+        .collect()
 }
 
 /// Sorted face pairs `[f, g]`, f < g.
@@ -263,7 +265,7 @@ fn fold_check(
     alpha: f64,
     targets: &[DVec3],
     ltl_vref: &[DVec3],
-    topo: &crate::mesh::topology::Topology,
+    topo: &Csr,
     faces: &[[u32; 3]],
     positions: &[DVec3],
     mut next: Vec<DVec3>,
@@ -296,7 +298,8 @@ fn fold_check(
                 dropped.push(v);
             }
         }
-        next = sys.solve(alpha, s, targets, ltl_vref, positions)?;
+        // The re-solve starts from the last solution, off only near the dropped constraints.
+        next = sys.solve_from(alpha, s, targets, ltl_vref, positions, Some(&next))?;
     }
     unreachable!("the last round returns")
 }
@@ -308,7 +311,7 @@ fn fold_check(
 /// E_deform = 0 then ends the stage).
 #[allow(clippy::too_many_arguments)]
 fn hold(
-    topo: &crate::mesh::topology::Topology,
+    topo: &Csr,
     faces: &[[u32; 3]],
     positions: &[DVec3],
     full: &[DVec3],
@@ -405,12 +408,8 @@ fn pair_vertices(faces: &[[u32; 3]], pairs: &[[u32; 2]]) -> Vec<usize> {
 }
 
 /// For every vertex, its distance in edges from `seeds` if at most `max`, else `None`.
-fn ring_distance(
-    topo: &crate::mesh::topology::Topology,
-    seeds: &[usize],
-    max: usize,
-) -> Vec<Option<usize>> {
-    let mut dist = vec![None; topo.n_vertices()];
+fn ring_distance(topo: &Csr, seeds: &[usize], max: usize) -> Vec<Option<usize>> {
+    let mut dist = vec![None; topo.n_rows()];
     let mut frontier = seeds.to_vec();
     for &v in seeds {
         dist[v] = Some(0);
@@ -418,7 +417,7 @@ fn ring_distance(
     for d in 1..=max {
         let mut next = Vec::new();
         for &v in &frontier {
-            for &u in topo.neighbors(v) {
+            for &u in topo.row(v) {
                 if dist[u as usize].is_none() {
                     dist[u as usize] = Some(d);
                     next.push(u as usize);
@@ -443,7 +442,15 @@ pub fn fit(
 ) -> Result<FitResult> {
     let t_start = Instant::now();
     config.check()?;
-    require_closed_manifold(template, "template")?;
+    // The template's connectivity: its cached one, or one made here and freed before the loop,
+    // which keeps only the 1-ring neighbours (peak memory; the template's cache stays empty).
+    let own_topology = match template.topology_if_built() {
+        Some(_) => None,
+        None if template.n_faces() == 0 => None,
+        None => Some(Topology::new(template.n_vertices(), template.faces())),
+    };
+    let topology = own_topology.as_ref().unwrap_or_else(|| template.topology());
+    require_closed_manifold_with(template, topology, "template")?;
     if let Some(lms) = landmarks {
         if let Some(l) = lms
             .iter()
@@ -468,7 +475,7 @@ pub fn fit(
         _ => None,
     };
     let (placed, placement) = place_scored(template, mask, config.init, overlap.as_ref())?;
-    let (mean_edge, size) = mean_edge_and_size(&placed);
+    let (mean_edge, size) = mean_edge_and_size(&placed, topology);
     let cfg = config.resolve(min_spacing, mean_edge, size)?;
     let field = MaskField::new(mask);
     let domain = Domain::around(mask);
@@ -482,7 +489,7 @@ pub fn fit(
 
     let mut placed = placed;
     let mut placement = placement;
-    let mut bvh = TriangleBvh::new(&placed);
+    let mut bvh = TriangleBvh::new(placed.faces(), placed.positions());
     if cfg.affine_refinement > 0 {
         refine_placement(
             &mut placed,
@@ -497,18 +504,20 @@ pub fn fit(
     // The placement's samples are not needed any more (peak memory).
     drop(overlap);
     let n = placed.n_vertices();
-    let lap = Laplacian::uniform(&placed, cfg.rings);
+    // The template's faces serve the whole loop (peak memory: no copies).
+    let faces = template.faces();
+    let lap = Laplacian::uniform_with(topology, cfg.rings);
+    let ring1 = topology.neighbor_rows().clone();
+    drop(own_topology);
     let mut sys = NormalSystem::new(&lap, cfg.solver)?;
     drop(lap);
     let template_ltl = match cfg.laplacian_reference {
         LaplacianReference::Template => Some(sys.ltl_apply(placed.positions())),
         LaplacianReference::Current => None,
     };
-    // The loop's mesh takes over the placed one (and its topology); only the placed positions
-    // are kept, and the placed mesh is rebuilt after the loop (peak memory: one topology).
-    let placed_positions = placed.positions().to_vec();
-    let faces = placed.faces().to_vec();
-    let mut mesh = placed;
+    // The loop keeps the placed positions and the current ones; the meshes are made after it.
+    let placed_positions = placed.into_positions();
+    let mut positions = placed_positions.clone();
     let mut state = ScheduleState::new(cfg.schedule);
     let mut trace = Vec::new();
     let mut constraints = vec![ConstraintState::NoBoundary; n];
@@ -522,12 +531,12 @@ pub fn fit(
     // full test), and the self-intersecting face pairs the current mesh already has (none for a
     // clean template): the fold check rejects only new ones.
     let mut checker = if cfg.fold_check {
-        Some(SelfIntersectionCache::new(&faces, n)?)
+        Some(SelfIntersectionCache::new(faces, n)?)
     } else {
         None
     };
     let mut allowed_pairs = match checker.as_mut() {
-        Some(c) => c.pairs(mesh.positions())?,
+        Some(c) => c.pairs(&positions)?,
         None => Vec::new(),
     };
     loop {
@@ -540,13 +549,13 @@ pub fn fit(
             t_boundary,
             tolerance: 1e-3 * min_spacing,
         };
-        let normals = mesh.vertex_normals();
-        let positions = mesh.positions().to_vec();
+        let normals = vertex_normals_of(faces, &positions);
         let hits = search_all(&field, &positions, &normals, &params);
         let search_seconds = t_iter.elapsed().as_secs_f64();
         let guard_hits = guard(
             &mut bvh,
             cfg.guard,
+            faces,
             &positions,
             &normals,
             &hits,
@@ -611,8 +620,8 @@ pub fn fit(
                 alpha,
                 &targets,
                 ltl_vref,
-                mesh.topology(),
-                &faces,
+                &ring1,
+                faces,
                 &positions,
                 next,
                 checker,
@@ -647,7 +656,7 @@ pub fn fit(
             ));
         }
         let e = e_deform(&positions, &next);
-        mesh.set_positions(next)?;
+        positions = next;
         let record = IterationRecord {
             iteration: state.iterations() + 1,
             alpha,
@@ -695,7 +704,8 @@ pub fn fit(
         allowed_pairs,
         checker,
     ));
-    let placed = Mesh::new(placed_positions, faces)?;
+    let placed = Mesh::new(placed_positions, faces.to_vec())?;
+    let mesh = Mesh::new(positions, faces.to_vec())?;
     let final_constraints = [
         constraints
             .iter()

@@ -207,6 +207,21 @@ impl NormalSystem {
         ltl_vref: &[DVec3],
         v_cur: &[DVec3],
     ) -> Result<Vec<DVec3>> {
+        self.solve_from(alpha, s, c, ltl_vref, v_cur, None)
+    }
+
+    /// [`NormalSystem::solve`] given a solution `guess` of a nearby system (the previous solve
+    /// from the same `v_cur`, with a few constraints dropped): the matrix-free solver starts
+    /// there when its residual is smaller than at `v_cur`; the direct ones ignore it.
+    pub fn solve_from(
+        &mut self,
+        alpha: f64,
+        s: &[f64],
+        c: &[DVec3],
+        ltl_vref: &[DVec3],
+        v_cur: &[DVec3],
+        guess: Option<&[DVec3]>,
+    ) -> Result<Vec<DVec3>> {
         let a2 = alpha * alpha;
         let b: Vec<DVec3> = (0..s.len())
             .map(|i| ltl_vref[i] * a2 + c[i] * s[i] + v_cur[i] * TIKHONOV_MU)
@@ -219,7 +234,7 @@ impl NormalSystem {
                     relative: self.cg_relative,
                     max_iterations: self.cg_max_iterations,
                 };
-                m.solve_system(alpha, s, &b, v_cur, stop)
+                m.solve_system(alpha, s, b, v_cur, guess, stop)
             }
         };
         if x.iter().any(|v| !v.is_finite()) {
@@ -976,7 +991,7 @@ mod tests {
             let b: Vec<DVec3> = (0..n)
                 .map(|i| ltlv[i] * alpha * alpha + c[i] * s[i] + v[i] * TIKHONOV_MU)
                 .collect();
-            let out = mf.solve(alpha, &s, &b, &v, None, stop);
+            let out = mf.solve(alpha, &s, b.clone(), &v, None, stop);
             assert!(out.converged, "{pre:?}");
             let err = out
                 .x

@@ -6,46 +6,99 @@
 //!
 //! [`TriangleBvh`] is a compact bounding-volume hierarchy over the faces. Its tree is built once
 //! from the template (median splits on face centroids); when the vertices move only the boxes are
-//! recomputed bottom-up ([`TriangleBvh::refit`]), which keeps queries exact because every box is
-//! the true bound of its faces at the current positions.
+//! recomputed bottom-up ([`TriangleBvh::refit`]), which keeps queries exact because every box
+//! contains its faces at the current positions (single-precision bounds rounded outward).
 
 // Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
 use glam::DVec3;
-use rayon::prelude::*;
 
-use crate::mesh::Mesh;
-
+/// A node in 32 bytes: its box in single precision rounded outward (so it contains the exact
+/// box of its faces and the slab test stays conservative), and either a leaf's face range or an
+/// inner node's right child (the left child is always the next node).
 #[derive(Debug, Clone, Copy)]
 struct Node {
-    lo: DVec3,
-    hi: DVec3,
-    /// A leaf (count > 0) holds faces `order[start..start+count]`; an inner node (count == 0)
-    /// has children `left` and `right`.
-    start: u32,
+    lo: [f32; 3],
+    hi: [f32; 3],
+    /// A leaf: the first of its faces in `order`; an inner node: the index of its right child.
+    start_or_right: u32,
+    /// A leaf: its face count (> 0); an inner node: 0.
     count: u32,
-    left: u32,
-    right: u32,
 }
 
-const LEAF_SIZE: usize = 4;
+impl Node {
+    fn lo(&self) -> DVec3 {
+        DVec3::new(self.lo[0] as f64, self.lo[1] as f64, self.lo[2] as f64)
+    }
+    fn hi(&self) -> DVec3 {
+        DVec3::new(self.hi[0] as f64, self.hi[1] as f64, self.hi[2] as f64)
+    }
+}
 
-/// A refittable BVH over the triangles of a mesh.
+/// Faces per leaf at most. Eight keeps the tree (#F / 3 nodes of 32 bytes) small at the cost of
+/// a few more triangle tests per visited leaf.
+const LEAF_SIZE: usize = 8;
+
+/// The next `f32` towards +∞ of a non-NaN `y` (`f32::next_up`, which needs Rust 1.86).
+#[inline]
+fn f32_next_up(y: f32) -> f32 {
+    if y == f32::INFINITY {
+        y
+    } else if y == 0.0 {
+        f32::from_bits(1)
+    } else if y > 0.0 {
+        f32::from_bits(y.to_bits() + 1)
+    } else {
+        f32::from_bits(y.to_bits() - 1)
+    }
+}
+
+/// The largest `f32` not above `x` (non-NaN; −∞ below the `f32` range).
+#[inline]
+pub(crate) fn f32_down(x: f64) -> f32 {
+    let y = x as f32;
+    if y as f64 > x {
+        -f32_next_up(-y)
+    } else {
+        y
+    }
+}
+
+/// The smallest `f32` not below `x` (non-NaN; +∞ above the `f32` range).
+#[inline]
+pub(crate) fn f32_up(x: f64) -> f32 {
+    let y = x as f32;
+    if (y as f64) < x {
+        f32_next_up(y)
+    } else {
+        y
+    }
+}
+
+/// A refittable BVH over the triangles of a mesh. It holds only the tree (≈ 11 bytes per face);
+/// the faces and positions are passed to each call and must be those it was built for (same
+/// faces, positions of the last [`TriangleBvh::refit`]).
 #[derive(Debug, Clone)]
 pub struct TriangleBvh {
     nodes: Vec<Node>,
     /// Face indices in leaf order.
     order: Vec<u32>,
-    faces: Vec<[u32; 3]>,
-    positions: Vec<DVec3>,
+    n_vertices: usize,
+}
+
+/// The number of nodes [`build`] makes for `count` faces.
+fn node_count(count: usize) -> usize {
+    if count <= LEAF_SIZE {
+        1
+    } else {
+        1 + node_count(count / 2) + node_count(count - count / 2)
+    }
 }
 
 impl TriangleBvh {
-    /// Build the tree over `mesh`'s faces at its current positions.
-    pub fn new(mesh: &Mesh) -> TriangleBvh {
-        let faces = mesh.faces().to_vec();
-        let positions = mesh.positions().to_vec();
+    /// Build the tree over `faces` at `positions`.
+    pub fn new(faces: &[[u32; 3]], positions: &[DVec3]) -> TriangleBvh {
         let centroids: Vec<DVec3> = faces
             .iter()
             .map(|f| {
@@ -54,58 +107,65 @@ impl TriangleBvh {
             })
             .collect();
         let mut order: Vec<u32> = (0..faces.len() as u32).collect();
-        let mut nodes = Vec::with_capacity(2 * faces.len() / LEAF_SIZE + 1);
+        let mut nodes = Vec::new();
         if !faces.is_empty() {
+            nodes.reserve_exact(node_count(faces.len()));
             build(&mut nodes, &mut order, &centroids, 0, faces.len());
         }
         let mut bvh = TriangleBvh {
             nodes,
             order,
-            faces,
-            positions,
+            n_vertices: positions.len(),
         };
-        bvh.refit_boxes();
+        bvh.refit(faces, positions);
         bvh
     }
 
-    /// Move the vertices to `positions` (same count and faces as at build) and refit every box.
-    pub fn refit(&mut self, positions: &[DVec3]) {
+    /// Refit every box to the vertices at `positions` (same faces and vertex count as at build).
+    pub fn refit(&mut self, faces: &[[u32; 3]], positions: &[DVec3]) {
         assert_eq!(
             positions.len(),
-            self.positions.len(),
+            self.n_vertices,
             "refit with a different vertex count"
         );
-        self.positions.copy_from_slice(positions);
-        self.refit_boxes();
-    }
-
-    fn refit_boxes(&mut self) {
+        assert_eq!(faces.len(), self.order.len(), "refit with other faces");
         // Children are always created after their parent, so a reverse sweep is bottom-up.
         for ni in (0..self.nodes.len()).rev() {
             let nd = self.nodes[ni];
             let (lo, hi) = if nd.count > 0 {
                 let mut lo = DVec3::splat(f64::INFINITY);
                 let mut hi = DVec3::splat(f64::NEG_INFINITY);
-                for &f in &self.order[nd.start as usize..(nd.start + nd.count) as usize] {
-                    for &v in &self.faces[f as usize] {
-                        let p = self.positions[v as usize];
+                let range = nd.start_or_right as usize..(nd.start_or_right + nd.count) as usize;
+                for &f in &self.order[range] {
+                    for &v in &faces[f as usize] {
+                        let p = positions[v as usize];
                         lo = lo.min(p);
                         hi = hi.max(p);
                     }
                 }
-                (lo, hi)
+                (lo.to_array().map(f32_down), hi.to_array().map(f32_up))
             } else {
-                let (l, r) = (self.nodes[nd.left as usize], self.nodes[nd.right as usize]);
-                (l.lo.min(r.lo), l.hi.max(r.hi))
+                let (l, r) = (self.nodes[ni + 1], self.nodes[nd.start_or_right as usize]);
+                (
+                    std::array::from_fn(|k| l.lo[k].min(r.lo[k])),
+                    std::array::from_fn(|k| l.hi[k].max(r.hi[k])),
+                )
             };
             self.nodes[ni].lo = lo;
             self.nodes[ni].hi = hi;
         }
     }
 
-    /// Whether the closed segment `a`–`b` crosses any face that does not contain vertex `skip`
-    /// (pass `u32::MAX` to test all faces).
-    pub fn segment_hits(&self, a: DVec3, b: DVec3, skip: u32) -> bool {
+    /// Whether the closed segment `a`–`b` crosses any of `faces` (at `positions`) that does not
+    /// contain vertex `skip` (pass `u32::MAX` to test all faces).
+    pub fn segment_hits(
+        &self,
+        faces: &[[u32; 3]],
+        positions: &[DVec3],
+        a: DVec3,
+        b: DVec3,
+        skip: u32,
+    ) -> bool {
         if self.nodes.is_empty() {
             return false;
         }
@@ -113,7 +173,7 @@ impl TriangleBvh {
         let inv = DVec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
         let hits_box = |ni: u32| {
             let nd = &self.nodes[ni as usize];
-            segment_box(a, inv, nd.lo, nd.hi)
+            segment_box(a, inv, nd.lo(), nd.hi())
         };
         if !hits_box(0) {
             return false;
@@ -127,30 +187,32 @@ impl TriangleBvh {
         loop {
             let nd = &self.nodes[ni as usize];
             if nd.count > 0 {
-                for &f in &self.order[nd.start as usize..(nd.start + nd.count) as usize] {
-                    let tri = self.faces[f as usize];
+                let range = nd.start_or_right as usize..(nd.start_or_right + nd.count) as usize;
+                for &f in &self.order[range] {
+                    let tri = faces[f as usize];
                     if tri.contains(&skip) {
                         continue;
                     }
-                    let [p, q, r] = tri.map(|v| self.positions[v as usize]);
+                    let [p, q, r] = tri.map(|v| positions[v as usize]);
                     if segment_triangle(a, d, p, q, r) {
                         return true;
                     }
                 }
             } else {
-                match (hits_box(nd.left), hits_box(nd.right)) {
+                let (left, right) = (ni + 1, nd.start_or_right);
+                match (hits_box(left), hits_box(right)) {
                     (true, true) => {
-                        stack[top] = nd.right;
+                        stack[top] = right;
                         top += 1;
-                        ni = nd.left;
+                        ni = left;
                         continue;
                     }
                     (true, false) => {
-                        ni = nd.left;
+                        ni = left;
                         continue;
                     }
                     (false, true) => {
-                        ni = nd.right;
+                        ni = right;
                         continue;
                     }
                     (false, false) => {}
@@ -163,14 +225,6 @@ impl TriangleBvh {
             ni = stack[top];
         }
     }
-
-    /// Test many segments in parallel; results in input order.
-    pub fn segments_hit(&self, segments: &[(DVec3, DVec3, u32)]) -> Vec<bool> {
-        segments
-            .par_iter()
-            .map(|&(a, b, s)| self.segment_hits(a, b, s))
-            .collect()
-    }
 }
 
 fn build(
@@ -182,12 +236,10 @@ fn build(
 ) -> u32 {
     let idx = nodes.len() as u32;
     nodes.push(Node {
-        lo: DVec3::ZERO,
-        hi: DVec3::ZERO,
-        start: start as u32,
+        lo: [0.0; 3],
+        hi: [0.0; 3],
+        start_or_right: start as u32,
         count: 0,
-        left: 0,
-        right: 0,
     });
     let count = end - start;
     if count <= LEAF_SIZE {
@@ -215,9 +267,9 @@ fn build(
             .then(x.cmp(&y))
     });
     let l = build(nodes, order, cent, start, start + mid);
+    debug_assert_eq!(l, idx + 1, "the left child follows its parent");
     let r = build(nodes, order, cent, start + mid, end);
-    nodes[idx as usize].left = l;
-    nodes[idx as usize].right = r;
+    nodes[idx as usize].start_or_right = r;
     idx
 }
 
@@ -280,6 +332,7 @@ fn segment_triangle(a: DVec3, d: DVec3, p: DVec3, q: DVec3, r: DVec3) -> bool {
 mod tests {
     use super::*;
     use crate::fixtures::{icosphere, torus};
+    use crate::mesh::Mesh;
 
     /// Brute force over all faces.
     fn brute(mesh: &Mesh, a: DVec3, b: DVec3, skip: u32) -> bool {
@@ -294,9 +347,67 @@ mod tests {
     }
 
     #[test]
+    fn single_precision_bounds_round_outward_and_tightly() {
+        let mut x = 0.1f64;
+        for i in 0..2000 {
+            // Values of every magnitude and sign, most not representable in f32.
+            x = (x * 7.31 + 0.577).fract()
+                * 10f64.powi(i % 9 - 3)
+                * if i % 2 == 0 { 1.0 } else { -1.0 };
+            let (lo, hi) = (f32_down(x), f32_up(x));
+            assert!((lo as f64) <= x && x <= hi as f64, "{x}");
+            assert!(
+                (lo.next_up() as f64) > x || lo as f64 == x,
+                "{x}: not the largest below"
+            );
+            assert!(
+                (hi.next_down() as f64) < x || hi as f64 == x,
+                "{x}: not the smallest above"
+            );
+            assert_eq!(lo == hi, x as f32 as f64 == x, "{x}");
+        }
+    }
+
+    #[test]
+    fn next_up_steps_one_representable_value() {
+        for y in [
+            0.0f32,
+            -0.0,
+            1.0,
+            -1.0,
+            1e-40,
+            -1e-40,
+            3.0e38,
+            -f32::MAX,
+            f32::MAX,
+        ] {
+            let u = f32_next_up(y);
+            assert!(u > y, "{y}");
+            // Nothing lies strictly between (the midpoint in f64 rounds to one of the two).
+            let mid = (y as f64 + u as f64) / 2.0;
+            assert!(mid as f32 == y || mid as f32 == u, "{y}");
+        }
+        assert_eq!(f32_next_up(f32::MAX), f32::INFINITY);
+        assert_eq!(f32_next_up(-f32::from_bits(1)), -0.0);
+        // Beyond the f32 range the bounds are infinite, still conservative.
+        assert_eq!(f32_down(-1e300), f32::NEG_INFINITY);
+        assert_eq!(f32_up(1e300), f32::INFINITY);
+    }
+
+    #[test]
+    fn node_count_matches_the_built_tree() {
+        for nf in [1usize, 7, 8, 9, 17, 100, 1000, 4097] {
+            let mesh = torus(10.0, 3.0, nf.max(3), 3, DVec3::ZERO);
+            let bvh = TriangleBvh::new(&mesh.faces()[..nf.min(mesh.n_faces())], mesh.positions());
+            assert_eq!(bvh.nodes.len(), node_count(nf.min(mesh.n_faces())));
+            assert_eq!(bvh.nodes.capacity(), bvh.nodes.len());
+        }
+    }
+
+    #[test]
     fn bvh_agrees_with_brute_force_before_and_after_refit() {
         let mut mesh = torus(10.0, 3.0, 24, 12, DVec3::new(1.0, 2.0, 3.0));
-        let mut bvh = TriangleBvh::new(&mesh);
+        let mut bvh = TriangleBvh::new(mesh.faces(), mesh.positions());
         let segs: Vec<(DVec3, DVec3)> = (0..400)
             .map(|i| {
                 let t = i as f64;
@@ -313,7 +424,10 @@ mod tests {
         for &(a, b) in &segs {
             let want = brute(&mesh, a, b, u32::MAX);
             hits += want as usize;
-            assert_eq!(bvh.segment_hits(a, b, u32::MAX), want);
+            assert_eq!(
+                bvh.segment_hits(mesh.faces(), mesh.positions(), a, b, u32::MAX),
+                want
+            );
         }
         assert!(hits > 20 && hits < 380, "{hits}");
         // Deform (non-rigidly) and refit.
@@ -323,10 +437,10 @@ mod tests {
             .map(|p| DVec3::new(p.x * 1.4, p.y * 0.8, p.z * 2.0 + 0.1 * p.x))
             .collect();
         mesh.set_positions(moved.clone()).unwrap();
-        bvh.refit(&moved);
+        bvh.refit(mesh.faces(), &moved);
         for &(a, b) in &segs {
             assert_eq!(
-                bvh.segment_hits(a, b, u32::MAX),
+                bvh.segment_hits(mesh.faces(), &moved, a, b, u32::MAX),
                 brute(&mesh, a, b, u32::MAX)
             );
         }
@@ -335,16 +449,18 @@ mod tests {
     #[test]
     fn normal_segments_of_a_sphere_miss_and_cross_the_hole_of_a_torus() {
         let s = icosphere(3, 5.0, DVec3::ZERO);
-        let bvh = TriangleBvh::new(&s);
+        let bvh = TriangleBvh::new(s.faces(), s.positions());
         let n = s.vertex_normals();
+        let hits = |a, b, i| bvh.segment_hits(s.faces(), s.positions(), a, b, i);
         for (i, (p, nn)) in s.positions().iter().zip(&n).enumerate() {
             // Outward segments never cross a convex surface; inward ones reach the far side.
-            assert!(!bvh.segment_hits(*p + *nn * 0.1, *p + *nn * 4.0, i as u32));
-            assert!(bvh.segment_hits(*p - *nn * 0.1, *p - *nn * 11.0, i as u32));
+            assert!(!hits(*p + *nn * 0.1, *p + *nn * 4.0, i as u32));
+            assert!(hits(*p - *nn * 0.1, *p - *nn * 11.0, i as u32));
         }
         // Torus: an outward normal on the inner equator points across the hole.
         let t = torus(10.0, 3.0, 32, 16, DVec3::ZERO);
-        let bvh = TriangleBvh::new(&t);
+        let bvh = TriangleBvh::new(t.faces(), t.positions());
+        let hits = |a, b, i| bvh.segment_hits(t.faces(), t.positions(), a, b, i);
         let tn = t.vertex_normals();
         let inner = (0..t.n_vertices())
             .min_by(|&a, &b| {
@@ -355,7 +471,7 @@ mod tests {
             })
             .unwrap();
         let (p, nn) = (t.positions()[inner], tn[inner]);
-        assert!(!bvh.segment_hits(p + nn * 0.1, p + nn * 5.0, inner as u32));
-        assert!(bvh.segment_hits(p + nn * 0.1, p + nn * 15.0, inner as u32));
+        assert!(!hits(p + nn * 0.1, p + nn * 5.0, inner as u32));
+        assert!(hits(p + nn * 0.1, p + nn * 15.0, inner as u32));
     }
 }

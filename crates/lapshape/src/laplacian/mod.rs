@@ -29,8 +29,12 @@ impl Laplacian {
     /// treated as 1). An isolated vertex (no neighbours) gets the row δᵢ = vᵢ − vᵢ = 0, i.e. an all
     /// zero row, so it contributes nothing to the smoothness term.
     pub fn uniform(mesh: &Mesh, rings: usize) -> Laplacian {
-        let topo = mesh.topology();
-        let n = mesh.n_vertices();
+        Laplacian::uniform_with(mesh.topology(), rings)
+    }
+
+    /// [`Laplacian::uniform`] of the connectivity `topo` (weights depend on it alone).
+    pub fn uniform_with(topo: &crate::mesh::topology::Topology, rings: usize) -> Laplacian {
+        let n = topo.n_vertices();
         let ring_csr;
         let row_of = |i: usize, csr: Option<&crate::mesh::topology::Csr>| -> Vec<u32> {
             match csr {

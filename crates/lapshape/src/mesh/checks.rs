@@ -21,7 +21,7 @@ use glam::DVec3;
 use serde::Serialize;
 
 use super::moments::signed_volume;
-use super::Mesh;
+use super::{Mesh, Topology};
 use crate::error::{Error, Result};
 
 /// Relative threshold for a degenerate face: area < `DEGENERATE_AREA_REL` · (mean edge length)².
@@ -111,8 +111,7 @@ fn has_repeated_index(f: &[u32; 3]) -> bool {
 }
 
 /// Whether vertex `v` is non-manifold: its incident faces do not form one fan.
-fn vertex_is_non_manifold(mesh: &Mesh, v: u32) -> bool {
-    let topo = mesh.topology();
+fn vertex_is_non_manifold(mesh: &Mesh, topo: &Topology, v: u32) -> bool {
     let vf = topo.vertex_faces(v as usize);
     if vf.is_empty() {
         return false;
@@ -149,7 +148,12 @@ fn vertex_is_non_manifold(mesh: &Mesh, v: u32) -> bool {
 /// Analyse `mesh`: topology, orientation, genus, volume, degeneracies. See the module
 /// documentation for the definitions.
 pub fn analyze(mesh: &Mesh) -> MeshReport {
-    let topo = mesh.topology();
+    analyze_with(mesh, mesh.topology())
+}
+
+/// [`analyze`] with the connectivity `topo` of `mesh`'s faces given (built by the caller, e.g.
+/// so that it is not cached in the mesh).
+pub fn analyze_with(mesh: &Mesh, topo: &Topology) -> MeshReport {
     let faces = mesh.faces();
     let nv = mesh.n_vertices();
     let nf = mesh.n_faces();
@@ -186,10 +190,10 @@ pub fn analyze(mesh: &Mesh) -> MeshReport {
     }
 
     let non_manifold_vertices = (0..nv as u32)
-        .filter(|&v| referenced[v as usize] && vertex_is_non_manifold(mesh, v))
+        .filter(|&v| referenced[v as usize] && vertex_is_non_manifold(mesh, topo, v))
         .count();
 
-    let orientable = check_orientable(mesh);
+    let orientable = check_orientable(mesh, topo);
 
     // Components by vertex connectivity through faces.
     let mut uf = UnionFind::new(nv);
@@ -244,7 +248,7 @@ pub fn analyze(mesh: &Mesh) -> MeshReport {
     let genus = component_genus.as_ref().map(|g| g.iter().sum());
 
     // Degenerate faces.
-    let lengths = mesh.edge_lengths();
+    let lengths = topo.edge_lengths(mesh.positions());
     let mean_len = if lengths.is_empty() {
         0.0
     } else {
@@ -286,8 +290,7 @@ pub fn analyze(mesh: &Mesh) -> MeshReport {
 
 /// Whether the faces can be given orientations (keep or reverse each) such that every edge with
 /// exactly two faces is traversed in opposite directions: a two-colouring of the face graph.
-fn check_orientable(mesh: &Mesh) -> bool {
-    let topo = mesh.topology();
+fn check_orientable(mesh: &Mesh, topo: &Topology) -> bool {
     let faces = mesh.faces();
     let nf = faces.len();
     // Per face, its neighbours across 2-face edges with a flag "same direction" (needs a flip).
@@ -355,7 +358,19 @@ pub fn require_closed_manifold(mesh: &Mesh, what: &str) -> Result<MeshReport> {
     if mesh.n_faces() == 0 {
         return Err(Error::invalid_mesh(format!("{what} has no faces")));
     }
-    let r = analyze(mesh);
+    require_closed_manifold_with(mesh, mesh.topology(), what)
+}
+
+/// [`require_closed_manifold`] with the connectivity `topo` of `mesh`'s faces given.
+pub fn require_closed_manifold_with(
+    mesh: &Mesh,
+    topo: &Topology,
+    what: &str,
+) -> Result<MeshReport> {
+    if mesh.n_faces() == 0 {
+        return Err(Error::invalid_mesh(format!("{what} has no faces")));
+    }
+    let r = analyze_with(mesh, topo);
     let mut problems: Vec<String> = Vec::new();
     if r.boundary_edges > 0 {
         problems.push(format!(

@@ -69,6 +69,11 @@ impl Mesh {
         })
     }
 
+    /// The vertex positions, giving up the mesh.
+    pub fn into_positions(self) -> Vec<DVec3> {
+        self.positions
+    }
+
     /// Number of vertices, #V.
     pub fn n_vertices(&self) -> usize {
         self.positions.len()
@@ -111,6 +116,11 @@ impl Mesh {
     pub fn topology(&self) -> &Topology {
         self.topology
             .get_or_init(|| Topology::new(self.positions.len(), &self.faces))
+    }
+
+    /// The connectivity if it was built already ([`Mesh::topology`] builds and caches it).
+    pub fn topology_if_built(&self) -> Option<&Topology> {
+        self.topology.get()
     }
 
     /// The three corner positions of face `f`.
@@ -158,13 +168,7 @@ impl Mesh {
     /// Area-weighted unit vertex normals, #V: the normalised sum of the unnormalised normals of the
     /// incident faces. A vertex whose incident faces cancel (or that has none) gets the zero vector.
     pub fn vertex_normals(&self) -> Vec<DVec3> {
-        let mut acc = vec![DVec3::ZERO; self.positions.len()];
-        for (f, n) in self.faces.iter().zip(self.face_area_vectors()) {
-            for &v in f {
-                acc[v as usize] += n;
-            }
-        }
-        acc.into_iter().map(|n| n.normalize_or_zero()).collect()
+        vertex_normals_of(&self.faces, &self.positions)
     }
 
     /// Axis-aligned bounding box (min, max); `None` for an empty mesh.
@@ -179,10 +183,20 @@ impl Mesh {
 
     /// Euclidean length of every edge of [`Topology::edges`], in that order.
     pub fn edge_lengths(&self) -> Vec<f64> {
-        self.topology()
-            .edges()
-            .iter()
-            .map(|&[a, b]| (self.positions[a as usize] - self.positions[b as usize]).length())
-            .collect()
+        self.topology().edge_lengths(&self.positions)
     }
+}
+
+/// [`Mesh::vertex_normals`] of the triangles `faces` at `positions` (indices in range), without
+/// building a mesh: the normalised sum of the area vectors of each vertex's faces, in face order.
+pub fn vertex_normals_of(faces: &[[u32; 3]], positions: &[DVec3]) -> Vec<DVec3> {
+    let mut acc = vec![DVec3::ZERO; positions.len()];
+    for f in faces {
+        let [a, b, c] = f.map(|v| positions[v as usize]);
+        let n = (b - a).cross(c - a);
+        for &v in f {
+            acc[v as usize] += n;
+        }
+    }
+    acc.into_iter().map(|n| n.normalize_or_zero()).collect()
 }

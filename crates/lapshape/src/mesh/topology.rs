@@ -110,6 +110,19 @@ impl Topology {
         self.n_vertices
     }
 
+    /// The 1-ring neighbours of every vertex as rows ([`Topology::neighbors`] is row i).
+    pub fn neighbor_rows(&self) -> &Csr {
+        &self.neighbors
+    }
+
+    /// Euclidean length of every edge of [`Topology::edges`] at `positions`, in that order.
+    pub fn edge_lengths(&self, positions: &[glam::DVec3]) -> Vec<f64> {
+        self.edges
+            .iter()
+            .map(|&[a, b]| (positions[a as usize] - positions[b as usize]).length())
+            .collect()
+    }
+
     /// Unique undirected edges `[a, b]`, `a < b`, sorted. #E.
     pub fn edges(&self) -> &[[u32; 2]] {
         &self.edges

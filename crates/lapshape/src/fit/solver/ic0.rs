@@ -2,9 +2,11 @@
 //! the pattern of LᵀL: the preconditioner of the matrix-free solver (module `matrix_free`).
 //!
 //! Only the lower triangle of the pattern is stored (vertex pairs at most two rings apart, the
-//! diagonal last in each row), with LᵀL's values — which never change — and the factor's values
-//! in the same pattern, both in single precision (the factor only preconditions; the arithmetic is
-//! double): 12 bytes per stored entry, about 120 bytes per vertex for the 1-ring Laplacian. The factor LₙLₙᵀ ≈ M keeps only the entries of the pattern (no fill), so factoring
+//! diagonal last in each row), with the factor's values in single precision (the factor only
+//! preconditions; the arithmetic is double): 8 bytes per stored entry, about 80 bytes per vertex
+//! for the 1-ring Laplacian. LᵀL's values are recomputed from the neighbour lists row by row at
+//! each factorization instead of stored (they cost as much as the factorization's own loop).
+//! The factor LₙLₙᵀ ≈ M keeps only the entries of the pattern (no fill), so factoring
 //! costs O(Σ row²) and applying it two sparse triangular sweeps; it is recomputed whenever α or the
 //! constrained set changed. M is not an M-matrix (LᵀL has positive entries between vertices two
 //! rings apart), so IC(0) can meet a non-positive pivot; then the diagonal is scaled by 1 + σ
@@ -29,8 +31,6 @@ pub(super) struct Ic0 {
     /// Row i of the lower pattern: `cols[offsets[i]..offsets[i + 1]]`, ascending, ending with i.
     offsets: Vec<u32>,
     cols: Vec<u32>,
-    /// (LᵀL)ᵢₖ in the pattern (single precision).
-    ltl: Vec<f32>,
     /// Factor values in the pattern (single precision; valid when `made_for` is set).
     fac: Vec<f32>,
     /// α and the diagonal S the factor was made for.
@@ -39,74 +39,96 @@ pub(super) struct Ic0 {
     shift: f64,
 }
 
+/// The uniform Laplacian the factor belongs to: neighbour lists `neighbors(i)` (a symmetric
+/// relation), diagonal `diag` and off-diagonal weights −`w`.
+pub(super) struct Operator<'a, F: Fn(usize) -> &'a [u32]> {
+    pub neighbors: F,
+    pub diag: &'a [f64],
+    pub w: &'a [f64],
+}
+
+/// Work space of [`ltl_row`]: one accumulator and one mark per vertex.
+struct RowScratch {
+    acc: Vec<f64>,
+    mark: Vec<u32>,
+    touched: Vec<u32>,
+}
+
+impl RowScratch {
+    fn new(n: usize) -> RowScratch {
+        RowScratch {
+            acc: vec![0.0; n],
+            mark: vec![u32::MAX; n],
+            touched: Vec::new(),
+        }
+    }
+}
+
+/// Row i of the lower triangle of LᵀL: its columns k ≤ i, ascending, in `sc.touched`, the values
+/// in `sc.acc[k]`. (LᵀL)_ik = Σ_j L_ji L_jk over j in the closed neighbourhoods of both i and k.
+fn ltl_row<'a, F: Fn(usize) -> &'a [u32]>(op: &Operator<'a, F>, i: usize, sc: &mut RowScratch) {
+    // L_ji for j in the closed neighbourhood of i.
+    let l = |j: usize, i: usize| if j == i { op.diag[i] } else { -op.w[j] };
+    sc.touched.clear();
+    let closed_i = std::iter::once(i as u32).chain((op.neighbors)(i).iter().copied());
+    for j in closed_i {
+        let j = j as usize;
+        let lji = l(j, i);
+        let closed_j = std::iter::once(j as u32).chain((op.neighbors)(j).iter().copied());
+        for k in closed_j {
+            if k as usize > i {
+                continue;
+            }
+            let ljk = l(j, k as usize);
+            if sc.mark[k as usize] != i as u32 {
+                sc.mark[k as usize] = i as u32;
+                sc.acc[k as usize] = 0.0;
+                sc.touched.push(k);
+            }
+            sc.acc[k as usize] += lji * ljk;
+        }
+    }
+    if sc.mark[i] != i as u32 {
+        // A vertex without neighbours: keep its diagonal entry (0 in LᵀL).
+        sc.mark[i] = i as u32;
+        sc.acc[i] = 0.0;
+        sc.touched.push(i as u32);
+    }
+    sc.touched.sort_unstable();
+}
+
 impl Ic0 {
-    /// The lower pattern and values of LᵀL for the uniform Laplacian with neighbour lists
-    /// `neighbors(i)` (symmetric relation), diagonal `diag` and off-diagonal weights −`w`.
-    pub fn new<'a>(
-        n: usize,
-        neighbors: impl Fn(usize) -> &'a [u32],
-        diag: &[f64],
-        w: &[f64],
-    ) -> Ic0 {
-        // L_ji for j in the closed neighbourhood of i.
-        let l = |j: usize, i: usize| if j == i { diag[i] } else { -w[j] };
+    /// The lower pattern of LᵀL for the uniform Laplacian `op`.
+    pub fn new<'a, F: Fn(usize) -> &'a [u32]>(n: usize, op: &Operator<'a, F>) -> Ic0 {
         let mut offsets = Vec::with_capacity(n + 1);
         let mut cols: Vec<u32> = Vec::new();
-        let mut ltl: Vec<f32> = Vec::new();
-        let mut acc = vec![0.0f64; n];
-        let mut mark = vec![u32::MAX; n];
-        let mut touched: Vec<u32> = Vec::new();
+        let mut sc = RowScratch::new(n);
         offsets.push(0u32);
         for i in 0..n {
-            touched.clear();
-            // (LᵀL)_ik = Σ_j L_ji L_jk over j in the closed neighbourhoods of both i and k.
-            let closed_i = std::iter::once(i as u32).chain(neighbors(i).iter().copied());
-            for j in closed_i {
-                let j = j as usize;
-                let lji = l(j, i);
-                let closed_j = std::iter::once(j as u32).chain(neighbors(j).iter().copied());
-                for k in closed_j {
-                    if k as usize > i {
-                        continue;
-                    }
-                    let ljk = l(j, k as usize);
-                    if mark[k as usize] != i as u32 {
-                        mark[k as usize] = i as u32;
-                        acc[k as usize] = 0.0;
-                        touched.push(k);
-                    }
-                    acc[k as usize] += lji * ljk;
-                }
-            }
-            if mark[i] != i as u32 {
-                // A vertex without neighbours: keep its diagonal entry (0 in LᵀL).
-                acc[i] = 0.0;
-                touched.push(i as u32);
-            }
-            touched.sort_unstable();
-            for &k in &touched {
-                cols.push(k);
-                ltl.push(acc[k as usize] as f32);
-            }
+            ltl_row(op, i, &mut sc);
+            cols.extend_from_slice(&sc.touched);
             offsets.push(cols.len() as u32);
         }
         cols.shrink_to_fit();
-        ltl.shrink_to_fit();
         let fac = vec![0.0f32; cols.len()];
         Ic0 {
             n,
             offsets,
             cols,
-            ltl,
             fac,
             made_for: None,
             shift: 0.0,
         }
     }
 
-    /// Make sure the factor is that of α and `s`; false if IC(0) failed for every shift tried
-    /// (the caller then preconditions otherwise).
-    pub fn refresh(&mut self, alpha: f64, s: &[f64]) -> bool {
+    /// Make sure the factor is that of α and `s` for the operator `op` it was made from; false if
+    /// IC(0) failed for every shift tried (the caller then preconditions otherwise).
+    pub fn refresh<'a, F: Fn(usize) -> &'a [u32]>(
+        &mut self,
+        op: &Operator<'a, F>,
+        alpha: f64,
+        s: &[f64],
+    ) -> bool {
         // Refactoring costs about ten CG iterations; keeping the factor of an older constrained
         // set saved no iterations on the C2 phantom and let the solution drift further from the
         // exact one (the relative stop then lands elsewhere), so any change refactors.
@@ -117,8 +139,9 @@ impl Ic0 {
         }
         self.made_for = None;
         let mut shift = self.shift * 0.25;
+        let mut sc = RowScratch::new(self.n);
         loop {
-            if self.factor(alpha * alpha, s, shift) {
+            if self.factor(op, &mut sc, alpha * alpha, s, shift) {
                 self.shift = shift;
                 self.made_for = Some((alpha, s.to_vec()));
                 return true;
@@ -131,15 +154,25 @@ impl Ic0 {
     }
 
     /// IC(0) of α²LᵀL + S + μI with its diagonal scaled by 1 + `shift`; false at a pivot that is
-    /// not positive.
-    fn factor(&mut self, a2: f64, s: &[f64], shift: f64) -> bool {
+    /// not positive. LᵀL's entries are recomputed row by row (not stored) and rounded to single
+    /// precision, as the factor's are.
+    fn factor<'a, F: Fn(usize) -> &'a [u32]>(
+        &mut self,
+        op: &Operator<'a, F>,
+        sc: &mut RowScratch,
+        a2: f64,
+        s: &[f64],
+        shift: f64,
+    ) -> bool {
         for i in 0..self.n {
             let (start, end) = (self.offsets[i] as usize, self.offsets[i + 1] as usize);
             let last = end - 1;
+            ltl_row(op, i, sc);
+            let ltl = |k: u32| f64::from(sc.acc[k as usize] as f32);
             for p in start..last {
                 let k = self.cols[p] as usize;
                 // v = a_ik − Σ_{j<k} L_ij L_kj over j in both rows.
-                let mut v = a2 * f64::from(self.ltl[p]);
+                let mut v = a2 * ltl(k as u32);
                 let (ks, ke) = (self.offsets[k] as usize, self.offsets[k + 1] as usize - 1);
                 let (mut a, mut b) = (start, ks);
                 while a < p && b < ke {
@@ -156,7 +189,7 @@ impl Ic0 {
                 }
                 self.fac[p] = (v / f64::from(self.fac[ke])) as f32;
             }
-            let a_ii = (a2 * f64::from(self.ltl[last]) + s[i] + TIKHONOV_MU) * (1.0 + shift);
+            let a_ii = (a2 * ltl(i as u32) + s[i] + TIKHONOV_MU) * (1.0 + shift);
             let d = a_ii
                 - self.fac[start..last]
                     .iter()
@@ -207,10 +240,15 @@ mod tests {
         let nb: Vec<Vec<u32>> = (0..n).map(|i| lap.row(i).0[1..].to_vec()).collect();
         let diag: Vec<f64> = (0..n).map(|i| lap.row(i).1[0]).collect();
         let w: Vec<f64> = (0..n).map(|i| -lap.row(i).1[1]).collect();
-        let mut ic = Ic0::new(n, |i| nb[i].as_slice(), &diag, &w);
+        let op = Operator {
+            neighbors: |i: usize| nb[i].as_slice(),
+            diag: &diag,
+            w: &w,
+        };
+        let mut ic = Ic0::new(n, &op);
         let s: Vec<f64> = (0..n).map(|i| if i % 4 == 0 { 0.0 } else { 1.0 }).collect();
         let alpha = 3.0;
-        assert!(ic.refresh(alpha, &s));
+        assert!(ic.refresh(&op, alpha, &s));
         // Dense M = α²LᵀL + S + μI.
         let mut l = vec![vec![0.0; n]; n];
         for i in 0..n {

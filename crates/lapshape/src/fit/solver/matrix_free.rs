@@ -35,14 +35,13 @@ use rayon::prelude::*;
 use crate::error::{Error, ErrorKind, Result};
 use crate::laplacian::Laplacian;
 
-use super::ic0::Ic0;
+use super::ic0::{Ic0, Operator};
 use super::{SolverStats, TIKHONOV_MU};
 
 /// Vertices per chunk of the parallel passes and of the ordered reductions.
 const CHUNK: usize = 2048;
 
-/// The uniform Laplacian as neighbour lists and per-vertex weights, the preconditioner, and the
-/// last solve (for the start of a re-solve).
+/// The uniform Laplacian as neighbour lists and per-vertex weights, and the preconditioner.
 pub(super) struct MatrixFree {
     n: usize,
     /// Row i's neighbours are `cols[offsets[i]..offsets[i + 1]]`.
@@ -56,24 +55,7 @@ pub(super) struct MatrixFree {
     ltl_diag: Vec<f64>,
     /// The IC(0) preconditioner (`None`: Jacobi).
     ic: Option<Ic0>,
-    /// A fingerprint of the last solve's current positions and its solution. A re-solve from the
-    /// same positions (the fold check's, with some constraints dropped) starts from that
-    /// solution, which is off only near the change.
-    last: Option<(u64, Vec<DVec3>)>,
     stats: SolverStats,
-}
-
-/// A fingerprint of the bits of `v` (FNV-1a). Only chooses a CG start, which is used only if its
-/// residual is smaller, so a collision cannot change correctness.
-fn fingerprint(v: &[DVec3]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for p in v {
-        for c in p.to_array() {
-            h ^= c.to_bits();
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
-    }
-    h
 }
 
 /// The preconditioner of the matrix-free solver.
@@ -148,7 +130,6 @@ impl MatrixFree {
             w,
             ltl_diag: Vec::new(),
             ic: None,
-            last: None,
             stats: SolverStats::default(),
         };
         for i in 0..n {
@@ -168,8 +149,13 @@ impl MatrixFree {
             })
             .collect();
         if pre == Preconditioner::Ic0 {
-            let ic = Ic0::new(n, |i| mf.neighbors(i), &mf.diag, &mf.w);
-            mf.ic = Some(ic);
+            let (offsets, cols) = (&mf.offsets, &mf.cols);
+            let op = Operator {
+                neighbors: |i: usize| &cols[offsets[i] as usize..offsets[i + 1] as usize],
+                diag: &mf.diag,
+                w: &mf.w,
+            };
+            mf.ic = Some(Ic0::new(n, &op));
         }
         Ok(mf)
     }
@@ -188,28 +174,21 @@ impl MatrixFree {
         self.stats
     }
 
-    /// One solve of the fit: [`MatrixFree::solve`] from the current positions `v_cur`, started
-    /// at the last solution when the last solve was from the same positions; counted in
-    /// [`MatrixFree::stats`].
+    /// One solve of the fit: [`MatrixFree::solve`] from the current positions `v_cur` (started at
+    /// `guess` when that is closer), counted in [`MatrixFree::stats`].
     pub fn solve_system(
         &mut self,
         alpha: f64,
         s: &[f64],
-        b: &[DVec3],
+        b: Vec<DVec3>,
         v_cur: &[DVec3],
+        guess: Option<&[DVec3]>,
         stop: Stop,
     ) -> Vec<DVec3> {
-        let key = fingerprint(v_cur);
-        let last = self.last.take();
-        let guess = match &last {
-            Some((k, x)) if *k == key => Some(x.as_slice()),
-            _ => None,
-        };
         let out = self.solve(alpha, s, b, v_cur, guess, stop);
         self.stats.pcg_solves += 1;
         self.stats.pcg_iterations += out.iterations;
         self.stats.cg_unconverged += usize::from(!out.converged);
-        self.last = Some((key, out.x.clone()));
         out.x
     }
 
@@ -286,7 +265,7 @@ impl MatrixFree {
         &mut self,
         alpha: f64,
         s: &[f64],
-        b: &[DVec3],
+        b: Vec<DVec3>,
         x0: &[DVec3],
         guess: Option<&[DVec3]>,
         stop: Stop,
@@ -298,34 +277,51 @@ impl MatrixFree {
         } = stop;
         let n = self.n;
         let a2 = alpha * alpha;
-        let ic = self.ic.as_mut().is_some_and(|f| f.refresh(alpha, s));
+        let (offsets, cols) = (&self.offsets, &self.cols);
+        let op = Operator {
+            neighbors: |i: usize| &cols[offsets[i] as usize..offsets[i + 1] as usize],
+            diag: &self.diag,
+            w: &self.w,
+        };
+        let ic = self.ic.as_mut().is_some_and(|f| f.refresh(&op, alpha, s));
+        // Five vectors in all (peak memory): x, r (in b's storage), q = M·p, z = P⁻¹r (also the
+        // scratch of M·p, dead while it runs) and p (the scratch of the start's products).
         let mut x = x0.to_vec();
-        let mut t = vec![DVec3::ZERO; n];
         let mut q = vec![DVec3::ZERO; n];
-        self.matvec(a2, s, &x, &mut t, &mut q);
-        let mut r: Vec<DVec3> = b.iter().zip(&q).map(|(b, q)| *b - *q).collect();
+        let mut z = vec![DVec3::ZERO; n];
+        let mut p = vec![DVec3::ZERO; n];
+        self.matvec(a2, s, &x, &mut p, &mut q);
+        let guess = guess.filter(|g| g.len() == n);
+        if let Some(g) = guess {
+            // The guess's residual, in z.
+            self.matvec(a2, s, g, &mut p, &mut z);
+            for (zi, bi) in z.iter_mut().zip(&b) {
+                *zi = *bi - *zi;
+            }
+        }
+        let mut r = b;
+        for (ri, qi) in r.iter_mut().zip(&q) {
+            *ri -= *qi;
+        }
         let mut rr = dot(&r, &r);
         // The stop is relative to the residual at `x0` (the current positions) wherever CG starts.
         let limit = (rr * relative * relative).max(DVec3::splat(tolerance * tolerance * n as f64));
-        if let Some(g) = guess.filter(|g| g.len() == n) {
-            self.matvec(a2, s, g, &mut t, &mut q);
-            let rg: Vec<DVec3> = b.iter().zip(&q).map(|(b, q)| *b - *q).collect();
-            let rrg = dot(&rg, &rg);
+        if let Some(g) = guess {
+            let rrg = dot(&z, &z);
             if rrg.element_sum() < rr.element_sum() {
                 x.copy_from_slice(g);
-                r = rg;
+                std::mem::swap(&mut r, &mut z);
                 rr = rrg;
             }
         }
-        let mut z = vec![DVec3::ZERO; n];
         self.precondition(ic, a2, s, &r, &mut z);
-        let mut p = z.clone();
+        p.copy_from_slice(&z);
         let mut rz = dot(&r, &z);
         let mut it = 0;
         let done = |rr: DVec3| rr.cmple(limit).all();
         while !done(rr) && it < max_iterations {
             it += 1;
-            self.matvec(a2, s, &p, &mut t, &mut q);
+            self.matvec(a2, s, &p, &mut z, &mut q);
             let pq = dot(&p, &q);
             // Columns already converged (or without curvature) take no step.
             let active = rr.cmpgt(limit) & pq.cmpgt(DVec3::ZERO);
