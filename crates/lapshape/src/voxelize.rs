@@ -114,120 +114,183 @@ pub fn voxelize(mesh: &Mesh, dims: [usize; 3], affine: DMat4) -> Result<Volume<u
     let mut out: Volume<u8> = grid
         .zeros()
         .map_err(|e| Error::invalid_image(e.message()))?;
-    let [nx, ny, nz] = dims;
-    if nx == 0 || ny == 0 || nz == 0 || mesh.n_faces() == 0 {
+    let Some(raster) = Raster::new(mesh, dims, affine)? else {
         return Ok(out);
-    }
-    let inv = affine.inverse();
-    let q: Vec<DVec3> = mesh
-        .positions()
-        .iter()
-        .map(|&p| inv.transform_point3(p))
-        .collect();
-    // Fixed-point snapping of the (j, k) projection: scale 2^s with max |coord|·2^s < 2^50.
-    let max_abs = q
-        .iter()
-        .map(|p| p.y.abs().max(p.z.abs()))
-        .fold(0.0f64, f64::max)
-        .max(ny as f64)
-        .max(nz as f64)
-        .max(1.0);
-    if max_abs > 2f64.powi(40) {
-        return Err(Error::invalid_input(format!(
-            "the mesh lies about {max_abs:.3e} voxels from the grid; check that mesh and image \
-             use the same units and frame"
-        )));
-    }
-    let s = (50 - (max_abs.log2().ceil() as i32 + 1)).min(40);
-    let scale = 2f64.powi(s);
-    let snap: Vec<[i64; 2]> = q
-        .iter()
-        .map(|p| [(p.y * scale).round() as i64, (p.z * scale).round() as i64])
-        .collect();
-
-    // Bin faces by the rows k they can touch.
-    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nz];
-    for (fi, f) in mesh.faces().iter().enumerate() {
-        let zs = f.map(|v| q[v as usize].z);
-        let lo = zs.iter().cloned().fold(f64::INFINITY, f64::min).floor();
-        let hi = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max).ceil();
-        if hi < 0.0 || lo > (nz - 1) as f64 {
-            continue;
-        }
-        let k0 = lo.max(0.0) as usize;
-        let k1 = (hi.min((nz - 1) as f64)) as usize;
-        for bin in &mut bins[k0..=k1] {
-            bin.push(fi as u32);
-        }
-    }
-
-    let faces = mesh.faces();
-    let sl = nx * ny;
+    };
+    let [nx, ny, _] = dims;
     out.data_mut()
-        .par_chunks_mut(sl)
+        .par_chunks_mut(nx * ny)
         .enumerate()
-        .for_each(|(k, slab)| {
-            let pk = (k as i64) << s;
-            let mut rows: Vec<Vec<(f64, i32)>> = vec![Vec::new(); ny];
-            for &fi in &bins[k] {
-                let f = faces[fi as usize];
-                let [a, b, c] = f.map(|v| snap[v as usize]);
-                let area = orient(a, b, c);
-                if area == 0 {
-                    continue;
-                }
-                let sign: i128 = if area > 0 { 1 } else { -1 };
-                let ys = f.map(|v| q[v as usize].y);
-                let lo = ys.iter().cloned().fold(f64::INFINITY, f64::min).floor();
-                let hi = ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max).ceil();
-                if hi < 0.0 || lo > (ny - 1) as f64 {
-                    continue;
-                }
-                let j0 = lo.max(0.0) as usize;
-                let j1 = (hi.min((ny - 1) as f64)) as usize;
-                for (j, row) in rows.iter_mut().enumerate().take(j1 + 1).skip(j0) {
-                    let p = [(j as i64) << s, pk];
-                    let w0 = orient(b, c, p);
-                    let w1 = orient(c, a, p);
-                    let w2 = orient(a, b, p);
-                    if sos_sign(w0, b, c) != sign
-                        || sos_sign(w1, c, a) != sign
-                        || sos_sign(w2, a, b) != sign
-                    {
-                        continue;
-                    }
-                    // Barycentric interpolation of i at the row point.
-                    let (w0, w1, w2) = (w0 as f64, w1 as f64, w2 as f64);
-                    let x = (w0 * q[f[0] as usize].x
-                        + w1 * q[f[1] as usize].x
-                        + w2 * q[f[2] as usize].x)
-                        / area as f64;
-                    row.push((x, sign as i32));
-                }
-            }
-            for (j, row) in rows.iter_mut().enumerate() {
-                if row.is_empty() {
-                    continue;
-                }
-                row.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                let line = &mut slab[j * nx..(j + 1) * nx];
-                let mut wind = 0i32;
-                let mut it = row.iter().peekable();
-                for (i, v) in line.iter_mut().enumerate() {
-                    let xi = i as f64;
-                    while let Some(&&(x, sgn)) = it.peek() {
-                        if x < xi {
-                            wind += sgn;
-                            it.next();
-                        } else {
-                            break;
-                        }
-                    }
-                    *v = u8::from(wind != 0);
-                }
-            }
-        });
+        .for_each(|(k, slab)| raster.fill_slab(k, slab));
     Ok(out)
+}
+
+/// [`voxelize`] slab by slab without making the volume: `map(k, slab)` for every slab
+/// k = 0..nz (`slab` holds nx·ny voxels, index i + nx·j, 1 inside), the results in k order.
+/// Memory: one slab per thread instead of the whole grid.
+///
+/// Errors as [`voxelize`].
+pub fn voxelize_map_slabs<T: Send>(
+    mesh: &Mesh,
+    dims: [usize; 3],
+    affine: DMat4,
+    map: impl Fn(usize, &[u8]) -> T + Sync,
+) -> Result<Vec<T>> {
+    check_affine(&affine)?;
+    let [nx, ny, nz] = dims;
+    let sl = nx
+        .checked_mul(ny)
+        .and_then(|sl| sl.checked_mul(nz).map(|_| sl))
+        .ok_or_else(|| Error::invalid_image(format!("grid {dims:?} overflows")))?;
+    let raster = Raster::new(mesh, dims, affine)?;
+    Ok((0..nz)
+        .into_par_iter()
+        .map_init(
+            || vec![0u8; sl],
+            |slab, k| {
+                slab.fill(0);
+                if let Some(r) = &raster {
+                    r.fill_slab(k, slab);
+                }
+                map(k, slab)
+            },
+        )
+        .collect())
+}
+
+/// The mesh prepared for the row casts of [`voxelize`]: vertices in voxel index space, their
+/// snapped (j, k) projections, and the faces binned by the slabs k they can touch.
+struct Raster<'a> {
+    faces: &'a [[u32; 3]],
+    dims: [usize; 3],
+    q: Vec<DVec3>,
+    snap: Vec<[i64; 2]>,
+    s: i32,
+    bins: Vec<Vec<u32>>,
+}
+
+impl<'a> Raster<'a> {
+    /// `None` when nothing can be inside (an empty grid or no faces).
+    fn new(mesh: &'a Mesh, dims: [usize; 3], affine: DMat4) -> Result<Option<Raster<'a>>> {
+        let [nx, ny, nz] = dims;
+        if nx == 0 || ny == 0 || nz == 0 || mesh.n_faces() == 0 {
+            return Ok(None);
+        }
+        let inv = affine.inverse();
+        let q: Vec<DVec3> = mesh
+            .positions()
+            .iter()
+            .map(|&p| inv.transform_point3(p))
+            .collect();
+        // Fixed-point snapping of the (j, k) projection: scale 2^s with max |coord|·2^s < 2^50.
+        let max_abs = q
+            .iter()
+            .map(|p| p.y.abs().max(p.z.abs()))
+            .fold(0.0f64, f64::max)
+            .max(ny as f64)
+            .max(nz as f64)
+            .max(1.0);
+        if max_abs > 2f64.powi(40) {
+            return Err(Error::invalid_input(format!(
+                "the mesh lies about {max_abs:.3e} voxels from the grid; check that mesh and image \
+                 use the same units and frame"
+            )));
+        }
+        let s = (50 - (max_abs.log2().ceil() as i32 + 1)).min(40);
+        let scale = 2f64.powi(s);
+        let snap: Vec<[i64; 2]> = q
+            .iter()
+            .map(|p| [(p.y * scale).round() as i64, (p.z * scale).round() as i64])
+            .collect();
+
+        // Bin faces by the rows k they can touch.
+        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nz];
+        for (fi, f) in mesh.faces().iter().enumerate() {
+            let zs = f.map(|v| q[v as usize].z);
+            let lo = zs.iter().cloned().fold(f64::INFINITY, f64::min).floor();
+            let hi = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max).ceil();
+            if hi < 0.0 || lo > (nz - 1) as f64 {
+                continue;
+            }
+            let k0 = lo.max(0.0) as usize;
+            let k1 = (hi.min((nz - 1) as f64)) as usize;
+            for bin in &mut bins[k0..=k1] {
+                bin.push(fi as u32);
+            }
+        }
+        Ok(Some(Raster {
+            faces: mesh.faces(),
+            dims,
+            q,
+            snap,
+            s,
+            bins,
+        }))
+    }
+
+    /// Slab k (nx·ny voxels, all 0 on entry): 1 where the voxel centre is inside.
+    fn fill_slab(&self, k: usize, slab: &mut [u8]) {
+        let [nx, ny, _] = self.dims;
+        let (q, snap, s, faces) = (&self.q, &self.snap, self.s, self.faces);
+        let pk = (k as i64) << s;
+        let mut rows: Vec<Vec<(f64, i32)>> = vec![Vec::new(); ny];
+        for &fi in &self.bins[k] {
+            let f = faces[fi as usize];
+            let [a, b, c] = f.map(|v| snap[v as usize]);
+            let area = orient(a, b, c);
+            if area == 0 {
+                continue;
+            }
+            let sign: i128 = if area > 0 { 1 } else { -1 };
+            let ys = f.map(|v| q[v as usize].y);
+            let lo = ys.iter().cloned().fold(f64::INFINITY, f64::min).floor();
+            let hi = ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max).ceil();
+            if hi < 0.0 || lo > (ny - 1) as f64 {
+                continue;
+            }
+            let j0 = lo.max(0.0) as usize;
+            let j1 = (hi.min((ny - 1) as f64)) as usize;
+            for (j, row) in rows.iter_mut().enumerate().take(j1 + 1).skip(j0) {
+                let p = [(j as i64) << s, pk];
+                let w0 = orient(b, c, p);
+                let w1 = orient(c, a, p);
+                let w2 = orient(a, b, p);
+                if sos_sign(w0, b, c) != sign
+                    || sos_sign(w1, c, a) != sign
+                    || sos_sign(w2, a, b) != sign
+                {
+                    continue;
+                }
+                // Barycentric interpolation of i at the row point.
+                let (w0, w1, w2) = (w0 as f64, w1 as f64, w2 as f64);
+                let x =
+                    (w0 * q[f[0] as usize].x + w1 * q[f[1] as usize].x + w2 * q[f[2] as usize].x)
+                        / area as f64;
+                row.push((x, sign as i32));
+            }
+        }
+        for (j, row) in rows.iter_mut().enumerate() {
+            if row.is_empty() {
+                continue;
+            }
+            row.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let line = &mut slab[j * nx..(j + 1) * nx];
+            let mut wind = 0i32;
+            let mut it = row.iter().peekable();
+            for (i, v) in line.iter_mut().enumerate() {
+                let xi = i as f64;
+                while let Some(&&(x, sgn)) = it.peek() {
+                    if x < xi {
+                        wind += sgn;
+                        it.next();
+                    } else {
+                        break;
+                    }
+                }
+                *v = u8::from(wind != 0);
+            }
+        }
+    }
 }
 
 /// Twice the signed area of (a, b, p) in exact integer arithmetic.

@@ -89,3 +89,35 @@ fn torus_fits_a_scaled_torus() {
     eprintln!("worst tube deviation {worst:.3} mm");
     assert!(worst < 0.5, "{worst}");
 }
+
+/// The QC's self-intersection count (taken from the fold check's incremental checker when that
+/// is on) equals the full test on the fitted mesh, also for a template that intersects itself
+/// from the start: two interpenetrating spheres in one mesh, fitted to their union.
+#[test]
+fn qc_self_intersections_match_the_full_test() {
+    use lapshape::mesh::self_intersections::count_self_intersections;
+    use lapshape::Mesh;
+    let (c1, c2) = (DVec3::new(-4.0, 0.0, 0.0), DVec3::new(4.0, 0.0, 0.0));
+    let (a, b) = (icosphere(3, 7.0, c1), icosphere(3, 7.0, c2));
+    let mut positions = a.positions().to_vec();
+    positions.extend_from_slice(b.positions());
+    let off = a.n_vertices() as u32;
+    let mut faces = a.faces().to_vec();
+    faces.extend(b.faces().iter().map(|f| f.map(|v| v + off)));
+    let template = Mesh::new(positions, faces).unwrap();
+    assert!(count_self_intersections(&template) > 0);
+    let mask = implicit_mask(DVec3::new(-13.0, -9.0, -9.0), DVec3::new(13.0, 9.0, 9.0), 0.5, |p| {
+        (p - c1).length() <= 8.0 || (p - c2).length() <= 8.0
+    });
+    for fold_check in [true, false] {
+        let cfg = FitConfig {
+            fold_check,
+            max_iterations: 30,
+            ..FitConfig::default()
+        };
+        let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
+        let full = count_self_intersections(&r.fitted);
+        assert!(full > 0, "the spheres still interpenetrate");
+        assert_eq!(r.report.qc.self_intersecting_pairs, full, "fold_check {fold_check}");
+    }
+}

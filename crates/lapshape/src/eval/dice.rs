@@ -3,7 +3,7 @@
 use crate::error::{Error, Result};
 use crate::image::Volume;
 use crate::mesh::Mesh;
-use crate::voxelize::voxelize_like;
+use crate::voxelize::voxelize_map_slabs;
 
 /// Voxel counts behind a Dice coefficient.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -54,8 +54,36 @@ pub fn overlap_masks(a: &Volume<u8>, b: &Volume<u8>) -> Result<Overlap> {
 ///
 /// Errors: [`crate::ErrorKind::InvalidInput`] when the mask has no foreground voxel.
 pub fn overlap(mesh: &Mesh, mask: &Volume<u8>) -> Result<Overlap> {
-    let a = voxelize_like(mesh, mask)?;
-    let o = overlap_masks(&a, mask)?;
+    // Slab by slab: the voxelised mesh is never held whole (peak memory).
+    let [nx, ny, _] = mask.dims();
+    let sl = nx * ny;
+    let parts = voxelize_map_slabs(mesh, mask.dims(), mask.affine(), |k, slab| {
+        let m = &mask.data()[k * sl..(k + 1) * sl];
+        let mut o = Overlap {
+            mesh_voxels: 0,
+            mask_voxels: 0,
+            both: 0,
+        };
+        for (&x, &y) in slab.iter().zip(m) {
+            let (x, y) = (x != 0, y != 0);
+            o.mesh_voxels += x as usize;
+            o.mask_voxels += y as usize;
+            o.both += (x && y) as usize;
+        }
+        o
+    })?;
+    let o = parts.into_iter().fold(
+        Overlap {
+            mesh_voxels: 0,
+            mask_voxels: 0,
+            both: 0,
+        },
+        |a, b| Overlap {
+            mesh_voxels: a.mesh_voxels + b.mesh_voxels,
+            mask_voxels: a.mask_voxels + b.mask_voxels,
+            both: a.both + b.both,
+        },
+    );
     if o.mask_voxels == 0 {
         return Err(Error::invalid_input(
             "the Dice coefficient needs a mask with foreground voxels; this mask is empty (check \

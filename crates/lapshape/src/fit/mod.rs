@@ -694,6 +694,9 @@ pub fn fit(
     let stats = sys.stats();
     // Free the solver, the guard's tree and the loop's buffers before the QC allocates its own
     // (peak memory: the two phases never overlap).
+    // With the fold check on, the checker's last pairs are those of the final positions
+    // (exactly the full test's): the QC reuses their count.
+    let known_pairs = checker.as_ref().map(|_| allowed_pairs.len());
     drop((
         sys,
         bvh,
@@ -703,6 +706,7 @@ pub fn fit(
         stage_dropped,
         allowed_pairs,
         checker,
+        ring1,
     ));
     let placed = Mesh::new(placed_positions, faces.to_vec())?;
     let mesh = Mesh::new(positions, faces.to_vec())?;
@@ -720,7 +724,7 @@ pub fn fit(
             .filter(|c| **c == ConstraintState::NoBoundary)
             .count(),
     ];
-    let qc = qc::quality(template, &placed, &mesh, mask)?;
+    let qc = qc::quality(template, &placed, &mesh, mask, known_pairs)?;
     let landmarks_out = landmarks
         .unwrap_or(&[])
         .iter()

@@ -1,7 +1,7 @@
 //! Quality control of a fitted mesh against its mask.
 //!
 //! - Dice / similarity index (Eq. 6) between the fitted mesh voxelised on the mask's grid
-//!   ([`crate::voxelize::voxelize_like`]) and the mask.
+//!   ([`crate::eval::overlap`], slab by slab) and the mask.
 //! - Surface distance from every fitted vertex to the mask boundary, computed directly: the
 //!   boundary is the surface of the voxelised solid, i.e. the voxel faces (parallelograms in
 //!   world space) between a set and an unset voxel, whose centres lie on the 0.5 level of the
@@ -22,10 +22,10 @@ use crate::error::Result;
 use crate::eval::overlap_masks;
 use crate::fit::report::{EdgeSummary, FitQc};
 use crate::image::Volume;
-use crate::mesh::quality::{edge_stats, flipped_faces, relative_sd};
+use crate::mesh::quality::{edge_stats_of, flipped_faces, relative_sd};
 use crate::mesh::self_intersections::count_self_intersections;
+use crate::mesh::topology::unique_edges;
 use crate::mesh::Mesh;
-use crate::voxelize::voxelize_like;
 
 /// Dice (Eq. 6) of two masks on the same grid: 2|A∩B| / (|A| + |B|); 1 for two empty masks.
 /// The counting is [`crate::eval::overlap_masks`]'s (the evaluation's single source of Dice).
@@ -210,8 +210,14 @@ impl MaskBoundary {
     }
 }
 
-fn summary(mesh: &Mesh) -> EdgeSummary {
-    let e = edge_stats(mesh);
+/// Edge-length statistics of `mesh` over its unique `edges`.
+fn summary(mesh: &Mesh, edges: &[[u32; 2]]) -> EdgeSummary {
+    let p = mesh.positions();
+    let lengths: Vec<f64> = edges
+        .iter()
+        .map(|&[a, b]| (p[a as usize] - p[b as usize]).length())
+        .collect();
+    let e = edge_stats_of(&lengths);
     EdgeSummary {
         mean: e.mean,
         sd: e.sd,
@@ -220,13 +226,18 @@ fn summary(mesh: &Mesh) -> EdgeSummary {
     }
 }
 
-/// All QC measures of `fitted` (placed from `template` as `placed`) against `mask`.
-pub fn quality(template: &Mesh, placed: &Mesh, fitted: &Mesh, mask: &Volume<u8>) -> Result<FitQc> {
+/// All QC measures of `fitted` (placed from `template` as `placed`; all three with the same
+/// faces) against `mask`. `self_intersecting_pairs` is the count when the caller knows it (the
+/// fit's incremental checker, exactly the full test's), else the full test runs.
+pub fn quality(
+    template: &Mesh,
+    placed: &Mesh,
+    fitted: &Mesh,
+    mask: &Volume<u8>,
+    self_intersecting_pairs: Option<usize>,
+) -> Result<FitQc> {
     // One measure at a time, each freeing its work space before the next (peak memory).
-    let dice = {
-        let vox = voxelize_like(fitted, mask)?;
-        dice(&vox, mask)
-    };
+    let dice = crate::eval::overlap(fitted, mask)?.dice();
     let mut dist: Vec<f64> = {
         let boundary = MaskBoundary::new(mask);
         fitted
@@ -237,6 +248,8 @@ pub fn quality(template: &Mesh, placed: &Mesh, fitted: &Mesh, mask: &Volume<u8>)
     };
     let n = dist.len().max(1) as f64;
     let mean = dist.iter().sum::<f64>() / n;
+    // The edges once for both meshes, without the rest of the connectivity (peak memory).
+    let edges = unique_edges(fitted.faces());
     dist.sort_by(f64::total_cmp);
     let pct = |q: f64| -> f64 {
         if dist.is_empty() {
@@ -250,10 +263,11 @@ pub fn quality(template: &Mesh, placed: &Mesh, fitted: &Mesh, mask: &Volume<u8>)
         mean_surface_distance: mean,
         p95_surface_distance: pct(0.95),
         max_surface_distance: dist.last().copied().unwrap_or(0.0),
-        self_intersecting_pairs: count_self_intersections(fitted),
+        self_intersecting_pairs: self_intersecting_pairs
+            .unwrap_or_else(|| count_self_intersections(fitted)),
         flipped_faces: flipped_faces(fitted, placed)?,
-        edges_placed: summary(placed),
-        edges_fitted: summary(fitted),
+        edges_placed: summary(placed, &edges),
+        edges_fitted: summary(fitted, &edges),
         relative_sd: relative_sd(fitted, template).to_array(),
     })
 }

@@ -29,7 +29,11 @@ pub struct EdgeStats {
 
 /// Length statistics over the unique edges of [`crate::mesh::Topology::edges`].
 pub fn edge_stats(mesh: &Mesh) -> EdgeStats {
-    let l = mesh.edge_lengths();
+    edge_stats_of(&mesh.edge_lengths())
+}
+
+/// [`edge_stats`] of given edge lengths.
+pub fn edge_stats_of(l: &[f64]) -> EdgeStats {
     if l.is_empty() {
         return EdgeStats {
             count: 0,

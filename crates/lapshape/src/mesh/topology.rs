@@ -38,6 +38,25 @@ impl Csr {
     }
 }
 
+/// The unique undirected edges `[a, b]`, a < b, of `faces`, sorted: [`Topology::edges`] without
+/// the rest of the connectivity (one key per half-edge while sorting, then 8 bytes per edge).
+pub fn unique_edges(faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let mut keys: Vec<u64> = Vec::with_capacity(faces.len() * 3);
+    for f in faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if a != b {
+                keys.push((u64::from(a.min(b)) << 32) | u64::from(a.max(b)));
+            }
+        }
+    }
+    keys.sort_unstable();
+    keys.dedup();
+    keys.into_iter()
+        .map(|k| [(k >> 32) as u32, k as u32])
+        .collect()
+}
+
 /// Mesh connectivity, built once from the faces.
 #[derive(Debug, Clone)]
 pub struct Topology {
@@ -193,6 +212,24 @@ mod tests {
             [4, 3, 2],
             [4, 1, 3],
         ]
+    }
+
+    #[test]
+    fn unique_edges_are_the_topology_edges() {
+        let torus = crate::fixtures::torus(5.0, 2.0, 9, 7, glam::DVec3::ZERO);
+        let mut with_degenerate = diamond();
+        with_degenerate.push([1, 1, 4]);
+        with_degenerate.push([2, 3, 2]);
+        for (n, faces) in [
+            (5, diamond()),
+            (5, with_degenerate),
+            (torus.n_vertices(), torus.faces().to_vec()),
+        ] {
+            let t = Topology::new(n, &faces);
+            assert_eq!(unique_edges(&faces), t.edges());
+        }
+        // The diamond with the degenerate faces gains the edge 1–4 twice over: still 9.
+        assert_eq!(unique_edges(&diamond()).len(), 9);
     }
 
     #[test]
