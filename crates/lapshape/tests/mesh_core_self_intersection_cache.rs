@@ -319,3 +319,132 @@ fn bad_input_is_an_error_and_non_finite_positions_fall_back() {
         .unwrap()
         .is_empty());
 }
+
+/// Counts the bytes live on the heap and their peak, for [`checker_memory_probe`].
+struct Counting;
+
+static LIVE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+static PEAK: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+unsafe impl std::alloc::GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        use std::sync::atomic::Ordering::Relaxed;
+        let p = std::alloc::System.alloc(layout);
+        if !p.is_null() {
+            let now = LIVE.fetch_add(layout.size(), Relaxed) + layout.size();
+            PEAK.fetch_max(now, Relaxed);
+        }
+        p
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        std::alloc::System.dealloc(ptr, layout);
+        LIVE.fetch_sub(layout.size(), std::sync::atomic::Ordering::Relaxed);
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new: usize) -> *mut u8 {
+        use std::sync::atomic::Ordering::Relaxed;
+        let p = std::alloc::System.realloc(ptr, layout, new);
+        if !p.is_null() {
+            // Counted as a copy: both blocks live at once.
+            let now = LIVE.fetch_add(new, Relaxed) + new;
+            PEAK.fetch_max(now, Relaxed);
+            LIVE.fetch_sub(layout.size(), Relaxed);
+        }
+        p
+    }
+}
+
+#[global_allocator]
+static ALLOC: Counting = Counting;
+
+/// The checker's heap at 20k vertices: resident after construction and a first call, and the
+/// peak above that during calls after a local perturbation (10% of the vertices by 0.3 mean
+/// edges), a repeat and a small global motion, with their wall times
+/// (`cargo test -p lapshape --release --test mesh_core_self_intersection_cache
+/// checker_memory_probe -- --ignored --nocapture`).
+#[test]
+#[ignore = "memory and timing probe"]
+fn checker_memory_probe() {
+    use std::sync::atomic::Ordering::Relaxed;
+    use std::time::Instant;
+    let mesh = lapshape::fixtures::phantom::c2(20000);
+    let (faces, positions) = (mesh.faces().to_vec(), mesh.positions().to_vec());
+    let e = mean_edge(&mesh);
+    // Warm up the thread pool (its allocations are not the checker's).
+    let _ = pairs_of(&faces, &positions);
+    let live = || LIVE.load(Relaxed) as f64 / 1e6;
+    let reset = || PEAK.store(LIVE.load(Relaxed), Relaxed);
+    let peak = || PEAK.load(Relaxed) as f64 / 1e6;
+    let b0 = live();
+    reset();
+    let t = Instant::now();
+    let mut cache = SelfIntersectionCache::new(&faces, positions.len()).unwrap();
+    let first = cache.pairs(&positions).unwrap();
+    let t_first = t.elapsed().as_secs_f64() * 1e3;
+    drop(first);
+    let resident = live() - b0;
+    println!(
+        "{} vertices, {} faces: resident {resident:.3} MB after new + first pairs \
+         (peak {:.3} MB, {t_first:.1} ms)",
+        positions.len(),
+        faces.len(),
+        peak() - b0
+    );
+    let local = |seed: u64| -> Vec<DVec3> {
+        positions
+            .iter()
+            .enumerate()
+            .map(|(i, &p)| {
+                if hash(seed ^ i as u64) % 10 == 0 {
+                    p + DVec3::new(unit(seed, i, 1), unit(seed, i, 2), unit(seed, i, 3)) * 0.3 * e
+                } else {
+                    p
+                }
+            })
+            .collect()
+    };
+    let smooth = |amp: f64| -> Vec<DVec3> {
+        apply(
+            &Step::Smooth { amp, phase: 0.3 },
+            &positions,
+            &positions,
+            e,
+            DVec3::ZERO,
+        )
+    };
+    let cases: Vec<(&str, Vec<DVec3>)> = vec![
+        ("local 10% x 0.3 edge", local(1)),
+        ("repeat", local(1)),
+        ("local, other 10%", local(2)),
+        ("smooth 0.02 edge", smooth(0.02)),
+        ("smooth 0.1 edge", smooth(0.1)),
+        ("smooth 2 edges (rebuild)", smooth(2.0)),
+        ("back to the start", positions.clone()),
+    ];
+    for (name, q) in &cases {
+        let mut times = Vec::new();
+        let mut transient = 0.0f64;
+        for _ in 0..5 {
+            // Alternate with the start so that every call sees the same change.
+            cache.pairs(&positions).unwrap();
+            let before = live();
+            reset();
+            let t = Instant::now();
+            let got = cache.pairs(q).unwrap();
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+            transient = transient.max(peak() - before);
+            drop(got);
+        }
+        times.sort_by(f64::total_cmp);
+        println!(
+            "{name:>26}: peak {transient:.3} MB above resident, median {:.2} ms (min {:.2})",
+            times[2], times[0]
+        );
+    }
+    assert_eq!(
+        cache.pairs(&cases[0].1).unwrap(),
+        pairs_of(&faces, &cases[0].1)
+    );
+    drop(cases);
+    let resident = live() - b0;
+    println!("resident at the end {resident:.3} MB; {:?}", cache.stats());
+}

@@ -358,9 +358,11 @@ fn triangles_intersect_2d(a: &[[f64; 2]; 3], b: &[[f64; 2]; 3]) -> bool {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Broad phase: a median-split bounding-box tree.
+// Broad phase: a median-split bounding-box tree with single-precision boxes.
 
-const LEAF_SIZE: usize = 4;
+/// Most items in a leaf of the tree (a range is split while it has more). 4, 8 and 16 query at
+/// the same speed at 20k vertices; 16 has the fewest nodes (at most F / 4).
+const LEAF_SIZE: usize = 16;
 
 #[derive(Debug, Clone, Copy)]
 struct Aabb {
@@ -375,80 +377,173 @@ impl Aabb {
             hi: t[0].max(t[1]).max(t[2]),
         }
     }
-    fn union(self, o: Aabb) -> Aabb {
-        Aabb {
-            lo: self.lo.min(o.lo),
-            hi: self.hi.max(o.hi),
-        }
-    }
     /// Closed boxes overlap (touching counts).
     fn overlaps(&self, o: &Aabb) -> bool {
         self.lo.cmple(o.hi).all() && o.lo.cmple(self.hi).all()
     }
 }
 
-#[derive(Debug, Clone, Copy)]
-enum Node {
-    Leaf { bbox: Aabb, start: u32, end: u32 },
-    Inner { bbox: Aabb, left: u32, right: u32 },
+/// The next `f32` above `x` (`x` itself for +∞ and NaN); `f32::next_up` needs Rust 1.86.
+fn f32_up(x: f32) -> f32 {
+    if x.is_nan() || x == f32::INFINITY {
+        x
+    } else if x == 0.0 {
+        f32::from_bits(1)
+    } else if x > 0.0 {
+        f32::from_bits(x.to_bits() + 1)
+    } else {
+        f32::from_bits(x.to_bits() - 1)
+    }
 }
 
-impl Node {
-    fn bbox(&self) -> &Aabb {
-        match self {
-            Node::Leaf { bbox, .. } | Node::Inner { bbox, .. } => bbox,
+/// The largest `f32` ≤ `x` (−∞ for NaN: a bound that excludes nothing).
+fn f32_down_of(x: f64) -> f32 {
+    if x.is_nan() {
+        return f32::NEG_INFINITY;
+    }
+    let y = x as f32;
+    if f64::from(y) > x {
+        -f32_up(-y)
+    } else {
+        y
+    }
+}
+
+/// The smallest `f32` ≥ `x` (+∞ for NaN).
+fn f32_up_of(x: f64) -> f32 {
+    -f32_down_of(-x)
+}
+
+/// A closed box with single-precision bounds; built from double-precision ones by rounding
+/// outward, so it contains them (overlap tests on such boxes are conservative).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Box32 {
+    lo: [f32; 3],
+    hi: [f32; 3],
+}
+
+impl Box32 {
+    /// The smallest box with `f32` bounds containing `[lo, hi]` (a NaN bound becomes infinite).
+    fn outward(lo: DVec3, hi: DVec3) -> Box32 {
+        Box32 {
+            lo: lo.to_array().map(f32_down_of),
+            hi: hi.to_array().map(f32_up_of),
         }
     }
+    fn union(self, o: Box32) -> Box32 {
+        Box32 {
+            lo: [0, 1, 2].map(|k| self.lo[k].min(o.lo[k])),
+            hi: [0, 1, 2].map(|k| self.hi[k].max(o.hi[k])),
+        }
+    }
+    /// Closed boxes overlap (touching counts), compared exactly.
+    #[inline]
+    fn overlaps(&self, o: &Box32) -> bool {
+        (self.lo[0] <= o.hi[0])
+            & (o.lo[0] <= self.hi[0])
+            & (self.lo[1] <= o.hi[1])
+            & (o.lo[1] <= self.hi[1])
+            & (self.lo[2] <= o.hi[2])
+            & (o.lo[2] <= self.hi[2])
+    }
+    /// `p` lies in the closed box, compared exactly (in double precision).
+    fn contains(&self, p: DVec3) -> bool {
+        (0..3).all(|k| f64::from(self.lo[k]) <= p[k] && p[k] <= f64::from(self.hi[k]))
+    }
+    /// Twice the centre (a split key; may overflow to ±∞ or be NaN, compared by `total_cmp`).
+    fn centre2(&self) -> [f32; 3] {
+        [0, 1, 2].map(|k| self.lo[k] + self.hi[k])
+    }
+}
+
+/// Marks a leaf in [`Node::a`].
+const LEAF: u32 = 1 << 31;
+
+/// A node of the tree (32 bytes): a leaf (`a` = [`LEAF`] | start, `b` = end: the items
+/// `order[start..end]`) or an inner node (its left child is the next node, `a` its right child).
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    bbox: Box32,
+    a: u32,
+    b: u32,
 }
 
 #[derive(Debug, Clone)]
 struct Tree {
+    /// In pre-order: children come after their parent.
     nodes: Vec<Node>,
-    /// Face indices, permuted so each leaf covers a contiguous range.
+    /// The items, permuted so each leaf covers a contiguous range.
     order: Vec<u32>,
 }
 
+/// The number of nodes of a tree over `n` > 0 items (the splits depend only on the sizes).
+fn node_count(n: usize) -> usize {
+    if n <= LEAF_SIZE {
+        1
+    } else {
+        1 + node_count(n / 2) + node_count(n - n / 2)
+    }
+}
+
 impl Tree {
-    fn build(boxes: &[Aabb], items: Vec<u32>) -> Tree {
+    /// The tree over `items` (< 2^31 of them), whose boxes are `box_of(item)`.
+    fn build(box_of: impl Fn(u32) -> Box32, items: Vec<u32>) -> Tree {
+        let n = items.len();
         let mut tree = Tree {
-            nodes: Vec::with_capacity(2 * items.len() / LEAF_SIZE + 1),
+            nodes: Vec::with_capacity(if n == 0 { 0 } else { node_count(n) }),
             order: items,
         };
-        if !tree.order.is_empty() {
-            // Twice the box centres (the split key), once per item.
-            let centres: Vec<DVec3> = boxes.iter().map(|b| b.lo + b.hi).collect();
-            let n = tree.order.len();
-            tree.build_range(boxes, &centres, 0, n);
+        if n > 0 {
+            // The split key of every item, indexed by item.
+            let top = tree.order.iter().max().map_or(0, |&m| m as usize + 1);
+            let mut centres = vec![[0f32; 3]; top];
+            for &f in &tree.order {
+                centres[f as usize] = box_of(f).centre2();
+            }
+            tree.build_range(&box_of, &centres, 0, n);
+            debug_assert_eq!(tree.nodes.len(), tree.nodes.capacity());
         }
         tree
     }
 
-    fn build_range(&mut self, boxes: &[Aabb], centres: &[DVec3], start: usize, end: usize) -> u32 {
-        let slice = &mut self.order[start..end];
-        let bbox = slice
-            .iter()
-            .map(|&f| boxes[f as usize])
-            .reduce(Aabb::union)
-            .expect("non-empty range");
+    fn build_range(
+        &mut self,
+        box_of: &impl Fn(u32) -> Box32,
+        centres: &[[f32; 3]],
+        start: usize,
+        end: usize,
+    ) -> u32 {
         let id = self.nodes.len() as u32;
+        let slice = &mut self.order[start..end];
         if end - start <= LEAF_SIZE {
-            self.nodes.push(Node::Leaf {
+            let bbox = slice
+                .iter()
+                .map(|&f| box_of(f))
+                .reduce(Box32::union)
+                .expect("non-empty range");
+            self.nodes.push(Node {
                 bbox,
-                start: start as u32,
-                end: end as u32,
+                a: LEAF | start as u32,
+                b: end as u32,
             });
             return id;
         }
         // Split at the median centroid along the widest axis of the centroids.
         let centre = |f: u32| centres[f as usize];
         let (clo, chi) = slice.iter().fold(
-            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
-            |(lo, hi), &f| (lo.min(centre(f)), hi.max(centre(f))),
+            ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
+            |(lo, hi), &f| {
+                let c = centre(f);
+                (
+                    [0, 1, 2].map(|k| lo[k].min(c[k])),
+                    [0, 1, 2].map(|k| hi[k].max(c[k])),
+                )
+            },
         );
-        let ext = chi - clo;
-        let axis = if ext.x >= ext.y && ext.x >= ext.z {
+        let ext = [0, 1, 2].map(|k| chi[k] - clo[k]);
+        let axis = if ext[0] >= ext[1] && ext[0] >= ext[2] {
             0
-        } else if ext.y >= ext.z {
+        } else if ext[1] >= ext[2] {
             1
         } else {
             2
@@ -458,44 +553,50 @@ impl Tree {
             centre(a)[axis].total_cmp(&centre(b)[axis]).then(a.cmp(&b))
         });
         // Placeholder replaced once the children exist.
-        self.nodes.push(Node::Leaf {
-            bbox,
-            start: 0,
-            end: 0,
+        self.nodes.push(Node {
+            bbox: Box32 {
+                lo: [0.0; 3],
+                hi: [0.0; 3],
+            },
+            a: 0,
+            b: 0,
         });
-        let left = self.build_range(boxes, centres, start, start + mid);
-        let right = self.build_range(boxes, centres, start + mid, end);
-        self.nodes[id as usize] = Node::Inner { bbox, left, right };
+        let left = self.build_range(box_of, centres, start, start + mid);
+        debug_assert_eq!(left, id + 1);
+        let right = self.build_range(box_of, centres, start + mid, end);
+        let bbox = self.nodes[left as usize]
+            .bbox
+            .union(self.nodes[right as usize].bbox);
+        self.nodes[id as usize] = Node {
+            bbox,
+            a: right,
+            b: 0,
+        };
         id
     }
 
-    /// Recomputes every node's box from the items' `boxes` (same structure): the tree stays
-    /// exact for queries, only looser when the boxes moved a lot.
-    fn refit(&mut self, box_of: impl Fn(u32) -> Aabb) {
-        // Children come after their parent in `nodes`.
+    /// Recomputes every node's box from the items' boxes `box_of` (same structure): the tree
+    /// stays exact for queries, only looser when the boxes moved a lot.
+    fn refit(&mut self, box_of: impl Fn(u32) -> Box32) {
         for n in (0..self.nodes.len()).rev() {
-            let bbox = match self.nodes[n] {
-                Node::Leaf { start, end, .. } => self.order[start as usize..end as usize]
+            let Node { a, b, .. } = self.nodes[n];
+            let bbox = if a & LEAF != 0 {
+                self.order[(a & !LEAF) as usize..b as usize]
                     .iter()
                     .map(|&f| box_of(f))
-                    .reduce(Aabb::union),
-                Node::Inner { left, right, .. } => Some(
-                    self.nodes[left as usize]
-                        .bbox()
-                        .union(*self.nodes[right as usize].bbox()),
-                ),
+                    .reduce(Box32::union)
+                    .expect("non-empty leaf")
+            } else {
+                self.nodes[n + 1].bbox.union(self.nodes[a as usize].bbox)
             };
-            if let Some(b) = bbox {
-                match &mut self.nodes[n] {
-                    Node::Leaf { bbox, .. } | Node::Inner { bbox, .. } => *bbox = b,
-                }
-            }
+            self.nodes[n].bbox = bbox;
         }
     }
 
-    /// Calls `visit` for every item whose box overlaps `q`.
-    fn query(&self, box_of: impl Fn(u32) -> Aabb, q: &Aabb, mut visit: impl FnMut(u32)) {
-        if self.nodes.is_empty() || !self.nodes[0].bbox().overlaps(q) {
+    /// Calls `visit` for every item of every leaf whose box overlaps `q` (a superset of the
+    /// items whose boxes overlap `q`: the caller tests each).
+    fn query(&self, q: &Box32, mut visit: impl FnMut(u32)) {
+        if self.nodes.is_empty() || !self.nodes[0].bbox.overlaps(q) {
             return;
         }
         // Median splits halve every range, so the depth is at most 33 for u32 items; a node is
@@ -504,20 +605,17 @@ impl Tree {
         let mut sp = 1;
         while sp > 0 {
             sp -= 1;
-            match self.nodes[stack[sp] as usize] {
-                Node::Leaf { start, end, .. } => {
-                    for &f in &self.order[start as usize..end as usize] {
-                        if box_of(f).overlaps(q) {
-                            visit(f);
-                        }
-                    }
+            let id = stack[sp] as usize;
+            let Node { a, b, .. } = self.nodes[id];
+            if a & LEAF != 0 {
+                for &f in &self.order[(a & !LEAF) as usize..b as usize] {
+                    visit(f);
                 }
-                Node::Inner { left, right, .. } => {
-                    for child in [right, left] {
-                        if self.nodes[child as usize].bbox().overlaps(q) {
-                            stack[sp] = child;
-                            sp += 1;
-                        }
+            } else {
+                for child in [a, id as u32 + 1] {
+                    if self.nodes[child as usize].bbox.overlaps(q) {
+                        stack[sp] = child;
+                        sp += 1;
                     }
                 }
             }
@@ -563,25 +661,23 @@ pub fn pairs_of(faces: &[[u32; 3]], positions: &[DVec3]) -> Vec<[u32; 2]> {
         .map(|f| testable(faces[f], &tris[f]))
         .collect();
     let items: Vec<u32> = (0..nf as u32).filter(|&f| ok[f as usize]).collect();
-    let tree = Tree::build(&boxes, items.clone());
+    let box32 = |f: usize| Box32::outward(boxes[f].lo, boxes[f].hi);
+    let tree = Tree::build(|f| box32(f as usize), items.clone());
     let per_face: Vec<Vec<u32>> = items
         .par_iter()
         .map(|&f| {
             let mut hits = Vec::new();
             let fi = f as usize;
-            tree.query(
-                |g| boxes[g as usize],
-                &boxes[fi],
-                |g| {
-                    let gi = g as usize;
-                    if g > f
-                        && !share_vertex(&faces[fi], &faces[gi])
-                        && triangles_intersect(&tris[fi], &tris[gi])
-                    {
-                        hits.push(g);
-                    }
-                },
-            );
+            tree.query(&box32(fi), |g| {
+                let gi = g as usize;
+                if g > f
+                    && boxes[gi].overlaps(&boxes[fi])
+                    && !share_vertex(&faces[fi], &faces[gi])
+                    && triangles_intersect(&tris[fi], &tris[gi])
+                {
+                    hits.push(g);
+                }
+            });
             hits.sort_unstable();
             hits
         })
@@ -648,28 +744,123 @@ pub struct CacheStats {
     pub narrow_tests: usize,
 }
 
+/// Per face f, its candidate partners g > f, ascending: `items[start[f]..start[f + 1]]` (one
+/// allocation each, instead of a vector per face).
+#[derive(Debug, Clone, Default)]
+struct Rows {
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl Rows {
+    fn row(&self, f: usize) -> &[u32] {
+        &self.items[self.start[f] as usize..self.start[f + 1] as usize]
+    }
+
+    fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    /// Replaces the rows of the faces `touched` (ascending) by `new` (theirs, in that order:
+    /// `new.row(k)` is that of `touched[k]`) and merges the partners `inserts` ((g, f), sorted,
+    /// no duplicates, g not touched) into the other rows, in place: one sweep over the rows
+    /// writes each at its new offset, and the old items about to be overwritten before they
+    /// are read wait in a queue (as long as the list grew by then). The new length, at most
+    /// `len + new.len() + inserts.len()`, must fit in u32.
+    fn splice(&mut self, touched: &[u32], new: &Rows, inserts: &[(u32, u32)]) {
+        let nf = self.start.len() - 1;
+        let old_len = self.items.len();
+        let upper = old_len + new.len() + inserts.len();
+        if upper > self.items.capacity() {
+            // Room for later growth too, so that the (copying) reallocation is rare.
+            self.items
+                .reserve_exact(upper - old_len + self.items.capacity() / 16);
+        }
+        self.items.resize(upper, 0);
+        let mut queue: std::collections::VecDeque<u32> = std::collections::VecDeque::new();
+        let (mut row, mut merged) = (Vec::new(), Vec::new());
+        // Old items before `read` were read (those of rows not swept yet wait in `queue`).
+        let (mut read, mut write, mut old_lo) = (0usize, 0usize, 0usize);
+        let (mut ti, mut ii) = (0usize, 0usize);
+        for f in 0..nf {
+            let old_hi = self.start[f + 1] as usize;
+            // Row f's old items: the first ones from the queue, the rest in place.
+            row.clear();
+            if read > old_lo {
+                let k = read.min(old_hi) - old_lo;
+                row.extend(queue.drain(..k));
+            }
+            if old_hi > read {
+                row.extend_from_slice(&self.items[read.max(old_lo)..old_hi]);
+                read = old_hi;
+            }
+            let out: &[u32] = if touched.get(ti) == Some(&(f as u32)) {
+                ti += 1;
+                new.row(ti - 1)
+            } else if inserts.get(ii).is_some_and(|&(g, _)| g as usize == f) {
+                let n = inserts[ii..].partition_point(|&(g, _)| g as usize == f);
+                let add = inserts[ii..ii + n].iter().map(|&(_, h)| h);
+                ii += n;
+                merged.clear();
+                merged.extend(row.iter().copied().chain(add));
+                merged.sort_unstable();
+                merged.dedup();
+                &merged
+            } else {
+                &row
+            };
+            let end = write + out.len();
+            let keep = end.min(old_len);
+            if keep > read {
+                queue.extend(&self.items[read..keep]);
+                read = keep;
+            }
+            self.items[write..end].copy_from_slice(out);
+            write = end;
+            self.start[f + 1] = write as u32;
+            old_lo = old_hi;
+        }
+        debug_assert!(queue.is_empty() && ti == touched.len() && ii == inserts.len());
+        self.items.truncate(write);
+    }
+}
+
 /// The candidate list of a [`SelfIntersectionCache`].
 ///
-/// Invariant, for the vertex boxes B_v = [`lo`, `hi`] and the face boxes G_f (the union of the
-/// boxes of f's vertices, computed when needed): every pair of faces sharing no vertex, both with three
-/// distinct indices, whose boxes G overlap is in `rows` (`rows` may hold more). While every
-/// vertex is inside its box, a face's current box (the min/max of its corners, exact) lies
-/// inside G_f, so every pair of faces whose current boxes overlap — every pair that can
-/// intersect — is in `rows`.
+/// Invariant, for the vertex boxes B_v (`boxes`, single-precision bounds, the values compared
+/// exactly) and the face boxes G_f (the union of the boxes of f's vertices, computed when
+/// needed: exact, unions of `f32` bounds are `f32` bounds): every pair of faces sharing no
+/// vertex, both with three distinct indices, whose boxes G overlap is in `rows` (`rows` may hold
+/// more). While every vertex is inside its box, a face's current box (the min/max of its
+/// corners, exact) lies inside G_f, so every pair of faces whose current boxes overlap — every
+/// pair that can intersect — is in `rows`.
 #[derive(Debug, Clone)]
 struct Skin {
-    /// Per vertex: its box `[lo, hi]`, its position at the last rebuild or update ± `margin`
-    /// (contains that position: rounding is monotone, `p − m ≤ p ≤ p + m`).
-    lo: Vec<DVec3>,
-    hi: Vec<DVec3>,
+    /// Per vertex: its box, its position at the last rebuild or update ± `margin` rounded
+    /// outward to `f32` (contains that position: rounding is monotone, `p − m ≤ p ≤ p + m`).
+    boxes: Vec<Box32>,
     /// A tree over the boxes G_f of the faces with distinct indices, refitted after updates.
     tree: Tree,
-    /// Per face f: its candidate partners g > f, ascending.
-    rows: Vec<Vec<u32>>,
+    rows: Rows,
     margin: f64,
     /// Faces updated since the tree was built (a refitted tree loosens; rebuild after F).
     updated_since_build: usize,
 }
+
+/// The box of a vertex at `p` with margin `m` ≥ 0 (contains `p`).
+fn vertex_box(p: DVec3, m: f64) -> Box32 {
+    Box32::outward(p - m, p + m)
+}
+
+/// The box G of `face`: the union of its vertices' `boxes`.
+fn grown_box(boxes: &[Box32], face: [u32; 3]) -> Box32 {
+    let [a, b, c] = face.map(|v| boxes[v as usize]);
+    a.union(b).union(c)
+}
+
+/// Faces (with distinct indices) per sequential batch of an update: bounds the memory of the
+/// new rows held before they are spliced in.
+const UPDATE_BATCH: usize = 16 * CHUNK;
 
 /// An exact self-intersection test for a mesh whose faces are fixed and whose vertices move a
 /// little between calls (the fit's fold check), returning for every call exactly the pairs of
@@ -688,13 +879,14 @@ struct Skin {
 /// (the fit's hold stage changes only the positions near the offending faces). Only the speed
 /// depends on the state: the result is that of the full search for every call, so position sets
 /// may be tested and discarded in any order.
+///
+/// Memory: it borrows the faces; the boxes (vertex boxes and the tree's) have single-precision
+/// bounds rounded outward, the candidates are one array with offsets, and a call allocates
+/// O(faces) bytes and flags, no per-face boxes.
 #[derive(Debug, Clone)]
-pub struct SelfIntersectionCache {
-    faces: Vec<[u32; 3]>,
+pub struct SelfIntersectionCache<'a> {
+    faces: &'a [[u32; 3]],
     n_vertices: usize,
-    /// Per vertex, in CSR form: the faces using it.
-    vf_start: Vec<u32>,
-    vf: Vec<u32>,
     skin: f64,
     list: Option<Skin>,
     /// The positions of the last call and its pairs: a pair of faces whose six corners are
@@ -703,19 +895,19 @@ pub struct SelfIntersectionCache {
     stats: CacheStats,
 }
 
-impl SelfIntersectionCache {
+impl<'a> SelfIntersectionCache<'a> {
     /// The default margin, in mean edge lengths.
     pub const DEFAULT_SKIN: f64 = 0.25;
 
     /// A checker for the triangles `faces` over `n_vertices` vertices, with the default margin.
     /// Errors (InvalidMesh) when a face index is out of range.
-    pub fn new(faces: &[[u32; 3]], n_vertices: usize) -> Result<Self> {
+    pub fn new(faces: &'a [[u32; 3]], n_vertices: usize) -> Result<Self> {
         Self::with_skin(faces, n_vertices, Self::DEFAULT_SKIN)
     }
 
     /// [`SelfIntersectionCache::new`] with the margin `skin` in mean edge lengths (finite, ≥ 0;
     /// 0 updates whenever a vertex moves). The margin changes only the speed, never the result.
-    pub fn with_skin(faces: &[[u32; 3]], n_vertices: usize, skin: f64) -> Result<Self> {
+    pub fn with_skin(faces: &'a [[u32; 3]], n_vertices: usize, skin: f64) -> Result<Self> {
         if !(skin.is_finite() && skin >= 0.0) {
             return Err(Error::new(
                 ErrorKind::InvalidInput,
@@ -744,28 +936,9 @@ impl SelfIntersectionCache {
                 ),
             ));
         }
-        let mut vf_start = vec![0u32; n_vertices + 1];
-        for face in faces {
-            for &v in face {
-                vf_start[v as usize + 1] += 1;
-            }
-        }
-        for v in 0..n_vertices {
-            vf_start[v + 1] += vf_start[v];
-        }
-        let mut fill = vf_start.clone();
-        let mut vf = vec![0u32; 3 * faces.len()];
-        for (f, face) in faces.iter().enumerate() {
-            for &v in face {
-                vf[fill[v as usize] as usize] = f as u32;
-                fill[v as usize] += 1;
-            }
-        }
         Ok(SelfIntersectionCache {
-            faces: faces.to_vec(),
+            faces,
             n_vertices,
-            vf_start,
-            vf,
             skin,
             list: None,
             last: None,
@@ -792,39 +965,43 @@ impl SelfIntersectionCache {
             ));
         }
         self.stats.calls += 1;
-        if !positions.iter().all(|p| p.is_finite()) {
-            // No margin is meaningful; the full test decides.
-            self.stats.fallbacks += 1;
+        if positions.iter().all(|p| p.is_finite()) {
+            let out: Vec<u32> = match &self.list {
+                None => Vec::new(),
+                Some(l) => (0..self.n_vertices as u32)
+                    .into_par_iter()
+                    .filter(|&v| !l.boxes[v as usize].contains(positions[v as usize]))
+                    .collect(),
+            };
+            let rebuild = match &self.list {
+                None => true,
+                Some(l) => {
+                    4 * out.len() > self.n_vertices || l.updated_since_build > self.faces.len()
+                }
+            };
+            if rebuild {
+                self.rebuild(positions);
+            } else if !out.is_empty() {
+                self.update(positions, &out);
+            }
+        } else {
+            // No margin is meaningful.
             self.list = None;
+        }
+        if self.list.is_none() {
+            // Non-finite positions, or more candidates than u32 offsets hold: the full test
+            // decides.
+            self.stats.fallbacks += 1;
             self.last = None;
             self.stats.candidates = 0;
-            return Ok(pairs_of(&self.faces, positions));
-        }
-        let out: Vec<u32> = match &self.list {
-            None => Vec::new(),
-            Some(l) => (0..self.n_vertices as u32)
-                .into_par_iter()
-                .filter(|&v| {
-                    let (p, i) = (positions[v as usize], v as usize);
-                    !(p.cmpge(l.lo[i]).all() && p.cmple(l.hi[i]).all())
-                })
-                .collect(),
-        };
-        let rebuild = match &self.list {
-            None => true,
-            Some(l) => 4 * out.len() > self.n_vertices || l.updated_since_build > self.faces.len(),
-        };
-        if rebuild {
-            self.rebuild(positions);
-        } else if !out.is_empty() {
-            self.update(positions, &out);
+            return Ok(pairs_of(self.faces, positions));
         }
         Ok(self.query(positions))
     }
 
     /// The triangle of face `f` at `positions`.
     fn tri(&self, positions: &[DVec3], f: usize) -> [DVec3; 3] {
-        triangle_of(&self.faces, positions, f)
+        triangle_of(self.faces, positions, f)
     }
 
     /// Whether face `f` has three distinct indices (else it is never tested).
@@ -832,71 +1009,94 @@ impl SelfIntersectionCache {
         distinct(self.faces[f])
     }
 
-    /// The union of the boxes of face `f`'s vertices.
-    fn grown_box(&self, lo: &[DVec3], hi: &[DVec3], f: usize) -> Aabb {
-        let [a, b, c] = self.faces[f].map(|v| v as usize);
-        Aabb {
-            lo: lo[a].min(lo[b]).min(lo[c]),
-            hi: hi[a].max(hi[b]).max(hi[c]),
-        }
-    }
-
-    /// The candidates `(min, max)` of face `f` (with distinct indices) in the tree of `list`:
-    /// partners with distinct indices sharing no vertex whose grown boxes overlap `f`'s, all of
-    /// them (`all_partners`) or only those with a larger index.
-    fn candidates_of(&self, list: &Skin, f: u32, all_partners: bool, out: &mut Vec<(u32, u32)>) {
-        let fi = f as usize;
-        let q = self.grown_box(&list.lo, &list.hi, fi);
-        let box_of = |g: u32| self.grown_box(&list.lo, &list.hi, g as usize);
-        list.tree.query(box_of, &q, |g| {
+    /// Calls `visit(g)` for the candidates g of face `f` (with distinct indices) in the tree
+    /// of `list`: partners with distinct indices sharing no vertex whose grown boxes overlap
+    /// `f`'s, all of them (`all_partners`) or only those with a larger index.
+    fn candidates_of(&self, list: &Skin, f: u32, all_partners: bool, mut visit: impl FnMut(u32)) {
+        let face = self.faces[f as usize];
+        let q = grown_box(&list.boxes, face);
+        list.tree.query(&q, |g| {
+            let other = self.faces[g as usize];
             if g != f
                 && (all_partners || g > f)
-                && !share_vertex(&self.faces[fi], &self.faces[g as usize])
+                && grown_box(&list.boxes, other).overlaps(&q)
+                && !share_vertex(&face, &other)
             {
-                out.push((f.min(g), f.max(g)));
+                visit(g);
             }
         });
     }
 
-    /// Rebuilds the whole list at `positions` (the new anchor).
+    /// Rebuilds the whole list at `positions` (the new anchor); leaves no list when the
+    /// candidates are more than u32 offsets hold.
     fn rebuild(&mut self, positions: &[DVec3]) {
         self.stats.rebuilds += 1;
         self.list = None;
         let nf = self.faces.len();
-        let margin = self.skin * mean_edge_length(&self.faces, positions);
+        let margin = self.skin * mean_edge_length(self.faces, positions);
         let margin = if margin.is_finite() { margin } else { 0.0 };
-        let lo: Vec<DVec3> = positions.iter().map(|&p| p - margin).collect();
-        let hi: Vec<DVec3> = positions.iter().map(|&p| p + margin).collect();
-        let grown: Vec<Aabb> = (0..nf).map(|f| self.grown_box(&lo, &hi, f)).collect();
+        let boxes: Vec<Box32> = positions.iter().map(|&p| vertex_box(p, margin)).collect();
         let items: Vec<u32> = (0..nf as u32)
             .filter(|&f| self.distinct(f as usize))
             .collect();
-        let tree = Tree::build(&grown, items);
-        drop(grown);
+        let tree = Tree::build(|f| grown_box(&boxes, self.faces[f as usize]), items);
         let mut list = Skin {
-            lo,
-            hi,
+            boxes,
             tree,
-            rows: Vec::new(),
+            rows: Rows::default(),
             margin,
             updated_since_build: 0,
         };
-        let mut rows: Vec<Vec<u32>> = (0..nf as u32)
-            .into_par_iter()
-            .map_init(Vec::new, |found, f| {
-                if !self.distinct(f as usize) {
-                    return Vec::new();
+        // Two passes: count the candidates of every face, then write them into one array of
+        // exactly that size (no per-face vectors, no concatenation).
+        let mut start = vec![0u32; nf + 1];
+        start[1..].par_iter_mut().enumerate().for_each(|(f, s)| {
+            if self.distinct(f) {
+                let mut k = 0u32;
+                self.candidates_of(&list, f as u32, false, |_| k += 1);
+                *s = k;
+            }
+        });
+        let mut total = 0u64;
+        for s in &mut start[1..] {
+            total += u64::from(*s);
+            if total > u64::from(u32::MAX) {
+                return;
+            }
+            *s = total as u32;
+        }
+        // With room for the growth of later updates (a reallocation copies the whole list).
+        let total = total as usize;
+        let mut items = Vec::with_capacity(total + total / 16);
+        items.resize(total, 0u32);
+        // Disjoint slices of `items`, one per chunk of faces.
+        let mut slices: Vec<(usize, &mut [u32])> = Vec::with_capacity(nf.div_ceil(CHUNK));
+        let mut rest = items.as_mut_slice();
+        for c in 0..nf.div_ceil(CHUNK) {
+            let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(nf));
+            let (head, tail) = rest.split_at_mut((start[hi] - start[lo]) as usize);
+            slices.push((lo, head));
+            rest = tail;
+        }
+        slices.into_par_iter().for_each(|(lo, slice)| {
+            let mut at = 0;
+            for f in lo..(lo + CHUNK).min(nf) {
+                let row_len = (start[f + 1] - start[f]) as usize;
+                if row_len == 0 {
+                    continue;
                 }
-                found.clear();
-                self.candidates_of(&list, f, false, found);
-                let mut row: Vec<u32> = found.iter().map(|&(_, g)| g).collect();
+                let row = &mut slice[at..at + row_len];
+                let mut k = 0;
+                self.candidates_of(&list, f as u32, false, |g| {
+                    row[k] = g;
+                    k += 1;
+                });
                 row.sort_unstable();
-                row
-            })
-            .collect();
-        rows.shrink_to_fit();
-        self.stats.candidates = rows.iter().map(Vec::len).sum();
-        list.rows = rows;
+                at += row_len;
+            }
+        });
+        self.stats.candidates = items.len();
+        list.rows = Rows { start, items };
         self.list = Some(list);
     }
 
@@ -908,72 +1108,73 @@ impl SelfIntersectionCache {
             return;
         };
         let m = list.margin;
+        let mut is_out = vec![false; self.n_vertices];
         for &v in out {
             let v = v as usize;
-            list.lo[v] = positions[v] - m;
-            list.hi[v] = positions[v] + m;
+            list.boxes[v] = vertex_box(positions[v], m);
+            is_out[v] = true;
         }
-        let mut touched: Vec<u32> = out
-            .iter()
-            .flat_map(|&v| {
-                let v = v as usize;
-                self.vf[self.vf_start[v] as usize..self.vf_start[v + 1] as usize]
-                    .iter()
-                    .copied()
+        let touched: Vec<u32> = (0..self.faces.len() as u32)
+            .filter(|&f| {
+                let face = self.faces[f as usize];
+                distinct(face) && face.iter().any(|&v| is_out[v as usize])
             })
-            .filter(|&f| self.distinct(f as usize))
             .collect();
-        touched.sort_unstable();
-        touched.dedup();
+        drop(is_out);
         list.tree
-            .refit(|f| self.grown_box(&list.lo, &list.hi, f as usize));
+            .refit(|f| grown_box(&list.boxes, self.faces[f as usize]));
         list.updated_since_build += touched.len();
         self.stats.updated_faces += touched.len();
-        // The new rows of the touched faces (all partners g > f), and the pairs (g, f) with an
-        // untouched g < f, which belong in g's row.
+        // In batches: the new rows of the touched faces (all partners g > f), and the pairs
+        // (g, f) with an untouched g < f, which belong in g's row. Touched rows are replaced,
+        // untouched ones only get insertions: the result does not depend on the batches.
         let is_touched = |g: u32| touched.binary_search(&g).is_ok();
-        type Part = (Vec<(u32, Vec<u32>)>, Vec<(u32, u32)>);
-        let parts: Vec<Part> = touched
-            .par_chunks(CHUNK)
-            .map(|chunk| {
-                let (mut rows, mut inserts) = (Vec::with_capacity(chunk.len()), Vec::new());
-                let mut found = Vec::new();
-                for &f in chunk {
-                    found.clear();
-                    self.candidates_of(&list, f, true, &mut found);
-                    let mut row: Vec<u32> = found
-                        .iter()
-                        .filter(|&&(lo, _)| lo == f)
-                        .map(|&(_, hi)| hi)
-                        .collect();
-                    row.sort_unstable();
-                    inserts.extend(
-                        found
-                            .iter()
-                            .filter(|&&(lo, _)| lo != f && !is_touched(lo))
-                            .copied(),
-                    );
-                    rows.push((f, row));
-                }
-                (rows, inserts)
-            })
-            .collect();
-        // Touched rows are replaced, untouched ones only get insertions: the result does not
-        // depend on the order.
-        for (rows, inserts) in parts {
-            for (f, row) in rows {
-                self.stats.candidates -= list.rows[f as usize].len();
-                self.stats.candidates += row.len();
-                list.rows[f as usize] = row;
+        for batch in touched.chunks(UPDATE_BATCH) {
+            type Part = (Vec<u32>, Vec<u32>, Vec<(u32, u32)>);
+            let parts: Vec<Part> = batch
+                .par_chunks(CHUNK)
+                .map(|chunk| {
+                    let (mut lens, mut items, mut inserts) =
+                        (Vec::with_capacity(chunk.len()), Vec::new(), Vec::new());
+                    for &f in chunk {
+                        let at = items.len();
+                        self.candidates_of(&list, f, true, |g| {
+                            if g > f {
+                                items.push(g);
+                            } else if !is_touched(g) {
+                                inserts.push((g, f));
+                            }
+                        });
+                        items[at..].sort_unstable();
+                        lens.push((items.len() - at) as u32);
+                    }
+                    (lens, items, inserts)
+                })
+                .collect();
+            let n_items: usize = parts.iter().map(|p| p.1.len()).sum();
+            let n_inserts: usize = parts.iter().map(|p| p.2.len()).sum();
+            if list.rows.len() + n_items + n_inserts > u32::MAX as usize {
+                // The offsets would overflow: no list, the full test decides.
+                return;
             }
-            for (g, f) in inserts {
-                let row = &mut list.rows[g as usize];
-                if let Err(k) = row.binary_search(&f) {
-                    row.insert(k, f);
-                    self.stats.candidates += 1;
+            let mut new = Rows {
+                start: Vec::with_capacity(batch.len() + 1),
+                items: Vec::with_capacity(n_items),
+            };
+            new.start.push(0);
+            let mut inserts = Vec::with_capacity(n_inserts);
+            for (lens, items, ins) in parts {
+                for l in lens {
+                    new.start.push(new.start.last().copied().unwrap_or(0) + l);
                 }
+                new.items.extend_from_slice(&items);
+                inserts.extend_from_slice(&ins);
             }
+            inserts.sort_unstable();
+            inserts.dedup();
+            list.rows.splice(batch, &new, &inserts);
         }
+        self.stats.candidates = list.rows.len();
         self.list = Some(list);
     }
 
@@ -982,12 +1183,8 @@ impl SelfIntersectionCache {
         let Some(list) = self.list.as_ref() else {
             return Vec::new();
         };
-        let faces = &self.faces;
+        let faces = self.faces;
         let nf = faces.len();
-        let boxes: Vec<Aabb> = (0..nf)
-            .into_par_iter()
-            .map(|f| Aabb::of(&self.tri(positions, f)))
-            .collect();
         // Faces with a corner that moved (bitwise) since the last call; a pair of unmoved faces
         // keeps its answer.
         let changed: Vec<bool> = match &self.last {
@@ -1009,30 +1206,32 @@ impl SelfIntersectionCache {
         let ok: Vec<AtomicU8> = (0..nf).map(|_| AtomicU8::new(0)).collect();
         let is_ok = |f: usize| match ok[f].load(Ordering::Relaxed) {
             0 => {
-                let t = testable(self.faces[f], &self.tri(positions, f));
+                let t = testable(faces[f], &self.tri(positions, f));
                 ok[f].store(if t { 1 } else { 2 }, Ordering::Relaxed);
                 t
             }
             k => k == 1,
         };
-        let parts: Vec<(Vec<[u32; 2]>, usize)> = list
-            .rows
-            .par_chunks(CHUNK)
-            .enumerate()
-            .map(|(c, rows)| {
+        let parts: Vec<(Vec<[u32; 2]>, usize)> = (0..nf.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
                 let (mut hits, mut narrow) = (Vec::new(), 0usize);
-                for (k, row) in rows.iter().enumerate() {
-                    let fi = c * CHUNK + k;
+                for fi in c * CHUNK..((c + 1) * CHUNK).min(nf) {
                     let cf = changed[fi];
-                    for &g in row {
+                    // Face fi's triangle and current box, when first needed.
+                    let mut this: Option<([DVec3; 3], Aabb)> = None;
+                    for &g in list.rows.row(fi) {
                         let gi = g as usize;
-                        if (cf || changed[gi])
-                            && boxes[fi].overlaps(&boxes[gi])
-                            && is_ok(fi)
-                            && is_ok(gi)
-                        {
+                        if !(cf || changed[gi]) {
+                            continue;
+                        }
+                        let (t1, b1) = *this.get_or_insert_with(|| {
+                            let t = self.tri(positions, fi);
+                            (t, Aabb::of(&t))
+                        });
+                        let t2 = self.tri(positions, gi);
+                        if b1.overlaps(&Aabb::of(&t2)) && is_ok(fi) && is_ok(gi) {
                             narrow += 1;
-                            let (t1, t2) = (self.tri(positions, fi), self.tri(positions, gi));
                             if triangles_intersect(&t1, &t2) {
                                 hits.push([fi as u32, g]);
                             }
@@ -1056,7 +1255,14 @@ impl SelfIntersectionCache {
                 hits.sort_unstable();
             }
         }
-        self.last = Some((positions.to_vec(), hits.clone()));
+        // The buffers of the last call are reused (no second copy of the positions).
+        match &mut self.last {
+            Some((prev, prev_hits)) => {
+                prev.copy_from_slice(positions);
+                prev_hits.clone_from(&hits);
+            }
+            None => self.last = Some((positions.to_vec(), hits.clone())),
+        }
         hits
     }
 }
@@ -1190,6 +1396,154 @@ mod tests {
         ]));
         assert!(!is_degenerate_triangle(&t));
     }
+    #[test]
+    fn outward_f32_bounds_contain_the_f64_ones() {
+        let xs = [
+            0.1,
+            -0.1,
+            1.0 / 3.0,
+            16_777_217.0, // 2^24 + 1
+            1e300,
+            -1e300,
+            1e-50,
+            -1e-50,
+            0.0,
+            -0.0,
+            f64::MAX,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            1.5,
+        ];
+        for x in xs {
+            let (lo, hi) = (f32_down_of(x), f32_up_of(x));
+            assert!(
+                f64::from(lo) <= x && x <= f64::from(hi),
+                "{x}: [{lo}, {hi}]"
+            );
+            // The tightest such bounds.
+            if x.is_finite() {
+                assert!(f64::from(f32_up(lo)) > x || f64::from(lo) == x, "{x}");
+                assert!(f64::from(-f32_up(-hi)) < x || f64::from(hi) == x, "{x}");
+            }
+            if f64::from(x as f32) == x {
+                assert!(lo == hi && f64::from(lo) == x, "{x} is representable");
+            }
+        }
+        assert_eq!(f32_down_of(f64::NAN), f32::NEG_INFINITY);
+        assert_eq!(f32_up_of(f64::NAN), f32::INFINITY);
+        let p = DVec3::new(0.1, -1.0 / 3.0, 16_777_217.0);
+        let b = Box32::outward(p, p);
+        assert!(b.contains(p) && vertex_box(p, 0.0).contains(p));
+        assert!(b.lo.iter().zip(&b.hi).all(|(l, h)| l < h));
+        // Boxes that touch exactly at an unrepresentable coordinate still overlap.
+        let third = 1.0 / 3.0;
+        let a = Box32::outward(DVec3::ZERO, DVec3::splat(third));
+        let c = Box32::outward(DVec3::splat(third), DVec3::ONE);
+        assert!(a.overlaps(&c) && c.overlaps(&a));
+    }
+
+    #[test]
+    fn faces_touching_at_an_unrepresentable_coordinate_are_found() {
+        // Face 1 touches face 0 only at the point (1/3, 1/3, 0) (a corner of each, as
+        // positions, not indices): their boxes meet in a plane x = 1/3 that no f32 holds.
+        let c = 1.0 / 3.0;
+        let positions = vec![
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(c, c, 0.0),
+            DVec3::new(0.0, c, 0.0),
+            DVec3::new(c, c, 0.0),
+            DVec3::new(c + 1.0, c + 1.0, 1.0),
+            DVec3::new(c + 1.0, c + 0.5, -1.0),
+        ];
+        let faces = vec![[0, 1, 2], [3, 4, 5]];
+        let mesh = Mesh::new(positions.clone(), faces.clone()).unwrap();
+        assert_eq!(self_intersecting_pairs_brute_force(&mesh), vec![[0, 1]]);
+        assert_eq!(pairs_of(&faces, &positions), vec![[0, 1]]);
+        for skin in [0.0, 0.25] {
+            let mut cache = SelfIntersectionCache::with_skin(&faces, 6, skin).unwrap();
+            assert_eq!(cache.pairs(&positions).unwrap(), vec![[0, 1]]);
+            // Moving face 1 away by one f64 step separates them.
+            let mut q = positions.clone();
+            for p in &mut q[3..] {
+                p.x = p.x.next_up();
+            }
+            assert_eq!(cache.pairs(&q).unwrap(), pairs_of(&faces, &q));
+            assert!(cache.pairs(&q).unwrap().is_empty());
+            assert_eq!(cache.pairs(&positions).unwrap(), vec![[0, 1]]);
+        }
+    }
+
+    #[test]
+    fn splicing_rows_in_place_equals_rebuilding_them() {
+        let mut seed = 12345u64;
+        let mut rnd = |n: u32| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 33) % u64::from(n)) as u32
+        };
+        for case in 0..300 {
+            let nf = 1 + rnd(40) as usize;
+            let max_len = [0, 2, 8][case % 3] + 1;
+            let mut rows: Vec<Vec<u32>> = (0..nf)
+                .map(|_| {
+                    let mut r: Vec<u32> = (0..rnd(max_len)).map(|_| rnd(100)).collect();
+                    r.sort_unstable();
+                    r.dedup();
+                    r
+                })
+                .collect();
+            let mut csr = Rows {
+                start: std::iter::once(0)
+                    .chain(rows.iter().scan(0u32, |s, r| {
+                        *s += r.len() as u32;
+                        Some(*s)
+                    }))
+                    .collect(),
+                items: rows.concat(),
+            };
+            let touched: Vec<u32> = (0..nf as u32).filter(|_| rnd(3) == 0).collect();
+            let new_rows: Vec<Vec<u32>> = touched
+                .iter()
+                .map(|_| {
+                    let mut r: Vec<u32> = (0..rnd(3 * max_len)).map(|_| rnd(100)).collect();
+                    r.sort_unstable();
+                    r.dedup();
+                    r
+                })
+                .collect();
+            let new = Rows {
+                start: std::iter::once(0)
+                    .chain(new_rows.iter().scan(0u32, |s, r| {
+                        *s += r.len() as u32;
+                        Some(*s)
+                    }))
+                    .collect(),
+                items: new_rows.concat(),
+            };
+            let mut inserts: Vec<(u32, u32)> = (0..rnd(30))
+                .map(|_| (rnd(nf as u32), rnd(100)))
+                .filter(|(g, _)| touched.binary_search(g).is_err())
+                .collect();
+            inserts.sort_unstable();
+            inserts.dedup();
+            csr.splice(&touched, &new, &inserts);
+            for (k, &f) in touched.iter().enumerate() {
+                rows[f as usize] = new_rows[k].clone();
+            }
+            for &(g, f) in &inserts {
+                let r = &mut rows[g as usize];
+                if let Err(k) = r.binary_search(&f) {
+                    r.insert(k, f);
+                }
+            }
+            for (f, r) in rows.iter().enumerate() {
+                assert_eq!(csr.row(f), &r[..], "case {case}, row {f}");
+            }
+            assert_eq!(csr.len(), rows.iter().map(Vec::len).sum::<usize>());
+        }
+    }
+
     /// Where the time of [`pairs_of`] goes at 20k vertices, and the checker's costs on a smooth
     /// random motion (`cargo test -p lapshape --lib profile_pairs_of -- --ignored --nocapture`).
     #[test]
@@ -1207,20 +1561,22 @@ mod tests {
             let t_geom = t.elapsed().as_secs_f64();
             let items: Vec<u32> = (0..nf as u32).filter(|&f| ok[f as usize]).collect();
             let t = Instant::now();
-            let tree = Tree::build(&boxes, items.clone());
+            let box32 = |f: usize| Box32::outward(boxes[f].lo, boxes[f].hi);
+            let tree = Tree::build(|f| box32(f as usize), items.clone());
             let t_build = t.elapsed().as_secs_f64();
             let t = Instant::now();
             let mut cand = Vec::new();
             for &f in &items {
-                tree.query(
-                    |g| boxes[g as usize],
-                    &boxes[f as usize],
-                    |g| {
-                        if g > f && !share_vertex(&faces[f as usize], &faces[g as usize]) {
-                            cand.push([f, g]);
-                        }
-                    },
-                );
+                let fi = f as usize;
+                tree.query(&box32(fi), |g| {
+                    let gi = g as usize;
+                    if g > f
+                        && boxes[gi].overlaps(&boxes[fi])
+                        && !share_vertex(&faces[fi], &faces[gi])
+                    {
+                        cand.push([f, g]);
+                    }
+                });
             }
             let t_query = t.elapsed().as_secs_f64();
             let t = Instant::now();
