@@ -1201,6 +1201,20 @@ impl<'a> SelfIntersectionCache<'a> {
                     .collect()
             }
         };
+        // The positions rounded to nearest `f32` (12 bytes a vertex, not a box a face): rounding
+        // is monotone, so boxes that overlap still do once their bounds are rounded, and the
+        // rounded boxes are a conservative filter before the exact one.
+        let p32: Vec<[f32; 3]> = positions
+            .par_iter()
+            .map(|p| p.to_array().map(|x| x as f32))
+            .collect();
+        let rounded_box = |f: usize| {
+            let [a, b, c] = faces[f].map(|v| p32[v as usize]);
+            Box32 {
+                lo: [0, 1, 2].map(|k| a[k].min(b[k]).min(c[k])),
+                hi: [0, 1, 2].map(|k| a[k].max(b[k]).max(c[k])),
+            }
+        };
         // Whether a face is tested, as in `pairs_of`; computed when first needed.
         // 0: not known yet, 1: tested, 2: not (racing threads store the same value).
         let ok: Vec<AtomicU8> = (0..nf).map(|_| AtomicU8::new(0)).collect();
@@ -1218,19 +1232,19 @@ impl<'a> SelfIntersectionCache<'a> {
                 let (mut hits, mut narrow) = (Vec::new(), 0usize);
                 for fi in c * CHUNK..((c + 1) * CHUNK).min(nf) {
                     let cf = changed[fi];
-                    // Face fi's triangle and current box, when first needed.
-                    let mut this: Option<([DVec3; 3], Aabb)> = None;
+                    // Face fi's rounded box, when first needed.
+                    let mut this: Option<Box32> = None;
                     for &g in list.rows.row(fi) {
                         let gi = g as usize;
                         if !(cf || changed[gi]) {
                             continue;
                         }
-                        let (t1, b1) = *this.get_or_insert_with(|| {
-                            let t = self.tri(positions, fi);
-                            (t, Aabb::of(&t))
-                        });
-                        let t2 = self.tri(positions, gi);
-                        if b1.overlaps(&Aabb::of(&t2)) && is_ok(fi) && is_ok(gi) {
+                        let b1 = *this.get_or_insert_with(|| rounded_box(fi));
+                        if !b1.overlaps(&rounded_box(gi)) {
+                            continue;
+                        }
+                        let (t1, t2) = (self.tri(positions, fi), self.tri(positions, gi));
+                        if Aabb::of(&t1).overlaps(&Aabb::of(&t2)) && is_ok(fi) && is_ok(gi) {
                             narrow += 1;
                             if triangles_intersect(&t1, &t2) {
                                 hits.push([fi as u32, g]);
