@@ -106,9 +106,12 @@ fn qc_self_intersections_match_the_full_test() {
     faces.extend(b.faces().iter().map(|f| f.map(|v| v + off)));
     let template = Mesh::new(positions, faces).unwrap();
     assert!(count_self_intersections(&template) > 0);
-    let mask = implicit_mask(DVec3::new(-13.0, -9.0, -9.0), DVec3::new(13.0, 9.0, 9.0), 0.5, |p| {
-        (p - c1).length() <= 8.0 || (p - c2).length() <= 8.0
-    });
+    let mask = implicit_mask(
+        DVec3::new(-13.0, -9.0, -9.0),
+        DVec3::new(13.0, 9.0, 9.0),
+        0.5,
+        |p| (p - c1).length() <= 8.0 || (p - c2).length() <= 8.0,
+    );
     for fold_check in [true, false] {
         let cfg = FitConfig {
             fold_check,
@@ -118,6 +121,9 @@ fn qc_self_intersections_match_the_full_test() {
         let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
         let full = count_self_intersections(&r.fitted);
         assert!(full > 0, "the spheres still interpenetrate");
-        assert_eq!(r.report.qc.self_intersecting_pairs, full, "fold_check {fold_check}");
+        assert_eq!(
+            r.report.qc.self_intersecting_pairs, full,
+            "fold_check {fold_check}"
+        );
     }
 }
