@@ -1,8 +1,9 @@
 //! Fit benchmark: the genus-3 C2 phantom (≈8k and ≈20k vertices) fitted to Table 1 case 6
 //! (scale [0.5, 0.7, 0.9], rotation x 10°, y 10° about the centroid) voxelised at 0.2 mm.
 //!
-//! Prints, for each size and each solver strategy (low_rank = default, adaptive, per_level,
-//! matrix_free, refactor = the naive factorization every iteration), the wall seconds,
+//! Prints, for each size and each solver strategy (auto = the default, which picks matrix_free
+//! or low_rank by the image's size; low_rank, adaptive, per_level, matrix_free, refactor = the
+//! naive factorization every iteration), the wall seconds,
 //! iterations, numeric factorizations (and per α level), the ratio of each wall time to the
 //! naive one, and the peak heap the fit allocates above what was in use when it started (a
 //! counting global allocator), plus the mask and template bytes, against the budget
@@ -154,7 +155,8 @@ fn bench(c: &mut Criterion) {
         // The last two: the paper's placement (no affine refinement), so the deformation has to
         // remove the tangential error of the moment placement: many more iterations.
         let variants = [
-            ("low_rank (default)", SolveStrategy::LowRank, true),
+            ("low_rank", SolveStrategy::LowRank, true),
+            ("auto (default)", SolveStrategy::Auto, true),
             ("adaptive", SolveStrategy::Adaptive, true),
             ("per_level", SolveStrategy::PerLevel, true),
             ("matrix_free", SolveStrategy::MatrixFree, true),

@@ -138,10 +138,13 @@ pub struct FitConfig {
     pub t_boundary_min: Length,
     /// Self-intersection guard: "full" (the paper's, default), "to_boundary" or "off".
     pub guard: GuardMode,
-    /// Normal-equation solver: "low_rank" (default: refactor when α changes or many constraints
-    /// flipped, exact Woodbury corrections otherwise), "matrix_free" (CG preconditioned by an
-    /// incomplete Cholesky factor, no matrix assembled: least memory), "adaptive" /
-    /// "per_level" (PCG with the level's factor) or "refactor" (every iteration).
+    /// Normal-equation solver: "auto" (default: "low_rank" when its estimated memory fits in two
+    /// bytes per voxel of the image, else "matrix_free", so the fit stays within 4 bytes per
+    /// voxel plus the mesh; the report's config names the one used), "low_rank" (refactor when
+    /// α changes or many constraints flipped, exact Woodbury corrections otherwise: fastest),
+    /// "matrix_free" (CG preconditioned by an incomplete Cholesky factor, no matrix assembled:
+    /// least memory), "adaptive" / "per_level" (PCG with the level's factor) or "refactor"
+    /// (every iteration).
     pub solver: SolveStrategy,
     /// Keep a vertex the guard dropped unconstrained for the rest of its α stage. Without it a
     /// vertex can alternate: constrained, it moves so that its search segment crosses the mesh;
@@ -367,6 +370,8 @@ mod tests {
         let c = FitConfig::default();
         let text = c.to_toml_string();
         assert!(text.contains("epsilon = \"auto\""), "{text}");
+        assert!(text.contains("solver = \"auto\""), "{text}");
+        assert_eq!(c.solver, SolveStrategy::Auto);
         assert_eq!(FitConfig::from_toml_str(&text).unwrap(), c);
         let c = FitConfig::from_toml_str(
             "alpha_max = 10\nepsilon = 0.02\ninit = { mode = \"com\" }\nguard = \"off\"\n",

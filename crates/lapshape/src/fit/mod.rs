@@ -476,7 +476,7 @@ pub fn fit(
     };
     let (placed, placement) = place_scored(template, mask, config.init, overlap.as_ref())?;
     let (mean_edge, size) = mean_edge_and_size(&placed, topology);
-    let cfg = config.resolve(min_spacing, mean_edge, size)?;
+    let mut cfg = config.resolve(min_spacing, mean_edge, size)?;
     let field = MaskField::new(mask);
     let domain = Domain::around(mask);
     if !placed.positions().iter().any(|&p| field.value(p) > 0.0) {
@@ -507,6 +507,8 @@ pub fn fit(
     // The template's faces serve the whole loop (peak memory: no copies).
     let faces = template.faces();
     let lap = Laplacian::uniform_with(topology, cfg.rings);
+    // "auto" becomes the strategy used (the report's config shows it).
+    cfg.solver = cfg.solver.resolve(n, lap.nnz(), mask.data().len());
     let ring1 = topology.neighbor_rows().clone();
     drop(own_topology);
     let mut sys = NormalSystem::new(&lap, cfg.solver)?;

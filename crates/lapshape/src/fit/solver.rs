@@ -64,8 +64,7 @@ pub enum SolveStrategy {
     /// Factor when α changes or when more than [`NormalSystem::max_rank`] constraints flipped
     /// since the factorization; otherwise an exact Woodbury correction of the factor for the
     /// flipped diagonal entries (`lowrank` module: one pair of triangular solves plus sparse
-    /// columns cached per factor). Default: measured fastest (docs/fit.md), and exact.
-    #[default]
+    /// columns cached per factor). Measured fastest (docs/fit.md), and exact.
     LowRank,
     /// No matrix is assembled and no complete factor is made: conjugate gradients on M·x
     /// computed from the Laplacian's neighbour lists, preconditioned by a zero-fill incomplete
@@ -74,6 +73,42 @@ pub enum SolveStrategy {
     /// vertex at 20k vertices, plus a 17 MB buffer); exact up to [`NormalSystem::cg_tolerance`]
     /// and [`NormalSystem::cg_relative`]. For memory-bound runs; measurements in docs/fit.md.
     MatrixFree,
+    /// Default: [`SolveStrategy::LowRank`] when its estimated memory
+    /// ([`SolveStrategy::direct_bytes`]) fits in two bytes per voxel of the target image, else
+    /// [`SolveStrategy::MatrixFree`] — so the whole fit stays within 4 bytes per voxel plus the
+    /// mesh (the mask takes one byte per voxel, the rest of the fit less than one) and uses the
+    /// faster direct solver where the image leaves room (clinical CT volumes). See
+    /// [`SolveStrategy::resolve`].
+    #[default]
+    Auto,
+}
+
+impl SolveStrategy {
+    /// The direct solver's estimated peak memory (bytes) for `n` vertices whose Laplacian has
+    /// `lap_nnz` stored entries: faer's dense work space (17 MB, allocated by the first
+    /// factorization of a process and kept) plus 2 KB per vertex growing as √(n / 20 000) (the
+    /// Cholesky factor's fill), times the square of the Laplacian's row length over the
+    /// 1-ring's (7; LᵀL's rows grow with the square). Measured with the fit benchmark on the C2
+    /// phantom (docs/fit.md): 13.6 MB at 8k and 40 MB at 20k vertices above the matrix-free
+    /// fit's, against 16.4 and 41 MB estimated without the work space.
+    pub fn direct_bytes(n: usize, lap_nnz: usize) -> f64 {
+        let n_f = n as f64;
+        let row = (lap_nnz as f64 / n_f.max(1.0) / 7.0).max(1.0);
+        17e6 + 2048.0 * n_f * (n_f / 20_000.0).sqrt().max(1.0) * row * row
+    }
+
+    /// The strategy to run for a fit of `n` vertices (Laplacian with `lap_nnz` entries) to an
+    /// image of `voxels` voxels: itself, or for [`SolveStrategy::Auto`] `LowRank` when
+    /// [`SolveStrategy::direct_bytes`] ≤ 2 × `voxels`, else `MatrixFree`.
+    pub fn resolve(self, n: usize, lap_nnz: usize, voxels: usize) -> SolveStrategy {
+        match self {
+            SolveStrategy::Auto if Self::direct_bytes(n, lap_nnz) <= 2.0 * voxels as f64 => {
+                SolveStrategy::LowRank
+            }
+            SolveStrategy::Auto => SolveStrategy::MatrixFree,
+            s => s,
+        }
+    }
 }
 
 /// Counters of the work the solver did.
@@ -129,8 +164,10 @@ pub const MATRIX_FREE_RELATIVE: f64 = 1e-4;
 
 impl NormalSystem {
     /// Prepare the system of `lap` for `strategy`: LᵀL and its symbolic Cholesky analysis, or
-    /// the matrix-free operator.
+    /// the matrix-free operator. [`SolveStrategy::Auto`] without an image to budget by is
+    /// [`SolveStrategy::LowRank`] (resolve it first with [`SolveStrategy::resolve`]).
     pub fn new(lap: &Laplacian, strategy: SolveStrategy) -> Result<NormalSystem> {
+        let strategy = strategy.resolve(lap.n(), lap.nnz(), usize::MAX);
         let backend = match strategy {
             SolveStrategy::MatrixFree => Backend::MatrixFree(Box::new(
                 matrix_free::MatrixFree::new(lap, matrix_free::Preconditioner::Ic0)?,
@@ -223,6 +260,16 @@ impl NormalSystem {
         guess: Option<&[DVec3]>,
     ) -> Result<Vec<DVec3>> {
         let a2 = alpha * alpha;
+        if !a2.is_finite() {
+            // Both backends would fail on it, each in its own way; one message for both.
+            return Err(Error::new(
+                ErrorKind::Numerical,
+                format!(
+                    "the normal-equation matrix is not positive definite: α² overflows (α = \
+                     {alpha:e}); use a smaller rigidity weight"
+                ),
+            ));
+        }
         let b: Vec<DVec3> = (0..s.len())
             .map(|i| ltl_vref[i] * a2 + c[i] * s[i] + v_cur[i] * TIKHONOV_MU)
             .collect();
@@ -752,6 +799,59 @@ impl Direct {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn auto_takes_the_direct_solver_only_where_the_image_leaves_room() {
+        // 1-ring Laplacian rows (7 entries): the estimate is 17 MB + 2 KB per vertex up to
+        // 20k vertices, growing as √n beyond.
+        let (n8, n20, n80) = (8000, 20_000, 80_000);
+        assert_eq!(
+            SolveStrategy::direct_bytes(n8, 7 * n8),
+            17e6 + 2048.0 * 8000.0
+        );
+        assert_eq!(
+            SolveStrategy::direct_bytes(n20, 7 * n20),
+            17e6 + 2048.0 * 20_000.0
+        );
+        let big = SolveStrategy::direct_bytes(n80, 7 * n80);
+        assert!(
+            (big - (17e6 + 2048.0 * 80_000.0 * 2.0)).abs() < 1.0,
+            "{big}"
+        );
+        // A 2-ring Laplacian (about 19 entries per row) costs more than 7× as much beyond 17 MB.
+        assert!(SolveStrategy::direct_bytes(n8, 19 * n8) - 17e6 > 7.0 * 2048.0 * 8000.0);
+        // The C2 benchmark image (3.95M voxels at 0.2 mm) leaves 7.9 MB: matrix-free; a
+        // 512×512×300 CT (78.6M voxels) leaves 157 MB: the direct solver.
+        let auto = SolveStrategy::Auto;
+        assert_eq!(
+            auto.resolve(n8, 7 * n8, 3_950_144),
+            SolveStrategy::MatrixFree
+        );
+        assert_eq!(
+            auto.resolve(n20, 7 * n20, 3_950_144),
+            SolveStrategy::MatrixFree
+        );
+        assert_eq!(
+            auto.resolve(n20, 7 * n20, 512 * 512 * 300),
+            SolveStrategy::LowRank
+        );
+        // The boundary: exactly two bytes per voxel of the estimate.
+        let edge = (SolveStrategy::direct_bytes(n8, 7 * n8) / 2.0).ceil() as usize;
+        assert_eq!(auto.resolve(n8, 7 * n8, edge), SolveStrategy::LowRank);
+        assert_eq!(
+            auto.resolve(n8, 7 * n8, edge - 1),
+            SolveStrategy::MatrixFree
+        );
+        // Explicit strategies are kept whatever the image.
+        for s in [
+            SolveStrategy::LowRank,
+            SolveStrategy::MatrixFree,
+            SolveStrategy::PerLevel,
+        ] {
+            assert_eq!(s.resolve(n20, 7 * n20, 10), s);
+            assert_eq!(s.resolve(n20, 7 * n20, usize::MAX), s);
+        }
+    }
     use crate::fixtures::{icosphere, torus};
 
     /// Dense reference: assemble AᵀA and AᵀB of Eq. (3) explicitly and solve by Gaussian
@@ -900,7 +1000,9 @@ mod tests {
                     assert_eq!(st.numeric_factorizations, 1);
                     assert_eq!(st.pcg_solves, 1);
                 }
-                SolveStrategy::MatrixFree => unreachable!("not in this test's list"),
+                SolveStrategy::MatrixFree | SolveStrategy::Auto => {
+                    unreachable!("not in this test's list")
+                }
             }
         }
     }
