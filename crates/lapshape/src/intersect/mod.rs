@@ -14,6 +14,8 @@
 
 use glam::DVec3;
 
+use crate::mesh::self_intersections::{f32_down_of, f32_up_of};
+
 /// A node in 32 bytes: its box in single precision rounded outward (so it contains the exact
 /// box of its faces and the slab test stays conservative), and either a leaf's face range or an
 /// inner node's right child (the left child is always the next node).
@@ -39,42 +41,6 @@ impl Node {
 /// Faces per leaf at most. Eight keeps the tree (#F / 3 nodes of 32 bytes) small at the cost of
 /// a few more triangle tests per visited leaf.
 const LEAF_SIZE: usize = 8;
-
-/// The next `f32` towards +∞ of a non-NaN `y` (`f32::next_up`, which needs Rust 1.86).
-#[inline]
-fn f32_next_up(y: f32) -> f32 {
-    if y == f32::INFINITY {
-        y
-    } else if y == 0.0 {
-        f32::from_bits(1)
-    } else if y > 0.0 {
-        f32::from_bits(y.to_bits() + 1)
-    } else {
-        f32::from_bits(y.to_bits() - 1)
-    }
-}
-
-/// The largest `f32` not above `x` (non-NaN; −∞ below the `f32` range).
-#[inline]
-pub(crate) fn f32_down(x: f64) -> f32 {
-    let y = x as f32;
-    if y as f64 > x {
-        -f32_next_up(-y)
-    } else {
-        y
-    }
-}
-
-/// The smallest `f32` not below `x` (non-NaN; +∞ above the `f32` range).
-#[inline]
-pub(crate) fn f32_up(x: f64) -> f32 {
-    let y = x as f32;
-    if (y as f64) < x {
-        f32_next_up(y)
-    } else {
-        y
-    }
-}
 
 /// A refittable BVH over the triangles of a mesh. It holds only the tree (≈ 11 bytes per face);
 /// the faces and positions are passed to each call and must be those it was built for (same
@@ -143,7 +109,7 @@ impl TriangleBvh {
                         hi = hi.max(p);
                     }
                 }
-                (lo.to_array().map(f32_down), hi.to_array().map(f32_up))
+                (lo.to_array().map(f32_down_of), hi.to_array().map(f32_up_of))
             } else {
                 let (l, r) = (self.nodes[ni + 1], self.nodes[nd.start_or_right as usize]);
                 (
@@ -344,54 +310,6 @@ mod tests {
             let [p, q, r] = mesh.triangle(f);
             segment_triangle(a, b - a, p, q, r)
         })
-    }
-
-    #[test]
-    fn single_precision_bounds_round_outward_and_tightly() {
-        let mut x = 0.1f64;
-        for i in 0..2000 {
-            // Values of every magnitude and sign, most not representable in f32.
-            x = (x * 7.31 + 0.577).fract()
-                * 10f64.powi(i % 9 - 3)
-                * if i % 2 == 0 { 1.0 } else { -1.0 };
-            let (lo, hi) = (f32_down(x), f32_up(x));
-            assert!((lo as f64) <= x && x <= hi as f64, "{x}");
-            assert!(
-                (lo.next_up() as f64) > x || lo as f64 == x,
-                "{x}: not the largest below"
-            );
-            assert!(
-                (hi.next_down() as f64) < x || hi as f64 == x,
-                "{x}: not the smallest above"
-            );
-            assert_eq!(lo == hi, x as f32 as f64 == x, "{x}");
-        }
-    }
-
-    #[test]
-    fn next_up_steps_one_representable_value() {
-        for y in [
-            0.0f32,
-            -0.0,
-            1.0,
-            -1.0,
-            1e-40,
-            -1e-40,
-            3.0e38,
-            -f32::MAX,
-            f32::MAX,
-        ] {
-            let u = f32_next_up(y);
-            assert!(u > y, "{y}");
-            // Nothing lies strictly between (the midpoint in f64 rounds to one of the two).
-            let mid = (y as f64 + u as f64) / 2.0;
-            assert!(mid as f32 == y || mid as f32 == u, "{y}");
-        }
-        assert_eq!(f32_next_up(f32::MAX), f32::INFINITY);
-        assert_eq!(f32_next_up(-f32::from_bits(1)), -0.0);
-        // Beyond the f32 range the bounds are infinite, still conservative.
-        assert_eq!(f32_down(-1e300), f32::NEG_INFINITY);
-        assert_eq!(f32_up(1e300), f32::INFINITY);
     }
 
     #[test]

@@ -397,7 +397,7 @@ fn f32_up(x: f32) -> f32 {
 }
 
 /// The largest `f32` ≤ `x` (−∞ for NaN: a bound that excludes nothing).
-fn f32_down_of(x: f64) -> f32 {
+pub(crate) fn f32_down_of(x: f64) -> f32 {
     if x.is_nan() {
         return f32::NEG_INFINITY;
     }
@@ -410,7 +410,7 @@ fn f32_down_of(x: f64) -> f32 {
 }
 
 /// The smallest `f32` ≥ `x` (+∞ for NaN).
-fn f32_up_of(x: f64) -> f32 {
+pub(crate) fn f32_up_of(x: f64) -> f32 {
     -f32_down_of(-x)
 }
 
