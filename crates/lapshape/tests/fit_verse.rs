@@ -38,7 +38,8 @@ fn verse_vertebra_template_fits_the_other_eight_labels() {
             r.report.placement.rotation_angle_deg,
             r.report.wall_seconds
         );
-        // The QC count is independent of the fit's own fold check: recount on the output.
+        // The QC count (taken from the fold check's incremental checker) equals the full test on
+        // the output.
         let pairs = count_self_intersections(&r.fitted);
         assert_eq!(pairs, q.self_intersecting_pairs);
         // Same scan, same patient orientation: the placement must not flip the vertebra.
