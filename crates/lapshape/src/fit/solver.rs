@@ -191,6 +191,15 @@ impl NormalSystem {
         }
     }
 
+    /// The matrix-free backend (tests switch its passes between the pool and the caller).
+    #[cfg(test)]
+    fn matrix_free_mut(&mut self) -> &mut matrix_free::MatrixFree {
+        match &mut self.backend {
+            Backend::MatrixFree(m) => m,
+            Backend::Direct(_) => panic!("not the matrix-free strategy"),
+        }
+    }
+
     /// Number of unknown vertices.
     pub fn n(&self) -> usize {
         match &self.backend {
@@ -1114,7 +1123,9 @@ mod tests {
 
     #[test]
     fn matrix_free_is_bitwise_identical_on_one_and_two_threads() {
-        // More vertices than one parallel chunk, so the passes really split.
+        // More vertices than one parallel chunk, so the passes really split; the passes are
+        // forced onto the pool (this mesh is below the size where they go there by themselves)
+        // and compared with the calling thread's.
         let mesh = icosphere(5, 10.0, DVec3::new(1.0, 2.0, 3.0));
         assert!(mesh.n_vertices() > 4 * 2048);
         let lap = Laplacian::uniform(&mesh, 1);
@@ -1125,17 +1136,21 @@ mod tests {
             .map(|p| *p * (1.0 + 0.05 * (p.x * 0.7).sin()))
             .collect();
         let s: Vec<f64> = (0..n).map(|i| if i % 5 != 0 { 1.0 } else { 0.0 }).collect();
-        let run = || {
+        let run = |par: bool| {
             let mut sys = NormalSystem::new(&lap, SolveStrategy::MatrixFree).unwrap();
+            sys.matrix_free_mut().set_parallel(par);
             let ltlv = sys.ltl_apply(&v);
             let x = sys.solve(10.0, &s, &c, &ltlv, &v).unwrap();
             (x, sys.stats())
         };
         let (one, two) = pools();
-        let (a, sa) = one.install(run);
-        let (b, sb) = two.install(run);
+        let (a, sa) = one.install(|| run(true));
+        let (b, sb) = two.install(|| run(true));
+        let (seq, sseq) = two.install(|| run(false));
         assert_eq!(a, b);
         assert_eq!(sa, sb);
+        assert_eq!(a, seq);
+        assert_eq!(sa, sseq);
         assert!(sa.pcg_iterations > 10);
     }
 

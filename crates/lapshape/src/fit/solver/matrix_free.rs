@@ -41,6 +41,23 @@ use super::{SolverStats, TIKHONOV_MU};
 /// Vertices per chunk of the parallel passes and of the ordered reductions.
 const CHUNK: usize = 2048;
 
+/// Below this many vertices every pass runs on the calling thread: a CG iteration of a small
+/// mesh is tens of microseconds, and handing its six passes to the thread pool cost more than
+/// the work (two context switches each; measured 0.75 ms per iteration at 3000 vertices). The
+/// chunks and the reductions' order are the same either way, so the results are bitwise equal.
+const PARALLEL_FROM: usize = 16_384;
+
+/// `f(chunk index, chunk)` over `out` in chunks of [`CHUNK`], in parallel when `par`.
+fn each_chunk<T: Send>(out: &mut [T], par: bool, f: impl Fn(usize, &mut [T]) + Sync + Send) {
+    if par {
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, o)| f(c, o));
+    } else {
+        out.chunks_mut(CHUNK).enumerate().for_each(|(c, o)| f(c, o));
+    }
+}
+
 /// The uniform Laplacian as neighbour lists and per-vertex weights, and the preconditioner.
 pub(super) struct MatrixFree {
     n: usize,
@@ -55,6 +72,8 @@ pub(super) struct MatrixFree {
     ltl_diag: Vec<f64>,
     /// The IC(0) preconditioner (`None`: Jacobi).
     ic: Option<Ic0>,
+    /// Whether the passes run on the thread pool (n ≥ [`PARALLEL_FROM`]).
+    par: bool,
     stats: SolverStats,
 }
 
@@ -130,6 +149,7 @@ impl MatrixFree {
             w,
             ltl_diag: Vec::new(),
             ic: None,
+            par: n >= PARALLEL_FROM,
             stats: SolverStats::default(),
         };
         for i in 0..n {
@@ -158,6 +178,13 @@ impl MatrixFree {
             mf.ic = Some(Ic0::new(n, &op));
         }
         Ok(mf)
+    }
+
+    /// Run the passes on the thread pool or on the calling thread, whatever the size (the
+    /// results are bitwise the same; tests compare the two).
+    #[cfg(test)]
+    pub fn set_parallel(&mut self, on: bool) {
+        self.par = on;
     }
 
     fn neighbors(&self, i: usize) -> &[u32] {
@@ -194,7 +221,7 @@ impl MatrixFree {
 
     /// t = L·x.
     fn apply_l(&self, x: &[DVec3], t: &mut [DVec3]) {
-        t.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+        each_chunk(t, self.par, |c, out| {
             let base = c * CHUNK;
             for (k, o) in out.iter_mut().enumerate() {
                 let i = base + k;
@@ -221,7 +248,7 @@ impl MatrixFree {
         let mut t = vec![DVec3::ZERO; self.n];
         self.apply_l(x, &mut t);
         let mut y = vec![DVec3::ZERO; self.n];
-        y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+        each_chunk(&mut y, self.par, |c, out| {
             for (k, o) in out.iter_mut().enumerate() {
                 *o = self.lt_at(&t, c * CHUNK + k);
             }
@@ -233,7 +260,7 @@ impl MatrixFree {
     fn matvec(&self, a2: f64, s: &[f64], x: &[DVec3], t: &mut [DVec3], y: &mut [DVec3]) {
         self.apply_l(x, t);
         let t = &*t;
-        y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+        each_chunk(y, self.par, |c, out| {
             let base = c * CHUNK;
             for (k, o) in out.iter_mut().enumerate() {
                 let j = base + k;
@@ -248,7 +275,7 @@ impl MatrixFree {
             f.apply(r, z);
             return;
         }
-        z.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+        each_chunk(z, self.par, |c, out| {
             let base = c * CHUNK;
             for (q, o) in out.iter_mut().enumerate() {
                 let j = base + q;
@@ -276,6 +303,7 @@ impl MatrixFree {
             max_iterations,
         } = stop;
         let n = self.n;
+        let par = self.par;
         let a2 = alpha * alpha;
         let (offsets, cols) = (&self.offsets, &self.cols);
         let op = Operator {
@@ -303,11 +331,11 @@ impl MatrixFree {
         for (ri, qi) in r.iter_mut().zip(&q) {
             *ri -= *qi;
         }
-        let mut rr = dot(&r, &r);
+        let mut rr = dot(&r, &r, par);
         // The stop is relative to the residual at `x0` (the current positions) wherever CG starts.
         let limit = (rr * relative * relative).max(DVec3::splat(tolerance * tolerance * n as f64));
         if let Some(g) = guess {
-            let rrg = dot(&z, &z);
+            let rrg = dot(&z, &z, par);
             if rrg.element_sum() < rr.element_sum() {
                 x.copy_from_slice(g);
                 std::mem::swap(&mut r, &mut z);
@@ -316,35 +344,43 @@ impl MatrixFree {
         }
         self.precondition(ic, a2, s, &r, &mut z);
         p.copy_from_slice(&z);
-        let mut rz = dot(&r, &z);
+        let mut rz = dot(&r, &z, par);
         let mut it = 0;
         let done = |rr: DVec3| rr.cmple(limit).all();
         while !done(rr) && it < max_iterations {
             it += 1;
             self.matvec(a2, s, &p, &mut z, &mut q);
-            let pq = dot(&p, &q);
+            let pq = dot(&p, &q, par);
             // Columns already converged (or without curvature) take no step.
             let active = rr.cmpgt(limit) & pq.cmpgt(DVec3::ZERO);
             let a = DVec3::select(active, rz / pq, DVec3::ZERO);
-            x.par_chunks_mut(CHUNK)
-                .zip(r.par_chunks_mut(CHUNK))
-                .enumerate()
-                .for_each(|(c, (xs, rs))| {
-                    let base = c * CHUNK;
-                    for k in 0..xs.len() {
-                        xs[k] += a * p[base + k];
-                        rs[k] -= a * q[base + k];
-                    }
-                });
-            rr = dot(&r, &r);
+            let step = |c: usize, xs: &mut [DVec3], rs: &mut [DVec3]| {
+                let base = c * CHUNK;
+                for k in 0..xs.len() {
+                    xs[k] += a * p[base + k];
+                    rs[k] -= a * q[base + k];
+                }
+            };
+            if par {
+                x.par_chunks_mut(CHUNK)
+                    .zip(r.par_chunks_mut(CHUNK))
+                    .enumerate()
+                    .for_each(|(c, (xs, rs))| step(c, xs, rs));
+            } else {
+                x.chunks_mut(CHUNK)
+                    .zip(r.chunks_mut(CHUNK))
+                    .enumerate()
+                    .for_each(|(c, (xs, rs))| step(c, xs, rs));
+            }
+            rr = dot(&r, &r, par);
             if done(rr) {
                 break;
             }
             self.precondition(ic, a2, s, &r, &mut z);
-            let rz_new = dot(&r, &z);
+            let rz_new = dot(&r, &z, par);
             let beta = DVec3::select(active, rz_new / rz, DVec3::ZERO);
             rz = DVec3::select(active, rz_new, rz);
-            p.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ps)| {
+            each_chunk(&mut p, par, |c, ps| {
                 let base = c * CHUNK;
                 for k in 0..ps.len() {
                     ps[k] = z[base + k] + beta * ps[k];
@@ -360,12 +396,21 @@ impl MatrixFree {
 }
 
 /// Column-wise dot products of two per-vertex vector fields, summed over fixed chunks in index
-/// order (bitwise reproducible for any thread count).
-fn dot(u: &[DVec3], v: &[DVec3]) -> DVec3 {
+/// order (bitwise reproducible for any thread count, and the same on the calling thread).
+fn dot(u: &[DVec3], v: &[DVec3], par: bool) -> DVec3 {
+    let chunk =
+        |(a, b): (&[DVec3], &[DVec3])| a.iter().zip(b).fold(DVec3::ZERO, |s, (x, y)| s + *x * *y);
+    if !par {
+        return u
+            .chunks(CHUNK)
+            .zip(v.chunks(CHUNK))
+            .map(chunk)
+            .fold(DVec3::ZERO, |s, x| s + x);
+    }
     let partial: Vec<DVec3> = u
         .par_chunks(CHUNK)
         .zip(v.par_chunks(CHUNK))
-        .map(|(a, b)| a.iter().zip(b).fold(DVec3::ZERO, |s, (x, y)| s + *x * *y))
+        .map(chunk)
         .collect();
     partial.into_iter().fold(DVec3::ZERO, |s, x| s + x)
 }
