@@ -450,10 +450,7 @@ impl Direct {
             m_vals: vec![0.0; nnz],
             factor: None,
             strategy,
-            pcg_tolerance: std::env::var("LAPSHAPE_PCG_TOL")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(1e-7),
+            pcg_tolerance: 1e-7,
             pcg_max_iterations: 60,
             refactor_flips: 64,
             refactor_cg_iterations: usize::MAX,
