@@ -206,14 +206,9 @@ impl<'a> Raster<'a> {
         // Bin faces by the rows k they can touch.
         let mut bins: Vec<Vec<u32>> = vec![Vec::new(); nz];
         for (fi, f) in mesh.faces().iter().enumerate() {
-            let zs = f.map(|v| q[v as usize].z);
-            let lo = zs.iter().cloned().fold(f64::INFINITY, f64::min).floor();
-            let hi = zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max).ceil();
-            if hi < 0.0 || lo > (nz - 1) as f64 {
+            let Some((k0, k1)) = index_range(f.map(|v| q[v as usize].z), nz) else {
                 continue;
-            }
-            let k0 = lo.max(0.0) as usize;
-            let k1 = (hi.min((nz - 1) as f64)) as usize;
+            };
             for bin in &mut bins[k0..=k1] {
                 bin.push(fi as u32);
             }
@@ -242,14 +237,9 @@ impl<'a> Raster<'a> {
                 continue;
             }
             let sign: i128 = if area > 0 { 1 } else { -1 };
-            let ys = f.map(|v| q[v as usize].y);
-            let lo = ys.iter().cloned().fold(f64::INFINITY, f64::min).floor();
-            let hi = ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max).ceil();
-            if hi < 0.0 || lo > (ny - 1) as f64 {
+            let Some((j0, j1)) = index_range(f.map(|v| q[v as usize].y), ny) else {
                 continue;
-            }
-            let j0 = lo.max(0.0) as usize;
-            let j1 = (hi.min((ny - 1) as f64)) as usize;
+            };
             for (j, row) in rows.iter_mut().enumerate().take(j1 + 1).skip(j0) {
                 let p = [(j as i64) << s, pk];
                 let w0 = orient(b, c, p);
@@ -291,6 +281,17 @@ impl<'a> Raster<'a> {
             }
         }
     }
+}
+
+/// The grid indices 0..n a triangle with coordinates `c` (voxel units along one axis) can touch:
+/// from the floor of the smallest to the ceiling of the largest, clamped; `None` when outside.
+fn index_range(c: [f64; 3], n: usize) -> Option<(usize, usize)> {
+    let lo = c.iter().copied().fold(f64::INFINITY, f64::min).floor();
+    let hi = c.iter().copied().fold(f64::NEG_INFINITY, f64::max).ceil();
+    if hi < 0.0 || lo > (n - 1) as f64 {
+        return None;
+    }
+    Some((lo.max(0.0) as usize, hi.min((n - 1) as f64) as usize))
 }
 
 /// Twice the signed area of (a, b, p) in exact integer arithmetic.

@@ -6,7 +6,7 @@ use crate::mesh::Mesh;
 use crate::voxelize::voxelize_map_slabs;
 
 /// Voxel counts behind a Dice coefficient.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Overlap {
     /// Voxels inside the mesh, n{A}.
     pub mesh_voxels: usize,
@@ -17,6 +17,28 @@ pub struct Overlap {
 }
 
 impl Overlap {
+    /// The counts of two masks' voxels in the same order (`a`: the mesh's, `b`: the mask's;
+    /// foreground = value ≠ 0).
+    fn count(a: &[u8], b: &[u8]) -> Overlap {
+        let mut o = Overlap::default();
+        for (&x, &y) in a.iter().zip(b) {
+            let (x, y) = (x != 0, y != 0);
+            o.mesh_voxels += x as usize;
+            o.mask_voxels += y as usize;
+            o.both += (x && y) as usize;
+        }
+        o
+    }
+
+    /// The counts of two disjoint parts together.
+    fn add(self, o: Overlap) -> Overlap {
+        Overlap {
+            mesh_voxels: self.mesh_voxels + o.mesh_voxels,
+            mask_voxels: self.mask_voxels + o.mask_voxels,
+            both: self.both + o.both,
+        }
+    }
+
     /// SI = 2·n{A∩B} / (n{A} + n{B}) (Eq. 6).
     pub fn dice(&self) -> f64 {
         2.0 * self.both as f64 / (self.mesh_voxels + self.mask_voxels) as f64
@@ -34,18 +56,7 @@ pub fn overlap_masks(a: &Volume<u8>, b: &Volume<u8>) -> Result<Overlap> {
             b.dims()
         )));
     }
-    let mut o = Overlap {
-        mesh_voxels: 0,
-        mask_voxels: 0,
-        both: 0,
-    };
-    for (&x, &y) in a.data().iter().zip(b.data()) {
-        let (x, y) = (x != 0, y != 0);
-        o.mesh_voxels += x as usize;
-        o.mask_voxels += y as usize;
-        o.both += (x && y) as usize;
-    }
-    Ok(o)
+    Ok(Overlap::count(a.data(), b.data()))
 }
 
 /// Voxel overlap of `mesh` (voxelised on the mask's own grid by
@@ -58,32 +69,9 @@ pub fn overlap(mesh: &Mesh, mask: &Volume<u8>) -> Result<Overlap> {
     let [nx, ny, _] = mask.dims();
     let sl = nx * ny;
     let parts = voxelize_map_slabs(mesh, mask.dims(), mask.affine(), |k, slab| {
-        let m = &mask.data()[k * sl..(k + 1) * sl];
-        let mut o = Overlap {
-            mesh_voxels: 0,
-            mask_voxels: 0,
-            both: 0,
-        };
-        for (&x, &y) in slab.iter().zip(m) {
-            let (x, y) = (x != 0, y != 0);
-            o.mesh_voxels += x as usize;
-            o.mask_voxels += y as usize;
-            o.both += (x && y) as usize;
-        }
-        o
+        Overlap::count(slab, &mask.data()[k * sl..(k + 1) * sl])
     })?;
-    let o = parts.into_iter().fold(
-        Overlap {
-            mesh_voxels: 0,
-            mask_voxels: 0,
-            both: 0,
-        },
-        |a, b| Overlap {
-            mesh_voxels: a.mesh_voxels + b.mesh_voxels,
-            mask_voxels: a.mask_voxels + b.mask_voxels,
-            both: a.both + b.both,
-        },
-    );
+    let o = parts.into_iter().fold(Overlap::default(), Overlap::add);
     if o.mask_voxels == 0 {
         return Err(Error::invalid_input(
             "the Dice coefficient needs a mask with foreground voxels; this mask is empty (check \

@@ -444,11 +444,10 @@ pub fn fit(
     config.check()?;
     // The template's connectivity: its cached one, or one made here and freed before the loop,
     // which keeps only the 1-ring neighbours (peak memory; the template's cache stays empty).
-    let own_topology = match template.topology_if_built() {
-        Some(_) => None,
-        None if template.n_faces() == 0 => None,
-        None => Some(Topology::new(template.n_vertices(), template.faces())),
-    };
+    let own_topology = template
+        .topology_if_built()
+        .is_none()
+        .then(|| Topology::new(template.n_vertices(), template.faces()));
     let topology = own_topology.as_ref().unwrap_or_else(|| template.topology());
     require_closed_manifold_with(template, topology, "template")?;
     if let Some(lms) = landmarks {
@@ -694,11 +693,11 @@ pub fn fit(
         }
     }
     let stats = sys.stats();
-    // Free the solver, the guard's tree and the loop's buffers before the QC allocates its own
-    // (peak memory: the two phases never overlap).
     // With the fold check on, the checker's last pairs are those of the final positions
     // (exactly the full test's): the QC reuses their count.
     let known_pairs = checker.as_ref().map(|_| allowed_pairs.len());
+    // Free the solver, the guard's tree and the loop's buffers before the QC allocates its own
+    // (peak memory: the two phases never overlap).
     drop((
         sys,
         bvh,

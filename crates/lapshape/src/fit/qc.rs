@@ -24,7 +24,7 @@ use crate::fit::report::{EdgeSummary, FitQc};
 use crate::image::Volume;
 use crate::mesh::quality::{edge_stats_of, flipped_faces, relative_sd};
 use crate::mesh::self_intersections::count_self_intersections;
-use crate::mesh::topology::unique_edges;
+use crate::mesh::topology::{edge_lengths_of, unique_edges};
 use crate::mesh::Mesh;
 
 /// Dice (Eq. 6) of two masks on the same grid: 2|A∩B| / (|A| + |B|); 1 for two empty masks.
@@ -212,12 +212,7 @@ impl MaskBoundary {
 
 /// Edge-length statistics of `mesh` over its unique `edges`.
 fn summary(mesh: &Mesh, edges: &[[u32; 2]]) -> EdgeSummary {
-    let p = mesh.positions();
-    let lengths: Vec<f64> = edges
-        .iter()
-        .map(|&[a, b]| (p[a as usize] - p[b as usize]).length())
-        .collect();
-    let e = edge_stats_of(&lengths);
+    let e = edge_stats_of(&edge_lengths_of(edges, mesh.positions()));
     EdgeSummary {
         mean: e.mean,
         sd: e.sd,

@@ -806,6 +806,16 @@ impl Direct {
 mod tests {
     use super::*;
 
+    use crate::fixtures::{icosphere, torus};
+
+    /// The largest distance between corresponding vectors.
+    fn max_dist(a: &[DVec3], b: &[DVec3]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0, f64::max)
+    }
+
     #[test]
     fn auto_takes_the_direct_solver_only_where_the_image_leaves_room() {
         // 1-ring Laplacian rows (7 entries): the estimate is 17 MB + 2 KB per vertex up to
@@ -858,7 +868,6 @@ mod tests {
             assert_eq!(s.resolve(n20, 7 * n20, usize::MAX), s);
         }
     }
-    use crate::fixtures::{icosphere, torus};
 
     /// Dense reference: assemble AᵀA and AᵀB of Eq. (3) explicitly and solve by Gaussian
     /// elimination.
@@ -1030,21 +1039,13 @@ mod tests {
             sys.cg_tolerance = 1e-13;
             sys.cg_relative = 0.0;
             let x = sys.solve(alpha, &s, &c, &ltlv, &vcur).unwrap();
-            let err = x
-                .iter()
-                .zip(&want)
-                .map(|(a, b)| (*a - *b).length())
-                .fold(0.0, f64::max);
+            let err = max_dist(&x, &want);
             assert!(err < 1e-8, "alpha {alpha}: max error {err:e}");
             // Default tolerances: the error is small against the step (≈ 0.6 of the size here).
             sys.cg_tolerance = MATRIX_FREE_TOLERANCE;
             sys.cg_relative = MATRIX_FREE_RELATIVE;
             let x = sys.solve(alpha, &s, &c, &ltlv, &vcur).unwrap();
-            let err = x
-                .iter()
-                .zip(&want)
-                .map(|(a, b)| (*a - *b).length())
-                .fold(0.0, f64::max);
+            let err = max_dist(&x, &want);
             assert!(
                 err < 1e-3,
                 "alpha {alpha}: max error {err:e} at default tolerances"
@@ -1101,12 +1102,7 @@ mod tests {
                 .collect();
             let out = mf.solve(alpha, &s, b.clone(), &v, None, stop);
             assert!(out.converged, "{pre:?}");
-            let err = out
-                .x
-                .iter()
-                .zip(&want)
-                .map(|(a, b)| (*a - *b).length())
-                .fold(0.0, f64::max);
+            let err = max_dist(&out.x, &want);
             assert!(err < 1e-6, "{pre:?}: max error {err:e}");
             its.push(out.iterations);
         }

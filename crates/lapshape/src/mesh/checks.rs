@@ -355,9 +355,6 @@ fn count_duplicate_vertices(pos: &[DVec3]) -> usize {
 /// Errors with [`crate::ErrorKind::InvalidMesh`] listing every violated requirement with its
 /// count and what to do, e.g. "template is open: 12 boundary edges; close holes first".
 pub fn require_closed_manifold(mesh: &Mesh, what: &str) -> Result<MeshReport> {
-    if mesh.n_faces() == 0 {
-        return Err(Error::invalid_mesh(format!("{what} has no faces")));
-    }
     require_closed_manifold_with(mesh, mesh.topology(), what)
 }
 

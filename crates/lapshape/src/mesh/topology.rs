@@ -57,6 +57,14 @@ pub fn unique_edges(faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
         .collect()
 }
 
+/// Euclidean length of each edge `[a, b]` of `edges` at `positions`, in that order.
+pub fn edge_lengths_of(edges: &[[u32; 2]], positions: &[glam::DVec3]) -> Vec<f64> {
+    edges
+        .iter()
+        .map(|&[a, b]| (positions[a as usize] - positions[b as usize]).length())
+        .collect()
+}
+
 /// Mesh connectivity, built once from the faces.
 #[derive(Debug, Clone)]
 pub struct Topology {
@@ -136,10 +144,7 @@ impl Topology {
 
     /// Euclidean length of every edge of [`Topology::edges`] at `positions`, in that order.
     pub fn edge_lengths(&self, positions: &[glam::DVec3]) -> Vec<f64> {
-        self.edges
-            .iter()
-            .map(|&[a, b]| (positions[a as usize] - positions[b as usize]).length())
-            .collect()
+        edge_lengths_of(&self.edges, positions)
     }
 
     /// Unique undirected edges `[a, b]`, `a < b`, sorted. #E.
@@ -222,14 +227,15 @@ mod tests {
         with_degenerate.push([2, 3, 2]);
         for (n, faces) in [
             (5, diamond()),
-            (5, with_degenerate),
+            (5, with_degenerate.clone()),
             (torus.n_vertices(), torus.faces().to_vec()),
         ] {
             let t = Topology::new(n, &faces);
             assert_eq!(unique_edges(&faces), t.edges());
         }
-        // The diamond with the degenerate faces gains the edge 1–4 twice over: still 9.
+        // The degenerate faces add only edges the diamond has (1–4, 2–3): still 9.
         assert_eq!(unique_edges(&diamond()).len(), 9);
+        assert_eq!(unique_edges(&with_degenerate).len(), 9);
     }
 
     #[test]

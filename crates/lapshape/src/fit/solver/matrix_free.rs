@@ -58,6 +58,21 @@ fn each_chunk<T: Send>(out: &mut [T], par: bool, f: impl Fn(usize, &mut [T]) + S
     }
 }
 
+/// The IC(0) view of the neighbour lists (`offsets`, `cols`) and weights of a [`MatrixFree`]
+/// (a function of its fields, not of `self`, so the factor can be refreshed while it is held).
+fn operator<'a>(
+    offsets: &'a [u32],
+    cols: &'a [u32],
+    diag: &'a [f64],
+    w: &'a [f64],
+) -> Operator<'a, impl Fn(usize) -> &'a [u32]> {
+    Operator {
+        neighbors: move |i: usize| &cols[offsets[i] as usize..offsets[i + 1] as usize],
+        diag,
+        w,
+    }
+}
+
 /// The uniform Laplacian as neighbour lists and per-vertex weights, and the preconditioner.
 pub(super) struct MatrixFree {
     n: usize,
@@ -169,12 +184,7 @@ impl MatrixFree {
             })
             .collect();
         if pre == Preconditioner::Ic0 {
-            let (offsets, cols) = (&mf.offsets, &mf.cols);
-            let op = Operator {
-                neighbors: |i: usize| &cols[offsets[i] as usize..offsets[i + 1] as usize],
-                diag: &mf.diag,
-                w: &mf.w,
-            };
+            let op = operator(&mf.offsets, &mf.cols, &mf.diag, &mf.w);
             mf.ic = Some(Ic0::new(n, &op));
         }
         Ok(mf)
@@ -305,12 +315,7 @@ impl MatrixFree {
         let n = self.n;
         let par = self.par;
         let a2 = alpha * alpha;
-        let (offsets, cols) = (&self.offsets, &self.cols);
-        let op = Operator {
-            neighbors: |i: usize| &cols[offsets[i] as usize..offsets[i + 1] as usize],
-            diag: &self.diag,
-            w: &self.w,
-        };
+        let op = operator(&self.offsets, &self.cols, &self.diag, &self.w);
         let ic = self.ic.as_mut().is_some_and(|f| f.refresh(&op, alpha, s));
         // Five vectors in all (peak memory): x, r (in b's storage), q = M·p, z = P⁻¹r (also the
         // scratch of M·p, dead while it runs) and p (the scratch of the start's products).
