@@ -59,9 +59,9 @@ pub fn overlap_masks(a: &Volume<u8>, b: &Volume<u8>) -> Result<Overlap> {
     Ok(Overlap::count(a.data(), b.data()))
 }
 
-/// Voxel overlap of `mesh` (voxelised on the mask's own grid by
-/// [`crate::voxelize::voxelize_like`]: a voxel is inside when its centre is) with the foreground
-/// of `mask`.
+/// Voxel overlap of `mesh` (voxelised on the mask's own grid slab by slab by
+/// [`crate::voxelize::voxelize_map_slabs`], exactly as [`crate::voxelize::voxelize_like`] would:
+/// a voxel is inside when its centre is) with the foreground of `mask`.
 ///
 /// Errors: [`crate::ErrorKind::InvalidInput`] when the mask has no foreground voxel.
 pub fn overlap(mesh: &Mesh, mask: &Volume<u8>) -> Result<Overlap> {
