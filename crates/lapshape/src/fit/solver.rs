@@ -52,7 +52,7 @@ pub const TIKHONOV_MU: f64 = 1e-6;
 #[serde(rename_all = "snake_case")]
 pub enum SolveStrategy {
     /// Factor when α changes, or when the constrained set differs from the factored one
-    /// in more than [`NormalSystem::refactor_flips`] vertices, or when CG stalls; otherwise
+    /// in more than `refactor_flips` (64) vertices, or when CG stalls; otherwise
     /// preconditioned conjugate gradients with the current factor (a few iterations when only a
     /// few constraints changed). See docs/fit.md for the measurements behind the threshold.
     Adaptive,
@@ -61,7 +61,7 @@ pub enum SolveStrategy {
     PerLevel,
     /// A fresh numeric factorization at every iteration (the naive cost, kept for comparison).
     Refactor,
-    /// Factor when α changes or when more than [`NormalSystem::max_rank`] constraints flipped
+    /// Factor when α changes or when more than `max_rank` (256) constraints flipped
     /// since the factorization; otherwise an exact Woodbury correction of the factor for the
     /// flipped diagonal entries (`lowrank` module: one pair of triangular solves plus sparse
     /// columns cached per factor). Measured fastest (docs/fit.md), and exact.
