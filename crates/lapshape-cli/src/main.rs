@@ -8,6 +8,7 @@ mod cmd;
 mod exit;
 mod outputs;
 mod progress;
+mod ranges;
 
 use clap::{Parser, Subcommand};
 

@@ -523,10 +523,11 @@ fn fit_template_not_overlapping_with_init_none() {
     assert_fails(&c, &o, 3, "template.vtk", &before);
 }
 
-/// A weight so large that α² overflows (α = 1e200, fixed): the normal-equation matrix is no
-/// longer positive definite, a numerical failure (exit 3) naming both inputs, nothing written.
+/// A weight so large that α² would overflow (α = 1e200, fixed) is outside alpha_max's range
+/// and refused before any work (exit 2) with a message naming the key, the value and the range;
+/// nothing written.
 #[test]
-fn fit_numerical_failure_with_overflowing_alpha() {
+fn fit_overflowing_alpha_is_refused_before_work() {
     let c = Case::new();
     let (t, img) = c.fixture();
     let cfg = c.file(
@@ -536,11 +537,10 @@ fn fit_numerical_failure_with_overflowing_alpha() {
     let before = c.inp_files();
     let o = run_fit(&c, &t, &img, &["--config", s(&cfg)]);
     let err = stderr(&o);
-    assert_fails(&c, &o, 3, "template.vtk", &before);
-    assert!(err.contains("target.nii.gz"), "{err}");
+    assert_fails(&c, &o, 2, "overflow.toml", &before);
     assert!(
-        err.contains("positive definite"),
-        "names the problem: {err}"
+        err.contains("alpha_max = 1e200 is outside its valid range [0.001, 1000000]"),
+        "names the key, the value and the range: {err}"
     );
 }
 

@@ -23,6 +23,7 @@
 //! | progressive weighting schedule (Eq. 4–5) | [`schedule`] |
 //! | the fit loop and its solver (Eq. 2–3) | [`fit`] |
 //! | evaluation (Eq. 6–7) | [`eval`] |
+//! | valid ranges of parameters, memory checks | [`params`] |
 #![warn(missing_docs)]
 
 pub mod align;
@@ -39,6 +40,7 @@ pub mod intersect;
 pub mod io;
 pub mod laplacian;
 pub mod mesh;
+pub mod params;
 pub mod plot;
 pub mod schedule;
 pub mod synth;

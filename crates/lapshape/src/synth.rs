@@ -33,12 +33,28 @@ use crate::error::{Error, Result};
 use crate::image::Volume;
 use crate::mesh::moments::volume_moments;
 use crate::mesh::Mesh;
+use crate::params::Range;
 use crate::voxelize::{grid_around, voxelize};
 
 /// Number of Gaussian RBFs in the warp.
 pub const WARP_CENTRES: usize = 4;
 /// Largest accepted Lipschitz bound of the warp displacement (see the module docs).
 pub const WARP_MAX_LIPSCHITZ: f64 = 0.5;
+
+/// Valid voxel spacing of a synthetic label image (`lapshape synth|experiment|demo --spacing`).
+/// The grid around the mesh is also refused beyond 2³¹ voxels
+/// ([`crate::voxelize::grid_around`]) before it is allocated.
+pub const SPACING_RANGE: Range = Range::closed(0.01, 100.0).unit("mm");
+
+/// Valid scale factors (`--scale`).
+pub const SCALE_RANGE: Range = Range::closed(0.01, 100.0);
+
+/// Valid rotation angles (`--rotate`).
+pub const ROTATE_RANGE: Range = Range::closed(-360.0, 360.0).unit("degrees");
+
+/// Valid warp amplitudes (`--warp`); the diffeomorphism bound ([`WARP_MAX_LIPSCHITZ`]) limits
+/// them further for a given shape.
+pub const WARP_AMPLITUDE_RANGE: Range = Range::closed(0.0, 1000.0).unit("mm");
 
 /// What to synthesise: an affine map about the template's centroid, an optional smooth warp, and
 /// the voxel spacing of the label volume.
@@ -181,27 +197,13 @@ impl SplitMix {
 }
 
 fn check_spec(spec: &SynthSpec) -> Result<()> {
-    if !spec.scale.is_finite() || spec.scale.min_element() <= 0.0 {
-        return Err(Error::invalid_input(format!(
-            "scale factors must be positive and finite, got {:?}",
-            spec.scale.to_array()
-        )));
+    for (a, name) in ["x", "y", "z"].iter().enumerate() {
+        SCALE_RANGE.check(&format!("scale {name}"), spec.scale[a])?;
+        ROTATE_RANGE.check(&format!("rotation about {name}"), spec.rotate_deg[a])?;
     }
-    if !spec.rotate_deg.is_finite() {
-        return Err(Error::invalid_input("rotation angles must be finite"));
-    }
-    if !(spec.spacing_mm.is_finite() && spec.spacing_mm > 0.0) {
-        return Err(Error::invalid_input(format!(
-            "voxel spacing must be a positive number of mm, got {}",
-            spec.spacing_mm
-        )));
-    }
+    SPACING_RANGE.check("voxel spacing", spec.spacing_mm)?;
     if let Some((a, _)) = spec.warp {
-        if !(a.is_finite() && a >= 0.0) {
-            return Err(Error::invalid_input(format!(
-                "warp amplitude must be a non-negative number of mm, got {a}"
-            )));
-        }
+        WARP_AMPLITUDE_RANGE.check("warp amplitude", a)?;
     }
     Ok(())
 }

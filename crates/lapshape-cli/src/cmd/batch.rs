@@ -30,8 +30,13 @@ pub struct Args {
     /// DIR/summary.csv, DIR/summary.json.
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Subjects fitted in parallel, each on one core (default: the number of cores).
-    #[arg(long, short)]
+    #[arg(
+        long,
+        short,
+        allow_hyphen_values = true,
+        value_parser = crate::ranges::count::<usize>(batch::JOBS_RANGE, "--jobs"),
+        help = crate::ranges::help("Subjects fitted in parallel, each on one core (default: the number of cores).", &batch::JOBS_RANGE)
+    )]
     pub jobs: Option<usize>,
     /// Fit parameters (TOML), the same for every subject; see `lapshape fit --print-config`.
     #[arg(long)]
@@ -43,8 +48,13 @@ pub struct Args {
     /// Label selector for rows without a `label` value: a label (`16`), `nonzero` or `>=0.5`.
     #[arg(long, default_value = "nonzero")]
     pub label: String,
-    /// Flag fits whose Dice is below this.
-    #[arg(long, default_value_t = 0.9)]
+    #[arg(
+        long,
+        default_value_t = 0.9,
+        allow_hyphen_values = true,
+        value_parser = crate::ranges::real(batch::DICE_THRESHOLD_RANGE, "--dice-threshold"),
+        help = crate::ranges::help("Flag fits whose Dice is below this.", &batch::DICE_THRESHOLD_RANGE)
+    )]
     pub dice_threshold: f64,
     /// Refit every subject, even those already done with the same inputs.
     #[arg(long)]
@@ -187,7 +197,6 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     let jobs = match args.jobs {
-        Some(0) => anyhow::bail!(lapshape::Error::invalid_input("--jobs must be at least 1")),
         Some(n) => n,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };

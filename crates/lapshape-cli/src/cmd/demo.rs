@@ -18,11 +18,21 @@ pub struct Args {
     /// Folder for the demo's outputs (its own files in it are replaced on every run).
     #[arg(short, long, default_value = "out/demo")]
     pub output: PathBuf,
-    /// Vertices of the phantom template.
-    #[arg(long, default_value_t = 8000)]
+    #[arg(
+        long,
+        default_value_t = 8000,
+        allow_hyphen_values = true,
+        value_parser = crate::ranges::count::<usize>(lapshape::fixtures::phantom::VERTEX_RANGE, "--vertices"),
+        help = crate::ranges::help("Vertices of the phantom template.", &lapshape::fixtures::phantom::VERTEX_RANGE)
+    )]
     pub vertices: usize,
-    /// Voxel spacing of the synthetic targets, mm (the paper: 0.2).
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(
+        long,
+        default_value_t = 0.2,
+        allow_hyphen_values = true,
+        value_parser = crate::ranges::real(lapshape::synth::SPACING_RANGE, "--spacing"),
+        help = crate::ranges::help("Voxel spacing of the synthetic targets, mm (the paper: 0.2).", &lapshape::synth::SPACING_RANGE)
+    )]
     pub spacing: f64,
 }
 

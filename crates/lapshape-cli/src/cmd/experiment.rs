@@ -2,9 +2,10 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use lapshape::experiment::{paper, rigidity, snowman};
 use lapshape::fixtures::phantom;
+use lapshape::synth::SPACING_RANGE;
 
 use crate::cmd::fit::read_template;
 use crate::outputs::create_dir;
@@ -24,11 +25,21 @@ pub enum Which {
         /// Template mesh (default: the built-in genus-3 C2-like phantom).
         #[arg(long)]
         template: Option<PathBuf>,
-        /// Vertices of the built-in phantom when no template is given.
-        #[arg(long, default_value_t = 8000)]
+        #[arg(
+            long,
+            default_value_t = 8000,
+            allow_hyphen_values = true,
+            value_parser = crate::ranges::count::<usize>(phantom::VERTEX_RANGE, "--vertices"),
+            help = crate::ranges::help("Vertices of the built-in phantom when no template is given.", &phantom::VERTEX_RANGE)
+        )]
         vertices: usize,
-        /// Voxel spacing of the synthetic label images, mm (the paper: 0.2).
-        #[arg(long, default_value_t = 0.2)]
+        #[arg(
+            long,
+            default_value_t = 0.2,
+            allow_hyphen_values = true,
+            value_parser = crate::ranges::real(SPACING_RANGE, "--spacing"),
+            help = crate::ranges::help("Voxel spacing of the synthetic label images, mm (the paper: 0.2).", &SPACING_RANGE)
+        )]
         spacing: f64,
         /// Output folder.
         #[arg(short, long, default_value = "out/experiment-paper")]
@@ -45,11 +56,21 @@ pub enum Which {
         /// Output folder.
         #[arg(short, long, default_value = "out/experiment-snowman")]
         output: PathBuf,
-        /// Vertices of the sphere template.
-        #[arg(long, default_value_t = 2562)]
+        #[arg(
+            long,
+            default_value_t = 2562,
+            allow_hyphen_values = true,
+            value_parser = crate::ranges::count::<usize>(phantom::SPHERE_VERTEX_RANGE, "--vertices"),
+            help = crate::ranges::help("Vertices of the sphere template (the nearest icosphere level).", &phantom::SPHERE_VERTEX_RANGE)
+        )]
         vertices: usize,
-        /// Voxel spacing of the snowman target, mm.
-        #[arg(long, default_value_t = 0.5)]
+        #[arg(
+            long,
+            default_value_t = 0.5,
+            allow_hyphen_values = true,
+            value_parser = crate::ranges::real(SPACING_RANGE, "--spacing"),
+            help = crate::ranges::help("Voxel spacing of the snowman target, mm.", &SPACING_RANGE)
+        )]
         spacing: f64,
     },
 }
@@ -114,7 +135,8 @@ pub fn run(args: Args) -> Result<()> {
             create_dir(&output)?;
             let template = phantom::sphere(vertices);
             let target_mesh = phantom::snowman(20_000);
-            let grid = lapshape::voxelize::grid_around(&target_mesh, spacing, 2.0)?;
+            let grid = lapshape::voxelize::grid_around(&target_mesh, spacing, 2.0)
+                .with_context(|| format!("--spacing {spacing}"))?;
             let target = lapshape::voxelize::voxelize(&target_mesh, grid.dims, grid.affine)?;
             let mut progress = say;
             snowman::run_snowman(

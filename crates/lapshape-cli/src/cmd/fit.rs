@@ -40,7 +40,8 @@ pub struct Args {
     /// JSON report: parameters, per-iteration trace, QC (default: OUT with `_report.json`).
     #[arg(long)]
     pub report: Option<PathBuf>,
-    /// Print the configuration (defaults, or `--config` merged over them) as TOML and exit.
+    /// Print the configuration (defaults, or `--config` merged over them) as TOML and exit; each
+    /// key is preceded by a comment with its meaning, its default and its valid range.
     #[arg(long)]
     pub print_config: bool,
     /// Replace existing outputs.
@@ -173,7 +174,7 @@ pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
 pub fn run(args: Args) -> Result<()> {
     let config = read_config(args.config.as_deref())?;
     if args.print_config {
-        print!("{}", config.to_toml_string());
+        print!("{}", config.to_documented_toml());
         return Ok(());
     }
     let (template_path, image_path, out) = match (&args.template, &args.image, &args.output) {

@@ -27,12 +27,32 @@ pub struct Args {
     /// Output mesh (format by extension).
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Approximate number of vertices.
-    #[arg(long, default_value_t = 8000)]
+    #[arg(
+        long,
+        default_value_t = 8000,
+        allow_hyphen_values = true,
+        value_parser = crate::ranges::count::<usize>(phantom::SPHERE_VERTEX_RANGE, "--vertices"),
+        help = format!(
+            "Approximate number of vertices. Valid range: c2 and snowman {}, sphere {} (the \
+             nearest icosphere level).",
+            phantom::VERTEX_RANGE,
+            phantom::SPHERE_VERTEX_RANGE
+        )
+    )]
     pub vertices: usize,
     /// Replace the output if it exists.
     #[arg(long)]
     pub force: bool,
+}
+
+/// Check `vertices` against the shape's range ([`phantom::VERTEX_RANGE`] or
+/// [`phantom::SPHERE_VERTEX_RANGE`]).
+pub fn check_vertices(shape: Shape, vertices: usize) -> lapshape::Result<()> {
+    let range = match shape {
+        Shape::Sphere => phantom::SPHERE_VERTEX_RANGE,
+        Shape::C2 | Shape::Snowman => phantom::VERTEX_RANGE,
+    };
+    range.check_count("--vertices", vertices as u64).map(|_| ())
 }
 
 /// Build the requested shape.
@@ -46,6 +66,7 @@ pub fn build(shape: Shape, vertices: usize) -> lapshape::Mesh {
 
 /// Run `lapshape phantom`.
 pub fn run(args: Args) -> Result<()> {
+    check_vertices(args.shape, args.vertices)?;
     check_output(&args.output, &[], args.force)?;
     let mesh = build(args.shape, args.vertices);
     mesh_io::write_mesh(&args.output, &mesh, &mesh_io::PointData::default())?;

@@ -6,7 +6,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use lapshape::glam::DVec3;
 use lapshape::io::{image as image_io, mesh as mesh_io};
-use lapshape::synth::{self, SynthSpec};
+use lapshape::synth::{
+    self, SynthSpec, ROTATE_RANGE, SCALE_RANGE, SPACING_RANGE, WARP_AMPLITUDE_RANGE,
+};
 
 use crate::cmd::fit::{read_template, write_json};
 use crate::outputs::{check_output, create_dir};
@@ -20,17 +22,38 @@ pub struct Args {
     /// Output folder: `label.nii.gz`, `truth.vtk` (the mesh's vertex order), `transform.json`.
     #[arg(long, short)]
     pub out: PathBuf,
-    /// Scale factors about the centroid: `s` or `sx,sy,sz`.
-    #[arg(long, default_value = "1")]
+    #[arg(
+        long,
+        default_value = "1",
+        allow_hyphen_values = true,
+        help = crate::ranges::help("Scale factors about the centroid: `s` or `sx,sy,sz`.", &SCALE_RANGE)
+    )]
     pub scale: String,
-    /// Rotations in degrees about x, then y, then z: e.g. `x=10,y=10`.
-    #[arg(long, default_value = "")]
+    #[arg(
+        long,
+        default_value = "",
+        allow_hyphen_values = true,
+        help = crate::ranges::help("Rotations in degrees about x, then y, then z: e.g. `x=10,y=10`.", &ROTATE_RANGE)
+    )]
     pub rotate: String,
-    /// A smooth nonlinear warp: `AMPLITUDE_MM,SEED` (Gaussian RBF displacements).
-    #[arg(long)]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        help = format!(
+            "A smooth nonlinear warp: `AMPLITUDE_MM,SEED` (Gaussian RBF displacements). Valid \
+             range: amplitude {WARP_AMPLITUDE_RANGE} and small enough to keep the map a \
+             diffeomorphism of the shape (the error gives the largest), seed [0, {}].",
+            u64::MAX
+        )
+    )]
     pub warp: Option<String>,
-    /// Isotropic voxel spacing of the label image, mm.
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(
+        long,
+        default_value_t = 0.2,
+        allow_hyphen_values = true,
+        value_parser = crate::ranges::real(SPACING_RANGE, "--spacing"),
+        help = crate::ranges::help("Isotropic voxel spacing of the label image, mm.", &SPACING_RANGE)
+    )]
     pub spacing: f64,
     /// Replace existing outputs in the folder.
     #[arg(long)]
@@ -42,7 +65,12 @@ fn parse_scale(s: &str) -> Result<DVec3> {
         .split(',')
         .map(|t| t.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .with_context(|| format!("--scale {s:?}: expected s or sx,sy,sz"))?;
+        .map_err(|_| {
+            lapshape::Error::invalid_input(format!("--scale {s:?}: expected s or sx,sy,sz"))
+        })?;
+    for &x in &v {
+        SCALE_RANGE.check("--scale", x)?;
+    }
     match v.as_slice() {
         [a] => Ok(DVec3::splat(*a)),
         [a, b, c] => Ok(DVec3::new(*a, *b, *c)),
@@ -62,6 +90,7 @@ fn parse_rotate(s: &str) -> Result<DVec3> {
             .trim()
             .parse()
             .map_err(|_| lapshape::Error::invalid_input(format!("--rotate {part:?}: bad angle")))?;
+        ROTATE_RANGE.check(&format!("--rotate {}", axis.trim()), deg)?;
         match axis.trim() {
             "x" => r.x = deg,
             "y" => r.y = deg,
@@ -82,6 +111,7 @@ fn parse_warp(s: &str) -> Result<(f64, u64)> {
         .trim()
         .parse()
         .map_err(|_| lapshape::Error::invalid_input(format!("--warp {s:?}: bad amplitude")))?;
+    WARP_AMPLITUDE_RANGE.check("--warp amplitude", a)?;
     let seed: u64 = seed
         .trim()
         .parse()
@@ -104,7 +134,9 @@ pub fn run(args: Args) -> Result<()> {
         check_output(o, &[&args.mesh], args.force)?;
     }
     let mesh = read_template(&args.mesh)?;
-    let s = synth::synthesize(&mesh, &spec).map_err(|e| e.with_path(&args.mesh))?;
+    let s = synth::synthesize(&mesh, &spec)
+        .map_err(|e| e.with_path(&args.mesh))
+        .with_context(|| format!("--spacing {}", args.spacing))?;
     create_dir(&args.out)?;
     image_io::write_image(&label, &s.mask)?;
     mesh_io::write_mesh(&truth, &s.truth, &mesh_io::PointData::default())?;

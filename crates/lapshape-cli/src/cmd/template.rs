@@ -16,6 +16,7 @@ use lapshape::template::{
     build_template, group_template_with, GroupObserver, GroupOptions, ReferenceChoice, RefineRound,
     SubjectAlignment, TemplateOptions, TemplateResult,
 };
+use lapshape::template as tpl;
 use lapshape::{Error, Volume};
 
 use crate::cmd::fit::{parse_selector, read_config, sibling, write_json};
@@ -39,22 +40,51 @@ pub struct Args {
     /// without a `label` value.
     #[arg(long, default_value = "nonzero")]
     pub label: String,
-    /// Gaussian smoothing of the label (or of the mean shape image) before extraction, σ in mm
-    /// (removes voxel-bridge handles). Default 1.5.
-    #[arg(long)]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        value_parser = crate::ranges::real(tpl::SMOOTH_RANGE, "--smooth"),
+        help = crate::ranges::help(
+            "Gaussian smoothing of the label (or of the mean shape image) before extraction, σ in \
+             mm (removes voxel-bridge handles). Default 1.5.",
+            &tpl::SMOOTH_RANGE
+        )
+    )]
     pub smooth: Option<f64>,
-    /// Requested number of vertices. Default 3000.
-    #[arg(long)]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        value_parser = crate::ranges::count::<usize>(tpl::VERTICES_RANGE, "--vertices"),
+        help = crate::ranges::help("Requested number of vertices. Default 3000.", &tpl::VERTICES_RANGE)
+    )]
     pub vertices: Option<usize>,
-    /// Required genus: σ is raised stepwise until the surface has it.
-    #[arg(long)]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        value_parser = crate::ranges::count::<u32>(tpl::GENUS_RANGE, "--genus"),
+        help = crate::ranges::help("Required genus: σ is raised stepwise until the surface has it.", &tpl::GENUS_RANGE)
+    )]
     pub genus: Option<u32>,
-    /// Group template: fit-and-average refinement rounds (fit the template to every subject,
-    /// Procrustes-align the fitted meshes, average). Default 0.
-    #[arg(long)]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        value_parser = crate::ranges::count::<usize>(tpl::ROUNDS_RANGE, "--rounds"),
+        help = crate::ranges::help(
+            "Group template: fit-and-average refinement rounds (fit the template to every \
+             subject, Procrustes-align the fitted meshes, average). Default 0.",
+            &tpl::ROUNDS_RANGE
+        )
+    )]
     pub rounds: Option<usize>,
-    /// Group template: stop refining when the mean surface moves less than this, mm.
-    #[arg(long)]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        value_parser = crate::ranges::real(tpl::TOLERANCE_RANGE, "--tolerance"),
+        help = crate::ranges::help(
+            "Group template: stop refining when the mean surface moves less than this, mm.",
+            &tpl::TOLERANCE_RANGE
+        )
+    )]
     pub tolerance: Option<f64>,
     /// Group template: the reference subject, `closest` (volume closest to the mean, default)
     /// or `first`.

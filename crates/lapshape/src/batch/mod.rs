@@ -61,6 +61,12 @@ pub const SUMMARY_CSV: &str = "summary.csv";
 /// The cohort summary (JSON).
 pub const SUMMARY_JSON: &str = "summary.json";
 
+/// Valid numbers of subjects fitted in parallel (`--jobs`).
+pub const JOBS_RANGE: crate::params::Range = crate::params::Range::count(1, 1024);
+
+/// Valid Dice thresholds of the low-Dice flag (`--dice-threshold`).
+pub const DICE_THRESHOLD_RANGE: crate::params::Range = crate::params::Range::closed(0.0, 1.0);
+
 /// Everything a batch needs.
 #[derive(Debug, Clone)]
 pub struct BatchSpec {
@@ -396,15 +402,8 @@ fn record_failure(
 /// corrupt image, empty selection, failed fit, even a panic) are recorded in the summary and in
 /// `OUT/<id>/error.json`; the other subjects finish. Returns the summary in manifest order.
 pub fn run(spec: &BatchSpec, observer: &dyn BatchObserver) -> Result<BatchSummary> {
-    if spec.jobs == 0 {
-        return Err(Error::invalid_input("jobs must be at least 1"));
-    }
-    if !spec.dice_threshold.is_finite() || !(0.0..=1.0).contains(&spec.dice_threshold) {
-        return Err(Error::invalid_input(format!(
-            "the Dice threshold must lie in [0, 1], got {}",
-            spec.dice_threshold
-        )));
-    }
+    JOBS_RANGE.check_count("jobs", spec.jobs as u64)?;
+    DICE_THRESHOLD_RANGE.check("the Dice threshold", spec.dice_threshold)?;
     let shared = Shared::load(spec)?;
     std::fs::create_dir_all(&spec.out_dir).map_err(|e| Error::io(&spec.out_dir, e))?;
     check_outputs_are_not_inputs(spec)?;

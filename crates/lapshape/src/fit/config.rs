@@ -23,6 +23,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use crate::align::InitMode;
 use crate::error::{Error, Result};
 use crate::fit::solver::SolveStrategy;
+use crate::params::{Param, Range, Valid, Value};
 use crate::schedule::Schedule;
 
 /// A length in mm, or `"auto"` to derive it from the data.
@@ -246,6 +247,80 @@ impl ResolvedConfig {
     }
 }
 
+/// Most boundary-search samples per direction, t_boundary_max / t_sampling: the search costs
+/// this many image samples per vertex and direction at every iteration. The auto values give
+/// 0.3·R/h (R the template's RMS radius, h the spacing), below this for any image within the
+/// readers' memory cap.
+pub const MAX_SEARCH_STEPS: f64 = 10_000.0;
+
+fn check_search_steps(t_sampling: f64, t_boundary_max: f64) -> Result<()> {
+    let steps = t_boundary_max / t_sampling;
+    if steps > MAX_SEARCH_STEPS {
+        return Err(Error::invalid_input(format!(
+            "t_boundary_max / t_sampling = {t_boundary_max} mm / {t_sampling} mm = {steps:.0} \
+             search steps, more than {MAX_SEARCH_STEPS:.0}; raise t_sampling or lower \
+             t_boundary_max"
+        )));
+    }
+    Ok(())
+}
+
+/// A length in mm in (0, `hi`], or "auto".
+const fn length(hi: f64) -> Valid {
+    Valid::NumberOrAuto(Range::above(0.0, hi).unit("mm"))
+}
+
+fn len(l: Length) -> Value {
+    match l {
+        Length::Auto => Value::Auto,
+        Length::Mm(v) => Value::Num(v),
+    }
+}
+
+/// The serde name of an enum value (`"low_rank"`).
+fn word<T: Serialize>(v: &T) -> Value {
+    match serde_json::to_value(v) {
+        Ok(serde_json::Value::String(s)) => Value::Text(format!("\"{s}\"")),
+        Ok(other) => Value::Text(other.to_string()),
+        Err(_) => Value::Text(String::new()),
+    }
+}
+
+fn init_mode(c: &FitConfig) -> Value {
+    match serde_json::to_value(c.init) {
+        Ok(v) => Value::Text(format!("{}", v["mode"])),
+        Err(_) => Value::Text(String::new()),
+    }
+}
+
+/// Every key of [`FitConfig`] with its meaning and valid range: used by [`FitConfig::check`]
+/// and by [`FitConfig::to_documented_toml`] (`lapshape fit --print-config`). A new key is
+/// registered with one line: its TOML path (`"table.key"` inside a table), a one-line meaning,
+/// what it accepts ([`Valid`]) and how to read it from a configuration.
+#[rustfmt::skip]
+pub const FIT_PARAMS: &[Param<FitConfig>] = &[
+    Param { key: "affine_refinement", meaning: "affine refinement steps after the moment placement (0 = none)", valid: Valid::Number(Range::count(0, 1000)), get: |c| c.affine_refinement.into() },
+    Param { key: "alpha_max", meaning: "starting rigidity alpha_max of the progressive weighting (Eq. 5); >= alpha_min", valid: Valid::Number(Range::closed(1e-3, 1e6)), get: |c| c.alpha_max.into() },
+    Param { key: "alpha_min", meaning: "final rigidity alpha_min (Eq. 5); = alpha_max for a fixed alpha", valid: Valid::Number(Range::closed(1e-3, 1e6)), get: |c| c.alpha_min.into() },
+    Param { key: "kappa_max", meaning: "number of alpha steps kappa_max (Eq. 5)", valid: Valid::Number(Range::count(1, 1000)), get: |c| c.kappa_max.into() },
+    Param { key: "epsilon", meaning: "convergence threshold on the mean vertex displacement per iteration (Eq. 4); auto = 0.05 x smallest voxel spacing", valid: length(100.0), get: |c| len(c.epsilon) },
+    Param { key: "max_iterations", meaning: "iteration cap over all stages; reaching it reports the fit as not converged", valid: Valid::Number(Range::count(1, 100_000)), get: |c| c.max_iterations.into() },
+    Param { key: "beta", meaning: "fraction of the way to the boundary a constrained vertex is pulled (Eq. 2-3)", valid: Valid::Number(Range::above(0.0, 1.0)), get: |c| c.beta.into() },
+    Param { key: "rings", meaning: "neighbourhood of the uniform Laplacian (Eq. 1): 1 = 1-ring, N = N-ring", valid: Valid::Number(Range::count(1, 4)), get: |c| c.rings.into() },
+    Param { key: "laplacian_reference", meaning: "differential coordinates preserved by Eq. (2): of the placed template or of the current mesh", valid: Valid::Choice(&["template", "current"]), get: |c| word(&c.laplacian_reference) },
+    Param { key: "t_sampling", meaning: "boundary-search step along the normal; auto = 0.5 x smallest voxel spacing", valid: length(100.0), get: |c| len(c.t_sampling) },
+    Param { key: "t_boundary_max", meaning: "search distance at alpha_max; auto = max(4 x mean edge, 0.15 x RMS radius, 4 x t_sampling); at most 10000 x t_sampling", valid: length(1000.0), get: |c| len(c.t_boundary_max) },
+    Param { key: "t_boundary_min", meaning: "search distance at alpha_min; auto = max(mean edge, 4 x t_sampling), at most t_boundary_max", valid: length(1000.0), get: |c| len(c.t_boundary_min) },
+    Param { key: "guard", meaning: "self-intersection guard of the search segments", valid: Valid::Choice(&["full", "to_boundary", "off"]), get: |c| word(&c.guard) },
+    Param { key: "solver", meaning: "normal-equation solver (auto: low_rank where its memory fits, else matrix_free)", valid: Valid::Choice(&["auto", "low_rank", "matrix_free", "adaptive", "per_level", "refactor"]), get: |c| word(&c.solver) },
+    Param { key: "sticky_guard", meaning: "keep a vertex the guard dropped unconstrained for the rest of its alpha stage", valid: Valid::Bool, get: |c| c.sticky_guard.into() },
+    Param { key: "fold_check", meaning: "after each solve, reject new self-intersections (drop their constraints, solve again)", valid: Valid::Bool, get: |c| c.fold_check.into() },
+    Param { key: "fold_repair_rounds", meaning: "re-solves per iteration the fold check may spend", valid: Valid::Number(Range::count(1, 100)), get: |c| c.fold_repair_rounds.into() },
+    Param { key: "affine_min_overlap", meaning: "least volume overlap for keeping the affine refinement (else the moment placement)", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.affine_min_overlap.into() },
+    Param { key: "init.mode", meaning: "initial placement (II.A): moments, moments_scale (with a per-axis or isotropic scale), com (centre of mass) or none", valid: Valid::Choice(&["moments", "moments_scale", "com", "none"]), get: init_mode },
+    Param { key: "init.isotropic", meaning: "moments_scale only: one scale factor from the volume ratio instead of one per principal axis", valid: Valid::Bool, get: |c| match c.init { InitMode::MomentsScale { isotropic } => isotropic.into(), _ => Value::Text("false".into()) } },
+];
+
 fn positive(name: &str, v: f64) -> Result<f64> {
     if v > 0.0 && v.is_finite() {
         Ok(v)
@@ -271,37 +346,29 @@ impl FitConfig {
         toml::to_string(self).expect("a FitConfig always serialises to TOML")
     }
 
-    /// Check the values that do not depend on the data.
+    /// The configuration as a TOML document with two comment lines before every key: its
+    /// meaning, its default and its valid range ([`FIT_PARAMS`]); `lapshape fit --print-config`
+    /// prints it. Parses back to the same value with [`FitConfig::from_toml_str`].
+    pub fn to_documented_toml(&self) -> String {
+        crate::params::document_toml(&self.to_toml_string(), FIT_PARAMS, &FitConfig::default())
+    }
+
+    /// Check the values that do not depend on the data: every key against its range in
+    /// [`FIT_PARAMS`], then the relations between keys (α_max ≥ α_min; t_boundary_min ≤
+    /// t_boundary_max and at most [`MAX_SEARCH_STEPS`] search steps when they are given in mm).
     pub fn check(&self) -> Result<()> {
-        if !(self.beta > 0.0 && self.beta <= 1.0) {
-            return Err(Error::invalid_input(format!(
-                "beta must be in (0, 1] (the fraction of the way to the boundary), got {}",
-                self.beta
-            )));
+        for p in FIT_PARAMS {
+            p.check(self)?;
         }
-        if self.rings == 0 {
-            return Err(Error::invalid_input("rings must be at least 1"));
-        }
-        if !(0.0..=1.0).contains(&self.affine_min_overlap) {
-            return Err(Error::invalid_input(format!(
-                "affine_min_overlap must be a number in [0, 1], got {}",
-                self.affine_min_overlap
-            )));
-        }
-        if self.fold_repair_rounds == 0 {
-            return Err(Error::invalid_input(
-                "fold_repair_rounds must be at least 1",
-            ));
-        }
-        for (n, l) in [
-            ("epsilon", self.epsilon),
-            ("t_sampling", self.t_sampling),
-            ("t_boundary_max", self.t_boundary_max),
-            ("t_boundary_min", self.t_boundary_min),
-        ] {
-            if let Length::Mm(v) = l {
-                positive(n, v)?;
+        if let (Length::Mm(lo), Length::Mm(hi)) = (self.t_boundary_min, self.t_boundary_max) {
+            if lo > hi {
+                return Err(Error::invalid_input(format!(
+                    "t_boundary_min ({lo} mm) exceeds t_boundary_max ({hi} mm)"
+                )));
             }
+        }
+        if let (Length::Mm(ts), Length::Mm(tb)) = (self.t_sampling, self.t_boundary_max) {
+            check_search_steps(ts, tb)?;
         }
         Schedule {
             alpha_max: self.alpha_max,
@@ -318,6 +385,16 @@ impl FitConfig {
     pub fn resolve(&self, min_spacing: f64, mean_edge: f64, size: f64) -> Result<ResolvedConfig> {
         self.check()?;
         let h = positive("the image's smallest voxel spacing", min_spacing)?;
+        for (what, v) in [
+            ("the placed template's mean edge length", mean_edge),
+            ("the placed template's RMS radius", size),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::invalid_input(format!(
+                    "{what} must be a finite number of mm, got {v}"
+                )));
+            }
+        }
         let t_sampling = self.t_sampling.or(0.5 * h);
         let t_bmax = self
             .t_boundary_max
@@ -330,6 +407,7 @@ impl FitConfig {
                 "t_boundary_min ({t_bmin} mm) exceeds t_boundary_max ({t_bmax} mm)"
             )));
         }
+        check_search_steps(t_sampling, t_bmax)?;
         let schedule = Schedule {
             alpha_max: self.alpha_max,
             alpha_min: self.alpha_min,

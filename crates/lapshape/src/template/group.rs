@@ -396,12 +396,8 @@ pub fn group_template_with(
             )));
         }
     }
-    if !(opts.refine_tolerance_mm.is_finite() && opts.refine_tolerance_mm >= 0.0) {
-        return Err(Error::invalid_input(format!(
-            "refine_tolerance_mm must be a non-negative number, got {}",
-            opts.refine_tolerance_mm
-        )));
-    }
+    super::TOLERANCE_RANGE.check("refine_tolerance_mm", opts.refine_tolerance_mm)?;
+    super::ROUNDS_RANGE.check_count("refine_rounds", opts.refine_rounds as u64)?;
     if !(opts.refine_min_dice.is_finite() && (0.0..=1.0).contains(&opts.refine_min_dice)) {
         return Err(Error::invalid_input(format!(
             "refine_min_dice must be a number in [0, 1], got {}",

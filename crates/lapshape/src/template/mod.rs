@@ -46,6 +46,7 @@ use crate::mesh::checks::analyze;
 use crate::mesh::quality::{edge_stats, min_angle_deg, EdgeStats};
 use crate::mesh::self_intersections::count_self_intersections;
 use crate::mesh::Mesh;
+use crate::params::{check_allocation, Range};
 
 pub use group::{
     group_template, group_template_with, GroupObserver, GroupOptions, GroupReport, GroupResult,
@@ -58,6 +59,26 @@ pub const DEFAULT_SIGMA_MM: f64 = 1.5;
 
 /// Step by which σ grows while searching for the expected genus, mm.
 pub const SIGMA_STEP_MM: f64 = 0.25;
+
+/// Valid smoothing σ (`smoothing_sigma_mm`, `max_sigma_mm`, `--smooth`): [0, 10] mm. The blur
+/// pads the cropped mask by 3σ on every side, so its memory grows with σ³ (checked against the
+/// memory cap before the allocation).
+pub const SMOOTH_RANGE: Range = Range::closed(0.0, 10.0).unit("mm");
+
+/// Valid vertex requests (`target_vertices`, `--vertices`): [20, 200000], as the phantoms.
+pub const VERTICES_RANGE: Range = Range::count(20, 200_000);
+
+/// Valid genus requests (`expected_genus`, `--genus`).
+pub const GENUS_RANGE: Range = Range::count(0, 100);
+
+/// Valid group refinement rounds (`refine_rounds`, `--rounds`).
+pub const ROUNDS_RANGE: Range = Range::count(0, 100);
+
+/// Valid group refinement tolerance (`refine_tolerance_mm`, `--tolerance`).
+pub const TOLERANCE_RANGE: Range = Range::closed(0.0, 100.0).unit("mm");
+
+/// Remeshing rounds per pass (`remesh_iterations`).
+pub const REMESH_ITERATIONS_RANGE: Range = Range::count(1, 100);
 
 /// Parameters of template construction (serde: every field optional in TOML/JSON).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -95,30 +116,18 @@ impl Default for TemplateOptions {
 }
 
 impl TemplateOptions {
-    /// Check the values; errors are [`ErrorKind::InvalidInput`] naming the field.
+    /// Check the values against their ranges ([`VERTICES_RANGE`], [`SMOOTH_RANGE`],
+    /// [`GENUS_RANGE`], [`REMESH_ITERATIONS_RANGE`]); errors are [`ErrorKind::InvalidInput`]
+    /// naming the field, the value and the range.
     pub fn check(&self) -> Result<()> {
-        if self.target_vertices < 20 {
-            return Err(Error::invalid_input(format!(
-                "target_vertices must be at least 20, got {}",
-                self.target_vertices
-            )));
+        VERTICES_RANGE.check_count("target_vertices", self.target_vertices as u64)?;
+        SMOOTH_RANGE.check("smoothing_sigma_mm", self.smoothing_sigma_mm)?;
+        SMOOTH_RANGE.check("max_sigma_mm", self.max_sigma_mm)?;
+        if let Some(g) = self.expected_genus {
+            GENUS_RANGE.check_count("expected_genus", g as u64)?;
         }
-        if !(self.smoothing_sigma_mm.is_finite() && self.smoothing_sigma_mm >= 0.0) {
-            return Err(Error::invalid_input(format!(
-                "smoothing_sigma_mm must be a non-negative number of mm, got {}",
-                self.smoothing_sigma_mm
-            )));
-        }
-        if !(self.max_sigma_mm.is_finite() && self.max_sigma_mm >= 0.0) {
-            return Err(Error::invalid_input(format!(
-                "max_sigma_mm must be a non-negative number of mm, got {}",
-                self.max_sigma_mm
-            )));
-        }
-        if self.remesh && self.remesh_iterations == 0 {
-            return Err(Error::invalid_input(
-                "remesh_iterations must be at least 1 when remeshing",
-            ));
+        if self.remesh {
+            REMESH_ITERATIONS_RANGE.check_count("remesh_iterations", self.remesh_iterations as u64)?;
         }
         Ok(())
     }
@@ -300,6 +309,7 @@ pub fn build_template_from_mask(
         opts.smoothing_sigma_mm
     };
     let pad: [usize; 3] = std::array::from_fn(|a| smooth::kernel_radius(pad_sigma / sp[a]) + 2);
+    check_smoothing_memory(mask, pad, pad_sigma)?;
     let cropped = smooth::crop_to_mask(mask, pad).ok_or_else(|| {
         Error::invalid_image("the mask is empty: no voxel is set, there is no surface to extract")
     })?;
@@ -308,6 +318,23 @@ pub fn build_template_from_mask(
     // Cropping counts as part of the smoothing stage.
     r.report.timings.smooth_ms += crop_ms;
     Ok(r)
+}
+
+/// Refuse a blur whose padded volume would not fit the memory cap: the cropped mask grows by
+/// `pad` voxels on every side (3σ), and the blur holds three f32 copies of it (the field, the
+/// output and one axis' source).
+fn check_smoothing_memory(mask: &Volume<u8>, pad: [usize; 3], sigma: f64) -> Result<()> {
+    let Some((lo, hi)) = smooth::mask_bounds(mask) else {
+        return Ok(());
+    };
+    let voxels: f64 = (0..3)
+        .map(|a| (hi[a] - lo[a] + 1) as f64 + 2.0 * pad[a] as f64)
+        .product();
+    check_allocation(
+        voxels * 4.0 * 3.0,
+        &format!("smoothing with σ = {sigma} mm (the mask padded by 3σ: {pad:?} voxels a side)"),
+        "use a smaller --smooth (smoothing_sigma_mm, max_sigma_mm)",
+    )
 }
 
 /// Steps 2–6 of the pipeline on a field in [0, 1] (a cropped 0/1 mask, or a group's mean shape

@@ -19,27 +19,7 @@ use crate::image::Volume;
 /// Returns `None` for an empty mask.
 pub fn crop_to_mask(mask: &Volume<u8>, pad: [usize; 3]) -> Option<Volume<f32>> {
     let [nx, ny, nz] = mask.dims();
-    let mut lo = [usize::MAX; 3];
-    let mut hi = [0usize; 3];
-    let mut any = false;
-    for k in 0..nz {
-        for j in 0..ny {
-            let row = &mask.data()[nx * (j + ny * k)..nx * (j + ny * k) + nx];
-            if let Some(i0) = row.iter().position(|&v| v != 0) {
-                let i1 = row.iter().rposition(|&v| v != 0).unwrap_or(i0);
-                any = true;
-                lo[0] = lo[0].min(i0);
-                hi[0] = hi[0].max(i1);
-                lo[1] = lo[1].min(j);
-                hi[1] = hi[1].max(j);
-                lo[2] = lo[2].min(k);
-                hi[2] = hi[2].max(k);
-            }
-        }
-    }
-    if !any {
-        return None;
-    }
+    let (lo, hi) = mask_bounds(mask)?;
     // Output covers lo - pad ..= hi + pad (may extend beyond the grid: zeros there).
     let start: [i64; 3] = std::array::from_fn(|a| lo[a] as i64 - pad[a] as i64);
     let dims: [usize; 3] = std::array::from_fn(|a| hi[a] - lo[a] + 1 + 2 * pad[a]);
@@ -67,6 +47,31 @@ pub fn crop_to_mask(mask: &Volume<u8>, pad: [usize; 3]) -> Option<Volume<f32>> {
     let shift = DVec3::new(start[0] as f64, start[1] as f64, start[2] as f64);
     let affine = mask.affine() * DMat4::from_translation(shift);
     Volume::new(dims, data, affine).ok()
+}
+
+/// The smallest and largest voxel index along each axis of the non-zero voxels of `mask`
+/// (inclusive), or `None` for an empty mask.
+pub fn mask_bounds(mask: &Volume<u8>) -> Option<([usize; 3], [usize; 3])> {
+    let [nx, ny, nz] = mask.dims();
+    let mut lo = [usize::MAX; 3];
+    let mut hi = [0usize; 3];
+    let mut any = false;
+    for k in 0..nz {
+        for j in 0..ny {
+            let row = &mask.data()[nx * (j + ny * k)..nx * (j + ny * k) + nx];
+            if let Some(i0) = row.iter().position(|&v| v != 0) {
+                let i1 = row.iter().rposition(|&v| v != 0).unwrap_or(i0);
+                any = true;
+                lo[0] = lo[0].min(i0);
+                hi[0] = hi[0].max(i1);
+                lo[1] = lo[1].min(j);
+                hi[1] = hi[1].max(j);
+                lo[2] = lo[2].min(k);
+                hi[2] = hi[2].max(k);
+            }
+        }
+    }
+    any.then_some((lo, hi))
 }
 
 /// Kernel radius in voxels for σ (voxels): ⌈3σ⌉.
