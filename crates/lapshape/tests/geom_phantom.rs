@@ -214,3 +214,52 @@ fn snowman_and_sphere() {
         }
     }
 }
+
+/// Valid (closed, manifold, oriented, outward, of the expected genus, within 10 % of the
+/// request) at `n` requested vertices; returns the build time in seconds.
+fn check_phantom(name: &str, build: fn(usize) -> Mesh, expected_genus: i64, n: usize) -> f64 {
+    let t = std::time::Instant::now();
+    let m = build(n);
+    let dt = t.elapsed().as_secs_f64();
+    eprintln!("{name}({n}): {} vertices, {dt:.2} s", m.n_vertices());
+    check_closed_oriented_manifold(&m).unwrap_or_else(|e| panic!("{name}({n}): {e}"));
+    assert_eq!(genus(&m), expected_genus, "{name}({n})");
+    assert!(signed_volume(&m) > 0.0, "{name}({n}) is not outward");
+    assert!(
+        m.n_vertices().abs_diff(n) * 10 <= n,
+        "{name}({n}): {} vertices",
+        m.n_vertices()
+    );
+    dt
+}
+
+/// The snowman at 20 000 and 50 000 vertices used to get a non-manifold edge from the
+/// simplifier (a panic in `lapshape phantom` and `lapshape experiment snowman`).
+#[test]
+fn regression_snowman_phantom_at_20000_and_50000_vertices_is_manifold() {
+    for n in [20_000, 50_000] {
+        check_phantom("snowman", snowman, 0, n);
+    }
+}
+
+/// From 150 000 vertices up to the documented 200 000, the 0.4 mm sampling gave fewer triangles
+/// than requested and meshoptimizer aborted the process (`target_index_count <= index_count`).
+/// The range ends, and a denser sweep of small sizes (the upper end of C2 is the slowest case).
+#[test]
+fn regression_phantoms_are_valid_over_their_whole_vertex_range() {
+    let (lo, hi) = (
+        lapshape::fixtures::phantom::VERTEX_RANGE.lo as usize,
+        lapshape::fixtures::phantom::VERTEX_RANGE.hi as usize,
+    );
+    assert_eq!((lo, hi), (500, 200_000));
+    let mut total = 0.0;
+    for n in [lo, 700, 1000, 1500, 2500, 5000, 10_000] {
+        total += check_phantom("c2", c2, 3, n);
+        total += check_phantom("snowman", snowman, 0, n);
+    }
+    total += check_phantom("c2", c2, 3, hi);
+    total += check_phantom("snowman", snowman, 0, 150_000);
+    eprintln!("total {total:.1} s");
+    // Below the range the request is clamped to its lower end.
+    assert_eq!(c2(1).n_vertices(), c2(lo).n_vertices());
+}

@@ -150,6 +150,21 @@ fn plan_outputs(args: &Args, inputs: &[&Path], extra: &[&Path]) -> Result<Output
     })
 }
 
+/// Above this many requested vertices the remeshing takes long enough to be announced.
+const LONG_REMESH_VERTICES: usize = 20_000;
+
+/// Announce a long remeshing: about 2 ms per requested vertex, measured on a vertebra (VerSe
+/// L1, `--vertices 200000`: 411 s of remeshing from a 33 000-vertex extracted surface).
+fn announce_long_remesh(opts: &TemplateOptions, quiet: bool) {
+    if !quiet && opts.target_vertices > LONG_REMESH_VERTICES {
+        eprintln!(
+            "template: remeshing to {} vertices takes a while (about {:.0} s at 2 ms per vertex)",
+            opts.target_vertices,
+            opts.target_vertices as f64 * 2e-3
+        );
+    }
+}
+
 fn template_options(args: &Args) -> TemplateOptions {
     let mut opts = TemplateOptions::default();
     if let Some(s) = args.smooth {
@@ -191,7 +206,9 @@ fn run_single(args: &Args) -> Result<()> {
     inputs.extend(args.landmarks.as_deref());
     let out = plan_outputs(args, &inputs, &[])?;
     let opts = template_options(args);
+    opts.check()?;
     let img = image_io::read_image(image)?;
+    announce_long_remesh(&opts, args.quiet);
     let result = build_template(&img.volume, &selector, &opts).map_err(|e| e.with_path(image))?;
     // Landmarks are read (and validated) before anything is written.
     let lms = match &args.landmarks {
@@ -349,7 +366,9 @@ fn run_group(args: &Args, manifest_path: &Path) -> Result<()> {
     if let Some(t) = args.tolerance {
         opts.refine_tolerance_mm = t;
     }
+    opts.template.check()?;
     let masks = read_subjects(&manifest, &default_label)?;
+    announce_long_remesh(&opts.template, args.quiet);
     let ids: Vec<String> = manifest.subjects.iter().map(|s| s.id.clone()).collect();
     let bar = if args.quiet {
         ProgressBar::hidden()
