@@ -14,7 +14,11 @@ pub fn real(
     range: Range,
     flag: &'static str,
 ) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
-    move |s: &str| range.parse_f64(flag, s).map_err(|e| e.message().to_string())
+    move |s: &str| {
+        range
+            .parse_f64(flag, s)
+            .map_err(|e| e.message().to_string())
+    }
 }
 
 /// A clap value parser for a whole number in `range`.

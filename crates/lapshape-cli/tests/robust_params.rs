@@ -239,12 +239,15 @@ fn sweep(inp: &Inputs, sub: &[&str], base: &dyn Fn(&Path) -> Vec<String>, skip: 
             args.extend(base(&out));
             args.push(format!("{flag}={value}"));
             let o = lapshape(&args);
-            let what = format!("{}", args.join(" "));
+            let what = args.join(" ");
             let code = check_run(&what, &o, &out);
             if ranged && code == 2 {
                 let err = String::from_utf8_lossy(&o.stderr);
                 if err.contains("outside its valid range") {
-                    assert!(err.contains(flag.as_str()), "{what}: names the option: {err}");
+                    assert!(
+                        err.contains(flag.as_str()),
+                        "{what}: names the option: {err}"
+                    );
                 }
             }
         }
@@ -515,7 +518,11 @@ fn every_config_key_at_extreme_values() {
             }
         }
     }
-    eprintln!("{} keys × {} values, {accepted} accepted", keys.len(), values.len());
+    eprintln!(
+        "{} keys × {} values, {accepted} accepted",
+        keys.len(),
+        values.len()
+    );
     assert!(accepted > keys.len() / 2, "{accepted}");
 }
 
@@ -537,7 +544,10 @@ fn print_config_documents_every_key_and_parses_back() {
         );
         assert!(lines[i - 1].contains("valid: "), "{}", lines[i - 1]);
     }
-    assert!(text.contains("# default: 20; valid: [0.001, 1000000]\nalpha_max = 20"), "{text}");
+    assert!(
+        text.contains("# default: 20; valid: [0.001, 1000000]\nalpha_max = 20"),
+        "{text}"
+    );
 }
 
 // ----- crashes that used to abort the binary ----------------------------------------------------
@@ -562,7 +572,15 @@ fn regression_template_smooth_1000_is_refused_before_allocating() {
     let out = inp.out_dir("smooth");
     let t = std::time::Instant::now();
     run_expect(
-        &["template", "--image", &s(&inp.image), "--smooth", "1000", "-o", &s(&out.join("t.vtk"))],
+        &[
+            "template",
+            "--image",
+            &s(&inp.image),
+            "--smooth",
+            "1000",
+            "-o",
+            &s(&out.join("t.vtk")),
+        ],
         &out,
         2,
         &["--smooth", "1000", "[0, 10] mm"],
@@ -576,7 +594,15 @@ fn regression_template_vertices_1e8_is_refused() {
     let out = inp.out_dir("vertices");
     for v in ["100000000", "1e8"] {
         run_expect(
-            &["template", "--image", &s(&inp.image), "--vertices", v, "-o", &s(&out.join("t.vtk"))],
+            &[
+                "template",
+                "--image",
+                &s(&inp.image),
+                "--vertices",
+                v,
+                "-o",
+                &s(&out.join("t.vtk")),
+            ],
             &out,
             2,
             &["--vertices", "[20, 200000]"],
@@ -590,10 +616,43 @@ fn regression_phantom_out_of_range_is_refused_not_clamped() {
     let out = inp.out_dir("phantom");
     for (shape, v) in [("c2", "499"), ("snowman", "200001"), ("sphere", "11")] {
         run_expect(
-            &["phantom", shape, "--vertices", v, "-o", &s(&out.join("p.vtk"))],
+            &[
+                "phantom",
+                shape,
+                "--vertices",
+                v,
+                "-o",
+                &s(&out.join("p.vtk")),
+            ],
             &out,
             2,
             &["--vertices", v],
         );
     }
+}
+
+/// `lapshape experiment snowman` (the README's Fig. 2 command) panicked: its 20 000-vertex
+/// snowman target had a non-manifold edge. A small sphere and coarse voxels keep it fast; the
+/// target phantom is the same.
+#[test]
+fn regression_experiment_snowman_runs() {
+    let inp = Inputs::new();
+    let out = inp.out_dir("snowman");
+    let dir = out.join("sn");
+    run_expect(
+        &[
+            "experiment",
+            "snowman",
+            "--vertices",
+            "642",
+            "--spacing",
+            "1",
+            "-o",
+            &s(&dir),
+        ],
+        &out,
+        0,
+        &[],
+    );
+    assert!(dir.join("snowman.md").exists());
 }

@@ -346,7 +346,8 @@ mod tests {
     #[test]
     fn allocations_beyond_the_cap_are_refused() {
         assert!(check_allocation(1e6, "x", "").is_ok());
-        let e = check_allocation(448e9, "the smoothing volume", "use a smaller --smooth").unwrap_err();
+        let e =
+            check_allocation(448e9, "the smoothing volume", "use a smaller --smooth").unwrap_err();
         assert_eq!(e.kind(), ErrorKind::TooLarge);
         assert!(e.message().contains("417.2 GiB"), "{}", e.message());
         assert!(check_allocation(f64::NAN, "x", "").is_err());

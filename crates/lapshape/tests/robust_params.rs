@@ -152,10 +152,14 @@ fn every_config_key_is_documented() {
         }
     }
     assert_eq!(doc.matches("# default: ").count(), n, "{doc}");
-    assert!(doc.contains(
-        "# default: 1; valid: (0, 1]\nbeta = 1"
-    ), "{doc}");
-    assert!(doc.contains("# default: \"auto\"; valid: \"auto\" or (0, 100] mm\nepsilon = \"auto\""), "{doc}");
+    assert!(
+        doc.contains("# default: 1; valid: (0, 1]\nbeta = 1"),
+        "{doc}"
+    );
+    assert!(
+        doc.contains("# default: \"auto\"; valid: \"auto\" or (0, 100] mm\nepsilon = \"auto\""),
+        "{doc}"
+    );
 }
 
 /// A σ within the range on a grid so fine that the 3σ padding would need far more than the
@@ -179,7 +183,10 @@ fn regression_template_smoothing_memory_is_checked_before_allocating() {
     let t = std::time::Instant::now();
     let e = build_template_from_mask(&mask, &opts).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::TooLarge, "{e}");
-    assert!(e.message().contains("σ = 10 mm") && e.message().contains("GiB"), "{e}");
+    assert!(
+        e.message().contains("σ = 10 mm") && e.message().contains("GiB"),
+        "{e}"
+    );
     assert!(t.elapsed().as_secs_f64() < 1.0);
     let e = build_template_from_mask(
         &mask,
@@ -190,7 +197,10 @@ fn regression_template_smoothing_memory_is_checked_before_allocating() {
     )
     .unwrap_err();
     assert_eq!(e.kind(), ErrorKind::InvalidInput);
-    assert!(e.message().contains("smoothing_sigma_mm = 1000") && e.message().contains("[0, 10] mm"), "{e}");
+    assert!(
+        e.message().contains("smoothing_sigma_mm = 1000") && e.message().contains("[0, 10] mm"),
+        "{e}"
+    );
     let e = build_template_from_mask(
         &mask,
         &TemplateOptions {

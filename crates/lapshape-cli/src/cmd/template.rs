@@ -12,11 +12,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use lapshape::batch::Manifest;
 use lapshape::image::label::{select, LabelSelector};
 use lapshape::io::{image as image_io, landmarks, mesh as mesh_io};
+use lapshape::template as tpl;
 use lapshape::template::{
     build_template, group_template_with, GroupObserver, GroupOptions, ReferenceChoice, RefineRound,
     SubjectAlignment, TemplateOptions, TemplateResult,
 };
-use lapshape::template as tpl;
 use lapshape::{Error, Volume};
 
 use crate::cmd::fit::{parse_selector, read_config, sibling, write_json};

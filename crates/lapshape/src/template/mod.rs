@@ -127,7 +127,8 @@ impl TemplateOptions {
             GENUS_RANGE.check_count("expected_genus", g as u64)?;
         }
         if self.remesh {
-            REMESH_ITERATIONS_RANGE.check_count("remesh_iterations", self.remesh_iterations as u64)?;
+            REMESH_ITERATIONS_RANGE
+                .check_count("remesh_iterations", self.remesh_iterations as u64)?;
         }
         Ok(())
     }
