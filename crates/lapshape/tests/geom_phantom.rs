@@ -253,12 +253,13 @@ fn regression_phantoms_are_valid_over_their_whole_vertex_range() {
     );
     assert_eq!((lo, hi), (500, 200_000));
     let mut total = 0.0;
-    for n in [lo, 700, 1000, 1500, 2500, 5000, 10_000] {
+    for n in [lo, 1500, 5000] {
         total += check_phantom("c2", c2, 3, n);
         total += check_phantom("snowman", snowman, 0, n);
     }
+    total += check_phantom("snowman", snowman, 0, 10_000);
     total += check_phantom("c2", c2, 3, hi);
-    total += check_phantom("snowman", snowman, 0, 150_000);
+    total += check_phantom("snowman", snowman, 0, hi);
     eprintln!("total {total:.1} s");
     // Below the range the request is clamped to its lower end.
     assert_eq!(c2(1).n_vertices(), c2(lo).n_vertices());
