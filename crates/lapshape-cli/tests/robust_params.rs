@@ -513,8 +513,13 @@ fn every_config_key_at_extreme_values() {
                 accepted += 1;
             } else if code == 2 {
                 let err = String::from_utf8_lossy(&o.stderr);
+                // The key, or for a key inside a table the table (`[init]` without its `mode`).
                 let leaf = key.rsplit('.').next().unwrap();
-                assert!(err.contains(leaf), "{key} = {v}: names the key: {err}");
+                let table = key.split('.').next().unwrap();
+                assert!(
+                    err.contains(leaf) || err.contains(table),
+                    "{key} = {v}: names the key: {err}"
+                );
             }
         }
     }
