@@ -3,8 +3,8 @@
 //! | code | meaning |
 //! |---|---|
 //! | 0 | success |
-//! | 1 | I/O or unexpected failure |
-//! | 2 | bad input: usage, an unreadable or malformed file, an invalid mesh or image, a refused output (exists without `--force`, or equals an input) |
+//! | 1 | an operating-system failure other than a missing or unreadable path (full disk, …), or an unexpected failure |
+//! | 2 | bad input: usage, a missing or unreadable input file or output folder, a malformed file, an invalid mesh or image, a refused output (exists without `--force`, or equals an input) |
 //! | 3 | the fit ran but failed (numerical failure, template outside the image) |
 //! | 4 | a batch finished with some subjects failed |
 //!
@@ -31,7 +31,19 @@ pub fn code_for(err: &anyhow::Error) -> i32 {
     for cause in err.chain() {
         if let Some(e) = cause.downcast_ref::<lapshape::Error>() {
             return match e.kind() {
-                ErrorKind::Io => IO,
+                // A missing or unreadable input, or an output folder that does not exist, is
+                // the caller's to fix; other operating-system failures (full disk, …) are not.
+                ErrorKind::Io => match e.io_kind() {
+                    Some(
+                        std::io::ErrorKind::NotFound
+                        | std::io::ErrorKind::PermissionDenied
+                        | std::io::ErrorKind::IsADirectory
+                        | std::io::ErrorKind::NotADirectory
+                        | std::io::ErrorKind::AlreadyExists
+                        | std::io::ErrorKind::InvalidFilename,
+                    ) => BAD_INPUT,
+                    _ => IO,
+                },
                 ErrorKind::Numerical | ErrorKind::FitFailed => FIT_FAILED,
                 _ => BAD_INPUT,
             };

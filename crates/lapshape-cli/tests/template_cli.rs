@@ -279,11 +279,18 @@ fn bad_manifests_fail_with_the_file_named_and_write_nothing() {
         assert!(!out.exists(), "{name}: nothing written");
         assert!(!dir.path().join("t_report.json").exists());
     }
-    // A manifest that does not exist: an I/O error naming it.
+    // A manifest that does not exist: bad input (exit 2) naming it, the OS reason said once.
     let gone = dir.path().join("gone.csv");
     let o = run(&gone);
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("gone.csv"));
+    assert_eq!(
+        stderr(&o).matches("No such file or directory").count(),
+        1,
+        "{}",
+        stderr(&o)
+    );
+    assert!(!stderr(&o).contains("os error"), "{}", stderr(&o));
     // --image and --manifest together, or neither: usage errors.
     let o = lapshape(&[
         "template",

@@ -56,7 +56,8 @@ pub struct Error {
     kind: ErrorKind,
     path: Option<PathBuf>,
     message: String,
-    source: Option<Box<dyn std::error::Error + Send + Sync + 'static>>,
+    /// The operating system's error kind, for [`ErrorKind::Io`] errors made from one.
+    io_kind: Option<std::io::ErrorKind>,
 }
 
 /// Result with the library's [`Error`].
@@ -69,7 +70,7 @@ impl Error {
             kind,
             path: None,
             message: message.into(),
-            source: None,
+            io_kind: None,
         }
     }
 
@@ -95,12 +96,23 @@ impl Error {
 
     /// An I/O error on `path`.
     pub fn io(path: impl AsRef<Path>, err: std::io::Error) -> Self {
-        let message = err.to_string();
+        Error::from_io(err).with_path(path)
+    }
+
+    /// An I/O error without a path. The message is the operating system's, said once (the
+    /// error has no separate source, so a printed cause chain does not repeat it).
+    pub fn from_io(err: std::io::Error) -> Self {
+        let text = err.to_string();
+        // "No such file or directory (os error 2)" → "No such file or directory".
+        let message = match text.rfind(" (os error ") {
+            Some(i) if text.ends_with(')') => text[..i].to_string(),
+            _ => text,
+        };
         Error {
             kind: ErrorKind::Io,
-            path: Some(path.as_ref().to_path_buf()),
+            path: None,
             message,
-            source: Some(Box::new(err)),
+            io_kind: Some(err.kind()),
         }
     }
 
@@ -112,9 +124,9 @@ impl Error {
         self
     }
 
-    /// Attach an underlying cause.
-    pub fn with_source(mut self, source: impl std::error::Error + Send + Sync + 'static) -> Self {
-        self.source = Some(Box::new(source));
+    /// The same error with `what: ` before its message (what was being done when it happened).
+    pub fn prefixed(mut self, what: impl fmt::Display) -> Self {
+        self.message = format!("{what}: {}", self.message);
         self
     }
 
@@ -132,6 +144,12 @@ impl Error {
     pub fn message(&self) -> &str {
         &self.message
     }
+
+    /// The operating system's error kind behind an [`ErrorKind::Io`] error (missing file,
+    /// permission denied, …), if it came from one.
+    pub fn io_kind(&self) -> Option<std::io::ErrorKind> {
+        self.io_kind
+    }
 }
 
 impl fmt::Display for Error {
@@ -143,13 +161,7 @@ impl fmt::Display for Error {
     }
 }
 
-impl std::error::Error for Error {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        self.source
-            .as_deref()
-            .map(|e| e as &(dyn std::error::Error + 'static))
-    }
-}
+impl std::error::Error for Error {}
 
 /// Extension to attach a path to any `Result<_, Error>`.
 pub trait ResultExt<T> {

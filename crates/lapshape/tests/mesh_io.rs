@@ -453,3 +453,150 @@ fn polygon_files_are_fan_triangulated_with_a_warning() {
         assert!((vol - 8.0).abs() < 1e-12, "{name}: volume {vol}");
     }
 }
+
+/// Every writer declares the RAS frame where 3D Slicer reads it (it assumes LPS otherwise and
+/// would show the mesh mirrored against its NIfTI image), and reading the file back takes it as
+/// RAS again.
+#[test]
+fn writers_declare_space_ras_where_slicer_reads_it() {
+    use lapshape::io::mesh::{declared_space, Space};
+    use lapshape::io::MeshFormat;
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = icosphere(2, 5.0, DVec3::new(3.0, -2.0, 1.0));
+    for (ext, format) in [
+        ("vtk", MeshFormat::Vtk),
+        ("ply", MeshFormat::Ply),
+        ("obj", MeshFormat::Obj),
+        ("stl", MeshFormat::Stl),
+        ("off", MeshFormat::Off),
+    ] {
+        let p = dir.path().join(format!("m.{ext}"));
+        write_mesh(&p, &mesh, &PointData::default()).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        assert_eq!(declared_space(&bytes, format), Some(Space::Ras), "{ext}");
+        let back = read_mesh_with(&p, &ReadLimits::default()).unwrap();
+        assert!(
+            back.warnings.iter().all(|w| !w.contains("LPS")),
+            "{ext}: {:?}",
+            back.warnings
+        );
+        if ext != "stl" {
+            assert_eq!(back.mesh, mesh, "{ext}");
+        }
+    }
+    // The VTK title line is where Slicer looks.
+    let text = std::fs::read(dir.path().join("m.vtk")).unwrap();
+    let title = text.split(|&b| b == b'\n').nth(1).unwrap();
+    assert_eq!(title, b"lapshape mesh SPACE=RAS");
+}
+
+/// A model written by 3D Slicer in LPS (`SPACE=LPS` in the header) is read into RAS: x and y
+/// negated, positions and vector point data, winding kept (a rotation by 180° about z).
+#[test]
+fn files_declaring_space_lps_are_converted_to_ras() {
+    let dir = tempfile::tempdir().unwrap();
+    let ras = icosphere(2, 5.0, DVec3::new(30.0, -20.0, 10.0));
+    let lps: Vec<DVec3> = ras
+        .positions()
+        .iter()
+        .map(|p| DVec3::new(-p.x, -p.y, p.z))
+        .collect();
+    let mut vtk = String::from("# vtk DataFile Version 5.1\nvtk output SPACE=LPS\nASCII\n");
+    vtk.push_str(&format!("DATASET POLYDATA\nPOINTS {} double\n", lps.len()));
+    for p in &lps {
+        vtk.push_str(&format!("{:?} {:?} {:?}\n", p.x, p.y, p.z));
+    }
+    vtk.push_str(&format!(
+        "POLYGONS {} {}\n",
+        ras.n_faces(),
+        4 * ras.n_faces()
+    ));
+    for f in ras.faces() {
+        vtk.push_str(&format!("3 {} {} {}\n", f[0], f[1], f[2]));
+    }
+    vtk.push_str(&format!("POINT_DATA {}\nVECTORS dir double\n", lps.len()));
+    for p in &lps {
+        vtk.push_str(&format!("{:?} {:?} {:?}\n", p.x, p.y, p.z));
+    }
+    let mut obj = String::from("# Slicer model\n# SPACE=LPS\n");
+    for p in &lps {
+        obj.push_str(&format!("v {:?} {:?} {:?}\n", p.x, p.y, p.z));
+    }
+    for f in ras.faces() {
+        obj.push_str(&format!("f {} {} {}\n", f[0] + 1, f[1] + 1, f[2] + 1));
+    }
+    let mut ply = format!(
+        "ply\nformat ascii 1.0\ncomment SPACE=LPS\nelement vertex {}\nproperty double x\n\
+         property double y\nproperty double z\nelement face {}\n\
+         property list uchar int vertex_indices\nend_header\n",
+        lps.len(),
+        ras.n_faces()
+    );
+    for p in &lps {
+        ply.push_str(&format!("{:?} {:?} {:?}\n", p.x, p.y, p.z));
+    }
+    for f in ras.faces() {
+        ply.push_str(&format!("3 {} {} {}\n", f[0], f[1], f[2]));
+    }
+    for (name, text) in [("s.vtk", vtk), ("s.obj", obj), ("s.ply", ply)] {
+        let p = write_bytes(dir.path(), name, text.as_bytes());
+        let f = read_mesh_with(&p, &ReadLimits::default()).unwrap();
+        assert_eq!(f.mesh.faces(), ras.faces(), "{name}");
+        for (a, b) in f.mesh.positions().iter().zip(ras.positions()) {
+            assert!((*a - *b).length() < 1e-12, "{name}: {a} vs {b}");
+        }
+        assert!(f.warnings.iter().any(|w| w.contains("SPACE=LPS")), "{name}");
+        assert!(
+            lapshape::mesh::moments::signed_volume(&f.mesh) > 0.0,
+            "{name}: winding kept"
+        );
+        if name == "s.vtk" {
+            for (a, b) in f
+                .point_data
+                .vector("dir")
+                .unwrap()
+                .iter()
+                .zip(ras.positions())
+            {
+                assert!((*a - *b).length() < 1e-12);
+            }
+        }
+    }
+}
+
+/// Every point array sits in one FIELD block, which a default vtkPolyDataReader reads whole
+/// (several SCALARS blocks would leave all but the first unread).
+#[test]
+fn vtk_point_data_is_one_field_block() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = icosphere(1, 2.0, DVec3::ZERO);
+    let n = mesh.n_vertices();
+    let pd = PointData::default()
+        .with_scalars("a", vec![1.0; n])
+        .with_scalars("b", vec![2.0; n])
+        .with_vectors("v", vec![DVec3::X; n]);
+    let p = dir.path().join("f.vtk");
+    write_mesh_with(
+        &p,
+        &mesh,
+        &pd,
+        &MeshWriteOptions {
+            vtk: VtkEncoding::Ascii,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(&p).unwrap();
+    assert!(text.contains(&format!(
+        "POINT_DATA {n}\nFIELD FieldData 3\na 1 {n} double\n"
+    )));
+    assert!(text.contains(&format!("\nb 1 {n} double\n")));
+    assert!(text.contains(&format!("\nv 3 {n} double\n")));
+    assert!(!text.contains("SCALARS") && !text.contains("VECTORS"));
+    assert_eq!(
+        read_mesh_with(&p, &ReadLimits::default())
+            .unwrap()
+            .point_data,
+        pd
+    );
+}

@@ -228,12 +228,14 @@ pub(crate) fn read_err(e: std::io::Error, what: &str) -> Error {
         K::InvalidData | K::InvalidInput | K::UnexpectedEof => ErrorKind::Format,
         _ => ErrorKind::Io,
     };
-    let msg = if kind == ErrorKind::Format {
-        format!("{what}: corrupt or truncated data stream ({e})")
+    if kind == ErrorKind::Format {
+        Error::new(
+            kind,
+            format!("{what}: corrupt or truncated data stream ({e})"),
+        )
     } else {
-        format!("{what}: {e}")
-    };
-    Error::new(kind, msg).with_source(e)
+        Error::from_io(e).prefixed(what)
+    }
 }
 
 /// Read into `buf` until it is full or the stream ends; returns the bytes read.

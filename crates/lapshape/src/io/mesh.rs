@@ -152,13 +152,82 @@ pub fn read_mesh_with(path: &Path, limits: &ReadLimits) -> Result<MeshFile> {
 }
 
 /// Parse mesh file contents already in memory (errors carry no path).
+///
+/// A file whose header declares `SPACE=LPS` (as 3D Slicer writes models since 4.11) is converted
+/// to RAS, lapshape's world frame: x and y change sign (a rotation by 180° about z, so the winding
+/// is kept), for the positions and for the vector point data; a warning says so.
 pub fn read_mesh_bytes(bytes: &[u8], format: MeshFormat, limits: &ReadLimits) -> Result<MeshFile> {
-    match format {
+    let mut file = match format {
         MeshFormat::Vtk => vtk::read(bytes, limits),
         MeshFormat::Ply => ply::read(bytes, limits),
         MeshFormat::Obj => obj::read(bytes, limits),
         MeshFormat::Stl => stl::read(bytes, limits),
         MeshFormat::Off => off::read(bytes, limits),
+    }?;
+    if declared_space(bytes, format) == Some(Space::Lps) {
+        let lps = |p: DVec3| DVec3::new(-p.x, -p.y, p.z);
+        let pos = file.mesh.positions().iter().map(|&p| lps(p)).collect();
+        file.mesh = Mesh::new(pos, file.mesh.faces().to_vec())?;
+        for (_, v) in &mut file.point_data.vectors {
+            for d in v.iter_mut() {
+                *d = lps(*d);
+            }
+        }
+        file.warnings.push(
+            "the file declares SPACE=LPS: converted to RAS (x and y negated), lapshape's world \
+             frame"
+                .into(),
+        );
+    }
+    Ok(file)
+}
+
+/// The anatomical frame a mesh file declares for its coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Space {
+    /// +x Right, +y Anterior, +z Superior (NIfTI; lapshape's world frame).
+    Ras,
+    /// +x Left, +y Posterior, +z Superior (DICOM, ITK).
+    Lps,
+}
+
+/// The frame declared by a `SPACE=RAS` or `SPACE=LPS` token where 3D Slicer writes and reads
+/// it: the VTK title line, PLY `comment` lines, OBJ and OFF `#` comment lines before the data,
+/// the STL header (80 bytes of binary STL, the `solid` line of ASCII STL). `None` when the file
+/// declares nothing (lapshape then takes the coordinates as RAS, as it writes them).
+pub fn declared_space(bytes: &[u8], format: MeshFormat) -> Option<Space> {
+    let head = &bytes[..bytes.len().min(64 * 1024)];
+    let lines = || head.split(|&b| b == b'\n');
+    let region: Vec<&[u8]> = match format {
+        MeshFormat::Vtk => lines().nth(1).into_iter().collect(),
+        MeshFormat::Ply => lines()
+            .take_while(|l| !l.starts_with(b"end_header"))
+            .filter(|l| l.starts_with(b"comment"))
+            .collect(),
+        MeshFormat::Obj | MeshFormat::Off => lines()
+            .map(|l| l.trim_ascii_start())
+            .take_while(|l| l.is_empty() || l.starts_with(b"#") || l.starts_with(b"OFF"))
+            .filter(|l| l.starts_with(b"#"))
+            .collect(),
+        MeshFormat::Stl => {
+            if head.trim_ascii_start().starts_with(b"solid") {
+                lines().next().into_iter().collect()
+            } else {
+                vec![&head[..head.len().min(80)]]
+            }
+        }
+    };
+    let has = |tok: &[u8]| {
+        region
+            .iter()
+            .any(|l| l.windows(tok.len()).any(|w| w == tok))
+    };
+    if has(b"SPACE=LPS") {
+        Some(Space::Lps)
+    } else if has(b"SPACE=RAS") {
+        Some(Space::Ras)
+    } else {
+        None
     }
 }
 

@@ -184,7 +184,7 @@ pub fn write_atomic(path: &Path, fill: impl FnOnce(&mut dyn Write) -> Result<()>
 
 /// Map an `std::io::Error` from writing into a temporary buffer to the library error.
 pub(crate) fn write_err(e: std::io::Error) -> Error {
-    Error::new(ErrorKind::Io, e.to_string()).with_source(e)
+    Error::from_io(e)
 }
 
 #[cfg(test)]

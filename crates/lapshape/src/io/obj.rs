@@ -110,7 +110,7 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
 /// Write `mesh` as OBJ.
 pub fn write(w: &mut dyn Write, mesh: &Mesh) -> Result<()> {
     let mut s = String::with_capacity(40 * mesh.n_vertices() + 30 * mesh.n_faces());
-    s.push_str("# written by lapshape\n");
+    s.push_str("# written by lapshape SPACE=RAS\n");
     for p in mesh.positions() {
         s.push_str(&format!("v {:?} {:?} {:?}\n", p.x, p.y, p.z));
     }

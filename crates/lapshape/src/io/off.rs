@@ -100,7 +100,7 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
 pub fn write(w: &mut dyn Write, mesh: &Mesh) -> Result<()> {
     let mut s = String::with_capacity(40 * mesh.n_vertices() + 30 * mesh.n_faces());
     s.push_str(&format!(
-        "OFF\n{} {} 0\n",
+        "OFF\n# written by lapshape SPACE=RAS\n{} {} 0\n",
         mesh.n_vertices(),
         mesh.n_faces()
     ));

@@ -407,7 +407,7 @@ pub fn write(w: &mut dyn Write, mesh: &Mesh, data: &PointData, enc: PlyEncoding)
         PlyEncoding::BinaryBigEndian => "binary_big_endian 1.0\n",
         PlyEncoding::Ascii => "ascii 1.0\n",
     });
-    h.push_str("comment written by lapshape\n");
+    h.push_str("comment written by lapshape SPACE=RAS\n");
     h.push_str(&format!("element vertex {}\n", mesh.n_vertices()));
     h.push_str("property double x\nproperty double y\nproperty double z\n");
     for (name, _) in &data.scalars {

@@ -178,7 +178,7 @@ pub fn write(w: &mut dyn Write, mesh: &Mesh) -> Result<()> {
         .map_err(|_| Error::invalid_input("too many faces for binary STL"))?;
     let mut buf = Vec::with_capacity(84 + 50 * nf as usize);
     let mut header = [b' '; 80];
-    let text = b"binary STL written by lapshape";
+    let text = b"binary STL written by lapshape SPACE=RAS";
     header[..text.len()].copy_from_slice(text);
     buf.extend_from_slice(&header);
     buf.extend_from_slice(&nf.to_le_bytes());

@@ -5,11 +5,17 @@
 //! arrays), `TRIANGLE_STRIPS` (split into triangles with alternating winding); polygons with more
 //! than three corners are fan-triangulated with a warning; `VERTICES` and `LINES` are skipped with
 //! a warning. `POINT_DATA` scalars with one component and `VECTORS` are returned as
-//! [`PointData`]; every other attribute (`CELL_DATA`, `FIELD`, `NORMALS`, `TEXTURE_COORDINATES`,
+//! [`PointData`]; every other attribute (`CELL_DATA`, other `FIELD` arrays, `NORMALS`, `TEXTURE_COORDINATES`,
 //! `TENSORS`, `COLOR_SCALARS`, `LOOKUP_TABLE`, `METADATA`) is parsed by size and skipped.
 //!
-//! Write: version 3.0, `POINTS n double`, `POLYGONS f 4f` (int32), then `POINT_DATA` with
-//! `SCALARS name double 1` + `LOOKUP_TABLE default` and `VECTORS name double`.
+//! Point data in a `FIELD` block under `POINT_DATA` (arrays of one or three components per
+//! vertex) is returned too.
+//!
+//! Write: version 3.0, the title `lapshape mesh SPACE=RAS` (3D Slicer reads a model's coordinate
+//! system from `SPACE=RAS` / `SPACE=LPS` in this line and assumes LPS when it is absent),
+//! `POINTS n double`, `POLYGONS f 4f` (int32), then `POINT_DATA` with one `FIELD FieldData k`
+//! block holding every array (`name 1 n double` for scalars, `name 3 n double` for vectors), so
+//! that a default `vtkPolyDataReader` sees all of them.
 
 use std::io::Write;
 
@@ -297,7 +303,12 @@ impl<'a> Parser<'a, '_> {
 
     /// Parse one attribute section (after `POINT_DATA n` / `CELL_DATA n`); point data keeps
     /// scalars and vectors.
-    fn attribute(&mut self, words: &[&str], n: u64, keep: Option<&mut PointData>) -> Result<()> {
+    fn attribute(
+        &mut self,
+        words: &[&str],
+        n: u64,
+        mut keep: Option<&mut PointData>,
+    ) -> Result<()> {
         let key = words[0].to_ascii_uppercase();
         let arg = |i: usize| -> Result<&str> {
             words
@@ -390,11 +401,24 @@ impl<'a> Parser<'a, '_> {
                     let comp = parse_count(w[1].as_bytes(), "FIELD components")?;
                     let tuples = parse_count(w[2].as_bytes(), "FIELD tuples")?;
                     let dt = DType::parse(w[3])?;
-                    self.skip(
-                        comp.saturating_mul(tuples),
-                        dt,
-                        &format!("FIELD array {}", w[0]),
-                    )?;
+                    let what = format!("FIELD array {}", w[0]);
+                    let total = comp.saturating_mul(tuples);
+                    // Point-data arrays of one or three components per vertex are kept.
+                    match keep.as_deref_mut() {
+                        Some(pd) if tuples == n && (comp == 1 || comp == 3) => {
+                            let v = self.values(total, dt, &what)?;
+                            if comp == 1 {
+                                pd.scalars.push((w[0].to_string(), v));
+                            } else {
+                                let v = v
+                                    .chunks_exact(3)
+                                    .map(|c| DVec3::new(c[0], c[1], c[2]))
+                                    .collect();
+                                pd.vectors.push((w[0].to_string(), v));
+                            }
+                        }
+                        _ => self.skip(total, dt, &what)?,
+                    }
                 }
             }
             "METADATA" => self.metadata()?,
@@ -585,7 +609,7 @@ pub fn write(w: &mut dyn Write, mesh: &Mesh, data: &PointData, enc: VtkEncoding)
         )));
     }
     let binary = enc == VtkEncoding::Binary;
-    let mut head = String::from("# vtk DataFile Version 3.0\nlapshape mesh\n");
+    let mut head = String::from("# vtk DataFile Version 3.0\nlapshape mesh SPACE=RAS\n");
     head.push_str(if binary { "BINARY\n" } else { "ASCII\n" });
     head.push_str(&format!(
         "DATASET POLYDATA\nPOINTS {} double\n",
@@ -612,12 +636,19 @@ pub fn write(w: &mut dyn Write, mesh: &Mesh, data: &PointData, enc: VtkEncoding)
         put(w, s.as_bytes())?;
     }
     if !data.is_empty() {
-        put(w, format!("POINT_DATA {}\n", mesh.n_vertices()).as_bytes())?;
+        // One FIELD block holds every array: a default vtkPolyDataReader reads all of its arrays
+        // into the point data, whereas it keeps only the first of several SCALARS blocks.
+        put(
+            w,
+            format!(
+                "POINT_DATA {}\nFIELD FieldData {}\n",
+                mesh.n_vertices(),
+                data.scalars.len() + data.vectors.len()
+            )
+            .as_bytes(),
+        )?;
         for (name, v) in &data.scalars {
-            put(
-                w,
-                format!("SCALARS {name} double 1\nLOOKUP_TABLE default\n").as_bytes(),
-            )?;
+            put(w, format!("{name} 1 {} double\n", v.len()).as_bytes())?;
             if binary {
                 let mut buf = Vec::with_capacity(8 * v.len() + 1);
                 for x in v {
@@ -634,7 +665,7 @@ pub fn write(w: &mut dyn Write, mesh: &Mesh, data: &PointData, enc: VtkEncoding)
             }
         }
         for (name, v) in &data.vectors {
-            put(w, format!("VECTORS {name} double\n").as_bytes())?;
+            put(w, format!("{name} 3 {} double\n", v.len()).as_bytes())?;
             write_vec3s(w, v, binary)?;
         }
     }
