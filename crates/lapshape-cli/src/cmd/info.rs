@@ -83,7 +83,7 @@ fn describe_image(path: &std::path::Path) -> Result<Value> {
         "voxel_volume_mm3": vol.voxel_volume(),
         "affine_voxel_to_ras_mm": rows,
         "orientation": orientation::axcodes(&aff),
-        "format": format!("{:?}", file.meta.format),
+        "format": file.meta.format.name(),
         "datatype": file.meta.datatype,
         "big_endian": file.meta.big_endian,
         "affine_source": file.meta.affine_source,

@@ -120,6 +120,20 @@ impl Manifest {
                 "the manifest is empty; it needs a header row with at least the columns id,image",
             ));
         };
+        // A header of one field holding a tab, semicolon or space between column names is
+        // another delimiter, not missing columns.
+        if header.len() == 1 {
+            for (sep, what) in [('\t', "tab"), (';', "semicolon"), (' ', "space")] {
+                if header[0].split(sep).filter(|f| !f.is_empty()).count() >= 2 {
+                    return Err(Error::invalid_input(format!(
+                        "line {header_line}: the manifest is not comma-separated (its header is \
+                         {what}-separated: {:?}); write it as CSV with the columns \
+                         id,image[,label,group,covariates...]",
+                        header[0]
+                    )));
+                }
+            }
+        }
         let mut problems: Vec<String> = Vec::new();
         let names: Vec<String> = header.iter().map(|h| h.to_ascii_lowercase()).collect();
         let mut seen_cols: BTreeMap<&str, usize> = BTreeMap::new();
@@ -337,6 +351,29 @@ mod tests {
         ] {
             assert!(m.contains(needle), "missing {needle:?} in\n{m}");
         }
+    }
+
+    #[test]
+    fn other_delimiters_are_named() {
+        for (text, what) in [
+            (&b"id\timage\nx\ty\n"[..], "tab-separated"),
+            (&b"id;image;label\nx;y;1\n"[..], "semicolon-separated"),
+        ] {
+            let e = Manifest::parse(text, Path::new(".")).unwrap_err();
+            assert!(
+                e.message().contains("not comma-separated"),
+                "{}",
+                e.message()
+            );
+            assert!(e.message().contains(what), "{}", e.message());
+        }
+        // One column is still reported as a missing column.
+        let e = Manifest::parse(b"id\nx\n", Path::new(".")).unwrap_err();
+        assert!(
+            e.message().contains("no \"image\" column"),
+            "{}",
+            e.message()
+        );
     }
 
     #[test]

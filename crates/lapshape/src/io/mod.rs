@@ -95,6 +95,16 @@ impl ImageFormat {
         };
         Ok(f)
     }
+
+    /// The format's name as a user reads it: `NIfTI (gzip)`, `NIfTI`, `NRRD`, `MetaImage`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ImageFormat::Nifti { gz: true } => "NIfTI (gzip)",
+            ImageFormat::Nifti { gz: false } => "NIfTI",
+            ImageFormat::Nrrd => "NRRD",
+            ImageFormat::MetaImage => "MetaImage",
+        }
+    }
 }
 
 /// Mesh file formats, chosen by extension.

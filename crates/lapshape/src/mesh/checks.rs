@@ -389,7 +389,7 @@ pub fn require_closed_manifold_with(
     }
     if r.degenerate_faces > 0 {
         problems.push(format!(
-            "{what} has {} degenerate faces (repeated vertex or near-zero area); remove them (mesh::checks::drop_degenerate_faces) or remesh",
+            "{what} has {} degenerate faces (repeated vertex or near-zero area); make a clean template from the segmentation with `lapshape template` (it remeshes), or remesh the mesh",
             r.degenerate_faces
         ));
     }
