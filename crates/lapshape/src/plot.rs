@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
@@ -90,6 +91,8 @@ pub struct Panel {
     pub vline_label: String,
     /// Fixed y range; derived from the data (with 5 % padding) when `None`.
     pub y_range: Option<(f64, f64)>,
+    /// The y values are counts: tick labels are whole numbers ("25", not "25.0").
+    pub integer_y: bool,
 }
 
 /// The outline of a histogram as a step polyline, normalised to a density (area 1) when `density`
@@ -176,7 +179,8 @@ fn data_range(panel: &Panel) -> ((f64, f64), (f64, f64)) {
             (r.0 - pad * span, r.1 + pad * span)
         }
     };
-    let xr = fix(xr, 0.0);
+    // A little room on both sides so a bar or step at the end of the range is not cut by the axis.
+    let xr = fix(xr, 0.02);
     let yr = panel.y_range.unwrap_or_else(|| fix(yr, 0.05));
     (xr, yr)
 }
@@ -194,15 +198,17 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
         .y_label_area_size(64)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(plot_err)?;
-    chart
-        .configure_mesh()
-        .x_desc(panel.x_label.as_str())
+    let whole = |v: &f64| format!("{v:.0}");
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(panel.x_label.as_str())
         .y_desc(panel.y_label.as_str())
         .label_style((FAMILY, 13))
         .axis_desc_style((FAMILY, 15))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(plot_err)?;
+        .light_line_style(RGBColor(235, 235, 235));
+    if panel.integer_y {
+        mesh.y_label_formatter(&whole);
+    }
+    mesh.draw().map_err(plot_err)?;
     let mut any_legend = false;
     for (i, s) in panel.series.iter().enumerate() {
         let color = palette(i);
@@ -215,14 +221,32 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
         let style = color.stroke_width(2);
         let has_line = matches!(s.style, SeriesStyle::Line | SeriesStyle::LineMarkers);
         if has_line {
-            let a = chart
-                .draw_series(LineSeries::new(pts.clone(), style))
-                .map_err(plot_err)?;
-            if !s.label.is_empty() {
-                a.label(s.label.as_str())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
-                any_legend = true;
+            // Solid, dashed, dotted in turn, so overlapping lines stay apart in print too.
+            let label = !s.label.is_empty();
+            match i % 3 {
+                0 => {
+                    let a = chart
+                        .draw_series(LineSeries::new(pts.clone(), style))
+                        .map_err(plot_err)?;
+                    if label {
+                        a.label(s.label.as_str()).legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 24, y)], style)
+                        });
+                    }
+                }
+                k => {
+                    let (dash, gap) = if k == 1 { (9, 5) } else { (2, 4) };
+                    let a = chart
+                        .draw_series(DashedLineSeries::new(pts.clone(), dash, gap, style))
+                        .map_err(plot_err)?;
+                    if label {
+                        a.label(s.label.as_str()).legend(move |(x, y)| {
+                            DashedPathElement::new(vec![(x, y), (x + 24, y)], dash, gap, style)
+                        });
+                    }
+                }
             }
+            any_legend |= label;
         }
         if matches!(s.style, SeriesStyle::LineMarkers | SeriesStyle::Markers) {
             let a = chart
@@ -403,6 +427,7 @@ mod tests {
             vlines: vec![1.0],
             vline_label: "α changes".into(),
             y_range: None,
+            integer_y: false,
         };
         let files = write_figure(&[panel.clone(), panel], &stem, 800, 1000).unwrap();
         let svg = std::fs::read_to_string(&files[0]).unwrap();

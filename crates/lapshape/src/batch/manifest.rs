@@ -129,7 +129,7 @@ impl Manifest {
                         "line {header_line}: the manifest is not comma-separated (its header is \
                          {what}-separated: {:?}); write it as CSV with the columns \
                          id,image[,label,group,covariates...]",
-                        header[0]
+                        &header[0]
                     )));
                 }
             }

@@ -355,7 +355,7 @@ pub fn run_paper(
 }
 
 /// Run the six cases and the Fig. 4 comparison; write into `out_dir`: `table2.md`,
-/// `table2.csv`, `fig4.md`, `fig4.csv`, `landmarks.csv`, `paper.json`, `template.vtk`, and per
+/// `table2.csv`, `fig_table2.{svg,png}`, `fig4.md`, `fig4.csv`, `fig4_landmarks.{svg,png}`, `landmarks.csv`, `paper.json`, `template.vtk`, and per
 /// case and scheme the fitted mesh (point data: displacement from the template, error vector and
 /// correspondence error against the truth) and per case the truth mesh as VTK (`case<k>_truth.vtk`;
 /// the Fig. 4 runs share their case's truth).
@@ -438,6 +438,7 @@ pub fn run_paper_with(
     fig4.push(prog);
 
     write_tables(&tpl, &results, &fig4, case, out_dir, &mut files)?;
+    write_figures(&results, &fig4, out_dir, &mut files)?;
     let mut out = PaperResults {
         spacing_mm: cfg.spacing_mm,
         template: tpl,
@@ -451,6 +452,140 @@ pub fn run_paper_with(
     write_text(&out_dir.join("paper.json"), &json, &mut files)?;
     out.files = files;
     Ok(out)
+}
+
+/// The volume overlap the paper reports per case (Table 2), for the figure's comparison.
+pub const PAPER_DICE: [f64; 6] = [0.97, 0.94, 0.97, 0.94, 0.97, 0.94];
+
+/// Table 2 and Fig. 4 drawn: `fig_table2.{svg,png}` (top: the relative SD of Eq. 7 of each axis
+/// against the scale applied along it, on the line y = x that a proportional point distribution
+/// follows; bottom: Dice per case, ours and the paper's) and `fig4_landmarks.{svg,png}` (the
+/// error of each template landmark per scheme, and the correspondence error of every vertex as a
+/// distribution per scheme).
+fn write_figures(
+    cases: &[CaseResult],
+    fig4: &[CaseResult],
+    out_dir: &Path,
+    files: &mut Vec<PathBuf>,
+) -> Result<()> {
+    use crate::plot::{write_figure, Panel, Series, SeriesStyle};
+    let mut rsd = Vec::new();
+    for (a, n) in ["x", "y", "z"].iter().enumerate() {
+        let points: Vec<(f64, f64)> = cases
+            .iter()
+            .filter_map(|c| c.eval.relative_sd.map(|r| (c.scale[a], r[a])))
+            .collect();
+        rsd.push(Series {
+            label: format!("relative SD of {n}"),
+            points,
+            style: SeriesStyle::Markers,
+        });
+    }
+    let (lo, hi) = cases
+        .iter()
+        .flat_map(|c| c.scale)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        });
+    if lo.is_finite() {
+        rsd.push(Series::line(
+            "y = x (proportional)",
+            vec![(lo, lo), (hi, hi)],
+        ));
+    }
+    let dice = vec![
+        Series {
+            label: "lapshape".into(),
+            points: cases
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (i as f64 + 1.0, c.eval.dice))
+                .collect(),
+            style: SeriesStyle::LineMarkers,
+        },
+        Series {
+            label: "Kim & Park 2012, Table 2".into(),
+            points: PAPER_DICE
+                .iter()
+                .take(cases.len())
+                .enumerate()
+                .map(|(i, &d)| (i as f64 + 1.0, d))
+                .collect(),
+            style: SeriesStyle::Markers,
+        },
+    ];
+    let panels = [
+        Panel {
+            title: "Table 2 — relative SD (Eq. 7) against the applied scale".into(),
+            x_label: "scale factor applied along the axis".into(),
+            y_label: "relative SD of the fitted vertices".into(),
+            series: rsd,
+            ..Panel::default()
+        },
+        Panel {
+            title: "Table 2 — volume overlap per case".into(),
+            x_label: "case (Table 1)".into(),
+            y_label: "Dice (Eq. 6)".into(),
+            series: dice,
+            ..Panel::default()
+        },
+    ];
+    files.extend(write_figure(
+        &panels,
+        &out_dir.join("fig_table2"),
+        800,
+        1000,
+    )?);
+
+    let landmark_err: Vec<Series> = fig4
+        .iter()
+        .map(|c| Series {
+            label: c.scheme.clone(),
+            points: c
+                .landmarks
+                .iter()
+                .enumerate()
+                .map(|(i, l)| (i as f64 + 1.0, l.error_mm))
+                .collect(),
+            style: SeriesStyle::LineMarkers,
+        })
+        .collect();
+    let corr: Vec<Series> = fig4
+        .iter()
+        .filter_map(|c| {
+            c.eval.correspondence.map(|x| {
+                Series::line(
+                    c.scheme.clone(),
+                    vec![(0.0, x.mean_mm), (1.0, x.p95_mm), (2.0, x.max_mm)],
+                )
+            })
+        })
+        .collect();
+    let panels = [
+        Panel {
+            title: "Fig. 4 — template landmark error per scheme".into(),
+            x_label: "landmark".into(),
+            y_label: "|fitted − true position| (mm)".into(),
+            series: landmark_err,
+            integer_y: false,
+            ..Panel::default()
+        },
+        Panel {
+            title: "Fig. 4 — correspondence error of every vertex: mean (0), p95 (1), max (2)"
+                .into(),
+            x_label: "statistic".into(),
+            y_label: "error (mm)".into(),
+            series: corr,
+            ..Panel::default()
+        },
+    ];
+    files.extend(write_figure(
+        &panels,
+        &out_dir.join("fig4_landmarks"),
+        800,
+        1000,
+    )?);
+    Ok(())
 }
 
 /// The rows of Table 2 (paper rows first, then ours) as (label, template cell, case cells).

@@ -250,6 +250,7 @@ pub fn run_rigidity(
             x_label: "vertex displacement (mm)".into(),
             y_label: "number of vertices".into(),
             series: hist,
+            integer_y: true,
             ..Panel::default()
         },
     ];

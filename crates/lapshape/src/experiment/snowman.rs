@@ -242,6 +242,7 @@ pub fn run_snowman(
             vlines: boundaries.clone(),
             vline_label: "α changes".into(),
             y_range: Some((0.0, base.alpha_max * 1.05)),
+            integer_y: false,
         },
         Panel {
             title: "Average vertex displacement per iteration (E_deform, Eq. 4)".into(),
@@ -257,6 +258,7 @@ pub fn run_snowman(
             vlines: boundaries,
             vline_label: "α changes".into(),
             y_range: None,
+            integer_y: false,
         },
     ];
     files.extend(write_figure(
