@@ -22,7 +22,7 @@
 
 use std::process::ExitCode;
 
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 use lapshape::eval::correspondence_error;
 use lapshape::fit::{fit, FitConfig, NoObserver};
 use lapshape::Mesh;
@@ -107,13 +107,25 @@ fn run_known(template: &Mesh, subject: &Subject, cfg: &FitConfig) -> Row {
         flipped: flipped_against(&r.fitted, &subject.truth),
         faces: template.n_faces(),
         rms: rms_radius(template),
-        extra: format!(
-            "it {}{} amb {} refine {}",
-            r.report.iterations,
-            if r.report.converged { "" } else { " (not conv.)" },
-            r.report.placement.ambiguous,
-            r.report.placement.refinement_steps
-        ),
+        extra: {
+            let p = &r.report.placement;
+            format!(
+                "it {}{} amb {} kept {} refine {} score {:.3} runner-up {:.3} at {:.0}° | {}",
+                r.report.iterations,
+                if r.report.converged { "" } else { " (not conv.)" },
+                p.ambiguous,
+                p.frame_kept,
+                p.refinement_steps,
+                p.selection_score,
+                p.runner_up_score,
+                p.runner_up_angle_deg,
+                p.candidates
+                    .iter()
+                    .map(|c| format!("{:.0}:{:.3}", c[0], c[1]))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            )
+        },
     }
 }
 
@@ -204,7 +216,6 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     }
-    let _ = DMat3::IDENTITY;
     eprintln!("wall {:.1} s", t0.elapsed().as_secs_f64());
     ExitCode::SUCCESS
 }

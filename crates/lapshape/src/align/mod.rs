@@ -2,27 +2,46 @@
 //!
 //! The template's exact volume moments ([`volume_moments`]) and the target mask's voxel moments
 //! ([`mask_moments`]: voxel centres in world mm, each voxel's own extent added to the covariance) give two centres
-//! c_m, c_t and two covariance eigen-decompositions U Λ_m Uᵀ, W Λ_t Wᵀ (eigenvalues descending).
-//! A placement maps x ↦ c_t + A (x − c_m) with A = W · diag(s) · P · Uᵀ, where P is a signed
-//! permutation assigning template axes to target axes. Every assignment with det(W P Uᵀ) = +1 is a
-//! candidate (24 proper rotations); each is scored by the volume overlap of the placed template
-//! with the mask ([`VolumeOverlap`]: the fraction of the template's interior samples that land
-//! inside the mask and the fraction of the mask's voxels that land inside the template, averaged
-//! — an estimate of the Dice overlap) and the best is taken. A volume score, unlike a probe of
-//! the surface at about one edge length, still separates the right assignment from a flipped one
-//! when the template and the target differ in shape by more than an edge (a vertebra of another
-//! level: the surface probe scored a 167° flip best on one VerSe vertebra).
+//! c_m, c_t and two covariance eigen-decompositions Σm = U Λ_m Uᵀ, Σt = W Λ_t Wᵀ (eigenvalues
+//! descending). A placement maps x ↦ c_t + A (x − c_m). Every proper axis assignment — a signed
+//! permutation P with det(W P Uᵀ) = +1, 24 of them — gives a candidate rotation R = W P Uᵀ and,
+//! by [`InitMode`], its linear map A = R ([`InitMode::Moments`], the paper), A = s R with
+//! s = (V_t/V_m)^{1/3} (isotropic) or A = W diag(s) Wᵀ R with s_k = sqrt(λ_t,k / λ_m,P(k))
+//! (per axis, [`InitMode::MomentsScale`]); [`InitMode::Com`] matches the centre only and
+//! [`InitMode::None`] nothing.
 //!
-//! Among the candidates whose score is within [`TIE_TOLERANCE`] of the best the one with the
-//! smallest rotation angle (closest to the identity) is chosen: the template and the subjects
-//! of a study are normally imaged in the same anatomical frame, so a near-tie is resolved toward
-//! no rotation rather than by noise. When two eigenvalues of either solid are nearly equal
-//! (relative gap below [`AMBIGUITY_GAP`]) the axes are not determined by the moments and the
-//! placement is flagged ambiguous; the tie window is then [`AMBIGUOUS_TIE_TOLERANCE`].
+//! Each candidate is scored **with its linear map exactly as it will be used** by the volume
+//! overlap of the placed template with the mask ([`VolumeOverlap`]: the fraction of the
+//! template's interior samples that land inside the mask and the fraction of the mask's voxels
+//! that land inside the template, averaged — an estimate of the Dice overlap). With one scale
+//! per axis every assignment matches the covariance, but the overlap of the real shape still
+//! separates them; scoring the assignments with an isotropic scale and giving only the winner
+//! its per-axis scale chose flipped placements on subjects whose principal-axis order differs
+//! from the template's. A volume score, unlike a probe of the surface at about one edge length,
+//! still separates the right assignment from a flipped one when the template and the target
+//! differ in shape by more than an edge.
 //!
-//! [`InitMode`] selects what is matched: centre and axes ([`InitMode::Moments`], the paper),
-//! additionally the size ([`InitMode::MomentsScale`]; per axis s_k = sqrt(λ_t,k / λ_m,P(k)) or
-//! isotropically s = (V_t/V_m)^{1/3}), only the centre ([`InitMode::Com`]) or nothing.
+//! The choice ([`choose`], [`PlacementRule`]) uses a frame prior:
+//!
+//! - [`PlacementFrame::Shared`] (default): the images of a study share the scanner's anatomical
+//!   frame, so a large rotation at placement is far more often a mistake than the truth. Among
+//!   the candidates scoring within `rotation_margin` (default [`ROTATION_MARGIN`]) of the best,
+//!   the one with the smallest rotation angle is taken. A roughly ellipsoidal shape overlaps
+//!   itself almost equally under the 180° flips about its axes, so the overlap cannot choose
+//!   among those; the prior does. When two principal variances of the template or the target
+//!   are nearly equal (relative gap below `ambiguity_gap`, default [`AMBIGUITY_GAP`]) the
+//!   eigenframes do not determine the rotation and the placement is `ambiguous`: the frame is
+//!   kept — no rotation, with the symmetric positive-definite covariance map
+//!   A = Σm^{-1/2} (Σm^{1/2} Σt Σm^{1/2})^{1/2} Σm^{-1/2} (A Σm Aᵀ = Σt, [`covariance_map`])
+//!   as the per-axis scale, s·I for the isotropic one and I without scale — unless a candidate
+//!   scores more than the margin above the kept frame.
+//! - [`PlacementFrame::Independent`]: for data whose frames differ; the best score wins, and
+//!   among the candidates within [`TIE_TOLERANCE`] of it ([`AMBIGUOUS_TIE_TOLERANCE`] when
+//!   ambiguous) the one closest to the identity.
+//!
+//! The [`Placement`] reports the chosen rotation angle, whether the frame was kept, the best
+//! clearly different alternative (a rotation more than [`RUNNER_UP_MIN_ANGLE_DEG`] away from
+//! the chosen one) and every candidate's (angle, score).
 
 // Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
@@ -39,13 +58,22 @@ use crate::image::Volume;
 use crate::mesh::moments::volume_moments;
 use crate::mesh::Mesh;
 
-/// Relative eigenvalue gap (λ_a − λ_b)/λ_a below which two principal axes count as undetermined.
+/// Default relative eigenvalue gap (λ_a − λ_b)/λ_a below which two principal axes count as
+/// undetermined ([`PlacementRule::ambiguity_gap`]).
 pub const AMBIGUITY_GAP: f64 = 0.05;
-/// Candidates scoring within this of the best count as tied (the one closest to the identity
-/// is taken).
+/// Candidates scoring within this of the best count as tied in the `independent` frame (the one
+/// closest to the identity is taken).
 pub const TIE_TOLERANCE: f64 = 0.01;
-/// The tie window when the placement is ambiguous (nearly equal principal variances).
+/// The tie window of the `independent` frame when the placement is ambiguous (nearly equal
+/// principal variances).
 pub const AMBIGUOUS_TIE_TOLERANCE: f64 = 0.02;
+/// Default score margin of the `shared` frame ([`PlacementRule::rotation_margin`]).
+pub const ROTATION_MARGIN: f64 = 0.05;
+/// Candidates whose rotation differs from the chosen one by more than this (degrees) are the
+/// alternatives reported as the runner-up ([`Placement::runner_up_score`]).
+pub const RUNNER_UP_MIN_ANGLE_DEG: f64 = 60.0;
+/// Index of the kept-frame candidate (no rotation) after the 24 axis assignments.
+pub const KEPT_FRAME_CANDIDATE: usize = 24;
 /// Interior samples of the template and of the mask used by [`VolumeOverlap`] (at most).
 pub const OVERLAP_SAMPLES: usize = 20_000;
 
@@ -140,6 +168,124 @@ impl Default for InitMode {
     }
 }
 
+/// Whether the template and the target share an anatomical frame (the prior of the placement).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PlacementFrame {
+    /// The images of a study share the scanner's anatomical frame, so the template needs at
+    /// most a moderate rotation: among the candidates scoring within
+    /// [`PlacementRule::rotation_margin`] of the best the one with the smallest rotation angle
+    /// is taken, and where the principal axes are ill-defined the frame is kept (no rotation).
+    #[default]
+    Shared,
+    /// The frames may differ (other scanners, other patient positions): the best score wins,
+    /// near-ties ([`TIE_TOLERANCE`]) going to the smallest rotation.
+    Independent,
+}
+
+/// How the placement chooses among its candidates (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlacementRule {
+    /// The frame prior.
+    pub frame: PlacementFrame,
+    /// In the shared frame, candidates whose overlap score is within this of the best are
+    /// considered equally good and the one closest to the identity is taken; in [0, 1].
+    pub rotation_margin: f64,
+    /// Relative eigenvalue gap (λ_a − λ_b)/λ_a below which two principal axes count as
+    /// undetermined (then the placement is `ambiguous`); in [0, 1).
+    pub ambiguity_gap: f64,
+}
+
+impl Default for PlacementRule {
+    fn default() -> Self {
+        PlacementRule {
+            frame: PlacementFrame::Shared,
+            rotation_margin: ROTATION_MARGIN,
+            ambiguity_gap: AMBIGUITY_GAP,
+        }
+    }
+}
+
+/// The choice among scored candidates by a [`PlacementRule`] (shared by the fit's placement
+/// and the group template's alignment).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Choice {
+    /// Index of the chosen candidate (`kept` is index `angles.len()`).
+    pub index: usize,
+    /// Whether the kept frame (no rotation) was chosen.
+    pub frame_kept: bool,
+}
+
+/// Choose among candidates with overlap `scores` and rotation angles `angles` (radians), plus
+/// an optional kept-frame candidate (no rotation) with score `kept`, by `rule`:
+///
+/// - `independent`: the best score; among candidates within [`TIE_TOLERANCE`]
+///   ([`AMBIGUOUS_TIE_TOLERANCE`] when `ambiguous`) of it, the smallest angle;
+/// - `shared`: among candidates within `rotation_margin` of the best score, the smallest
+///   angle; the kept frame (angle 0, when given) is taken whenever no candidate scores more
+///   than `rotation_margin` above it.
+///
+/// Ties go to the lower index. `scores` must not be empty.
+pub fn choose(
+    scores: &[f64],
+    angles: &[f64],
+    kept: Option<f64>,
+    ambiguous: bool,
+    rule: &PlacementRule,
+) -> Choice {
+    let best = scores
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
+    let window = match rule.frame {
+        PlacementFrame::Independent if ambiguous => AMBIGUOUS_TIE_TOLERANCE,
+        PlacementFrame::Independent => TIE_TOLERANCE,
+        PlacementFrame::Shared => rule.rotation_margin,
+    };
+    if let (PlacementFrame::Shared, Some(k)) = (rule.frame, kept) {
+        // The kept frame has rotation angle 0: it is the smallest whenever it is in the window.
+        if best <= k + rule.rotation_margin {
+            return Choice {
+                index: scores.len(),
+                frame_kept: true,
+            };
+        }
+    }
+    let index = (0..scores.len())
+        .filter(|&i| scores[i] >= best - window)
+        .min_by(|&a, &b| angles[a].total_cmp(&angles[b]).then(a.cmp(&b)))
+        .unwrap_or(0);
+    Choice {
+        index,
+        frame_kept: false,
+    }
+}
+
+/// √M of a symmetric positive semi-definite 3×3 matrix (and M^{-1/2} when `inverse`).
+fn spd_sqrt(m: DMat3, inverse: bool) -> DMat3 {
+    let (l, v) = symmetric_eigen(m);
+    let f = |x: f64| {
+        let r = x.max(0.0).sqrt();
+        if inverse {
+            1.0 / r.max(f64::MIN_POSITIVE)
+        } else {
+            r
+        }
+    };
+    v * DMat3::from_diagonal(DVec3::new(f(l.x), f(l.y), f(l.z))) * v.transpose()
+}
+
+/// The symmetric positive-definite map between two covariances,
+/// A = Σm^{-1/2} (Σm^{1/2} Σt Σm^{1/2})^{1/2} Σm^{-1/2}: A Σm Aᵀ = Σt with no rotation (the
+/// polar decomposition of any map with that property has A as its symmetric factor).
+pub fn covariance_map(sigma_m: DMat3, sigma_t: DMat3) -> DMat3 {
+    let h = spd_sqrt(sigma_m, false);
+    let hi = spd_sqrt(sigma_m, true);
+    let a = hi * spd_sqrt(h * sigma_t * h, false) * hi;
+    // Symmetrise against rounding.
+    (a + a.transpose()) * 0.5
+}
+
 /// Eigen-decomposition of a symmetric 3×3 matrix by cyclic Jacobi rotations: eigenvalues
 /// descending and the matching unit eigenvectors as the columns of a proper rotation (det +1).
 pub fn symmetric_eigen(m: DMat3) -> (DVec3, DMat3) {
@@ -227,16 +373,36 @@ pub struct Placement {
     pub template_eigenvalues: [f64; 3],
     /// Target principal variances λ_t (descending), mm².
     pub target_eigenvalues: [f64; 3],
-    /// Two principal variances (of template or target) are nearly equal.
+    /// Two principal variances (of template or target) are nearly equal (relative gap below
+    /// the rule's `ambiguity_gap`): the principal axes do not determine the rotation.
     pub ambiguous: bool,
     /// Overlap score in [0, 1] of the final placement (with the mode's scale).
     pub score: f64,
-    /// Overlap score of the chosen rotation as compared among the candidates (isotropic scale).
+    /// Overlap score of the chosen candidate as it was compared (the moment placement with the
+    /// mode's own scale, before any refinement).
     pub selection_score: f64,
-    /// Index of the chosen candidate among the 24 (0 when no rotation is searched).
+    /// Index of the chosen candidate among the 24 axis assignments, [`KEPT_FRAME_CANDIDATE`]
+    /// (24) for the kept frame (0 when no rotation is searched).
     pub candidate: usize,
     /// Rotation angle of the chosen candidate, degrees.
     pub rotation_angle_deg: f64,
+    /// The frame prior used.
+    #[serde(default)]
+    pub frame: PlacementFrame,
+    /// The frame was kept (no rotation; the principal axes were ill-defined in the shared frame).
+    #[serde(default)]
+    pub frame_kept: bool,
+    /// Best score among the candidates whose rotation differs from the chosen one by more than
+    /// [`RUNNER_UP_MIN_ANGLE_DEG`] (the clearly different alternatives); 0 when none.
+    #[serde(default)]
+    pub runner_up_score: f64,
+    /// Rotation angle of that runner-up, degrees.
+    #[serde(default)]
+    pub runner_up_angle_deg: f64,
+    /// Every candidate as (rotation angle in degrees, overlap score), in candidate order (the
+    /// kept frame last when it was scored).
+    #[serde(default)]
+    pub candidates: Vec<[f64; 2]>,
     /// Affine refinement steps applied after the moment placement ([`refine`]); `linear` and
     /// `translation` include them, `rotation` and `scale` describe the moment placement alone.
     pub refinement_steps: usize,
@@ -296,16 +462,10 @@ fn rotation_angle(r: DMat3) -> f64 {
     ((tr - 1.0) * 0.5).clamp(-1.0, 1.0).acos()
 }
 
-fn ambiguous_gap(l: DVec3) -> bool {
-    let top = l.x.abs().max(f64::MIN_POSITIVE);
-    (l.x - l.y) / top < AMBIGUITY_GAP
-        || (l.y - l.z) / l.y.abs().max(f64::MIN_POSITIVE) < AMBIGUITY_GAP
-}
-
-/// Place `template` on `mask` by `mode`. Errors: the template encloses no volume (InvalidMesh),
-/// the mask is empty (InvalidImage).
+/// Place `template` on `mask` by `mode` with the default [`PlacementRule`]. Errors: the
+/// template encloses no volume (InvalidMesh), the mask is empty (InvalidImage).
 pub fn place(template: &Mesh, mask: &Volume<u8>, mode: InitMode) -> Result<(Mesh, Placement)> {
-    place_scored(template, mask, mode, None)
+    place_with(template, mask, mode, &PlacementRule::default(), None)
 }
 
 /// [`place`] with the volume overlap of `template` and `mask` prepared by the caller (so it can
@@ -314,6 +474,24 @@ pub fn place_scored(
     template: &Mesh,
     mask: &Volume<u8>,
     mode: InitMode,
+    overlap: Option<&VolumeOverlap<'_>>,
+) -> Result<(Mesh, Placement)> {
+    place_with(template, mask, mode, &PlacementRule::default(), overlap)
+}
+
+/// Whether two of the descending principal variances `l` are nearly equal: a relative gap
+/// (λ₁ − λ₂)/λ₁ or (λ₂ − λ₃)/λ₂ below `gap`, so the principal axes are ill-defined.
+pub fn ill_defined_axes(l: DVec3, gap: f64) -> bool {
+    let top = l.x.abs().max(f64::MIN_POSITIVE);
+    (l.x - l.y) / top < gap || (l.y - l.z) / l.y.abs().max(f64::MIN_POSITIVE) < gap
+}
+
+/// [`place_scored`] choosing among the candidates by `rule` (see the module documentation).
+pub fn place_with(
+    template: &Mesh,
+    mask: &Volume<u8>,
+    mode: InitMode,
+    rule: &PlacementRule,
     overlap: Option<&VolumeOverlap<'_>>,
 ) -> Result<(Mesh, Placement)> {
     let tm = volume_moments(template)
@@ -331,8 +509,9 @@ pub fn place_scored(
     let cm = tm.centroid;
     let ct = target.centroid;
     let field = MaskField::new(mask);
-    let ambiguous = matches!(mode, InitMode::Moments | InitMode::MomentsScale { .. })
-        && (ambiguous_gap(lm) || ambiguous_gap(lt));
+    let searched = matches!(mode, InitMode::Moments | InitMode::MomentsScale { .. });
+    let ambiguous = searched
+        && (ill_defined_axes(lm, rule.ambiguity_gap) || ill_defined_axes(lt, rule.ambiguity_gap));
     let local;
     let overlap = match overlap {
         Some(o) => o,
@@ -342,78 +521,99 @@ pub fn place_scored(
         }
     };
 
-    // (linear map scored, rotation, final scale): the rotation is chosen on the template scaled
-    // isotropically (by the volume ratio for the scaling modes), because with one scale per axis
-    // every axis assignment matches the covariance exactly and only the shape would tell them
-    // apart; the chosen rotation then gets the mode's scale.
+    // Candidates (linear map, rotation, scale per target axis), each scored with its linear
+    // map exactly as it is used: with one scale per axis the assignments all match the
+    // covariance, but the overlap of the real shape still tells them apart.
     let iso = (target.volume_mm3 / tm.volume).cbrt();
     let mut candidates: Vec<(DMat3, DMat3, [f64; 3])> = Vec::new();
-    match mode {
-        InitMode::None | InitMode::Com => {
-            candidates.push((DMat3::IDENTITY, DMat3::IDENTITY, [1.0; 3]))
-        }
-        InitMode::Moments | InitMode::MomentsScale { .. } => {
-            let det_sign = (w * u.transpose()).determinant().signum();
-            for p in signed_permutations(det_sign) {
-                let rot = w * p * u.transpose();
-                // Template variance along the axis mapped to target axis k.
-                let lm_on_target = p * lm;
-                let (score_scale, s): (f64, [f64; 3]) = match mode {
-                    InitMode::MomentsScale { isotropic: false } => (
-                        iso,
-                        std::array::from_fn(|k| {
-                            (lt[k] / lm_on_target[k].abs().max(f64::MIN_POSITIVE)).sqrt()
-                        }),
-                    ),
-                    InitMode::MomentsScale { isotropic: true } => (iso, [iso; 3]),
-                    _ => (1.0, [1.0; 3]),
-                };
-                candidates.push((rot * score_scale, rot, s));
-            }
+    if searched {
+        let det_sign = (w * u.transpose()).determinant().signum();
+        for p in signed_permutations(det_sign) {
+            let rot = w * p * u.transpose();
+            // Template variance along the axis mapped to target axis k.
+            let lm_on_target = p * lm;
+            let (lin, s) = match mode {
+                InitMode::MomentsScale { isotropic: false } => {
+                    let s: [f64; 3] = std::array::from_fn(|k| {
+                        (lt[k] / lm_on_target[k].abs().max(f64::MIN_POSITIVE)).sqrt()
+                    });
+                    // Per-axis scale acts along the target's principal axes:
+                    // A = W diag(s) P Uᵀ = W diag(s) Wᵀ R.
+                    let lin =
+                        w * DMat3::from_diagonal(DVec3::from_array(s)) * w.transpose() * rot;
+                    (lin, s)
+                }
+                InitMode::MomentsScale { isotropic: true } => (rot * iso, [iso; 3]),
+                _ => (rot, [1.0; 3]),
+            };
+            candidates.push((lin, rot, s));
         }
     }
+    // The kept frame: no rotation; the covariance map, the volume ratio or nothing as the
+    // scale. It is the only candidate of Com/None and scored in the shared frame.
+    let kept_lin = match mode {
+        InitMode::MomentsScale { isotropic: false } => {
+            covariance_map(tm.covariance, target.covariance)
+        }
+        InitMode::MomentsScale { isotropic: true } => DMat3::IDENTITY * iso,
+        _ => DMat3::IDENTITY,
+    };
+    let kept_scale: [f64; 3] = std::array::from_fn(|k| w.col(k).dot(kept_lin * w.col(k)));
     let translate_to = if matches!(mode, InitMode::None) {
         cm
     } else {
         ct
     };
-    let scored: Vec<(f64, usize)> = candidates
+    let scores: Vec<f64> = candidates
         .iter()
-        .enumerate()
-        .map(|(ci, (lin, _, _))| (overlap.score(*lin, cm, translate_to), ci))
+        .map(|(lin, _, _)| overlap.score(*lin, cm, translate_to))
         .collect();
-    let best = scored
+    let angles: Vec<f64> = candidates
         .iter()
-        .copied()
-        .max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)))
-        .expect("at least one candidate");
-    let tolerance = if ambiguous {
-        AMBIGUOUS_TIE_TOLERANCE
+        .map(|(_, rot, _)| rotation_angle(*rot))
+        .collect();
+    let score_kept = (!searched || rule.frame == PlacementFrame::Shared)
+        .then(|| overlap.score(kept_lin, cm, translate_to));
+    let choice = if searched {
+        choose(&scores, &angles, score_kept, ambiguous, rule)
     } else {
-        TIE_TOLERANCE
-    };
-    let chosen = scored
-        .iter()
-        .copied()
-        .filter(|s| s.0 >= best.0 - tolerance)
-        .min_by(|a, b| {
-            rotation_angle(candidates[a.1].1)
-                .total_cmp(&rotation_angle(candidates[b.1].1))
-                .then(a.1.cmp(&b.1))
-        })
-        .expect("best is among the ties");
-    let (_, rot, scale) = candidates[chosen.1];
-    let lin = match mode {
-        InitMode::None | InitMode::Com => DMat3::IDENTITY,
-        _ => rot * DMat3::from_diagonal(DVec3::from_array(scale)).transpose(),
-    };
-    // Per-axis scale acts along the target's principal axes: A = W diag(s) P Uᵀ = W diag(s) Wᵀ R.
-    let lin = match mode {
-        InitMode::MomentsScale { isotropic: false } => {
-            w * DMat3::from_diagonal(DVec3::from_array(scale)) * w.transpose() * rot
+        Choice {
+            index: 0,
+            frame_kept: true,
         }
-        _ => lin,
     };
+    let (lin, rot, scale, selection_score, index) = if choice.frame_kept {
+        (
+            kept_lin,
+            DMat3::IDENTITY,
+            if searched { kept_scale } else { [1.0; 3] },
+            score_kept.unwrap_or(0.0),
+            if searched { KEPT_FRAME_CANDIDATE } else { 0 },
+        )
+    } else {
+        let (lin, rot, s) = candidates[choice.index];
+        (lin, rot, s, scores[choice.index], choice.index)
+    };
+    // The clearly different alternatives: rotations far from the chosen one.
+    let runner = candidates
+        .iter()
+        .zip(&scores)
+        .filter(|((_, r, _), _)| {
+            rotation_angle(rot.transpose() * *r).to_degrees() > RUNNER_UP_MIN_ANGLE_DEG
+        })
+        .max_by(|a, b| a.1.total_cmp(b.1));
+    let (runner_up_score, runner_up_angle_deg) =
+        runner.map_or((0.0, 0.0), |((_, r, _), &sc)| (sc, rotation_angle(*r).to_degrees()));
+    let mut listed: Vec<[f64; 2]> = angles
+        .iter()
+        .zip(&scores)
+        .map(|(a, s)| [a.to_degrees(), *s])
+        .collect();
+    if searched {
+        if let Some(k) = score_kept {
+            listed.push([0.0, k]);
+        }
+    }
     let pos: Vec<DVec3> = template
         .positions()
         .iter()
@@ -422,9 +622,8 @@ pub fn place_scored(
     let translation = translate_to - lin * cm;
     // A new mesh, not a clone: the template's connectivity cache is not copied.
     let placed = Mesh::new(pos, template.faces().to_vec())?;
-    let final_score = overlap.score(lin, cm, translate_to);
     // Overlap check: no vertex sample inside the image means the placement is useless.
-    if chosen.0 <= 0.5 && !placed.positions().iter().any(|&p| field.value(p) > 0.0) {
+    if selection_score <= 0.5 && !placed.positions().iter().any(|&p| field.value(p) > 0.0) {
         return Err(Error::new(
             ErrorKind::FitFailed,
             "the placed template does not overlap the target mask (no vertex falls on or near \
@@ -445,12 +644,17 @@ pub fn place_scored(
             template_eigenvalues: lm.to_array(),
             target_eigenvalues: lt.to_array(),
             ambiguous,
-            selection_score: chosen.0,
-            score: final_score,
-            candidate: chosen.1,
+            selection_score,
+            score: selection_score,
+            candidate: index,
             rotation_angle_deg: rotation_angle(rot).to_degrees(),
             refinement_steps: 0,
             refinement_score: None,
+            frame: rule.frame,
+            frame_kept: choice.frame_kept && searched,
+            runner_up_score,
+            runner_up_angle_deg,
+            candidates: if searched { listed } else { Vec::new() },
         },
     ))
 }
@@ -549,6 +753,166 @@ mod tests {
         assert_eq!(pl.scale, [1.0; 3]);
         let d = placed.positions()[0] - sphere.positions()[0];
         assert!((d - (c - DVec3::new(-20.0, 4.0, 0.0))).length() < 0.05);
+    }
+
+    /// A mesh of the implicit solid `inside` ≈ ellipsoid: the icosphere of level 4 scaled by
+    /// `ax`, with vertex radius multiplied by 1 + `bump`·exp(−|d̂ − x̂|²/0.32) (a bump on the
+    /// +x cap).
+    fn egg(ax: DVec3, bump: f64) -> Mesh {
+        let s = icosphere(4, 1.0, DVec3::ZERO);
+        let pos = s
+            .positions()
+            .iter()
+            .map(|&p| {
+                let d = p.normalize();
+                let w = (-(d - DVec3::X).length_squared() / 0.32).exp();
+                p * ax * (1.0 + bump * w)
+            })
+            .collect();
+        Mesh::new(pos, s.faces().to_vec()).unwrap()
+    }
+
+    /// The voxel mask of `mesh` mapped by x ↦ r x + c at spacing `h`.
+    fn mask_of(mesh: &Mesh, r: DMat3, c: DVec3, h: f64) -> Volume<u8> {
+        let m = Mesh::new(
+            mesh.positions().iter().map(|&p| r * p + c).collect(),
+            mesh.faces().to_vec(),
+        )
+        .unwrap();
+        let g = crate::voxelize::grid_around(&m, h, 2.0).unwrap();
+        crate::voxelize::voxelize(&m, g.dims, g.affine).unwrap()
+    }
+
+    fn rule(frame: PlacementFrame) -> PlacementRule {
+        PlacementRule {
+            frame,
+            ..PlacementRule::default()
+        }
+    }
+
+    #[test]
+    fn choose_prefers_the_identity_within_the_margin_and_the_best_score_outside_it() {
+        let angles = [3.0, 0.2, 1.5];
+        let shared = rule(PlacementFrame::Shared);
+        let indep = rule(PlacementFrame::Independent);
+        // 0.2 rad scores 0.04 below the best: within the shared margin, outside the tie window.
+        let scores = [0.90, 0.86, 0.70];
+        assert_eq!(choose(&scores, &angles, None, false, &shared).index, 1);
+        assert_eq!(choose(&scores, &angles, None, false, &indep).index, 0);
+        // 0.06 below: clearly worse, the best wins in both frames.
+        let scores = [0.92, 0.86, 0.70];
+        assert_eq!(choose(&scores, &angles, None, false, &shared).index, 0);
+        // Ambiguous: the kept frame unless a candidate beats it by more than the margin.
+        let c = choose(&scores, &angles, Some(0.88), true, &shared);
+        assert!(c.frame_kept && c.index == 3);
+        let c = choose(&scores, &angles, Some(0.80), true, &shared);
+        assert!(!c.frame_kept && c.index == 0);
+        assert!(!choose(&scores, &angles, Some(0.88), true, &indep).frame_kept);
+    }
+
+    #[test]
+    fn covariance_map_is_symmetric_and_matches_the_covariances() {
+        let r = DMat3::from_rotation_x(0.4) * DMat3::from_rotation_z(1.2);
+        let sm = r * DMat3::from_diagonal(DVec3::new(9.0, 5.0, 2.0)) * r.transpose();
+        let q = DMat3::from_rotation_y(-0.7);
+        let st = q * DMat3::from_diagonal(DVec3::new(4.0, 3.9, 1.0)) * q.transpose();
+        let a = covariance_map(sm, st);
+        let back = a * sm * a.transpose();
+        for k in 0..3 {
+            assert!((back.col(k) - st.col(k)).length() < 1e-9, "{back:?}");
+            assert!((a.col(k) - a.row(k)).length() < 1e-12);
+        }
+        let (l, _) = symmetric_eigen(a);
+        assert!(l.z > 0.0);
+        // Between a covariance and itself it is the identity.
+        let i = covariance_map(sm, sm);
+        assert!((i - DMat3::IDENTITY).abs().max_element() < 1e-9);
+    }
+
+    #[test]
+    fn an_egg_posed_at_5_degrees_is_placed_at_5_not_175_degrees() {
+        // Template: an egg (bump on the +x cap). Target: the same egg rotated 5° about z, with
+        // extra mass on its −x cap, so that the 180° flip about z (which puts the template's
+        // bump on the −x cap) overlaps slightly better than the right placement.
+        let ax = DVec3::new(12.0, 8.0, 5.0);
+        let template = egg(ax, 0.12);
+        let target_shape = {
+            let s = icosphere(4, 1.0, DVec3::ZERO);
+            let pos = s
+                .positions()
+                .iter()
+                .map(|&p| {
+                    let d = p.normalize();
+                    let wp = (-(d - DVec3::X).length_squared() / 0.32).exp();
+                    let wm = (-(d + DVec3::X).length_squared() / 0.32).exp();
+                    p * ax * (1.0 + 0.12 * wp + 0.2 * wm)
+                })
+                .collect();
+            Mesh::new(pos, s.faces().to_vec()).unwrap()
+        };
+        let pose = DMat3::from_rotation_z(5f64.to_radians());
+        let mask = mask_of(&target_shape, pose, DVec3::new(2.0, -1.0, 3.0), 0.4);
+        let mode = InitMode::MomentsScale { isotropic: false };
+        let (_, shared) = place_with(&template, &mask, mode, &rule(PlacementFrame::Shared), None)
+            .unwrap();
+        let (_, indep) =
+            place_with(&template, &mask, mode, &rule(PlacementFrame::Independent), None).unwrap();
+        assert!(!shared.ambiguous);
+        // The flip scores better, by less than the margin: the independent frame takes it.
+        assert!(
+            (indep.rotation_angle_deg - 175.0).abs() < 3.0,
+            "independent: {:?}",
+            indep.candidates
+        );
+        assert!(indep.selection_score > shared.selection_score + TIE_TOLERANCE);
+        // The shared frame keeps the frame (0°) or takes the 5° assignment, never the flip.
+        assert!(
+            shared.rotation_angle_deg < 8.0,
+            "shared: {:?}",
+            shared.candidates
+        );
+        assert!((shared.runner_up_angle_deg - 175.0).abs() < 3.0);
+        assert!(shared.runner_up_score > shared.selection_score);
+    }
+
+    #[test]
+    fn a_c2_phantom_rotated_by_180_degrees_is_found_in_both_frames() {
+        let template = crate::fixtures::phantom::c2(1500);
+        let c = volume_moments(&template).unwrap().centroid;
+        let r = DMat3::from_rotation_z(std::f64::consts::PI) * DMat3::from_rotation_x(0.1);
+        let mask = mask_of(&template, r, c - r * c, 0.5);
+        let mode = InitMode::MomentsScale { isotropic: false };
+        for frame in [PlacementFrame::Independent, PlacementFrame::Shared] {
+            let (_, p) = place_with(&template, &mask, mode, &rule(frame), None).unwrap();
+            let want = rotation_angle(r).to_degrees();
+            assert!(
+                (p.rotation_angle_deg - want).abs() < 3.0 && p.score > 0.9,
+                "{frame:?}: {} vs {want}, score {}",
+                p.rotation_angle_deg,
+                p.score
+            );
+        }
+    }
+
+    #[test]
+    fn an_ambiguous_sphere_keeps_the_frame_in_the_shared_frame() {
+        // A near-sphere (bump on one cap: variances differ by < 5 %) posed by 8° about y.
+        let template = icosphere(4, 10.0, DVec3::ZERO);
+        let shape = egg(DVec3::splat(10.0), 0.05);
+        let pose = DMat3::from_rotation_y(8f64.to_radians());
+        let mask = mask_of(&shape, pose, DVec3::new(1.0, 2.0, -3.0), 0.4);
+        let mode = InitMode::MomentsScale { isotropic: false };
+        let (placed, p) =
+            place_with(&template, &mask, mode, &rule(PlacementFrame::Shared), None).unwrap();
+        assert!(p.ambiguous && p.frame_kept, "{p:?}");
+        assert_eq!(p.rotation_angle_deg, 0.0);
+        assert_eq!(p.candidate, KEPT_FRAME_CANDIDATE);
+        // No rotation: the linear part is symmetric positive definite (a pure stretch).
+        let a = mat_from_rows(p.linear);
+        assert!((a - a.transpose()).abs().max_element() < 1e-12);
+        let (l, _) = symmetric_eigen(a);
+        assert!(l.z > 0.9 && l.x < 1.1, "{l:?}");
+        assert_eq!(placed.n_vertices(), template.n_vertices());
     }
 
     #[test]

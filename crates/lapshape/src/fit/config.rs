@@ -20,7 +20,7 @@
 
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use crate::align::InitMode;
+use crate::align::{InitMode, PlacementFrame, PlacementRule};
 use crate::error::{Error, Result};
 use crate::fit::solver::SolveStrategy;
 use crate::schedule::Schedule;
@@ -106,6 +106,18 @@ pub struct FitConfig {
     /// Initial placement (II.A): `{ mode = "moments" }`, `{ mode = "moments_scale", isotropic =
     /// false }` (default), `{ mode = "com" }` or `{ mode = "none" }`.
     pub init: InitMode,
+    /// The placement's frame prior ([`PlacementFrame`]): "shared" (default: the images of a
+    /// study share the scanner's anatomical frame; prefer the candidate closest to no rotation
+    /// unless another scores `rotation_margin` better, and keep the frame where the principal
+    /// axes are ill-defined) or "independent" (the best overlap wins; for data whose frames
+    /// differ).
+    pub placement_frame: PlacementFrame,
+    /// Shared frame: candidates whose volume overlap is within this of the best count as equally
+    /// good, and the one with the smallest rotation is taken; in [0, 1]. Default 0.05.
+    pub rotation_margin: f64,
+    /// Relative gap (λ_a − λ_b)/λ_a of two principal variances (template or target) below which
+    /// the axes count as ill-defined and the placement as ambiguous; in [0, 1). Default 0.05.
+    pub ambiguity_gap: f64,
     /// Affine refinement steps after the moment placement (point-to-plane least squares on the
     /// boundary hits, see [`crate::align::refine`]), kept only when it reaches
     /// `affine_min_overlap`; 0 = the paper's placement only. Default 10.
@@ -172,6 +184,9 @@ impl Default for FitConfig {
     fn default() -> Self {
         FitConfig {
             init: InitMode::default(),
+            placement_frame: PlacementFrame::default(),
+            rotation_margin: crate::align::ROTATION_MARGIN,
+            ambiguity_gap: crate::align::AMBIGUITY_GAP,
             affine_refinement: 10,
             alpha_max: 20.0,
             alpha_min: 1.0,
@@ -199,6 +214,15 @@ impl Default for FitConfig {
 pub struct ResolvedConfig {
     /// Initial placement mode.
     pub init: InitMode,
+    /// The placement's frame prior.
+    #[serde(default)]
+    pub placement_frame: PlacementFrame,
+    /// Score margin of the shared frame.
+    #[serde(default = "default_rotation_margin")]
+    pub rotation_margin: f64,
+    /// Relative eigenvalue gap below which the principal axes count as ill-defined.
+    #[serde(default = "default_ambiguity_gap")]
+    pub ambiguity_gap: f64,
     /// Affine refinement steps after the placement (at most).
     pub affine_refinement: usize,
     /// The α schedule (Eq. 4–5) with ε in mm.
@@ -235,7 +259,24 @@ pub struct ResolvedConfig {
     pub size: f64,
 }
 
+fn default_rotation_margin() -> f64 {
+    crate::align::ROTATION_MARGIN
+}
+
+fn default_ambiguity_gap() -> f64 {
+    crate::align::AMBIGUITY_GAP
+}
+
 impl ResolvedConfig {
+    /// The placement rule of this configuration.
+    pub fn placement_rule(&self) -> PlacementRule {
+        PlacementRule {
+            frame: self.placement_frame,
+            rotation_margin: self.rotation_margin,
+            ambiguity_gap: self.ambiguity_gap,
+        }
+    }
+
     /// t_boundary at rigidity `alpha`: linear in α between t_boundary_min and t_boundary_max.
     pub fn t_boundary(&self, alpha: f64) -> f64 {
         let p = self.schedule.progress(alpha);
@@ -257,6 +298,16 @@ fn positive(name: &str, v: f64) -> Result<f64> {
 }
 
 impl FitConfig {
+    /// The placement rule of this configuration (`placement_frame`, `rotation_margin`,
+    /// `ambiguity_gap`).
+    pub fn placement_rule(&self) -> PlacementRule {
+        PlacementRule {
+            frame: self.placement_frame,
+            rotation_margin: self.rotation_margin,
+            ambiguity_gap: self.ambiguity_gap,
+        }
+    }
+
     /// Parse a TOML document (all keys optional, unknown keys rejected).
     pub fn from_toml_str(text: &str) -> Result<FitConfig> {
         let c: FitConfig = toml::from_str(text)
@@ -286,6 +337,18 @@ impl FitConfig {
             return Err(Error::invalid_input(format!(
                 "affine_min_overlap must be a number in [0, 1], got {}",
                 self.affine_min_overlap
+            )));
+        }
+        if !(0.0..=1.0).contains(&self.rotation_margin) {
+            return Err(Error::invalid_input(format!(
+                "rotation_margin must be a number in [0, 1] (a volume-overlap difference), got {}",
+                self.rotation_margin
+            )));
+        }
+        if !(self.ambiguity_gap >= 0.0 && self.ambiguity_gap < 1.0) {
+            return Err(Error::invalid_input(format!(
+                "ambiguity_gap must be a number in [0, 1) (a relative eigenvalue gap), got {}",
+                self.ambiguity_gap
             )));
         }
         if self.fold_repair_rounds == 0 {
@@ -340,6 +403,9 @@ impl FitConfig {
         schedule.validate()?;
         Ok(ResolvedConfig {
             init: self.init,
+            placement_frame: self.placement_frame,
+            rotation_margin: self.rotation_margin,
+            ambiguity_gap: self.ambiguity_gap,
             affine_refinement: self.affine_refinement,
             schedule,
             beta: self.beta,

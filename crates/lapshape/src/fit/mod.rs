@@ -31,7 +31,7 @@ pub use config::{FitConfig, GuardMode, LaplacianReference, Length, ResolvedConfi
 pub use report::{ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord};
 pub use solver::{NormalSystem, SolveStrategy, SolverStats};
 
-use crate::align::{place_scored, Placement, VolumeOverlap};
+use crate::align::{place_with, Placement, VolumeOverlap};
 use crate::boundary::{search_all, Hit, MaskField, SearchParams};
 use crate::error::{Error, ErrorKind, Result};
 use crate::image::Volume;
@@ -473,7 +473,13 @@ pub fn fit(
         Some(m) if m.volume > 0.0 => Some(VolumeOverlap::new(template, m.volume, mask)?),
         _ => None,
     };
-    let (placed, placement) = place_scored(template, mask, config.init, overlap.as_ref())?;
+    let (placed, placement) = place_with(
+        template,
+        mask,
+        config.init,
+        &config.placement_rule(),
+        overlap.as_ref(),
+    )?;
     let (mean_edge, size) = mean_edge_and_size(&placed, topology);
     let mut cfg = config.resolve(min_spacing, mean_edge, size)?;
     let field = MaskField::new(mask);

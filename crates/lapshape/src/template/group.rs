@@ -43,7 +43,7 @@ use parry3d_f64::query::PointQuery;
 
 use super::remesh::projection_surface;
 use super::{template_from_field, StageQuality, TemplateOptions, TemplateResult};
-use crate::align::symmetric_eigen;
+use crate::align::{choose, ill_defined_axes, symmetric_eigen, PlacementFrame};
 use crate::error::{Error, Result};
 use crate::fit::{fit, FitConfig, NoObserver};
 use crate::image::label::mask_moments;
@@ -305,6 +305,13 @@ fn proper_signed_permutations() -> Vec<DMat3> {
     out
 }
 
+/// Rotation angle of a proper rotation, radians.
+fn rotation_angle(r: DMat3) -> f64 {
+    ((r.x_axis.x + r.y_axis.y + r.z_axis.z - 1.0) * 0.5)
+        .clamp(-1.0, 1.0)
+        .acos()
+}
+
 fn rows(m: DMat3) -> [[f64; 3]; 3] {
     m.transpose().to_cols_array_2d()
 }
@@ -435,7 +442,8 @@ pub fn group_template_with(
         }
     };
     let rm = moments[reference];
-    let (_, er) = symmetric_eigen(rm.covariance);
+    let (lr, er) = symmetric_eigen(rm.covariance);
+    let rule = opts.fit.placement_rule();
     let rmask = &subjects[reference];
     let h = opts
         .spacing_mm
@@ -457,31 +465,36 @@ pub fn group_template_with(
         let (map, field, dice, runner) = if s == reference {
             (DMat4::IDENTITY, ref_field.clone(), 1.0, f64::NAN)
         } else {
-            let (_, es) = symmetric_eigen(m.covariance);
+            let (ls, es) = symmetric_eigen(m.covariance);
             let sc = if opts.scale {
                 (m.volume_mm3 / rm.volume_mm3).cbrt()
             } else {
                 1.0
             };
-            let maps: Vec<DMat4> = cands
-                .iter()
-                .map(|p| {
-                    let lin = es * *p * er.transpose() * sc;
-                    DMat4::from_translation(m.centroid)
-                        * DMat4::from_mat3(lin)
-                        * DMat4::from_translation(-rm.centroid)
-                })
-                .collect();
-            let scores: Vec<f64> = maps
-                .iter()
-                .map(|&map| {
-                    let f = resample(mask, map, dims, grid_affine, 2);
-                    dice_strided(&f, &ref_field, dims, 2)
-                })
-                .collect();
-            let best = (0..scores.len())
-                .max_by(|&a, &b| scores[a].total_cmp(&scores[b]).then(b.cmp(&a)))
-                .unwrap_or(0);
+            let similarity = |rot: DMat3| {
+                DMat4::from_translation(m.centroid)
+                    * DMat4::from_mat3(rot * sc)
+                    * DMat4::from_translation(-rm.centroid)
+            };
+            let rots: Vec<DMat3> = cands.iter().map(|p| es * *p * er.transpose()).collect();
+            let mut maps: Vec<DMat4> = rots.iter().map(|&r| similarity(r)).collect();
+            let score = |map: DMat4| {
+                let f = resample(mask, map, dims, grid_affine, 2);
+                dice_strided(&f, &ref_field, dims, 2)
+            };
+            let scores: Vec<f64> = maps.iter().map(|&map| score(map)).collect();
+            // The fit's placement rule: in the shared frame the kept frame (no rotation) or the
+            // candidate closest to it within the margin of the best Dice.
+            let angles: Vec<f64> = rots.iter().map(|&r| rotation_angle(r)).collect();
+            let ambiguous = ill_defined_axes(lr, rule.ambiguity_gap)
+                || ill_defined_axes(ls, rule.ambiguity_gap);
+            let kept_map = similarity(DMat3::IDENTITY);
+            let kept = (rule.frame == PlacementFrame::Shared).then(|| score(kept_map));
+            let choice = choose(&scores, &angles, kept, ambiguous, &rule);
+            maps.push(kept_map);
+            let mut scores = scores;
+            scores.push(kept.unwrap_or(0.0));
+            let best = choice.index;
             let runner = (0..scores.len())
                 .filter(|&c| c != best)
                 .map(|c| scores[c])

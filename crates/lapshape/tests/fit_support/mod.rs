@@ -2,6 +2,8 @@
 //! statistics. Not a mesh voxeliser: targets here are defined by implicit functions.
 #![allow(dead_code)]
 
+pub mod cohorts;
+
 use glam::{DMat4, DVec3, DVec4};
 use lapshape::image::label::LabelSelector;
 use lapshape::mesh::checks::require_closed_manifold;
