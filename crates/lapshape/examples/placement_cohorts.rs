@@ -112,7 +112,11 @@ fn run_known(template: &Mesh, subject: &Subject, cfg: &FitConfig) -> Row {
             format!(
                 "it {}{} amb {} kept {} refine {} score {:.3} runner-up {:.3} at {:.0}° | {}",
                 r.report.iterations,
-                if r.report.converged { "" } else { " (not conv.)" },
+                if r.report.converged {
+                    ""
+                } else {
+                    " (not conv.)"
+                },
                 p.ambiguous,
                 p.frame_kept,
                 p.refinement_steps,
@@ -166,10 +170,15 @@ fn main() -> ExitCode {
             let rows: Vec<Row> = (0..n.unwrap_or(9) as u64)
                 .map(|i| run_known(&template, &verse_subject(&template, i, 0.5), &cfg))
                 .collect();
-            print_rows("VerSe L1 template, stretched + rotated + warped copies", &rows);
+            print_rows(
+                "VerSe L1 template, stretched + rotated + warped copies",
+                &rows,
+            );
             // A stretched template on the real labels.
             let stretched = stretch_along_principal_axes(&template, DVec3::new(0.8, 1.0, 1.4));
-            println!("\n## VerSe real labels, L1 template stretched (0.8, 1.0, 1.4) along its axes");
+            println!(
+                "\n## VerSe real labels, L1 template stretched (0.8, 1.0, 1.4) along its axes"
+            );
             println!(
                 "| label | rot. plain ° | Dice plain | rot. stretched ° | Dice stretched | mean \
                  |stretched fit − plain fit| mm | p95 mm | flipped vs plain fit |"

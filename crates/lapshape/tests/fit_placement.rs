@@ -28,7 +28,14 @@ use lapshape::Mesh;
 type Outcome = (String, f64, f64, f64, f64);
 
 fn fit_known(template: &Mesh, s: &Subject) -> Outcome {
-    let r = fit(template, &s.mask, &FitConfig::default(), None, &mut NoObserver).unwrap();
+    let r = fit(
+        template,
+        &s.mask,
+        &FitConfig::default(),
+        None,
+        &mut NoObserver,
+    )
+    .unwrap();
     let c = correspondence_error(&r.fitted, &s.truth, mean_edge(template)).unwrap();
     let o = (
         s.name.clone(),
@@ -81,7 +88,14 @@ fn verse_template_copies_and_a_stretched_template_are_placed_right() {
             &image,
             &lapshape::image::label::LabelSelector::Label(label as f64),
         );
-        let r = fit(&stretched, &mask, &FitConfig::default(), None, &mut NoObserver).unwrap();
+        let r = fit(
+            &stretched,
+            &mask,
+            &FitConfig::default(),
+            None,
+            &mut NoObserver,
+        )
+        .unwrap();
         let p = &r.report.placement;
         eprintln!(
             "label {label}, stretched template: Dice {:.4} placement {:.1}°",

@@ -233,10 +233,7 @@ pub fn choose(
     ambiguous: bool,
     rule: &PlacementRule,
 ) -> Choice {
-    let best = scores
-        .iter()
-        .copied()
-        .fold(f64::NEG_INFINITY, f64::max);
+    let best = scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let window = match rule.frame {
         PlacementFrame::Independent if ambiguous => AMBIGUOUS_TIE_TOLERANCE,
         PlacementFrame::Independent => TIE_TOLERANCE,
@@ -539,8 +536,7 @@ pub fn place_with(
                     });
                     // Per-axis scale acts along the target's principal axes:
                     // A = W diag(s) P Uᵀ = W diag(s) Wᵀ R.
-                    let lin =
-                        w * DMat3::from_diagonal(DVec3::from_array(s)) * w.transpose() * rot;
+                    let lin = w * DMat3::from_diagonal(DVec3::from_array(s)) * w.transpose() * rot;
                     (lin, s)
                 }
                 InitMode::MomentsScale { isotropic: true } => (rot * iso, [iso; 3]),
@@ -602,8 +598,9 @@ pub fn place_with(
             rotation_angle(rot.transpose() * *r).to_degrees() > RUNNER_UP_MIN_ANGLE_DEG
         })
         .max_by(|a, b| a.1.total_cmp(b.1));
-    let (runner_up_score, runner_up_angle_deg) =
-        runner.map_or((0.0, 0.0), |((_, r, _), &sc)| (sc, rotation_angle(*r).to_degrees()));
+    let (runner_up_score, runner_up_angle_deg) = runner.map_or((0.0, 0.0), |((_, r, _), &sc)| {
+        (sc, rotation_angle(*r).to_degrees())
+    });
     let mut listed: Vec<[f64; 2]> = angles
         .iter()
         .zip(&scores)
@@ -853,10 +850,16 @@ mod tests {
         let pose = DMat3::from_rotation_z(5f64.to_radians());
         let mask = mask_of(&target_shape, pose, DVec3::new(2.0, -1.0, 3.0), 0.4);
         let mode = InitMode::MomentsScale { isotropic: false };
-        let (_, shared) = place_with(&template, &mask, mode, &rule(PlacementFrame::Shared), None)
-            .unwrap();
-        let (_, indep) =
-            place_with(&template, &mask, mode, &rule(PlacementFrame::Independent), None).unwrap();
+        let (_, shared) =
+            place_with(&template, &mask, mode, &rule(PlacementFrame::Shared), None).unwrap();
+        let (_, indep) = place_with(
+            &template,
+            &mask,
+            mode,
+            &rule(PlacementFrame::Independent),
+            None,
+        )
+        .unwrap();
         assert!(!shared.ambiguous);
         // The flip scores better, by less than the margin: the independent frame takes it.
         assert!(

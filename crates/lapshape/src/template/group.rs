@@ -9,9 +9,12 @@
 //! 3. each subject s is mapped into the reference frame by the similarity
 //!    x ↦ c_s + σ_s · E_s P E_rᵀ (x − c_r) (reference world → subject world), with
 //!    σ_s = (V_s/V_r)^{1/3} when `scale` is on, and P the signed permutation (det +1, 24
-//!    candidates) whose resampled mask overlaps the reference mask best (Dice, thresholded at
-//!    ½ on every other voxel of the grid) — this resolves the sign and order ambiguity of the
-//!    principal axes;
+//!    candidates) chosen by the fit configuration's placement rule
+//!    ([`crate::align::choose`]) on the Dice of the resampled mask against the reference mask
+//!    (thresholded at ½ on every other voxel of the grid): in the shared frame (default) the
+//!    kept frame (no rotation, P such that the map is the identity rotation) or the candidate
+//!    closest to the identity within `rotation_margin` of the best Dice, in the independent
+//!    frame the best Dice — this resolves the sign and order ambiguity of the principal axes;
 //! 4. the 0/1 masks are resampled (trilinear, outside the subject's grid = 0) onto an axis-aligned
 //!    grid of the reference (spacing = the reference's smallest spacing unless given, covering its
 //!    bounding box plus 25 % of its largest extent) and averaged: the mean shape image, the
@@ -115,7 +118,8 @@ pub struct SubjectAlignment {
     pub translation: [f64; 3],
     /// Dice of the chosen candidate against the reference mask (subsampled grid).
     pub dice: f64,
-    /// Best Dice among the other 23 candidates (how clear the choice was).
+    /// Best Dice among the other candidates (the 24 axis assignments and the kept frame; how
+    /// clear the choice was).
     pub runner_up_dice: f64,
 }
 

@@ -79,7 +79,9 @@ pub fn random_rotation(rng: &mut Rng, max_deg: f64) -> (DVec3, f64) {
 /// world-axis variances changes, with scaled variances at least 10 % apart (so the subject's
 /// own principal axes are well defined).
 pub fn order_swapping_scale(template: &Mesh, rng: &mut Rng, lo: f64, hi: f64) -> DVec3 {
-    let cov = volume_moments(template).expect("closed template").covariance;
+    let cov = volume_moments(template)
+        .expect("closed template")
+        .covariance;
     let var = DVec3::new(cov.x_axis.x, cov.y_axis.y, cov.z_axis.z);
     let order = |v: DVec3| {
         let mut idx = [0usize, 1, 2];
