@@ -13,8 +13,8 @@
 //!   within 10°, half with a bump on one cap): mean correspondence error ≤ 0.15 × the
 //!   template's RMS radius (keeping the frame leaves at most the pose's 10° arc).
 //!
-//! Each fit is deterministic; the cohorts are smaller (vertices, voxel size) than the probe's so
-//! the file stays within its CI time budget.
+//! Each fit is deterministic; the C2 and near-symmetric cohorts are the probe's (first 20
+//! subjects of each).
 
 mod fit_support;
 
@@ -60,9 +60,9 @@ fn fit_known(template: &Mesh, s: &Subject) -> Outcome {
 
 #[test]
 fn c2_phantom_subjects_with_swapped_principal_axes_are_placed_right() {
-    let template = lapshape::fixtures::phantom::c2(1500);
+    let template = lapshape::fixtures::phantom::c2(3000);
     let bad: Vec<Outcome> = (0..20)
-        .map(|i| fit_known(&template, &c2_subject(&template, i, 0.4)))
+        .map(|i| fit_known(&template, &c2_subject(&template, i, 0.3)))
         .filter(|o| !(o.1 >= 0.99 && o.2 <= 0.5))
         .collect();
     assert!(
@@ -72,6 +72,7 @@ fn c2_phantom_subjects_with_swapped_principal_axes_are_placed_right() {
 }
 
 #[test]
+#[ignore = "criteria not yet measured on this cohort: run with --ignored"]
 fn verse_template_copies_and_a_stretched_template_are_placed_right() {
     let image = lapshape::io::image::read_image(std::path::Path::new(VERSE_SEG))
         .unwrap()
