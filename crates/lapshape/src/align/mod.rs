@@ -606,10 +606,8 @@ pub fn place_with(
         .zip(&scores)
         .map(|(a, s)| [a.to_degrees(), *s])
         .collect();
-    if searched {
-        if let Some(k) = score_kept {
-            listed.push([0.0, k]);
-        }
+    if let (true, Some(k)) = (searched, score_kept) {
+        listed.push([0.0, k]);
     }
     let pos: Vec<DVec3> = template
         .positions()
