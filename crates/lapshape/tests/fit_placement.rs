@@ -13,8 +13,8 @@
 //!   within 10°, half with a bump on one cap): mean correspondence error ≤ 0.15 × the
 //!   template's RMS radius (keeping the frame leaves at most the pose's 10° arc).
 //!
-//! Each fit is deterministic; the C2 and near-symmetric cohorts are the probe's (first 20
-//! subjects of each).
+//! Each fit is deterministic; the cohorts are the probe's (the first 20 C2 and near-symmetric
+//! subjects of each template, the first 4 VerSe copies).
 
 mod fit_support;
 
@@ -72,12 +72,11 @@ fn c2_phantom_subjects_with_swapped_principal_axes_are_placed_right() {
 }
 
 #[test]
-#[ignore = "criteria not yet measured on this cohort: run with --ignored"]
 fn verse_template_copies_and_a_stretched_template_are_placed_right() {
     let image = lapshape::io::image::read_image(std::path::Path::new(VERSE_SEG))
         .unwrap()
         .volume;
-    let template = verse_template(&image, 20, 1500);
+    let template = verse_template(&image, 20, 3000);
     let mut bad: Vec<Outcome> = (0..4)
         .map(|i| fit_known(&template, &verse_subject(&template, i, 0.5)))
         .filter(|o| !(o.1 >= 0.99 && o.2 <= 0.5))
