@@ -20,7 +20,7 @@
 
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use crate::align::InitMode;
+use crate::align::{InitMode, PlacementFrame, PlacementRule};
 use crate::error::{Error, Result};
 use crate::fit::solver::SolveStrategy;
 use crate::params::{Param, Range, Valid, Value};
@@ -107,6 +107,18 @@ pub struct FitConfig {
     /// Initial placement (II.A): `{ mode = "moments" }`, `{ mode = "moments_scale", isotropic =
     /// false }` (default), `{ mode = "com" }` or `{ mode = "none" }`.
     pub init: InitMode,
+    /// The placement's frame prior ([`PlacementFrame`]): "shared" (default: the images of a
+    /// study share the scanner's anatomical frame; prefer the candidate closest to no rotation
+    /// unless another scores `rotation_margin` better, and keep the frame where the principal
+    /// axes are ill-defined) or "independent" (the best overlap wins; for data whose frames
+    /// differ).
+    pub placement_frame: PlacementFrame,
+    /// Shared frame: candidates whose volume overlap is within this of the best count as equally
+    /// good, and the one with the smallest rotation is taken; in [0, 1]. Default 0.05.
+    pub rotation_margin: f64,
+    /// Relative gap (λ_a − λ_b)/λ_a of two principal variances (template or target) below which
+    /// the axes count as ill-defined and the placement as ambiguous; in [0, 1). Default 0.05.
+    pub ambiguity_gap: f64,
     /// Affine refinement steps after the moment placement (point-to-plane least squares on the
     /// boundary hits, see [`crate::align::refine`]), kept only when it reaches
     /// `affine_min_overlap`; 0 = the paper's placement only. Default 10.
@@ -173,6 +185,9 @@ impl Default for FitConfig {
     fn default() -> Self {
         FitConfig {
             init: InitMode::default(),
+            placement_frame: PlacementFrame::default(),
+            rotation_margin: crate::align::ROTATION_MARGIN,
+            ambiguity_gap: crate::align::AMBIGUITY_GAP,
             affine_refinement: 10,
             alpha_max: 20.0,
             alpha_min: 1.0,
@@ -200,6 +215,15 @@ impl Default for FitConfig {
 pub struct ResolvedConfig {
     /// Initial placement mode.
     pub init: InitMode,
+    /// The placement's frame prior.
+    #[serde(default)]
+    pub placement_frame: PlacementFrame,
+    /// Score margin of the shared frame.
+    #[serde(default = "default_rotation_margin")]
+    pub rotation_margin: f64,
+    /// Relative eigenvalue gap below which the principal axes count as ill-defined.
+    #[serde(default = "default_ambiguity_gap")]
+    pub ambiguity_gap: f64,
     /// Affine refinement steps after the placement (at most).
     pub affine_refinement: usize,
     /// The α schedule (Eq. 4–5) with ε in mm.
@@ -236,7 +260,24 @@ pub struct ResolvedConfig {
     pub size: f64,
 }
 
+fn default_rotation_margin() -> f64 {
+    crate::align::ROTATION_MARGIN
+}
+
+fn default_ambiguity_gap() -> f64 {
+    crate::align::AMBIGUITY_GAP
+}
+
 impl ResolvedConfig {
+    /// The placement rule of this configuration.
+    pub fn placement_rule(&self) -> PlacementRule {
+        PlacementRule {
+            frame: self.placement_frame,
+            rotation_margin: self.rotation_margin,
+            ambiguity_gap: self.ambiguity_gap,
+        }
+    }
+
     /// t_boundary at rigidity `alpha`: linear in α between t_boundary_min and t_boundary_max.
     pub fn t_boundary(&self, alpha: f64) -> f64 {
         let p = self.schedule.progress(alpha);
@@ -318,6 +359,9 @@ pub const FIT_PARAMS: &[Param<FitConfig>] = &[
     Param { key: "fold_repair_rounds", meaning: "re-solves per iteration the fold check may spend", valid: Valid::Number(Range::count(1, 100)), get: |c| c.fold_repair_rounds.into() },
     Param { key: "affine_min_overlap", meaning: "least volume overlap for keeping the affine refinement (else the moment placement)", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.affine_min_overlap.into() },
     Param { key: "init.mode", meaning: "initial placement (II.A): moments, moments_scale (with a per-axis or isotropic scale), com (centre of mass) or none", valid: Valid::Choice(&["moments", "moments_scale", "com", "none"]), get: init_mode },
+    Param { key: "placement_frame", meaning: "shared: the study's images share one anatomical frame, so the placement keeps the frame (or takes the smallest rotation) unless another candidate scores rotation_margin better; independent: the best-scoring candidate", valid: Valid::Choice(&["shared", "independent"]), get: |c| word(&c.placement_frame) },
+    Param { key: "rotation_margin", meaning: "volume-overlap margin by which a farther-rotated placement candidate must beat a nearer one (shared frame)", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.rotation_margin.into() },
+    Param { key: "ambiguity_gap", meaning: "relative principal-variance gap below which two axes count as undetermined (placement flagged ambiguous)", valid: Valid::Number(Range::closed(0.0, 0.99)), get: |c| c.ambiguity_gap.into() },
     Param { key: "init.isotropic", meaning: "moments_scale only: one scale factor from the volume ratio instead of one per principal axis", valid: Valid::Bool, get: |c| match c.init { InitMode::MomentsScale { isotropic } => isotropic.into(), _ => Value::Text("false".into()) } },
 ];
 
@@ -332,6 +376,16 @@ fn positive(name: &str, v: f64) -> Result<f64> {
 }
 
 impl FitConfig {
+    /// The placement rule of this configuration (`placement_frame`, `rotation_margin`,
+    /// `ambiguity_gap`).
+    pub fn placement_rule(&self) -> PlacementRule {
+        PlacementRule {
+            frame: self.placement_frame,
+            rotation_margin: self.rotation_margin,
+            ambiguity_gap: self.ambiguity_gap,
+        }
+    }
+
     /// Parse a TOML document (all keys optional, unknown keys rejected).
     pub fn from_toml_str(text: &str) -> Result<FitConfig> {
         let c: FitConfig = toml::from_str(text)
@@ -418,6 +472,9 @@ impl FitConfig {
         schedule.validate()?;
         Ok(ResolvedConfig {
             init: self.init,
+            placement_frame: self.placement_frame,
+            rotation_margin: self.rotation_margin,
+            ambiguity_gap: self.ambiguity_gap,
             affine_refinement: self.affine_refinement,
             schedule,
             beta: self.beta,

@@ -95,6 +95,16 @@ impl ImageFormat {
         };
         Ok(f)
     }
+
+    /// The format's name as a user reads it: `NIfTI (gzip)`, `NIfTI`, `NRRD`, `MetaImage`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ImageFormat::Nifti { gz: true } => "NIfTI (gzip)",
+            ImageFormat::Nifti { gz: false } => "NIfTI",
+            ImageFormat::Nrrd => "NRRD",
+            ImageFormat::MetaImage => "MetaImage",
+        }
+    }
 }
 
 /// Mesh file formats, chosen by extension.
@@ -184,7 +194,7 @@ pub fn write_atomic(path: &Path, fill: impl FnOnce(&mut dyn Write) -> Result<()>
 
 /// Map an `std::io::Error` from writing into a temporary buffer to the library error.
 pub(crate) fn write_err(e: std::io::Error) -> Error {
-    Error::new(ErrorKind::Io, e.to_string()).with_source(e)
+    Error::from_io(e)
 }
 
 #[cfg(test)]
