@@ -82,7 +82,7 @@ outdir: $WORK/smk/results
 lapshape: $BIN
 fit_config: ""
 landmarks: $LANDMARKS
-label: nonzero
+label: binary
 dice_threshold: 0.9
 YAML
 

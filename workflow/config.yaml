@@ -5,5 +5,5 @@ outdir: results                   # OUT/<id>/fit.vtk ..., OUT/summary.csv
 lapshape: lapshape                # the lapshape binary (a path, or a name on PATH)
 fit_config: ""                    # fit parameters (TOML), "" for the defaults
 landmarks: ""                     # template landmarks CSV, "" for none
-label: nonzero                    # label selector of rows without a label value
+label: binary                     # label selector of rows without a label value (binary: refuse multi-label images)
 dice_threshold: 0.9               # flag fits below this Dice in the summary

@@ -87,7 +87,7 @@ fn main() {
                 landmarks: None,
                 default_label: LabelSelector::NonZero,
                 jobs,
-                dice_threshold: 0.9,
+                dice_threshold: None,
                 force: true,
             };
             let load_before = load_average();

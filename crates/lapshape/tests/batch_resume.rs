@@ -21,7 +21,7 @@ fn spec(manifest: &Path, template: &Path, out: &Path, jobs: usize) -> BatchSpec 
         landmarks: None,
         default_label: LabelSelector::NonZero,
         jobs,
-        dice_threshold: 0.9,
+        dice_threshold: None,
         force: false,
     }
 }
@@ -129,14 +129,14 @@ fn jobs_independent_resumable_and_input_sensitive() {
 
     // The summary of a folder matches the run's QC (status ok).
     let m = Manifest::read(&cohort.manifest).unwrap();
-    let sd = batch::summarize_dir(&m, &cohort.template, &out2, &LabelSelector::NonZero, 0.9);
+    let sd = batch::summarize_dir(&m, &cohort.template, &out2, &LabelSelector::NonZero, None);
     for (a, b) in sd.subjects.iter().zip(&s.subjects) {
         assert_eq!(a.status, Status::Ok);
         assert_eq!(a.qc, b.qc);
     }
     // ... and reports subjects without outputs as failed.
     std::fs::remove_dir_all(out2.join("sub-03")).unwrap();
-    let sd = batch::summarize_dir(&m, &cohort.template, &out2, &LabelSelector::NonZero, 0.9);
+    let sd = batch::summarize_dir(&m, &cohort.template, &out2, &LabelSelector::NonZero, None);
     assert_eq!(sd.subjects[2].status, Status::Failed);
     assert_eq!(sd.subjects[2].error_kind.as_deref(), Some("missing"));
 }
@@ -223,7 +223,7 @@ fn landmarks_are_written_and_hashed_and_bad_shared_inputs_abort() {
     }
     assert!(d.join(batch::ERROR_FILE).is_file());
     let m = Manifest::read(&cohort.manifest).unwrap();
-    let sd = batch::summarize_dir(&m, &cohort.template, &out, &LabelSelector::NonZero, 0.9);
+    let sd = batch::summarize_dir(&m, &cohort.template, &out, &LabelSelector::NonZero, None);
     assert_eq!(sd.subjects[0].status, Status::Failed);
     assert_eq!(sd.subjects[0].error, s.subjects[0].error);
     std::fs::write(image, &good).unwrap();

@@ -40,12 +40,15 @@ pub struct Args {
     /// fitted positions.
     #[arg(long)]
     pub landmarks: Option<PathBuf>,
-    /// Label selector for rows without a `label` value: a label (`16`), `nonzero` or `>=0.5`.
-    #[arg(long, default_value = "nonzero")]
+    /// Label selector for rows without a `label` value: a label (`16`), `binary` (default: an
+    /// image with one non-zero value; a multi-label image fails with its label list), `nonzero`
+    /// (fuse every label) or `>=0.5`.
+    #[arg(long, default_value = "binary")]
     pub label: String,
-    /// Flag fits whose Dice is below this.
-    #[arg(long, default_value_t = 0.9)]
-    pub dice_threshold: f64,
+    /// Flag fits whose Dice is below this in the summary (default: `qc.min_dice` of the fit
+    /// configuration, 0.9).
+    #[arg(long)]
+    pub dice_threshold: Option<f64>,
     /// Refit every subject, even those already done with the same inputs.
     #[arg(long)]
     pub force: bool,
@@ -119,6 +122,10 @@ impl BatchObserver for Progress {
         self.bar.reset_eta();
     }
 
+    fn warning(&self, message: &str) {
+        self.line(format!("lapshape: warning: {message}"));
+    }
+
     fn finished(&self, s: &SubjectSummary, seconds: f64) {
         self.line(subject_line(s, seconds));
         self.bar.inc(1);
@@ -137,6 +144,21 @@ fn print_totals(summary: &BatchSummary, out: &std::path::Path, quiet: bool, seco
         summary.count(Status::Skipped),
         seconds,
         out.join(batch::SUMMARY_CSV).display()
+    );
+    let counts: Vec<String> = lapshape::fit::flags::FLAG_NAMES
+        .iter()
+        .filter_map(|name| {
+            let n = summary.flag_counts.get(*name).copied().unwrap_or(0);
+            (n > 0).then(|| format!("{name} {n}"))
+        })
+        .collect();
+    eprintln!(
+        "flags: {}",
+        if counts.is_empty() {
+            "none raised".to_string()
+        } else {
+            counts.join(", ")
+        }
     );
 }
 

@@ -17,8 +17,9 @@ pub struct Args {
     /// The segmented image it should match.
     #[arg(long)]
     pub image: PathBuf,
-    /// Which voxels form the object (`16`, `nonzero`, `>=0.5`).
-    #[arg(long, default_value = "nonzero")]
+    /// Which voxels form the object (`16`, `binary` = the default, refusing a multi-label image,
+    /// `nonzero`, `>=0.5`).
+    #[arg(long, default_value = "binary")]
     pub label: String,
     /// The template the mesh was fitted from: adds relative SD (Eq. 7) and flipped faces.
     #[arg(long)]

@@ -21,9 +21,10 @@ pub struct Args {
     /// Segmented image (NIfTI, NRRD or MetaImage).
     #[arg(long, required_unless_present = "print_config")]
     pub image: Option<PathBuf>,
-    /// Which voxels form the object: a label value (`16`), `nonzero` (default) or a threshold of a
-    /// probability map (`>=0.5`).
-    #[arg(long, default_value = "nonzero")]
+    /// Which voxels form the object: a label value (`16`), `binary` (default: the non-zero voxels
+    /// of an image with one non-zero value; a multi-label image is refused with its label list),
+    /// `nonzero` (fuse every label) or a threshold of a probability map (`>=0.5`).
+    #[arg(long, default_value = "binary")]
     pub label: String,
     /// Output mesh (format by extension; VTK carries point data).
     #[arg(short, long, required_unless_present = "print_config")]
@@ -169,6 +170,57 @@ pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
     Ok(())
 }
 
+/// The fit's summary line: stop reason, Dice, symmetric surface distance, self-intersections,
+/// flipped faces and the raised QC flags.
+pub fn summary_line(out: &Path, r: &lapshape::fit::FitReport) -> String {
+    format!(
+        "{}: {} after {} iterations ({} factorizations), Dice {:.4}, surface distance (symmetric) mean {:.3} mm / p95 {:.3} mm / max {:.3} mm, {} self-intersecting pairs, {} flipped faces, placement rotation {:.1}°, {:.2} s; flags: {}",
+        out.display(),
+        match r.stop_reason {
+            lapshape::fit::StopReason::Converged => "converged",
+            lapshape::fit::StopReason::MaxIterations => "NOT converged (iteration cap)",
+            lapshape::fit::StopReason::StepsRejected => "NOT converged (steps rejected)",
+        },
+        r.iterations,
+        r.numeric_factorizations,
+        r.qc.dice,
+        r.qc.mean_surface_distance,
+        r.qc.p95_surface_distance,
+        r.qc.max_surface_distance,
+        r.qc.self_intersecting_pairs,
+        r.qc.flipped_faces,
+        r.placement.rotation_angle_deg,
+        r.wall_seconds,
+        if r.flags.raised.is_empty() {
+            "none".to_string()
+        } else {
+            r.flags.raised.join(", ")
+        }
+    )
+}
+
+/// One line with every landmark's snap distance.
+pub fn snap_line(r: &lapshape::fit::FitReport) -> String {
+    let items: Vec<String> = r
+        .landmark_snaps
+        .iter()
+        .map(|s| {
+            format!(
+                "{} → vertex {} at {:.3} mm ({:.2} edges){}",
+                s.name,
+                s.vertex,
+                s.distance_mm,
+                s.distance_edges,
+                s.shares_vertex_with
+                    .as_ref()
+                    .map(|o| format!(", shared with {o}"))
+                    .unwrap_or_default()
+            )
+        })
+        .collect();
+    format!("landmarks snapped: {}", items.join("; "))
+}
+
 /// Run `lapshape fit`.
 pub fn run(args: Args) -> Result<()> {
     let config = read_config(args.config.as_deref())?;
@@ -235,24 +287,31 @@ pub fn run(args: Args) -> Result<()> {
         landmarks::write_landmarks(p, lms, &result.fitted)?;
     }
     let r = &result.report;
+    for w in &r.warnings {
+        eprintln!("lapshape: warning: {}: {w}", template_path.display());
+    }
     if !args.quiet {
-        eprintln!(
-            "{}: {} after {} iterations ({} factorizations), Dice {:.4}, surface distance mean {:.3} mm / p95 {:.3} mm, {} self-intersecting pairs, {:.2} s",
-            out.display(),
-            if r.converged { "converged" } else { "NOT converged (iteration cap)" },
-            r.iterations,
-            r.numeric_factorizations,
-            r.qc.dice,
-            r.qc.mean_surface_distance,
-            r.qc.p95_surface_distance,
-            r.qc.self_intersecting_pairs,
-            r.wall_seconds
-        );
+        eprintln!("{}", summary_line(&out, r));
+        if !r.landmark_snaps.is_empty() {
+            eprintln!("{}", snap_line(r));
+        }
     }
     if !r.converged {
         eprintln!(
-            "lapshape: warning: {}: the fit reached the iteration cap before the α_min stage converged",
-            out.display()
+            "lapshape: warning: {}: the fit did not converge: {}",
+            out.display(),
+            match r.stop_reason {
+                lapshape::fit::StopReason::MaxIterations =>
+                    "it reached the iteration cap before the α_min stage converged",
+                _ => "the fold check rejected the step that would have ended a stage (see the trace's step_rejected)",
+            }
+        );
+    }
+    if r.flags.any() {
+        eprintln!(
+            "lapshape: warning: {}: QC flags raised: {} (see the report's qc and docs/fit.md)",
+            out.display(),
+            r.flags.raised.join(", ")
         );
     }
     Ok(())

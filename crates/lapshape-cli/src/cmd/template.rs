@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use lapshape::batch::Manifest;
-use lapshape::image::label::{select, LabelSelector};
+use lapshape::image::label::{select_checked, LabelSelector};
 use lapshape::io::{image as image_io, landmarks, mesh as mesh_io};
 use lapshape::template::{
     build_template, group_template_with, GroupObserver, GroupOptions, ReferenceChoice, RefineRound,
@@ -35,9 +35,10 @@ pub struct Args {
     /// against the manifest's folder): the group template of all its subjects.
     #[arg(long)]
     pub manifest: Option<PathBuf>,
-    /// Which voxels form the object (`16`, `nonzero`, `>=0.5`); with --manifest, for rows
+    /// Which voxels form the object (`16`, `binary` = the default, refusing a multi-label image,
+    /// `nonzero`, `>=0.5`); with --manifest, for rows
     /// without a `label` value.
-    #[arg(long, default_value = "nonzero")]
+    #[arg(long, default_value = "binary")]
     pub label: String,
     /// Gaussian smoothing of the label (or of the mean shape image) before extraction, σ in mm
     /// (removes voxel-bridge handles). Default 1.5.
@@ -271,7 +272,16 @@ fn read_subjects(manifest: &Manifest, default_label: &LabelSelector) -> Result<V
             images.insert(s.image.clone(), img.volume);
         }
         let sel = s.label.unwrap_or(*default_label);
-        let mask = select(&images[&s.image], &sel);
+        let mask = select_checked(&images[&s.image], &sel)
+            .map_err(|e| e.with_path(&s.image))
+            .with_context(|| {
+                format!(
+                    "{}: line {}: subject \"{}\"",
+                    manifest.path.display(),
+                    s.line,
+                    s.id
+                )
+            })?;
         if !mask.data().iter().any(|&v| v != 0) {
             return Err(Error::invalid_image(format!(
                 "line {}: subject \"{}\": {sel} selects no voxel of {}; list the labels present \

@@ -44,7 +44,7 @@ use crate::mesh::Mesh;
 
 pub use hash::{DoneRecord, InputHasher};
 pub use manifest::{Manifest, Subject};
-pub use summary::{summarize_dir, BatchSummary, ErrorRecord, Flags, Status, SubjectSummary};
+pub use summary::{summarize_dir, BatchSummary, ErrorRecord, Status, SubjectSummary};
 
 /// The fitted mesh of a subject.
 pub const MESH_FILE: &str = "fit.vtk";
@@ -78,8 +78,9 @@ pub struct BatchSpec {
     pub default_label: LabelSelector,
     /// Parallel subjects (worker threads), at least 1.
     pub jobs: usize,
-    /// Dice below this raises the `low_dice` flag.
-    pub dice_threshold: f64,
+    /// Dice below this raises the `low_dice` flag in the summary, overriding `qc.min_dice` of
+    /// the configuration (which the reports' own flags use); `None`: the reports' flags.
+    pub dice_threshold: Option<f64>,
     /// Refit every subject, even those whose `done.json` matches.
     pub force: bool,
 }
@@ -89,6 +90,9 @@ pub trait BatchObserver: Sync {
     /// Called once before any fit: `total` subjects of which `to_run` will be fitted (the
     /// others are skipped as done).
     fn planned(&self, _total: usize, _to_run: usize) {}
+    /// Called once before any fit with each warning about the shared inputs (e.g. a template
+    /// with slivers, [`crate::fit::flags::template_warnings`]).
+    fn warning(&self, _message: &str) {}
     /// Called when a subject starts fitting.
     fn started(&self, _id: &str) {}
     /// Called when a subject to run has finished (ok or failed), with its wall seconds
@@ -121,10 +125,13 @@ impl Shared {
         let mut hasher = InputHasher::new();
         hasher.part("template", &template_bytes);
         let (landmarks_bytes, landmarks) = match &spec.landmarks {
-            Some(p) => (
-                Some(io::read_file(p)?),
-                Some(landmarks::read_landmarks(p, &template)?),
-            ),
+            Some(p) => {
+                let lms = landmarks::read_landmarks(p, &template)?;
+                // Refused here, before any subject runs (every fit would refuse them).
+                crate::fit::flags::check_landmarks(&lms, &template, &spec.config.qc)
+                    .map_err(|e| e.with_path(p))?;
+                (Some(io::read_file(p)?), Some(lms))
+            }
             None => (None, None),
         };
         Ok(Shared {
@@ -399,13 +406,17 @@ pub fn run(spec: &BatchSpec, observer: &dyn BatchObserver) -> Result<BatchSummar
     if spec.jobs == 0 {
         return Err(Error::invalid_input("jobs must be at least 1"));
     }
-    if !spec.dice_threshold.is_finite() || !(0.0..=1.0).contains(&spec.dice_threshold) {
-        return Err(Error::invalid_input(format!(
-            "the Dice threshold must lie in [0, 1], got {}",
-            spec.dice_threshold
-        )));
+    if let Some(t) = spec.dice_threshold {
+        if !t.is_finite() || !(0.0..=1.0).contains(&t) {
+            return Err(Error::invalid_input(format!(
+                "the Dice threshold must lie in [0, 1], got {t}"
+            )));
+        }
     }
     let shared = Shared::load(spec)?;
+    for w in crate::fit::flags::template_warnings(&shared.template) {
+        observer.warning(&format!("{}: {w}", spec.template.display()));
+    }
     std::fs::create_dir_all(&spec.out_dir).map_err(|e| Error::io(&spec.out_dir, e))?;
     check_outputs_are_not_inputs(spec)?;
     remove_stale_temporaries(&spec.out_dir);

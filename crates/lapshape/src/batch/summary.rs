@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 use crate::batch::manifest::{Manifest, Subject};
 use crate::batch::{ERROR_FILE, MESH_FILE, REPORT_FILE};
 use crate::error::{Error, ErrorKind, Result};
-use crate::fit::FitReport;
+use crate::fit::flags::FLAG_NAMES;
+use crate::fit::{FitReport, QcFlags};
 use crate::image::label::LabelSelector;
 
 /// What happened to a subject in this run.
@@ -35,52 +36,35 @@ impl Status {
     }
 }
 
-/// QC flags of a fitted subject.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Flags {
-    /// Dice (Eq. 6) below the batch threshold.
-    pub low_dice: bool,
-    /// The fit reached the iteration cap before the α_min stage converged.
-    pub not_converged: bool,
-    /// Two principal variances were nearly equal, so the moment placement (II.A) had to break
-    /// a tie between candidate rotations.
-    pub placement_ambiguous: bool,
-}
-
-impl Flags {
-    /// The raised flags' names joined by `;` ("" when none).
-    pub fn joined(&self) -> String {
-        [
-            (self.low_dice, "low_dice"),
-            (self.not_converged, "not_converged"),
-            (self.placement_ambiguous, "placement_ambiguous"),
-        ]
-        .iter()
-        .filter(|(on, _)| *on)
-        .map(|(_, n)| *n)
-        .collect::<Vec<_>>()
-        .join(";")
-    }
-
-    /// Whether any flag is raised.
-    pub fn any(&self) -> bool {
-        self.low_dice || self.not_converged || self.placement_ambiguous
-    }
-}
-
 /// QC numbers of a fitted subject, from its report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SubjectQc {
     /// Dice (Eq. 6).
     pub dice: f64,
-    /// Mean vertex-to-boundary distance, mm.
+    /// Symmetric surface distance (mean over both directions), mm.
     pub mean_surface_distance: f64,
-    /// 95th percentile of that distance, mm.
+    /// 95th percentile of the symmetric distances, mm.
     pub p95_surface_distance: f64,
+    /// Largest symmetric distance (Hausdorff), mm.
+    pub max_surface_distance: f64,
+    /// Mean distance mesh → mask boundary, mm.
+    pub mesh_to_mask_mean: f64,
+    /// Mean distance mask boundary → mesh, mm.
+    pub mask_to_mesh_mean: f64,
     /// Self-intersecting triangle pairs of the fitted mesh.
     pub self_intersecting_pairs: usize,
-    /// Whether the α_min stage converged.
+    /// Faces flipped against the template.
+    pub flipped_faces: usize,
+    /// Faces whose area changed strongly against the placed template.
+    pub distorted_faces: usize,
+    /// Faces of the mesh.
+    pub n_faces: usize,
+    /// Placement rotation angle, degrees.
+    pub placement_rotation_deg: f64,
+    /// Whether the fit converged.
     pub converged: bool,
+    /// Why the fit stopped.
+    pub stop_reason: String,
     /// Iterations run.
     pub iterations: usize,
     /// Wall time of the fit, s (from the report).
@@ -102,8 +86,9 @@ pub struct SubjectSummary {
     pub image: String,
     /// QC, for fitted (ok or skipped) subjects.
     pub qc: Option<SubjectQc>,
-    /// QC flags.
-    pub flags: Flags,
+    /// QC flags (those of the report; `low_dice` re-evaluated when the batch has its own Dice
+    /// threshold).
+    pub flags: QcFlags,
     /// Error kind ([`ErrorKind::as_str`]) of a failed subject.
     pub error_kind: Option<String>,
     /// Error message of a failed subject.
@@ -132,36 +117,46 @@ impl SubjectSummary {
             group: subject.group.clone(),
             image: subject.image_field.clone(),
             qc: None,
-            flags: Flags::default(),
+            flags: QcFlags::default(),
             error_kind: None,
             error: None,
             covariates: subject.covariates.iter().cloned().collect(),
         }
     }
 
-    /// A fitted subject's row from its report.
+    /// A fitted subject's row from its report: its QC numbers and its flags; with
+    /// `dice_threshold`, `low_dice` is re-evaluated as Dice < threshold.
     pub fn fitted(
         subject: &Subject,
         label: &LabelSelector,
         status: Status,
         report: &FitReport,
-        dice_threshold: f64,
+        dice_threshold: Option<f64>,
     ) -> SubjectSummary {
         let mut s = Self::base(subject, label, status);
+        let q = &report.qc;
         s.qc = Some(SubjectQc {
-            dice: report.qc.dice,
-            mean_surface_distance: report.qc.mean_surface_distance,
-            p95_surface_distance: report.qc.p95_surface_distance,
-            self_intersecting_pairs: report.qc.self_intersecting_pairs,
+            dice: q.dice,
+            mean_surface_distance: q.mean_surface_distance,
+            p95_surface_distance: q.p95_surface_distance,
+            max_surface_distance: q.max_surface_distance,
+            mesh_to_mask_mean: q.surface_distance.mesh_to_mask_mean,
+            mask_to_mesh_mean: q.surface_distance.mask_to_mesh_mean,
+            self_intersecting_pairs: q.self_intersecting_pairs,
+            flipped_faces: q.flipped_faces,
+            distorted_faces: q.distorted_faces,
+            n_faces: q.n_faces,
+            placement_rotation_deg: report.placement.rotation_angle_deg,
             converged: report.converged,
+            stop_reason: report.stop_reason.as_str().to_string(),
             iterations: report.iterations,
             seconds: report.wall_seconds,
         });
-        s.flags = Flags {
-            low_dice: report.qc.dice.is_nan() || report.qc.dice < dice_threshold,
-            not_converged: !report.converged,
-            placement_ambiguous: report.placement.ambiguous,
-        };
+        let mut v = report.flags.values();
+        if let Some(t) = dice_threshold {
+            v[5] = q.dice.is_nan() || q.dice < t;
+        }
+        s.flags = QcFlags::from_values(v);
         s
     }
 
@@ -181,7 +176,7 @@ impl SubjectSummary {
         label: &LabelSelector,
         dir: &Path,
         status: Status,
-        dice_threshold: f64,
+        dice_threshold: Option<f64>,
     ) -> SubjectSummary {
         let report = std::fs::read_to_string(dir.join(REPORT_FILE))
             .ok()
@@ -217,8 +212,12 @@ pub struct BatchSummary {
     pub manifest: String,
     /// The template.
     pub template: String,
-    /// The Dice threshold of the `low_dice` flag.
-    pub dice_threshold: f64,
+    /// The batch's Dice threshold of the `low_dice` flag, when it overrides the reports' own
+    /// (`qc.min_dice` of the fit configuration).
+    pub dice_threshold: Option<f64>,
+    /// Subjects that raised each flag (every flag name, in column order).
+    #[serde(default)]
+    pub flag_counts: BTreeMap<String, usize>,
     /// Covariate column names, in manifest order.
     pub covariate_names: Vec<String>,
     /// Subjects ok / failed / skipped in this run.
@@ -227,8 +226,8 @@ pub struct BatchSummary {
     pub subjects: Vec<SubjectSummary>,
 }
 
-/// Header of `summary.csv` before the covariate columns.
-pub const CSV_COLUMNS: [&str; 17] = [
+/// Header of `summary.csv` before the flag columns.
+pub const CSV_COLUMNS: [&str; 20] = [
     "id",
     "status",
     "label",
@@ -237,25 +236,47 @@ pub const CSV_COLUMNS: [&str; 17] = [
     "dice",
     "mean_surface_distance_mm",
     "p95_surface_distance_mm",
+    "max_surface_distance_mm",
+    "mesh_to_mask_mean_mm",
+    "mask_to_mesh_mean_mm",
     "self_intersecting_pairs",
+    "flipped_faces",
+    "distorted_faces",
+    "n_faces",
+    "placement_rotation_deg",
     "converged",
+    "stop_reason",
     "iterations",
     "seconds",
-    "flag_low_dice",
-    "flag_not_converged",
-    "flag_placement_ambiguous",
-    "error_kind",
-    "error",
 ];
+
+/// The whole header of `summary.csv` before the covariate columns: [`CSV_COLUMNS`], one
+/// `flag_<name>` column per flag ([`FLAG_NAMES`]), `flags` (the raised names joined by `;`),
+/// `error_kind`, `error`.
+pub fn csv_header() -> Vec<String> {
+    CSV_COLUMNS
+        .iter()
+        .map(|s| s.to_string())
+        .chain(FLAG_NAMES.iter().map(|n| format!("flag_{n}")))
+        .chain(["flags", "error_kind", "error"].map(String::from))
+        .collect()
+}
 
 impl BatchSummary {
     /// A summary of `subjects` (in manifest order).
     pub fn new(
         manifest: &Manifest,
         template: &Path,
-        dice_threshold: f64,
+        dice_threshold: Option<f64>,
         subjects: Vec<SubjectSummary>,
     ) -> BatchSummary {
+        let mut flag_counts: BTreeMap<String, usize> =
+            FLAG_NAMES.iter().map(|n| (n.to_string(), 0)).collect();
+        for s in &subjects {
+            for n in &s.flags.raised {
+                *flag_counts.entry(n.clone()).or_default() += 1;
+            }
+        }
         let mut counts: BTreeMap<String, usize> = ["ok", "failed", "skipped"]
             .iter()
             .map(|s| (s.to_string(), 0))
@@ -268,6 +289,7 @@ impl BatchSummary {
             manifest: manifest.path.display().to_string(),
             template: template.display().to_string(),
             dice_threshold,
+            flag_counts,
             covariate_names: manifest.covariate_names.clone(),
             counts,
             subjects,
@@ -279,15 +301,14 @@ impl BatchSummary {
         self.subjects.iter().filter(|s| s.status == status).count()
     }
 
-    /// The CSV text: [`CSV_COLUMNS`] then the covariates; numbers with full precision, empty
+    /// The CSV text: [`csv_header`] then the covariates; numbers with full precision, empty
     /// fields where a value does not apply, booleans as `true`/`false`.
     pub fn to_csv(&self) -> Result<String> {
         let mut w = csv::Writer::from_writer(Vec::new());
         let map = |e: csv::Error| Error::new(ErrorKind::Io, format!("cannot write CSV: {e}"));
-        let header: Vec<&str> = CSV_COLUMNS
-            .iter()
-            .copied()
-            .chain(self.covariate_names.iter().map(|s| s.as_str()))
+        let header: Vec<String> = csv_header()
+            .into_iter()
+            .chain(self.covariate_names.iter().cloned())
             .collect();
         w.write_record(&header).map_err(map)?;
         for s in &self.subjects {
@@ -302,17 +323,31 @@ impl BatchSummary {
                 num(q.map(|q| q.dice)),
                 num(q.map(|q| q.mean_surface_distance)),
                 num(q.map(|q| q.p95_surface_distance)),
+                num(q.map(|q| q.max_surface_distance)),
+                num(q.map(|q| q.mesh_to_mask_mean)),
+                num(q.map(|q| q.mask_to_mesh_mean)),
                 q.map(|q| q.self_intersecting_pairs.to_string())
                     .unwrap_or_default(),
+                q.map(|q| q.flipped_faces.to_string()).unwrap_or_default(),
+                q.map(|q| q.distorted_faces.to_string()).unwrap_or_default(),
+                q.map(|q| q.n_faces.to_string()).unwrap_or_default(),
+                num(q.map(|q| q.placement_rotation_deg)),
                 q.map(|q| q.converged.to_string()).unwrap_or_default(),
+                q.map(|q| q.stop_reason.clone()).unwrap_or_default(),
                 q.map(|q| q.iterations.to_string()).unwrap_or_default(),
                 num(q.map(|q| q.seconds)),
-                s.flags.low_dice.to_string(),
-                s.flags.not_converged.to_string(),
-                s.flags.placement_ambiguous.to_string(),
-                s.error_kind.clone().unwrap_or_default(),
-                s.error.clone().unwrap_or_default(),
             ];
+            // A failed subject has no flags: empty fields, like its QC numbers.
+            row.extend(s.flags.values().iter().map(|v| {
+                if q.is_some() {
+                    v.to_string()
+                } else {
+                    String::new()
+                }
+            }));
+            row.push(s.flags.joined());
+            row.push(s.error_kind.clone().unwrap_or_default());
+            row.push(s.error.clone().unwrap_or_default());
             for c in &self.covariate_names {
                 row.push(s.covariates.get(c).cloned().unwrap_or_default());
             }
@@ -343,7 +378,7 @@ pub fn summarize_dir(
     template: &Path,
     out_dir: &Path,
     default_label: &LabelSelector,
-    dice_threshold: f64,
+    dice_threshold: Option<f64>,
 ) -> BatchSummary {
     let rows = manifest
         .subjects

@@ -41,7 +41,8 @@ pub struct EvalReport {
     pub mask_volume_mm3: f64,
     /// Similarity index, Eq. 6 ("volume overlap" of Table 2).
     pub dice: f64,
-    /// Symmetric surface distance to the mask boundary, mm.
+    /// Symmetric surface distance to the mask boundary with both directions, mm (the fit's QC
+    /// reports the same numbers).
     pub surface_distance: SurfaceDistance,
     /// Edge-length statistics (average, SD, max, min), mm.
     pub edges: EdgeStats,
@@ -49,7 +50,9 @@ pub struct EvalReport {
     pub coordinate_sd: [f64; 3],
     /// Relative SD per axis against the template, Eq. 7 (when a template is given).
     pub relative_sd: Option<[f64; 3]>,
-    /// Faces whose normal turned by more than 90° relative to the template (when given).
+    /// Faces whose normal points against the same face's normal in the template as given
+    /// (dot product < 0; [`flipped_faces`], the definition the fit's QC uses too), when a
+    /// template is given.
     pub flipped_faces: Option<usize>,
     /// Number of intersecting pairs of non-adjacent triangles.
     pub self_intersections: usize,

@@ -13,8 +13,10 @@
 //!
 //! Both sample sets are pooled: `mean` is the average symmetric surface distance (ASSD), `p95`
 //! the 95th percentile of the pooled distances (linear interpolation between order statistics)
-//! and `max` the symmetric Hausdorff distance over the samples. The directed means are reported
-//! too. Because *B* is a staircase, a perfect surface still has a distance to *B* of up to half a
+//! and `max` the symmetric Hausdorff distance over the samples: these three are the headline.
+//! Each direction is reported too (mean, 95th percentile, maximum), named `mesh_to_mask_*` and
+//! `mask_to_mesh_*`. This is the one surface distance of the crate: `lapshape eval`, the fit's
+//! QC ([`crate::fit::qc`]) and the batch summary all report these numbers. Because *B* is a staircase, a perfect surface still has a distance to *B* of up to half a
 //! voxel diagonal; values below that are at voxel precision.
 //!
 //! Closest points use parry3d's BVH point projection on a `TriMesh` (each voxel face is two
@@ -24,14 +26,14 @@ use glam::DVec3;
 use parry3d_f64::query::PointQuery;
 use parry3d_f64::shape::TriMesh;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::image::Volume;
 use crate::mesh::Mesh;
 
 /// Symmetric surface distance statistics (mm); see the module docs for the definition.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SurfaceDistance {
     /// Average symmetric surface distance over both pooled sample sets.
     pub mean: f64,
@@ -43,6 +45,18 @@ pub struct SurfaceDistance {
     pub mesh_to_mask_mean: f64,
     /// Mean distance of the mask boundary face centres to the mesh.
     pub mask_to_mesh_mean: f64,
+    /// 95th percentile of the mesh samples' distances to the mask boundary.
+    #[serde(default)]
+    pub mesh_to_mask_p95: f64,
+    /// Largest distance of a mesh sample to the mask boundary.
+    #[serde(default)]
+    pub mesh_to_mask_max: f64,
+    /// 95th percentile of the mask boundary face centres' distances to the mesh.
+    #[serde(default)]
+    pub mask_to_mesh_p95: f64,
+    /// Largest distance of a mask boundary face centre to the mesh.
+    #[serde(default)]
+    pub mask_to_mesh_max: f64,
     /// Number of mask boundary voxel faces.
     pub boundary_faces: usize,
 }
@@ -163,18 +177,29 @@ pub fn surface_distance(mesh: &Mesh, mask: &Volume<u8>) -> Result<SurfaceDistanc
         .map(|(_, c)| mtree.distance_to_local_point(*c, false))
         .collect();
 
+    let n_boundary = boundary.len();
+    drop(boundary);
+    drop((btree, mtree));
     let mean_of = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let mesh_to_mask_mean = mean_of(&d_mesh);
     let mask_to_mesh_mean = mean_of(&d_mask);
     let mut all: Vec<f64> = d_mesh.iter().chain(d_mask.iter()).copied().collect();
     all.sort_by(f64::total_cmp);
+    let mut d_mesh = d_mesh;
+    let mut d_mask = d_mask;
+    d_mesh.sort_by(f64::total_cmp);
+    d_mask.sort_by(f64::total_cmp);
     Ok(SurfaceDistance {
         mean: mean_of(&all),
         p95: percentile_sorted(&all, 0.95),
         max: *all.last().unwrap_or(&f64::NAN),
         mesh_to_mask_mean,
         mask_to_mesh_mean,
-        boundary_faces: boundary.len(),
+        mesh_to_mask_p95: percentile_sorted(&d_mesh, 0.95),
+        mesh_to_mask_max: *d_mesh.last().unwrap_or(&f64::NAN),
+        mask_to_mesh_p95: percentile_sorted(&d_mask, 0.95),
+        mask_to_mesh_max: *d_mask.last().unwrap_or(&f64::NAN),
+        boundary_faces: n_boundary,
     })
 }
 

@@ -22,6 +22,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::align::InitMode;
 use crate::error::{Error, Result};
+use crate::fit::flags::QcThresholds;
 use crate::fit::solver::SolveStrategy;
 use crate::schedule::Schedule;
 
@@ -166,6 +167,8 @@ pub struct FitConfig {
     /// the boundary distorts the template and the deformation then fits worse (docs/fit.md).
     /// Default 0.9.
     pub affine_min_overlap: f64,
+    /// Thresholds of the QC flags (the `[qc]` table; [`crate::fit::flags`]).
+    pub qc: QcThresholds,
 }
 
 impl Default for FitConfig {
@@ -190,6 +193,7 @@ impl Default for FitConfig {
             fold_check: true,
             fold_repair_rounds: 4,
             affine_min_overlap: 0.9,
+            qc: QcThresholds::default(),
         }
     }
 }
@@ -227,6 +231,9 @@ pub struct ResolvedConfig {
     pub fold_repair_rounds: usize,
     /// Least volume overlap for keeping the affine refinement.
     pub affine_min_overlap: f64,
+    /// Thresholds of the QC flags.
+    #[serde(default)]
+    pub qc: QcThresholds,
     /// Smallest voxel spacing of the image, mm (input to the auto rules).
     pub min_spacing: f64,
     /// Mean edge length of the placed template, mm (input to the auto rules).
@@ -273,6 +280,7 @@ impl FitConfig {
 
     /// Check the values that do not depend on the data.
     pub fn check(&self) -> Result<()> {
+        self.qc.check()?;
         if !(self.beta > 0.0 && self.beta <= 1.0) {
             return Err(Error::invalid_input(format!(
                 "beta must be in (0, 1] (the fraction of the way to the boundary), got {}",
@@ -354,6 +362,7 @@ impl FitConfig {
             fold_check: self.fold_check,
             fold_repair_rounds: self.fold_repair_rounds,
             affine_min_overlap: self.affine_min_overlap,
+            qc: self.qc,
             min_spacing: h,
             mean_edge,
             size,

@@ -18,6 +18,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod config;
+pub mod flags;
 pub mod qc;
 pub mod report;
 pub mod solver;
@@ -28,7 +29,10 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 pub use config::{FitConfig, GuardMode, LaplacianReference, Length, ResolvedConfig};
-pub use report::{ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord};
+pub use flags::{QcFlags, QcThresholds, SnapPolicy};
+pub use report::{
+    ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord, LandmarkSnap, StopReason,
+};
 pub use solver::{NormalSystem, SolveStrategy, SolverStats};
 
 use crate::align::{place_scored, Placement, VolumeOverlap};
@@ -44,6 +48,7 @@ use crate::mesh::self_intersections::SelfIntersectionCache;
 use crate::mesh::topology::{Csr, Topology};
 use crate::mesh::{vertex_normals_of, Mesh};
 use crate::schedule::{e_deform, ScheduleState, Step};
+use flags::{check_landmarks, template_warnings};
 
 /// Receives the fit's progress (e.g. for a progress bar).
 pub trait FitObserver {
@@ -430,8 +435,11 @@ fn ring_distance(topo: &Csr, seeds: &[usize], max: usize) -> Vec<Option<usize>> 
 }
 
 /// Fit `template` to the object of the binary `mask` (voxels > 0) by `config`. `landmarks`
-/// (template vertices) are reported at their fitted positions. Errors: template not a closed
-/// manifold (InvalidMesh), empty mask (InvalidImage), template not overlapping the image after
+/// (template vertices) are reported at their fitted positions, with their snap distances
+/// ([`flags::check_landmarks`]: a far snap or two landmarks on one vertex is refused unless
+/// `qc.landmark_snap = "flag"`). The report carries the QC flags ([`flags`]) and warnings about
+/// the template ([`flags::template_warnings`]). Errors: template not a closed manifold
+/// (InvalidMesh), empty mask (InvalidImage), template not overlapping the image after
 /// placement (FitFailed), a numerical failure (Numerical); never a partial result.
 pub fn fit(
     template: &Mesh,
@@ -450,19 +458,11 @@ pub fn fit(
         .then(|| Topology::new(template.n_vertices(), template.faces()));
     let topology = own_topology.as_ref().unwrap_or_else(|| template.topology());
     require_closed_manifold_with(template, topology, "template")?;
-    if let Some(lms) = landmarks {
-        if let Some(l) = lms
-            .iter()
-            .find(|l| l.vertex as usize >= template.n_vertices())
-        {
-            return Err(Error::invalid_input(format!(
-                "landmark \"{}\" refers to vertex {}, but the template has {} vertices",
-                l.name,
-                l.vertex,
-                template.n_vertices()
-            )));
-        }
-    }
+    let landmark_snaps = match landmarks {
+        Some(lms) => check_landmarks(lms, template, &config.qc)?,
+        None => Vec::new(),
+    };
+    let warnings = template_warnings(template);
     if !mask.data().iter().any(|&v| v > 0) {
         return Err(Error::invalid_image(
             "the target mask is empty: no voxel is set (wrong label?), nothing to fit",
@@ -522,7 +522,8 @@ pub fn fit(
     let mut state = ScheduleState::new(cfg.schedule);
     let mut trace = Vec::new();
     let mut constraints = vec![ConstraintState::NoBoundary; n];
-    let mut converged = false;
+    let mut capped = false;
+    let mut stages_ended_by_rejection = 0usize;
     let mut s = vec![0.0f64; n];
     let mut targets = vec![DVec3::ZERO; n];
     // Vertices dropped for the rest of the current stage: by the guard (with
@@ -682,14 +683,20 @@ pub fn fit(
         match state.record(e) {
             Step::Continue => {}
             Step::NextStage { .. } => {
+                // A rejected step leaves E_deform = 0 < ε: the stage stopped, it did not
+                // converge.
+                stages_ended_by_rejection += rejected as usize;
                 sys.invalidate();
                 stage_dropped.iter_mut().for_each(|d| *d = None);
             }
             Step::Converged => {
-                converged = true;
+                stages_ended_by_rejection += rejected as usize;
                 break;
             }
-            Step::IterationCap => break,
+            Step::IterationCap => {
+                capped = true;
+                break;
+            }
         }
     }
     let stats = sys.stats();
@@ -725,7 +732,21 @@ pub fn fit(
             .filter(|c| **c == ConstraintState::NoBoundary)
             .count(),
     ];
-    let qc = qc::quality(template, &placed, &mesh, mask, known_pairs)?;
+    let qc = qc::quality(
+        template,
+        &placed,
+        &mesh,
+        mask,
+        known_pairs,
+        cfg.qc.distortion_ratio,
+    )?;
+    let stop_reason = if capped {
+        StopReason::MaxIterations
+    } else if stages_ended_by_rejection > 0 {
+        StopReason::StepsRejected
+    } else {
+        StopReason::Converged
+    };
     let landmarks_out = landmarks
         .unwrap_or(&[])
         .iter()
@@ -737,19 +758,26 @@ pub fn fit(
             )
         })
         .collect();
-    let report = FitReport {
+    let thresholds = cfg.qc;
+    let mut report = FitReport {
         config: cfg,
         placement: placement.clone(),
         iterations: state.iterations(),
-        converged,
+        converged: stop_reason == StopReason::Converged,
+        stop_reason,
+        stages_ended_by_rejection,
         numeric_factorizations: stats.numeric_factorizations,
         solver: stats,
         final_constraints,
         trace,
         qc,
         landmarks: landmarks_out,
+        landmark_snaps,
+        flags: QcFlags::default(),
+        warnings,
         wall_seconds: t_start.elapsed().as_secs_f64(),
     };
+    report.flags = QcFlags::evaluate(&report, &thresholds);
     Ok(FitResult {
         placed,
         fitted: mesh,

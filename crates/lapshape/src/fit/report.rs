@@ -4,7 +4,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::align::Placement;
+use crate::eval::SurfaceDistance;
 use crate::fit::config::ResolvedConfig;
+use crate::fit::flags::QcFlags;
 use crate::fit::solver::SolverStats;
 
 /// One iteration of the fit loop.
@@ -85,22 +87,76 @@ pub struct EdgeSummary {
 pub struct FitQc {
     /// Dice / similarity index (Eq. 6) between the voxelised fitted mesh and the mask.
     pub dice: f64,
-    /// Mean distance from a fitted vertex to the mask boundary, mm.
+    /// Symmetric surface distance between the fitted mesh and the mask boundary (mean over both
+    /// directions' pooled samples), mm: `surface_distance.mean`.
     pub mean_surface_distance: f64,
-    /// 95th percentile of that distance, mm.
+    /// 95th percentile of the pooled symmetric distances, mm: `surface_distance.p95`.
     pub p95_surface_distance: f64,
-    /// Maximum of that distance, mm.
+    /// Largest pooled distance (symmetric Hausdorff), mm: `surface_distance.max`.
     pub max_surface_distance: f64,
+    /// The full surface distance ([`crate::eval::surface_distance()`], the same numbers as
+    /// `lapshape eval`): symmetric headline and each direction (mesh → mask boundary, mask
+    /// boundary → mesh).
+    pub surface_distance: SurfaceDistance,
     /// Pairs of non-adjacent triangles of the fitted mesh that intersect.
     pub self_intersecting_pairs: usize,
-    /// Faces whose normal turned by more than 90° relative to the placed template.
+    /// Faces whose normal points against the same face's normal in the template as given
+    /// (dot product < 0; [`crate::mesh::quality::flipped_faces`], as `lapshape eval
+    /// --template`). A placement's symmetric positive-definite scale never flips a normal,
+    /// so only rotation and deformation do: a fit turned upside down shows about half its
+    /// faces flipped.
     pub flipped_faces: usize,
+    /// Number of faces of the mesh (the denominator of the flag fractions).
+    pub n_faces: usize,
+    /// Faces whose normalised area ratio to the placed template is outside [1/k, k],
+    /// k = `qc.distortion_ratio` ([`crate::fit::flags`]).
+    pub distorted_faces: usize,
     /// Edge lengths of the placed template.
     pub edges_placed: EdgeSummary,
     /// Edge lengths of the fitted mesh.
     pub edges_fitted: EdgeSummary,
     /// Relative SD of the vertex coordinates along x, y, z (Eq. 7): fitted vs. template.
     pub relative_sd: [f64; 3],
+}
+
+/// Why the fit loop stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// Every α stage ended with E_deform < ε on an accepted step, the last one α_min (Eq. 4–5).
+    #[default]
+    Converged,
+    /// The iteration cap `max_iterations` was reached.
+    MaxIterations,
+    /// At least one stage ended because the fold check rejected the step (kept the previous
+    /// mesh, so E_deform = 0): the stage was stopped, not converged.
+    StepsRejected,
+}
+
+impl StopReason {
+    /// The name used in reports and summaries.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StopReason::Converged => "converged",
+            StopReason::MaxIterations => "max_iterations",
+            StopReason::StepsRejected => "steps_rejected",
+        }
+    }
+}
+
+/// Where a landmark was attached on the template.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LandmarkSnap {
+    /// The landmark's name.
+    pub name: String,
+    /// The template vertex it is attached to.
+    pub vertex: u32,
+    /// Distance from the given point to that vertex, mm (0 for a landmark given by index).
+    pub distance_mm: f64,
+    /// The same in mean edge lengths of the template.
+    pub distance_edges: f64,
+    /// The name of an earlier landmark attached to the same vertex, if any.
+    pub shares_vertex_with: Option<String>,
 }
 
 /// The serialisable report of a fit (all numbers but timings are deterministic).
@@ -112,8 +168,14 @@ pub struct FitReport {
     pub placement: Placement,
     /// Iterations run.
     pub iterations: usize,
-    /// Whether the α_min stage converged before the iteration cap.
+    /// Whether the fit converged: `stop_reason` is `converged`.
     pub converged: bool,
+    /// Why the fit loop stopped.
+    #[serde(default)]
+    pub stop_reason: StopReason,
+    /// Stages that ended because the fold check rejected a step.
+    #[serde(default)]
+    pub stages_ended_by_rejection: usize,
     /// Numeric Cholesky factorizations.
     pub numeric_factorizations: usize,
     /// Solver work counters.
@@ -126,6 +188,15 @@ pub struct FitReport {
     pub qc: FitQc,
     /// Fitted landmark positions (name, vertex, x, y, z), if landmarks were given.
     pub landmarks: Vec<(String, u32, [f64; 3])>,
+    /// How each landmark was attached to the template (snap distances), if landmarks were given.
+    #[serde(default)]
+    pub landmark_snaps: Vec<LandmarkSnap>,
+    /// QC flags ([`crate::fit::flags`]) under the configuration's `qc` thresholds.
+    #[serde(default)]
+    pub flags: QcFlags,
+    /// Warnings about the inputs (e.g. a template with slivers), also printed by the CLI.
+    #[serde(default)]
+    pub warnings: Vec<String>,
     /// Total wall time, s.
     pub wall_seconds: f64,
 }

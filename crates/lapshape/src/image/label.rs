@@ -16,7 +16,11 @@ use crate::image::Volume;
 /// Which voxels of a label image form the organ.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LabelSelector {
-    /// Every voxel whose value is non-zero (and not NaN).
+    /// The non-zero voxels of a binary mask: like [`LabelSelector::NonZero`], but an image with
+    /// more than one non-zero value (a multi-label image, a probability map) is refused
+    /// ([`ValueTally::require_binary`]) instead of having its labels fused. The CLI's default.
+    Binary,
+    /// Every voxel whose value is non-zero (and not NaN): fuses all labels.
     NonZero,
     /// Voxels equal to this label value (compared at `f32` precision).
     Label(f64),
@@ -29,7 +33,7 @@ impl LabelSelector {
     #[inline]
     pub fn matches(&self, v: f32) -> bool {
         match *self {
-            LabelSelector::NonZero => v != 0.0 && !v.is_nan(),
+            LabelSelector::NonZero | LabelSelector::Binary => v != 0.0 && !v.is_nan(),
             LabelSelector::Label(l) => v == l as f32,
             LabelSelector::Threshold(t) => (v as f64) >= t,
         }
@@ -39,6 +43,7 @@ impl LabelSelector {
 impl fmt::Display for LabelSelector {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            LabelSelector::Binary => f.write_str("binary"),
             LabelSelector::NonZero => f.write_str("nonzero"),
             LabelSelector::Label(l) => write!(f, "label {l}"),
             LabelSelector::Threshold(t) => write!(f, "threshold >= {t}"),
@@ -49,7 +54,7 @@ impl fmt::Display for LabelSelector {
 impl FromStr for LabelSelector {
     type Err = Error;
 
-    /// Parses `nonzero` (or `any`, `all`), a label number such as `16`, `label:16` or
+    /// Parses `binary`, `nonzero` (or `any`, `all`), a label number such as `16`, `label:16` or
     /// `label=16`, and a threshold `>=0.5`, `threshold:0.5` or `threshold=0.5`.
     fn from_str(s: &str) -> Result<Self> {
         let t = s.trim();
@@ -67,6 +72,9 @@ impl FromStr for LabelSelector {
             }
             Ok(x)
         };
+        if lower == "binary" {
+            return Ok(LabelSelector::Binary);
+        }
         if matches!(lower.as_str(), "nonzero" | "non-zero" | "any" | "all") {
             return Ok(LabelSelector::NonZero);
         }
@@ -87,9 +95,84 @@ impl FromStr for LabelSelector {
     }
 }
 
-/// The 0/1 mask of the voxels of `vol` that `sel` picks (same grid and affine).
+/// The 0/1 mask of the voxels of `vol` that `sel` picks (same grid and affine). For
+/// [`LabelSelector::Binary`] see [`select_checked`].
 pub fn select(vol: &Volume<f32>, sel: &LabelSelector) -> Volume<u8> {
     vol.map(|&v| sel.matches(v) as u8)
+}
+
+/// [`select`], refusing an image with several non-zero values for [`LabelSelector::Binary`]
+/// (InvalidInput, with the list of its values and voxel counts).
+pub fn select_checked(vol: &Volume<f32>, sel: &LabelSelector) -> Result<Volume<u8>> {
+    if *sel == LabelSelector::Binary {
+        let mut t = ValueTally::default();
+        vol.data().iter().for_each(|&v| t.add(v));
+        t.require_binary()?;
+    }
+    Ok(select(vol, sel))
+}
+
+/// Most distinct non-zero values [`ValueTally`] keeps counts of.
+const TALLY_MAX: usize = 64;
+
+/// Counts of the distinct non-zero values of an image (up to 64 of them), to tell a binary
+/// mask from a multi-label image while it is read.
+#[derive(Debug, Clone, Default)]
+pub struct ValueTally {
+    /// (value, voxels), in order of first appearance.
+    values: Vec<(f32, usize)>,
+    /// Whether more distinct values were seen than are kept.
+    more: bool,
+}
+
+impl ValueTally {
+    /// Count one voxel value (zero and NaN are background and not counted).
+    #[inline]
+    pub fn add(&mut self, v: f32) {
+        if v == 0.0 || v.is_nan() {
+            return;
+        }
+        if let Some(e) = self.values.first_mut() {
+            if e.0 == v {
+                e.1 += 1;
+                return;
+            }
+        }
+        if let Some(e) = self.values.iter_mut().find(|e| e.0 == v) {
+            e.1 += 1;
+        } else if self.values.len() < TALLY_MAX {
+            self.values.push((v, 1));
+        } else {
+            self.more = true;
+        }
+    }
+
+    /// Ok for an image with at most one non-zero value; else an InvalidInput error listing the
+    /// values with their voxel counts and saying to pass `--label N` (or `--label nonzero` to
+    /// fuse them on purpose, `--label '>=T'` for a probability map).
+    pub fn require_binary(&self) -> Result<()> {
+        if self.values.len() <= 1 {
+            return Ok(());
+        }
+        let mut v = self.values.clone();
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let continuous = v.iter().any(|(x, _)| x.fract() != 0.0) || self.more;
+        let list: Vec<String> = v.iter().map(|(x, n)| format!("{x} ({n} voxels)")).collect();
+        Err(Error::invalid_input(format!(
+            "the image holds {}{} distinct non-zero values: {}{}; choose the object with \
+             --label N (a manifest's `label` column in a batch){}, or pass --label nonzero to \
+             fuse all of them on purpose",
+            if self.more { "more than " } else { "" },
+            v.len(),
+            list.join(", "),
+            if self.more { ", …" } else { "" },
+            if continuous {
+                " or a threshold such as --label '>=0.5' for a probability map"
+            } else {
+                ""
+            }
+        )))
+    }
 }
 
 /// Count and physical volume of one label.
@@ -243,6 +326,10 @@ mod tests {
         assert_eq!(
             ">=0.5".parse::<LabelSelector>().unwrap(),
             LabelSelector::Threshold(0.5)
+        );
+        assert_eq!(
+            "binary".parse::<LabelSelector>().unwrap(),
+            LabelSelector::Binary
         );
         assert!("abc".parse::<LabelSelector>().is_err());
         assert!(">=nan".parse::<LabelSelector>().is_err());

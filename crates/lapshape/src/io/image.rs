@@ -15,7 +15,7 @@ use std::path::Path;
 use glam::DMat4;
 
 use crate::error::{Error, ErrorKind, Result, ResultExt};
-use crate::image::label::LabelSelector;
+use crate::image::label::{LabelSelector, ValueTally};
 use crate::image::Volume;
 use crate::io::{write_atomic, ImageFormat, ReadLimits};
 
@@ -439,15 +439,28 @@ pub fn read_image_with_limits(path: &Path, limits: &ReadLimits) -> Result<ImageF
 
 /// Read a label image straight into a 0/1 mask of the voxels that `selector` picks, without
 /// keeping the image's values (one byte per voxel in memory). The comparison is the one of
-/// [`crate::image::label::select`] (on the value rounded to `f32`).
+/// [`crate::image::label::select`] (on the value rounded to `f32`). With
+/// [`LabelSelector::Binary`] an image holding more than one non-zero value is refused
+/// (InvalidInput, listing its values and voxel counts; [`ValueTally::require_binary`]).
 pub fn read_mask(path: &Path, selector: &LabelSelector, limits: &ReadLimits) -> Result<Volume<u8>> {
     let mut raw = open(path, limits)?;
     let n = raw.voxel_count();
     let mut data: Vec<u8> = Vec::with_capacity(if raw.compressed { n.min(1 << 24) } else { n });
-    decode(&mut raw, &mut |v| {
-        data.push(selector.matches(v as f32) as u8)
-    })
-    .at(path)?;
+    if *selector == LabelSelector::Binary {
+        let mut tally = ValueTally::default();
+        decode(&mut raw, &mut |v| {
+            let v = v as f32;
+            tally.add(v);
+            data.push(selector.matches(v) as u8)
+        })
+        .at(path)?;
+        tally.require_binary().at(path)?;
+    } else {
+        decode(&mut raw, &mut |v| {
+            data.push(selector.matches(v as f32) as u8)
+        })
+        .at(path)?;
+    }
     Volume::new(raw.dims, data, raw.affine).at(path)
 }
 

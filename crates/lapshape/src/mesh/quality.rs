@@ -102,7 +102,10 @@ pub fn min_angle_deg(mesh: &Mesh) -> f64 {
 }
 
 /// Number of faces whose normal turned by more than 90° relative to the normal of the same face
-/// in `reference` (their dot product is negative). Faces with zero area in either mesh have no
+/// in `reference` (their dot product is negative): the one definition of flipped faces, used
+/// by the fit's QC and by `lapshape eval --template` with the template as given as `reference`
+/// (a symmetric positive-definite placement scale never flips a normal, so only rotation and
+/// deformation count). Faces with zero area in either mesh have no
 /// normal and are not counted. Face `i` of both meshes must have the same three corners (the same
 /// connectivity, as a fit result has with its template); each mesh's normal follows its own
 /// winding, so a face whose winding was reversed counts as flipped unless its geometry turned too.

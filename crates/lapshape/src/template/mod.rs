@@ -39,7 +39,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, ErrorKind, Result};
 use crate::extract::marching_cubes::extract;
-use crate::image::label::{select, LabelSelector};
+use crate::image::label::{select_checked, LabelSelector};
 use crate::image::Volume;
 use crate::io::landmarks::Landmark;
 use crate::mesh::checks::analyze;
@@ -276,7 +276,7 @@ pub fn build_template(
     selector: &LabelSelector,
     opts: &TemplateOptions,
 ) -> Result<TemplateResult> {
-    let mask = select(volume, selector);
+    let mask = select_checked(volume, selector)?;
     if !mask.data().iter().any(|&v| v != 0) {
         return Err(Error::invalid_image(format!(
             "{selector} is absent/empty: no voxel of the image is selected; check the label value"

@@ -1,0 +1,436 @@
+//! QC flags: the checks that mark a fit whose vertex correspondence may be wrong even though it
+//! looks right (high Dice, no error).
+//!
+//! The thresholds are the `[qc]` table of the fit configuration ([`QcThresholds`], each with a
+//! default and a valid range checked by [`crate::fit::FitConfig::check`]); the flags
+//! ([`QcFlags`]) are a pure function of the report's numbers and the thresholds
+//! ([`QcFlags::evaluate`]), stored in [`crate::fit::FitReport::flags`].
+//!
+//! | flag | raised when | default |
+//! |---|---|---|
+//! | `flipped_faces` | F_flip / F > `max_flipped_fraction`, F_flip = faces whose normal points against the same face's normal in the template as given (n_fit · n_template < 0) | 0.01 |
+//! | `large_rotation` | placement rotation angle > `max_rotation_deg` | 45° |
+//! | `self_intersections` | self-intersecting pairs > `max_self_intersecting_pairs` | 0 |
+//! | `high_surface_distance` | symmetric p95 surface distance > `max_p95_distance_voxels` · h (h = smallest voxel spacing) | 2 |
+//! | `distortion` | F_dist / F > `max_distorted_fraction`, F_dist = faces with normalised area ratio r_f outside [1/k, k], k = `distortion_ratio` | 0.05, k = 4 |
+//! | `low_dice` | Dice (Eq. 6) < `min_dice` (or NaN) | 0.9 |
+//! | `not_converged` | the fit stopped for another reason than convergence (iteration cap, or a stage ended by a rejected step) | — |
+//! | `placement_ambiguous` | two principal variances nearly equal (II.A) | — |
+//! | `landmark_snap` | with `landmark_snap = "flag"`: a landmark farther than `landmark_max_snap_edges` mean edge lengths from its vertex, or two landmarks on one vertex | 3 |
+//!
+//! The normalised area ratio of face f is r_f = (A_f / Ā_f) / (Σ A / Σ Ā), with A the fitted and
+//! Ā the placed template's face areas: a uniform scale gives r_f = 1 everywhere.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::fit::report::{FitReport, LandmarkSnap, StopReason};
+use crate::io::landmarks::Landmark;
+use crate::mesh::quality::edge_stats_of;
+use crate::mesh::topology::{edge_lengths_of, unique_edges};
+use crate::mesh::Mesh;
+
+/// What to do with a landmark that snaps far from the template, or onto the vertex of another.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SnapPolicy {
+    /// Refuse the fit with an error (exit code 2), before any work (default).
+    #[default]
+    Refuse,
+    /// Fit anyway and raise the `landmark_snap` flag.
+    Flag,
+}
+
+/// The thresholds of the QC flags: the `[qc]` table of the fit configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct QcThresholds {
+    /// Largest fraction of faces flipped against the template, in [0, 1]. Default 0.01.
+    pub max_flipped_fraction: f64,
+    /// Largest placement rotation, degrees, in [0, 180]. The images of a study share the
+    /// scanner's anatomical frame, so a large rotation is more often a wrong axis assignment
+    /// than the truth. Default 45.
+    pub max_rotation_deg: f64,
+    /// Largest number of self-intersecting face pairs (≥ 0). Default 0.
+    pub max_self_intersecting_pairs: usize,
+    /// Largest symmetric p95 surface distance in units of the smallest voxel spacing, > 0.
+    /// Default 2.
+    pub max_p95_distance_voxels: f64,
+    /// k of the distortion test: a face is distorted when its normalised area ratio is outside
+    /// [1/k, k]; > 1. Default 4.
+    pub distortion_ratio: f64,
+    /// Largest fraction of distorted faces, in [0, 1]. Default 0.05.
+    pub max_distorted_fraction: f64,
+    /// Least Dice (Eq. 6), in [0, 1]. Default 0.9.
+    pub min_dice: f64,
+    /// Farthest a landmark given as a point may lie from the vertex it snaps to, in mean edge
+    /// lengths of the template, > 0. Default 3.
+    pub landmark_max_snap_edges: f64,
+    /// "refuse" (default): a far snap or two landmarks on one vertex is an error; "flag": fit
+    /// and raise `landmark_snap`.
+    pub landmark_snap: SnapPolicy,
+}
+
+impl Default for QcThresholds {
+    fn default() -> Self {
+        QcThresholds {
+            max_flipped_fraction: 0.01,
+            max_rotation_deg: 45.0,
+            max_self_intersecting_pairs: 0,
+            max_p95_distance_voxels: 2.0,
+            distortion_ratio: 4.0,
+            max_distorted_fraction: 0.05,
+            min_dice: 0.9,
+            landmark_max_snap_edges: 3.0,
+            landmark_snap: SnapPolicy::Refuse,
+        }
+    }
+}
+
+impl QcThresholds {
+    /// Check every threshold against its documented range.
+    pub fn check(&self) -> Result<()> {
+        let range = |name: &str, v: f64, lo: f64, hi: f64, what: &str| -> Result<()> {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(Error::invalid_input(format!(
+                    "qc.{name} must be {what}, got {v}"
+                )))
+            }
+        };
+        range(
+            "max_flipped_fraction",
+            self.max_flipped_fraction,
+            0.0,
+            1.0,
+            "a fraction in [0, 1]",
+        )?;
+        range(
+            "max_rotation_deg",
+            self.max_rotation_deg,
+            0.0,
+            180.0,
+            "an angle in [0, 180] degrees",
+        )?;
+        range(
+            "max_distorted_fraction",
+            self.max_distorted_fraction,
+            0.0,
+            1.0,
+            "a fraction in [0, 1]",
+        )?;
+        range(
+            "min_dice",
+            self.min_dice,
+            0.0,
+            1.0,
+            "a Dice value in [0, 1]",
+        )?;
+        let above = |name: &str, v: f64, lo: f64| -> Result<()> {
+            if v.is_finite() && v > lo {
+                Ok(())
+            } else {
+                Err(Error::invalid_input(format!(
+                    "qc.{name} must be a finite number greater than {lo}, got {v}"
+                )))
+            }
+        };
+        above("max_p95_distance_voxels", self.max_p95_distance_voxels, 0.0)?;
+        above("distortion_ratio", self.distortion_ratio, 1.0)?;
+        above("landmark_max_snap_edges", self.landmark_max_snap_edges, 0.0)?;
+        Ok(())
+    }
+}
+
+/// The QC flags of one fit: one bool per flag and the names of the raised ones.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct QcFlags {
+    /// Too many faces flipped against the template.
+    pub flipped_faces: bool,
+    /// The placement rotated the template by more than the threshold.
+    pub large_rotation: bool,
+    /// The fitted mesh intersects itself.
+    pub self_intersections: bool,
+    /// The symmetric p95 surface distance is high for the voxel size.
+    pub high_surface_distance: bool,
+    /// Too many faces changed their area strongly against the placed template.
+    pub distortion: bool,
+    /// Dice below the threshold.
+    pub low_dice: bool,
+    /// The fit did not converge (see [`StopReason`]).
+    pub not_converged: bool,
+    /// Two principal variances were nearly equal (the placement's rotation is ill-defined).
+    pub placement_ambiguous: bool,
+    /// A landmark snapped far from its point, or two landmarks snapped onto one vertex.
+    pub landmark_snap: bool,
+    /// The names of the raised flags, in the order above.
+    pub raised: Vec<String>,
+}
+
+/// Every flag name, in the order of [`QcFlags`]'s fields (and of the summary's columns).
+pub const FLAG_NAMES: [&str; 9] = [
+    "flipped_faces",
+    "large_rotation",
+    "self_intersections",
+    "high_surface_distance",
+    "distortion",
+    "low_dice",
+    "not_converged",
+    "placement_ambiguous",
+    "landmark_snap",
+];
+
+impl QcFlags {
+    /// The flag values in the order of [`FLAG_NAMES`].
+    pub fn values(&self) -> [bool; 9] {
+        [
+            self.flipped_faces,
+            self.large_rotation,
+            self.self_intersections,
+            self.high_surface_distance,
+            self.distortion,
+            self.low_dice,
+            self.not_converged,
+            self.placement_ambiguous,
+            self.landmark_snap,
+        ]
+    }
+
+    /// Flags from their values in the order of [`FLAG_NAMES`], with `raised` filled in.
+    pub fn from_values(v: [bool; 9]) -> QcFlags {
+        QcFlags {
+            flipped_faces: v[0],
+            large_rotation: v[1],
+            self_intersections: v[2],
+            high_surface_distance: v[3],
+            distortion: v[4],
+            low_dice: v[5],
+            not_converged: v[6],
+            placement_ambiguous: v[7],
+            landmark_snap: v[8],
+            raised: FLAG_NAMES
+                .iter()
+                .zip(v)
+                .filter(|(_, on)| *on)
+                .map(|(n, _)| n.to_string())
+                .collect(),
+        }
+    }
+
+    /// The flags of `report` under thresholds `t` (see the module table).
+    pub fn evaluate(report: &FitReport, t: &QcThresholds) -> QcFlags {
+        let q = &report.qc;
+        let faces = q.n_faces.max(1) as f64;
+        let h = report.config.min_spacing;
+        QcFlags::from_values([
+            q.flipped_faces as f64 / faces > t.max_flipped_fraction,
+            report.placement.rotation_angle_deg > t.max_rotation_deg,
+            q.self_intersecting_pairs > t.max_self_intersecting_pairs,
+            q.p95_surface_distance.is_nan()
+                || q.p95_surface_distance > t.max_p95_distance_voxels * h,
+            q.distorted_faces as f64 / faces > t.max_distorted_fraction,
+            q.dice.is_nan() || q.dice < t.min_dice,
+            report.stop_reason != StopReason::Converged,
+            report.placement.ambiguous,
+            report.landmark_snaps.iter().any(|s| s.suspect(t)),
+        ])
+    }
+
+    /// Whether any flag is raised.
+    pub fn any(&self) -> bool {
+        self.values().iter().any(|&v| v)
+    }
+
+    /// The raised flags' names joined by `;` ("" when none).
+    pub fn joined(&self) -> String {
+        self.raised.join(";")
+    }
+}
+
+impl LandmarkSnap {
+    /// Whether this snap breaks the landmark rule of `t` (too far, or a shared vertex).
+    pub fn suspect(&self, t: &QcThresholds) -> bool {
+        self.shares_vertex_with.is_some()
+            || self.distance_edges.is_nan()
+            || self.distance_edges > t.landmark_max_snap_edges
+    }
+}
+
+/// Mean edge length of `mesh` over its unique edges, mm.
+fn mean_edge(mesh: &Mesh) -> f64 {
+    edge_stats_of(&edge_lengths_of(
+        &unique_edges(mesh.faces()),
+        mesh.positions(),
+    ))
+    .mean
+}
+
+/// The snap record of every landmark on `template` (distance to its vertex in mm and in mean
+/// edge lengths; the earlier landmark sharing its vertex). Errors (InvalidInput) for a vertex
+/// index outside the template, and — with `landmark_snap = "refuse"` — for a landmark farther
+/// than `landmark_max_snap_edges` mean edge lengths from its vertex or two landmarks on one
+/// vertex; the message names the landmark and the distance, and points at the frame (LPS vs
+/// RAS) as the likely cause.
+pub fn check_landmarks(
+    landmarks: &[Landmark],
+    template: &Mesh,
+    t: &QcThresholds,
+) -> Result<Vec<LandmarkSnap>> {
+    if let Some(l) = landmarks
+        .iter()
+        .find(|l| l.vertex as usize >= template.n_vertices())
+    {
+        return Err(Error::invalid_input(format!(
+            "landmark \"{}\" refers to vertex {}, but the template has {} vertices",
+            l.name,
+            l.vertex,
+            template.n_vertices()
+        )));
+    }
+    let edge = mean_edge(template);
+    let mut owner: std::collections::BTreeMap<u32, &str> = Default::default();
+    let snaps: Vec<LandmarkSnap> = landmarks
+        .iter()
+        .map(|l| {
+            let shares = owner.get(&l.vertex).map(|n| n.to_string());
+            owner.entry(l.vertex).or_insert(&l.name);
+            LandmarkSnap {
+                name: l.name.clone(),
+                vertex: l.vertex,
+                distance_mm: l.snap_distance,
+                distance_edges: if edge > 0.0 {
+                    l.snap_distance / edge
+                } else {
+                    0.0
+                },
+                shares_vertex_with: shares,
+            }
+        })
+        .collect();
+    if t.landmark_snap == SnapPolicy::Refuse {
+        let limit = t.landmark_max_snap_edges;
+        let mut problems = Vec::new();
+        for s in &snaps {
+            if s.distance_edges.is_nan() || s.distance_edges > limit {
+                problems.push(format!(
+                    "landmark \"{}\" lies {:.3} mm from the nearest template vertex ({}), {:.1} \
+                     mean edge lengths (limit {limit} = {:.3} mm)",
+                    s.name,
+                    s.distance_mm,
+                    s.vertex,
+                    s.distance_edges,
+                    limit * edge
+                ));
+            }
+            if let Some(other) = &s.shares_vertex_with {
+                problems.push(format!(
+                    "landmarks \"{other}\" and \"{}\" both snap to template vertex {}",
+                    s.name, s.vertex
+                ));
+            }
+        }
+        if !problems.is_empty() {
+            return Err(Error::invalid_input(format!(
+                "{}; the landmarks are probably not in the template's frame (RAS mm): points \
+                 exported in LPS have x and y negated — convert them, or set qc.landmark_snap = \
+                 \"flag\" in the fit configuration to fit anyway and flag the result",
+                problems.join("; ")
+            )));
+        }
+    }
+    Ok(snaps)
+}
+
+/// Smallest interior angle below which a face counts as a sliver, degrees.
+pub const SLIVER_ANGLE_DEG: f64 = 2.0;
+/// Edge length below which (as a fraction of the mean edge) an edge counts as degenerate.
+pub const SHORT_EDGE_FRACTION: f64 = 0.02;
+
+/// Warnings about a template with slivers or degenerate faces (a face with an interior angle
+/// below [`SLIVER_ANGLE_DEG`], or an edge shorter than [`SHORT_EDGE_FRACTION`] × the mean
+/// edge): such faces make the Laplacian and the fold check ill-conditioned (steps get
+/// rejected), so the warning names `lapshape template` (isotropic remeshing) as the fix.
+pub fn template_warnings(template: &Mesh) -> Vec<String> {
+    let lengths = edge_lengths_of(&unique_edges(template.faces()), template.positions());
+    let e = edge_stats_of(&lengths);
+    let short = lengths
+        .iter()
+        .filter(|&&l| l < SHORT_EDGE_FRACTION * e.mean)
+        .count();
+    let mut slivers = 0usize;
+    let mut min_angle = f64::INFINITY;
+    for f in 0..template.n_faces() {
+        let t = template.triangle(f);
+        let mut face_min = f64::INFINITY;
+        for k in 0..3 {
+            let (p, q, r) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+            let (u, v) = (q - p, r - p);
+            let a = u.cross(v).length().atan2(u.dot(v)).to_degrees();
+            face_min = face_min.min(a);
+        }
+        min_angle = min_angle.min(face_min);
+        slivers += (face_min < SLIVER_ANGLE_DEG) as usize;
+    }
+    if slivers == 0 && short == 0 {
+        return Vec::new();
+    }
+    vec![format!(
+        "the template has {slivers} sliver or degenerate faces (interior angle below \
+         {SLIVER_ANGLE_DEG}°; smallest {min_angle:.3}°) and {short} edges shorter than \
+         {SHORT_EDGE_FRACTION} × the mean edge ({:.4} mm; shortest {:.3e} mm): the fit's steps \
+         may be rejected and the result unreliable; remesh it with `lapshape template` \
+         (isotropic remeshing)",
+        e.mean, e.min
+    )]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thresholds_round_trip_and_ranges_are_enforced() {
+        let t = QcThresholds::default();
+        t.check().unwrap();
+        for bad in [
+            QcThresholds {
+                max_flipped_fraction: 1.5,
+                ..t
+            },
+            QcThresholds {
+                max_rotation_deg: -1.0,
+                ..t
+            },
+            QcThresholds {
+                max_p95_distance_voxels: 0.0,
+                ..t
+            },
+            QcThresholds {
+                distortion_ratio: 1.0,
+                ..t
+            },
+            QcThresholds {
+                min_dice: f64::NAN,
+                ..t
+            },
+            QcThresholds {
+                landmark_max_snap_edges: f64::INFINITY,
+                ..t
+            },
+        ] {
+            let e = bad.check().unwrap_err();
+            assert!(e.message().starts_with("qc."), "{}", e.message());
+        }
+    }
+
+    #[test]
+    fn raised_names_follow_the_values() {
+        let f = QcFlags::from_values([true, false, false, false, false, true, false, false, true]);
+        assert_eq!(f.joined(), "flipped_faces;low_dice;landmark_snap");
+        assert!(f.any());
+        assert_eq!(f.values()[5], f.low_dice);
+        assert!(!QcFlags::from_values([false; 9]).any());
+    }
+}

@@ -1,0 +1,342 @@
+//! QC flags of the fit (`fit::flags`): a fit that is wrong in ways Dice does not show raises
+//! them, a clean fit raises none, and the fit's QC numbers are `eval`'s.
+//!
+//! - a C2 phantom fitted without placement to its own 180°-rotated copy (upside down): the
+//!   vertices land on the wrong anatomy, faces point against the template;
+//! - the same target with the default placement: the 180° placement rotation is flagged;
+//! - a clean fit (the phantom under a Table-1-like scale and a 10° rotation): no flag, and the
+//!   fit's Dice, surface distances, flipped faces and self-intersections equal
+//!   `eval::evaluate`'s on the same mesh;
+//! - that fitted mesh folded by hand (a cap pushed through the body): self-intersection and
+//!   flipped-face flags;
+//! - a sliver-laden template whose steps the fold check rejects: not converged, flagged;
+//! - landmarks in the wrong frame (x and y negated, LPS read as RAS): refused with a message
+//!   naming the landmark, its distance and the frame; `qc.landmark_snap = "flag"` fits and flags.
+
+use glam::{DMat3, DVec3};
+use lapshape::eval::evaluate;
+use lapshape::fit::flags::check_landmarks;
+use lapshape::fit::{fit, FitConfig, FitReport, NoObserver, QcFlags, SnapPolicy, StopReason};
+use lapshape::fixtures::phantom::c2;
+use lapshape::io::landmarks::parse_landmarks;
+use lapshape::mesh::moments::volume_moments;
+use lapshape::voxelize::{grid_around, voxelize};
+use lapshape::{ErrorKind, Mesh, Volume};
+
+fn transformed(template: &Mesh, a: DMat3) -> Mesh {
+    let c = volume_moments(template).unwrap().centroid;
+    Mesh::new(
+        template
+            .positions()
+            .iter()
+            .map(|&p| c + a * (p - c))
+            .collect(),
+        template.faces().to_vec(),
+    )
+    .unwrap()
+}
+
+fn mask_of(truth: &Mesh, h: f64) -> Volume<u8> {
+    let grid = grid_around(truth, h, 2.0).unwrap();
+    voxelize(truth, grid.dims, grid.affine).unwrap()
+}
+
+fn no_placement() -> FitConfig {
+    FitConfig::from_toml_str("init = { mode = \"none\" }\naffine_refinement = 0\n").unwrap()
+}
+
+fn describe(r: &FitReport) -> String {
+    format!(
+        "stop {:?}, Dice {:.4}, p95 {:.3} mm, flipped {}/{}, distorted {}, self-int {}, rotation \
+         {:.1}°, flags {:?}",
+        r.stop_reason,
+        r.qc.dice,
+        r.qc.p95_surface_distance,
+        r.qc.flipped_faces,
+        r.qc.n_faces,
+        r.qc.distorted_faces,
+        r.qc.self_intersecting_pairs,
+        r.placement.rotation_angle_deg,
+        r.flags.raised
+    )
+}
+
+#[test]
+fn an_upside_down_fit_raises_flags() {
+    let template = c2(1500);
+    // The phantom turned upside down about its centroid (180° about x).
+    let truth = transformed(&template, DMat3::from_rotation_x(std::f64::consts::PI));
+    let mask = mask_of(&truth, 0.4);
+
+    // Without placement the template is deformed into its upside-down copy.
+    let r = fit(&template, &mask, &no_placement(), None, &mut NoObserver).unwrap();
+    let rep = &r.report;
+    eprintln!("upside down, init none: {}", describe(rep));
+    assert!(rep.flags.any(), "{}", describe(rep));
+    assert!(rep.flags.flipped_faces, "{}", describe(rep));
+    assert!(
+        rep.qc.flipped_faces as f64 > 0.05 * rep.qc.n_faces as f64,
+        "{}",
+        describe(rep)
+    );
+    assert_eq!(
+        rep.flags.raised,
+        QcFlags::evaluate(rep, &rep.config.qc).raised
+    );
+
+    // With the default placement the fit is good in shape, but only by a 180° rotation, which
+    // in a study sharing one scanner frame is far more often a wrong axis assignment.
+    let r = fit(
+        &template,
+        &mask,
+        &FitConfig::default(),
+        None,
+        &mut NoObserver,
+    )
+    .unwrap();
+    let rep = &r.report;
+    eprintln!("upside down, default placement: {}", describe(rep));
+    if rep.placement.rotation_angle_deg > 45.0 {
+        assert!(rep.flags.large_rotation, "{}", describe(rep));
+    } else {
+        // A placement that keeps the frame deforms the template like `init = none` does.
+        assert!(rep.flags.flipped_faces, "{}", describe(rep));
+    }
+}
+
+#[test]
+fn a_clean_fit_raises_no_flag_and_its_qc_is_evals() {
+    let template = c2(1500);
+    let a = DMat3::from_rotation_y(10f64.to_radians())
+        * DMat3::from_rotation_x(10f64.to_radians())
+        * DMat3::from_diagonal(DVec3::new(1.3, 1.1, 0.9));
+    let truth = transformed(&template, a);
+    let mask = mask_of(&truth, 0.4);
+    let r = fit(
+        &template,
+        &mask,
+        &FitConfig::default(),
+        None,
+        &mut NoObserver,
+    )
+    .unwrap();
+    let rep = &r.report;
+    eprintln!("clean: {}", describe(rep));
+    assert_eq!(rep.stop_reason, StopReason::Converged);
+    assert!(rep.converged);
+    assert!(rep.flags.raised.is_empty(), "{}", describe(rep));
+    assert!(rep.warnings.is_empty(), "{:?}", rep.warnings);
+
+    // One implementation of each measure: eval gives the same numbers on the same mesh.
+    let e = evaluate(&r.fitted, &mask, Some(&template), None).unwrap();
+    assert_eq!(e.surface_distance, rep.qc.surface_distance);
+    assert_eq!(e.surface_distance.mean, rep.qc.mean_surface_distance);
+    assert_eq!(e.surface_distance.p95, rep.qc.p95_surface_distance);
+    assert_eq!(e.surface_distance.max, rep.qc.max_surface_distance);
+    assert_eq!(e.flipped_faces, Some(rep.qc.flipped_faces));
+    assert_eq!(e.self_intersections, rep.qc.self_intersecting_pairs);
+    assert_eq!(e.dice, rep.qc.dice);
+    // The symmetric distance pools both directions: its mean lies between theirs.
+    let sd = &rep.qc.surface_distance;
+    let (lo, hi) = (
+        sd.mesh_to_mask_mean.min(sd.mask_to_mesh_mean),
+        sd.mesh_to_mask_mean.max(sd.mask_to_mesh_mean),
+    );
+    assert!(lo <= sd.mean && sd.mean <= hi, "{sd:?}");
+    assert!(sd.max >= sd.mesh_to_mask_max.max(sd.mask_to_mesh_max) - 1e-12);
+
+    // Fold the fitted mesh by hand: push the vertices of one end of the phantom through the
+    // body (mirror them beyond the centroid plane along the longest axis).
+    let mut folded = r.fitted.clone();
+    let c = volume_moments(&folded).unwrap().centroid;
+    let axis = {
+        let (lo, hi) = folded
+            .positions()
+            .iter()
+            .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(l, h), p| {
+                (l.min(*p), h.max(*p))
+            });
+        let ext = hi - lo;
+        if ext.x >= ext.y && ext.x >= ext.z {
+            DVec3::X
+        } else if ext.y >= ext.z {
+            DVec3::Y
+        } else {
+            DVec3::Z
+        }
+    };
+    let reach = folded
+        .positions()
+        .iter()
+        .map(|p| (*p - c).dot(axis))
+        .fold(0.0f64, f64::max);
+    for p in folded.positions_mut() {
+        let t = (*p - c).dot(axis);
+        if t > 0.6 * reach {
+            *p -= axis * (2.0 * t);
+        }
+    }
+    let e = evaluate(&folded, &mask, Some(&template), None).unwrap();
+    let mut rep2 = rep.clone();
+    rep2.qc = lapshape::fit::qc::quality(
+        &template,
+        &r.placed,
+        &folded,
+        &mask,
+        None,
+        rep.config.qc.distortion_ratio,
+    )
+    .unwrap();
+    let flags = QcFlags::evaluate(&rep2, &rep.config.qc);
+    eprintln!(
+        "folded: self-int {}, flipped {}, flags {:?}",
+        rep2.qc.self_intersecting_pairs, rep2.qc.flipped_faces, flags.raised
+    );
+    assert_eq!(e.self_intersections, rep2.qc.self_intersecting_pairs);
+    assert_eq!(e.flipped_faces, Some(rep2.qc.flipped_faces));
+    assert!(rep2.qc.self_intersecting_pairs > 0);
+    assert!(flags.self_intersections && flags.flipped_faces, "{flags:?}");
+}
+
+#[test]
+fn misframed_landmarks_are_refused_or_flagged() {
+    let template = c2(800);
+    let p = template.positions();
+    // Two landmarks given as points on the template (RAS), and the same points as an LPS
+    // export read as RAS would give them: x and y negated.
+    let (a, b) = (p[10], p[400]);
+    let good = format!(
+        "name,x,y,z\ntip,{},{},{}\nbase,{},{},{}\n",
+        a.x, a.y, a.z, b.x, b.y, b.z
+    );
+    let lms = parse_landmarks(&good, &template).unwrap();
+    let snaps = check_landmarks(&lms, &template, &Default::default()).unwrap();
+    assert!(snaps
+        .iter()
+        .all(|s| s.distance_mm < 1e-9 && s.shares_vertex_with.is_none()));
+
+    let far = DVec3::new(-a.x, -a.y, a.z) + DVec3::new(200.0, 200.0, 0.0);
+    let bad = format!(
+        "name,x,y,z\ntip,{},{},{}\nbase,{},{},{}\n",
+        far.x,
+        far.y,
+        far.z,
+        far.x + 0.01,
+        far.y,
+        far.z
+    );
+    let lms = parse_landmarks(&bad, &template).unwrap();
+    let e = check_landmarks(&lms, &template, &Default::default()).unwrap_err();
+    let msg = e.message();
+    eprintln!("{msg}");
+    assert_eq!(e.kind(), ErrorKind::InvalidInput);
+    assert!(msg.contains("\"tip\"") && msg.contains("mm"), "{msg}");
+    assert!(msg.contains("LPS") && msg.contains("RAS"), "{msg}");
+    assert!(msg.contains("both snap to template vertex"), "{msg}");
+    assert!(msg.contains("landmark_snap"), "{msg}");
+
+    // The fit refuses them before any work.
+    let mask = mask_of(&template, 0.5);
+    let e = fit(
+        &template,
+        &mask,
+        &FitConfig::default(),
+        Some(&lms),
+        &mut NoObserver,
+    )
+    .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::InvalidInput);
+
+    // With `landmark_snap = "flag"` the fit runs, reports the snaps and raises the flag.
+    let mut cfg = FitConfig::from_toml_str("[qc]\nlandmark_snap = \"flag\"\n").unwrap();
+    assert_eq!(cfg.qc.landmark_snap, SnapPolicy::Flag);
+    cfg.max_iterations = 3;
+    let r = fit(&template, &mask, &cfg, Some(&lms), &mut NoObserver).unwrap();
+    let snaps = &r.report.landmark_snaps;
+    assert_eq!(snaps.len(), 2);
+    assert!(snaps[0].distance_mm > 100.0, "{snaps:?}");
+    assert_eq!(snaps[1].shares_vertex_with.as_deref(), Some("tip"));
+    assert!(r.report.flags.landmark_snap, "{:?}", r.report.flags);
+}
+
+/// A closed manifold template with slivers: every edge of an icosphere split at 1/1000 of its
+/// length, so each original triangle becomes four with two needle triangles along each edge.
+fn sliver_template() -> Mesh {
+    let base = lapshape::fixtures::icosphere(3, 8.0, DVec3::ZERO);
+    let mut pos = base.positions().to_vec();
+    let mut split: std::collections::BTreeMap<(u32, u32), u32> = Default::default();
+    let mut mid = |a: u32, b: u32, pos: &mut Vec<DVec3>| -> u32 {
+        let key = (a.min(b), a.max(b));
+        *split.entry(key).or_insert_with(|| {
+            let (p, q) = (pos[key.0 as usize], pos[key.1 as usize]);
+            pos.push(p + (q - p) * 1e-3);
+            (pos.len() - 1) as u32
+        })
+    };
+    let mut faces = Vec::new();
+    for &[a, b, c] in base.faces() {
+        let (ab, bc, ca) = (
+            mid(a, b, &mut pos),
+            mid(b, c, &mut pos),
+            mid(c, a, &mut pos),
+        );
+        faces.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+    }
+    Mesh::new(pos, faces).unwrap()
+}
+
+#[test]
+fn a_sliver_template_is_warned_about() {
+    let template = sliver_template();
+    lapshape::mesh::checks::require_closed_manifold(&template, "sliver template").unwrap();
+    let w = lapshape::fit::flags::template_warnings(&template);
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(w[0].contains("lapshape template"), "{w:?}");
+    assert!(lapshape::fit::flags::template_warnings(&c2(800)).is_empty());
+    // The fit reports it.
+    let mask = mask_of(&template, 0.5);
+    let cfg = FitConfig {
+        max_iterations: 2,
+        ..FitConfig::default()
+    };
+    let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
+    assert_eq!(r.report.warnings, w);
+}
+
+/// Two spheres side by side (one mesh of two components), fitted without placement to one
+/// sphere between them: both are pulled inward into each other, and the fold check rejects
+/// the steps that would make them intersect.
+#[test]
+fn a_fold_check_stopped_fit_is_not_converged() {
+    let a = lapshape::fixtures::icosphere(4, 5.0, DVec3::new(-5.3, 0.0, 0.0));
+    let b = lapshape::fixtures::icosphere(4, 5.0, DVec3::new(5.3, 0.0, 0.0));
+    let n = a.n_vertices() as u32;
+    let mut pos = a.positions().to_vec();
+    pos.extend_from_slice(b.positions());
+    let mut faces = a.faces().to_vec();
+    faces.extend(b.faces().iter().map(|f| f.map(|v| v + n)));
+    let template = Mesh::new(pos, faces).unwrap();
+    let r = 8.0;
+    let mask = fit_support_mask(r);
+    let res = fit(&template, &mask, &no_placement(), None, &mut NoObserver).unwrap();
+    let rep = &res.report;
+    let rejected = rep.trace.iter().filter(|t| t.step_rejected).count();
+    eprintln!(
+        "two spheres: {} of {} steps rejected, {} stages ended by rejection; {}",
+        rejected,
+        rep.iterations,
+        rep.stages_ended_by_rejection,
+        describe(rep)
+    );
+    assert!(rep.stages_ended_by_rejection > 0, "{}", describe(rep));
+    assert_eq!(rep.stop_reason, StopReason::StepsRejected);
+    assert!(!rep.converged);
+    assert!(rep.flags.not_converged, "{}", describe(rep));
+    assert!(rep.flags.raised.contains(&"not_converged".to_string()));
+}
+
+/// A ball of radius `r` mm about the origin at 0.4 mm.
+fn fit_support_mask(r: f64) -> Volume<u8> {
+    let ball = lapshape::fixtures::icosphere(5, r, DVec3::ZERO);
+    mask_of(&ball, 0.4)
+}
