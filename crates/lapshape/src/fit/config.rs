@@ -22,6 +22,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::align::{InitMode, PlacementFrame, PlacementRule};
 use crate::error::{Error, Result};
+use crate::fit::flags::QcThresholds;
 use crate::fit::solver::SolveStrategy;
 use crate::params::{Param, Range, Valid, Value};
 use crate::schedule::Schedule;
@@ -179,6 +180,8 @@ pub struct FitConfig {
     /// the boundary distorts the template and the deformation then fits worse (docs/fit.md).
     /// Default 0.9.
     pub affine_min_overlap: f64,
+    /// Thresholds of the QC flags (the `[qc]` table; [`crate::fit::flags`]).
+    pub qc: QcThresholds,
 }
 
 impl Default for FitConfig {
@@ -206,6 +209,7 @@ impl Default for FitConfig {
             fold_check: true,
             fold_repair_rounds: 4,
             affine_min_overlap: 0.9,
+            qc: QcThresholds::default(),
         }
     }
 }
@@ -252,6 +256,9 @@ pub struct ResolvedConfig {
     pub fold_repair_rounds: usize,
     /// Least volume overlap for keeping the affine refinement.
     pub affine_min_overlap: f64,
+    /// Thresholds of the QC flags.
+    #[serde(default)]
+    pub qc: QcThresholds,
     /// Smallest voxel spacing of the image, mm (input to the auto rules).
     pub min_spacing: f64,
     /// Mean edge length of the placed template, mm (input to the auto rules).
@@ -362,6 +369,15 @@ pub const FIT_PARAMS: &[Param<FitConfig>] = &[
     Param { key: "placement_frame", meaning: "shared: the study's images share one anatomical frame, so the placement keeps the frame (or takes the smallest rotation) unless another candidate scores rotation_margin better; independent: the best-scoring candidate", valid: Valid::Choice(&["shared", "independent"]), get: |c| word(&c.placement_frame) },
     Param { key: "rotation_margin", meaning: "volume-overlap margin by which a farther-rotated placement candidate must beat a nearer one (shared frame)", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.rotation_margin.into() },
     Param { key: "ambiguity_gap", meaning: "relative principal-variance gap below which two axes count as undetermined (placement flagged ambiguous)", valid: Valid::Number(Range::closed(0.0, 0.99)), get: |c| c.ambiguity_gap.into() },
+    Param { key: "qc.max_flipped_fraction", meaning: "flag flipped_faces: fraction of faces whose normal opposes the template's above this", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.qc.max_flipped_fraction.into() },
+    Param { key: "qc.max_rotation_deg", meaning: "flag large_rotation: placement rotation above this many degrees", valid: Valid::Number(Range::closed(0.0, 180.0)), get: |c| c.qc.max_rotation_deg.into() },
+    Param { key: "qc.max_self_intersecting_pairs", meaning: "flag self_intersections: more self-intersecting face pairs than this", valid: Valid::Number(Range::count(0, 1_000_000_000)), get: |c| c.qc.max_self_intersecting_pairs.into() },
+    Param { key: "qc.max_p95_distance_voxels", meaning: "flag high_surface_distance: symmetric p95 surface distance above this many smallest voxel spacings", valid: Valid::Number(Range::above(0.0, 1e6)), get: |c| c.qc.max_p95_distance_voxels.into() },
+    Param { key: "qc.distortion_ratio", meaning: "a face is distorted when its area ratio to the placed template, over the global ratio, is outside [1/k, k]", valid: Valid::Number(Range::above(1.0, 1e6)), get: |c| c.qc.distortion_ratio.into() },
+    Param { key: "qc.max_distorted_fraction", meaning: "flag distortion: fraction of distorted faces above this", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.qc.max_distorted_fraction.into() },
+    Param { key: "qc.min_dice", meaning: "flag low_dice: Dice (Eq. 6) below this", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.qc.min_dice.into() },
+    Param { key: "qc.landmark_max_snap_edges", meaning: "a landmark farther than this many mean edge lengths from its nearest vertex is refused (or flagged)", valid: Valid::Number(Range::above(0.0, 1e6)), get: |c| c.qc.landmark_max_snap_edges.into() },
+    Param { key: "qc.landmark_snap", meaning: "a far snap or two landmarks on one vertex: refuse the fit (exit 2) or fit and flag landmark_snap", valid: Valid::Choice(&["refuse", "flag"]), get: |c| word(&c.qc.landmark_snap) },
     Param { key: "init.isotropic", meaning: "moments_scale only: one scale factor from the volume ratio instead of one per principal axis", valid: Valid::Bool, get: |c| match c.init { InitMode::MomentsScale { isotropic } => isotropic.into(), _ => Value::Text("false".into()) } },
 ];
 
@@ -414,6 +430,7 @@ impl FitConfig {
         for p in FIT_PARAMS {
             p.check(self)?;
         }
+        self.qc.check()?;
         if let (Length::Mm(lo), Length::Mm(hi)) = (self.t_boundary_min, self.t_boundary_max) {
             if lo > hi {
                 return Err(Error::invalid_input(format!(
@@ -489,6 +506,7 @@ impl FitConfig {
             fold_check: self.fold_check,
             fold_repair_rounds: self.fold_repair_rounds,
             affine_min_overlap: self.affine_min_overlap,
+            qc: self.qc,
             min_spacing: h,
             mean_edge,
             size,
