@@ -657,6 +657,11 @@ pub fn place_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The largest absolute entry of a matrix.
+    fn mat_max_abs(m: DMat3) -> f64 {
+        m.to_cols_array().iter().fold(0.0, |a, &b| a.max(b.abs()))
+    }
     use crate::fixtures::icosphere;
     use glam::{DMat4, DVec4};
 
@@ -821,7 +826,7 @@ mod tests {
         assert!(l.z > 0.0);
         // Between a covariance and itself it is the identity.
         let i = covariance_map(sm, sm);
-        assert!((i - DMat3::IDENTITY).abs().max_element() < 1e-9);
+        assert!(mat_max_abs(i - DMat3::IDENTITY) < 1e-9);
     }
 
     #[test]
@@ -910,7 +915,7 @@ mod tests {
         assert_eq!(p.candidate, KEPT_FRAME_CANDIDATE);
         // No rotation: the linear part is symmetric positive definite (a pure stretch).
         let a = mat_from_rows(p.linear);
-        assert!((a - a.transpose()).abs().max_element() < 1e-12);
+        assert!(mat_max_abs(a - a.transpose()) < 1e-12);
         let (l, _) = symmetric_eigen(a);
         assert!(l.z > 0.9 && l.x < 1.1, "{l:?}");
         assert_eq!(placed.n_vertices(), template.n_vertices());
