@@ -129,7 +129,7 @@ fn bad_input_gives_clear_errors_and_exit_codes() {
         (&bad_magic, 2),
         (&unknown, 2),
         (&bad_index, 2),
-        (&dir.path().join("missing.nii"), 1),
+        (&dir.path().join("missing.nii"), 2),
     ] {
         let o = lapshape(&["info", file.to_str().unwrap()]);
         let err = stderr(&o);

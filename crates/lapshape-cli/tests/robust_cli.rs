@@ -212,9 +212,9 @@ fn info_random_bytes_ply() {
 }
 
 #[test]
-fn info_missing_file_is_io() {
+fn info_missing_file_is_bad_input() {
     let c = Case::new();
-    info_fails(&c, &c.inp.join("absent.vtk"), 1);
+    info_fails(&c, &c.inp.join("absent.vtk"), 2);
 }
 
 #[test]
@@ -475,12 +475,12 @@ fn fit_absent_label() {
 }
 
 #[test]
-fn fit_missing_image_is_io() {
+fn fit_missing_image_is_bad_input() {
     let c = Case::new();
     let t = c.mesh("template.vtk", &template());
     let before = c.inp_files();
     let o = run_fit(&c, &t, &c.inp.join("nowhere.nii.gz"), &[]);
-    assert_fails(&c, &o, 1, "nowhere.nii.gz", &before);
+    assert_fails(&c, &o, 2, "nowhere.nii.gz", &before);
 }
 
 #[test]
@@ -689,13 +689,13 @@ fn fit_output_exists_without_force() {
 }
 
 #[test]
-fn fit_output_in_missing_folder_is_io() {
+fn fit_output_in_missing_folder_is_bad_input() {
     let c = Case::new();
     let (t, img) = c.fixture();
     let out = c.out.join("no/such/dir/fit.vtk");
     let before = c.inp_files();
     let o = lapshape(&fit_args(&t, &img, &out), None);
-    assert_fails(&c, &o, 1, "fit.vtk", &before);
+    assert_fails(&c, &o, 2, "fit.vtk", &before);
 }
 
 #[test]
@@ -738,7 +738,7 @@ fn phantom_unknown_extension() {
 }
 
 #[test]
-fn phantom_missing_folder_is_io() {
+fn phantom_missing_folder_is_bad_input() {
     let c = Case::new();
     let out = c.out.join("missing/shape.ply");
     let before = c.inp_files();
@@ -746,7 +746,7 @@ fn phantom_missing_folder_is_io() {
         &["phantom", "snowman", "-o", s(&out), "--vertices", "500"],
         None,
     );
-    assert_fails(&c, &o, 1, "shape.ply", &before);
+    assert_fails(&c, &o, 2, "shape.ply", &before);
 }
 
 #[test]

@@ -183,9 +183,18 @@ fn extreme_weights_do_not_give_nan() {
     // Huge α (the Laplacian dwarfs the boundary terms: the matrix is numerically singular) and
     // tiny α or β: the solve is badly conditioned or does almost nothing; each must produce a
     // finite mesh or a Numerical/FitFailed error, quickly.
+    // Rigidities beyond the documented range [0.001, 1e6] are refused before any work.
     for text in [
-        "alpha_max = 1e12\nalpha_min = 1e10\nmax_iterations = 40\n",
-        "alpha_max = 1e-8\nalpha_min = 1e-10\nmax_iterations = 40\n",
+        "alpha_max = 1e12\nalpha_min = 1e10\n",
+        "alpha_max = 1e-8\nalpha_min = 1e-10\n",
+    ] {
+        let e = FitConfig::from_toml_str(text).unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::InvalidInput);
+        assert!(e.message().contains("valid range"), "{}", e.message());
+    }
+    for text in [
+        "alpha_max = 1e6\nalpha_min = 1e5\nmax_iterations = 40\n",
+        "alpha_max = 0.001\nalpha_min = 0.001\nmax_iterations = 40\n",
         "beta = 1e-12\nmax_iterations = 40\n",
     ] {
         let cfg = FitConfig::from_toml_str(text).unwrap();

@@ -95,14 +95,19 @@ fn nine_vertebrae_give_a_genus_one_group_template_that_fits_back_to_each() {
     for v in &vols {
         assert!((vols[g.report.reference] - mean).abs() <= (v - mean).abs() + 1e-9);
     }
-    // Neighbouring vertebrae are similar: aligned overlaps are high and the chosen axes clear
+    // Neighbouring vertebrae are similar: aligned overlaps are high
     // (label 20, index 4, carries an extra attached piece and overlaps least: 0.54 measured).
     for (i, s) in g.report.subjects.iter().enumerate() {
         if i == g.report.reference {
             assert_eq!(s.dice, 1.0);
             assert!((s.scale - 1.0).abs() < 1e-12);
         } else {
-            assert!(s.dice > 0.5 && s.dice > s.runner_up_dice, "{s:?}");
+            // The study shares one frame: an alignment farther from the identity is taken only
+            // when it overlaps clearly better (by the rotation margin).
+            assert!(
+                s.dice > 0.5 && s.dice + lapshape::align::ROTATION_MARGIN >= s.runner_up_dice,
+                "{s:?}"
+            );
         }
     }
     // The mean shape image is a fraction in [0, 1].

@@ -62,11 +62,14 @@ use crate::mesh::Mesh;
 /// undetermined ([`PlacementRule::ambiguity_gap`]).
 pub const AMBIGUITY_GAP: f64 = 0.05;
 /// Candidates scoring within this of the best count as tied in the `independent` frame (the one
-/// closest to the identity is taken).
-pub const TIE_TOLERANCE: f64 = 0.01;
+/// closest to the identity is taken). Small: with frames that differ there is no reason to
+/// prefer a small rotation over a better overlap (a window of 0.01 took a 90° candidate scoring
+/// 0.975 over the 176° one scoring 0.982 on a posed egg, the unit test below), only the
+/// sampling noise of the overlap score (about 1e-3) is a tie.
+pub const TIE_TOLERANCE: f64 = 0.002;
 /// The tie window of the `independent` frame when the placement is ambiguous (nearly equal
 /// principal variances).
-pub const AMBIGUOUS_TIE_TOLERANCE: f64 = 0.02;
+pub const AMBIGUOUS_TIE_TOLERANCE: f64 = 0.005;
 /// Default score margin of the `shared` frame ([`PlacementRule::rotation_margin`]).
 pub const ROTATION_MARGIN: f64 = 0.05;
 /// Candidates whose rotation differs from the chosen one by more than this (degrees) are the
