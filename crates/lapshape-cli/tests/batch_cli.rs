@@ -159,8 +159,8 @@ fn exit_codes_manifest_errors_and_summary_only() {
     let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 3);
-    assert!(lines[1].starts_with("good,ok,label 1,"), "{csv}");
-    assert!(lines[2].starts_with("gone,failed,label 1,"), "{csv}");
+    assert!(lines[1].starts_with("good,ok,1,"), "{csv}");
+    assert!(lines[2].starts_with("gone,failed,1,"), "{csv}");
     // --strict refuses to start.
     let r = run(&m, &dir.path().join("strict"), &["--strict"]);
     assert_eq!(r.status.code(), Some(2));

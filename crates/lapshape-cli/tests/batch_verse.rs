@@ -179,7 +179,7 @@ fn nine_vertebrae_two_broken_entries_resume_and_rerun() {
     let s3 = summary(&out);
     assert_eq!(s3.count(Status::Skipped), 8);
     assert_eq!(s3.subjects[8].status, Status::Ok);
-    assert_eq!(s3.subjects[8].label, "label 23");
+    assert_eq!(s3.subjects[8].label, "23");
     assert_eq!(
         std::fs::read(out.join("v23").join(batch::MESH_FILE)).unwrap(),
         std::fs::read(out.join("v24").join(batch::MESH_FILE)).unwrap(),

@@ -113,7 +113,7 @@ impl SubjectSummary {
         SubjectSummary {
             id: subject.id.clone(),
             status,
-            label: label.to_string(),
+            label: label.as_arg(),
             group: subject.group.clone(),
             image: subject.image_field.clone(),
             qc: None,

@@ -51,6 +51,19 @@ impl fmt::Display for LabelSelector {
     }
 }
 
+impl LabelSelector {
+    /// The selector as `--label` takes it back (`binary`, `nonzero`, `16`, `>=0.5`): the value
+    /// a table column holds (a batch summary's `label`), without the words of [`fmt::Display`].
+    pub fn as_arg(&self) -> String {
+        match self {
+            LabelSelector::Binary => "binary".into(),
+            LabelSelector::NonZero => "nonzero".into(),
+            LabelSelector::Label(l) => l.to_string(),
+            LabelSelector::Threshold(t) => format!(">={t}"),
+        }
+    }
+}
+
 impl FromStr for LabelSelector {
     type Err = Error;
 
@@ -385,5 +398,18 @@ mod tests {
         let s = label_stats(&v);
         assert!(s.continuous && s.labels.is_empty());
         assert_eq!(s.nonzero_voxels, 2);
+    }
+
+    #[test]
+    fn as_arg_parses_back_to_the_same_selector() {
+        for sel in [
+            LabelSelector::Binary,
+            LabelSelector::NonZero,
+            LabelSelector::Label(16.0),
+            LabelSelector::Threshold(0.5),
+        ] {
+            assert_eq!(sel.as_arg().parse::<LabelSelector>().unwrap(), sel, "{sel}");
+        }
+        assert_eq!(LabelSelector::Label(23.0).as_arg(), "23");
     }
 }
