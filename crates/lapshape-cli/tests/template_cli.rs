@@ -304,6 +304,12 @@ fn bad_manifests_fail_with_the_file_named_and_write_nothing() {
     assert_eq!(o.status.code(), Some(2));
     let o = lapshape(&["template", "-o", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
+    // Neither: the message names both inputs.
+    let err = stderr(&o);
+    assert!(
+        err.contains("--image") && err.contains("--manifest"),
+        "{err}"
+    );
     // Refinement options need a manifest.
     let o = lapshape(&[
         "template",

@@ -24,13 +24,11 @@ use crate::outputs::check_output;
 
 /// Arguments of `lapshape template`.
 #[derive(Debug, clap::Args)]
+// Exactly one input: a missing one is reported as `<--image <IMAGE>|--manifest <MANIFEST>>`.
+#[command(group(clap::ArgGroup::new("input").required(true).args(["image", "manifest"])))]
 pub struct Args {
     /// Segmented image (NIfTI, NRRD or MetaImage): a template from this one image.
-    #[arg(
-        long,
-        required_unless_present = "manifest",
-        conflicts_with = "manifest"
-    )]
+    #[arg(long)]
     pub image: Option<PathBuf>,
     /// Manifest CSV (`id,image` required, optional `label` column; relative paths resolve
     /// against the manifest's folder): the group template of all its subjects.
