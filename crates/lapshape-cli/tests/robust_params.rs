@@ -39,6 +39,7 @@ const TEXT_OPTIONS: &[&str] = &[
     "--config",
     "--landmarks",
     "--landmarks-out",
+    "--landmark-snap",
     "--report",
     "--mesh",
     "--json",

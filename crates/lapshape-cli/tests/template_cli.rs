@@ -323,3 +323,97 @@ fn bad_manifests_fail_with_the_file_named_and_write_nothing() {
     assert_eq!(o.status.code(), Some(2));
     assert!(!out.exists());
 }
+
+/// `template --landmarks` applies the fit's landmark rule: a landmark given in the wrong frame
+/// (x and y negated, as from an LPS export) or two landmarks on one vertex refuse the template
+/// (exit 2, nothing written) unless `--landmark-snap flag`, which writes it, warns and marks
+/// the landmarks suspect in the report; landmarks on the surface pass with their snap distance.
+#[test]
+fn template_landmarks_far_or_shared_are_refused_or_flagged() {
+    let dir = tempfile::tempdir().unwrap();
+    let centre = DVec3::new(5.0, -3.0, 2.0);
+    let image = dir.path().join("t.nii.gz");
+    torus_image(&image, 1.0, DMat3::IDENTITY, centre, 1);
+    let outer = centre + DVec3::new(MAJOR + MINOR, 0.0, 0.0);
+    let top = centre + DVec3::new(0.0, MAJOR, MINOR);
+    let lps = DVec3::new(-outer.x, -outer.y, outer.z);
+    let csv = |name: &str, pts: &[(&str, DVec3)]| {
+        let p = dir.path().join(name);
+        let mut s = String::from("name,x,y,z\n");
+        for (n, q) in pts {
+            s += &format!("{n},{},{},{}\n", q.x, q.y, q.z);
+        }
+        std::fs::write(&p, s).unwrap();
+        p
+    };
+    let good = csv("good.csv", &[("outer", outer), ("top", top)]);
+    let framed = csv("lps.csv", &[("outer", lps), ("top", top)]);
+    let shared = csv(
+        "shared.csv",
+        &[("a", outer), ("b", outer + DVec3::splat(0.05))],
+    );
+    let run = |lm: &Path, out: &str, extra: &[&str]| {
+        let out = dir.path().join(out);
+        let mut args = vec![
+            "template",
+            "--image",
+            image.to_str().unwrap(),
+            "--vertices",
+            "600",
+            "--landmarks",
+            lm.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        (lapshape(&args), out)
+    };
+
+    let (o, out) = run(&good, "good.vtk", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("good_report.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(r["landmarks"]["suspect"], false);
+    let snaps = r["landmarks"]["snaps"].as_array().unwrap();
+    assert_eq!(snaps.len(), 2);
+    for s in snaps {
+        // On the surface: within one edge of a vertex (600 vertices on this torus: ~1.6 mm).
+        assert!(s["distance_edges"].as_f64().unwrap() < 1.0, "{s}");
+    }
+    assert!(out.exists());
+
+    for (lm, name, needle) in [
+        (&framed, "lps", "landmark \"outer\" lies"),
+        (&shared, "shared", "landmarks \"a\" and \"b\" both snap"),
+    ] {
+        let (o, out) = run(lm, &format!("{name}.vtk"), &[]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(needle), "{name}: {err}");
+        assert!(err.contains("--landmark-snap flag"), "{name}: {err}");
+        assert!(err.contains(lm.to_str().unwrap()), "{name}: {err}");
+        assert!(!out.exists(), "{name}: a refused template is not written");
+        assert!(!dir.path().join(format!("{name}_report.json")).exists());
+        assert!(!dir.path().join(format!("{name}_landmarks.csv")).exists());
+
+        let (o, out) = run(
+            lm,
+            &format!("{name}_flag.vtk"),
+            &["--landmark-snap", "flag"],
+        );
+        let err = stderr(&o);
+        assert!(o.status.success(), "{name}: {err}");
+        assert!(
+            err.contains("warning") && err.contains(needle),
+            "{name}: {err}"
+        );
+        assert!(out.exists());
+        let r: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join(format!("{name}_flag_report.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(r["landmarks"]["suspect"], true, "{name}");
+    }
+}

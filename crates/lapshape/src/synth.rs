@@ -34,7 +34,7 @@ use crate::image::Volume;
 use crate::mesh::moments::volume_moments;
 use crate::mesh::Mesh;
 use crate::params::Range;
-use crate::voxelize::{grid_around, voxelize};
+use crate::voxelize::{grid_around, voxelize, Grid};
 
 /// Number of Gaussian RBFs in the warp.
 pub const WARP_CENTRES: usize = 4;
@@ -303,20 +303,37 @@ fn bbox(p: &[DVec3]) -> Option<(DVec3, DVec3)> {
     )
 }
 
-/// Synthesise a target from `template` by `spec`: the truth mesh (template vertex order), its
-/// label volume and the map (see the module docs).
-///
-/// Errors: as [`transform_for`]; [`crate::ErrorKind::InvalidInput`] when the grid would be too
-/// large for the spacing.
-pub fn synthesize(template: &Mesh, spec: &SynthSpec) -> Result<Synth> {
+/// The map of `spec` and the truth mesh it makes of `template`.
+fn truth_of(template: &Mesh, spec: &SynthSpec) -> Result<(SynthTransform, Mesh)> {
     let transform = transform_for(template, spec)?;
     let positions: Vec<DVec3> = template
         .positions()
         .iter()
         .map(|&p| transform.apply(p))
         .collect();
-    let truth = Mesh::new(positions, template.faces().to_vec())?;
-    let grid = grid_around(&truth, spec.spacing_mm, 3.0 * spec.spacing_mm + 1.0)?;
+    Ok((transform, Mesh::new(positions, template.faces().to_vec())?))
+}
+
+/// The label grid around a truth mesh: spacing `spec.spacing_mm`, margin 3 voxels + 1 mm.
+fn grid_of(truth: &Mesh, spec: &SynthSpec) -> Result<Grid> {
+    grid_around(truth, spec.spacing_mm, 3.0 * spec.spacing_mm + 1.0)
+}
+
+/// The grid (dims and affine) of the label image [`synthesize`] would make, without making it:
+/// for a size warning before the work (a femur at 0.2 mm is a 648 M-voxel image).
+pub fn target_grid(template: &Mesh, spec: &SynthSpec) -> Result<Grid> {
+    let (_, truth) = truth_of(template, spec)?;
+    grid_of(&truth, spec)
+}
+
+/// Synthesise a target from `template` by `spec`: the truth mesh (template vertex order), its
+/// label volume and the map (see the module docs).
+///
+/// Errors: as [`transform_for`]; [`crate::ErrorKind::InvalidInput`] when the grid would be too
+/// large for the spacing.
+pub fn synthesize(template: &Mesh, spec: &SynthSpec) -> Result<Synth> {
+    let (transform, truth) = truth_of(template, spec)?;
+    let grid = grid_of(&truth, spec)?;
     let mask = voxelize(&truth, grid.dims, grid.affine)?;
     Ok(Synth {
         mask,
@@ -329,6 +346,21 @@ pub fn synthesize(template: &Mesh, spec: &SynthSpec) -> Result<Synth> {
 mod tests {
     use super::*;
     use crate::fixtures::icosphere;
+
+    #[test]
+    fn target_grid_is_the_grid_of_the_synthesised_image() {
+        let t = icosphere(2, 5.0, DVec3::new(1.0, 2.0, 3.0));
+        let spec = SynthSpec {
+            scale: DVec3::new(1.4, 1.0, 0.6),
+            rotate_deg: DVec3::new(20.0, 0.0, 35.0),
+            warp: None,
+            spacing_mm: 0.5,
+        };
+        let g = target_grid(&t, &spec).unwrap();
+        let s = synthesize(&t, &spec).unwrap();
+        assert_eq!(g.dims, s.mask.dims());
+        assert_eq!(g.affine, s.mask.affine());
+    }
 
     #[test]
     fn rotation_order_is_x_then_y_then_z() {

@@ -302,3 +302,68 @@ fn a_sliver_template_is_warned_about() {
     let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
     assert_eq!(r.report.warnings, w);
 }
+
+/// A fit stopped by the fold check is not convergence. The sliver template fitted to its own
+/// copy with a bump raised on one cap: the needle triangles fold under almost any step, so the
+/// fold check holds most vertices at their previous positions; E_deform then falls under ε
+/// although the solver's own step did not, and every stage ends that way (before the rule, the
+/// fit was reported converged). The fit must say
+/// `steps_rejected` and raise `not_converged`; the same target from the clean icosphere
+/// converges.
+#[test]
+fn a_fold_check_stopped_fit_is_not_converged() {
+    let bump = |t: &Mesh| {
+        Mesh::new(
+            t.positions()
+                .iter()
+                .map(|&p| {
+                    let d2 = (p - DVec3::new(0.0, 0.0, 8.0)).length_squared();
+                    p + DVec3::Z * 4.0 * (-d2 / 20.0).exp()
+                })
+                .collect(),
+            t.faces().to_vec(),
+        )
+        .unwrap()
+    };
+    let template = sliver_template();
+    let mask = mask_of(&bump(&template), 0.5);
+    let cfg = FitConfig::default();
+    let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
+    let eps = r.report.config.schedule.epsilon;
+    assert_eq!(
+        r.report.stop_reason,
+        StopReason::StepsRejected,
+        "{}",
+        describe(&r.report)
+    );
+    assert!(!r.report.converged);
+    assert!(r.report.flags.not_converged, "{}", describe(&r.report));
+    assert!(r.report.stages_ended_by_rejection >= 1);
+    // The forced ends are visible in the trace: a step the fold check cut under ε.
+    let forced = r
+        .report
+        .trace
+        .iter()
+        .filter(|it| {
+            it.e_deform < eps
+                && it.e_deform_solved >= eps
+                && (it.held_by_fold_check as f64
+                    >= lapshape::fit::FORCED_HOLD_FRACTION * template.n_vertices() as f64
+                    || it.step_rejected)
+        })
+        .count();
+    assert!(forced >= r.report.stages_ended_by_rejection, "{forced}");
+
+    // The clean icosphere on the same target converges, with no forced stage end.
+    let clean = lapshape::fixtures::icosphere(3, 8.0, DVec3::ZERO);
+    let mask = mask_of(&bump(&clean), 0.5);
+    let r = fit(&clean, &mask, &cfg, None, &mut NoObserver).unwrap();
+    assert_eq!(
+        r.report.stop_reason,
+        StopReason::Converged,
+        "{}",
+        describe(&r.report)
+    );
+    assert_eq!(r.report.stages_ended_by_rejection, 0);
+    assert!(!r.report.flags.not_converged);
+}

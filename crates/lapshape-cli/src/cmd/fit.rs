@@ -304,7 +304,7 @@ pub fn run(args: Args) -> Result<()> {
             match r.stop_reason {
                 lapshape::fit::StopReason::MaxIterations =>
                     "it reached the iteration cap before the α_min stage converged",
-                _ => "the fold check rejected the step that would have ended a stage (see the trace's step_rejected)",
+                _ => "the fold check rejected or mostly held the step that ended a stage (see the trace's step_rejected, held_by_fold_check and e_deform_solved)",
             }
         );
     }

@@ -10,12 +10,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use lapshape::batch::Manifest;
+use lapshape::fit::flags::{self, QcThresholds};
 use lapshape::image::label::{select_checked, LabelSelector};
 use lapshape::io::{image as image_io, landmarks, mesh as mesh_io};
 use lapshape::template as tpl;
 use lapshape::template::{
-    build_template, group_template_with, GroupObserver, GroupOptions, ReferenceChoice, RefineRound,
-    SubjectAlignment, TemplateOptions, TemplateResult,
+    build_template_with, group_template_with, GroupObserver, GroupOptions, ReferenceChoice,
+    RefineRound, SubjectAlignment, TemplateObserver, TemplateOptions, TemplateResult,
 };
 use lapshape::{Error, Volume};
 
@@ -101,6 +102,12 @@ pub struct Args {
     /// to it as `name,index,x,y,z`.
     #[arg(long)]
     pub landmarks: Option<PathBuf>,
+    /// What to do when a landmark lies farther than 3 mean edge lengths from its nearest
+    /// template vertex (with --config, its `qc.landmark_max_snap_edges`) or two landmarks snap
+    /// to one vertex: `refuse` (exit 2, nothing written; the default) or `flag` (write the
+    /// template, warn, and mark the landmarks in the report).
+    #[arg(long, value_enum, default_value = "refuse")]
+    pub landmark_snap: SnapArg,
     /// Output template mesh.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -113,6 +120,52 @@ pub struct Args {
     /// No progress bar and no per-round lines.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// `--landmark-snap`: the landmark rule of the fit configuration (`qc.landmark_snap`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SnapArg {
+    /// Refuse the template (exit 2), nothing written.
+    Refuse,
+    /// Write the template, warn and mark the landmarks in the report.
+    Flag,
+}
+
+/// Read the landmarks of `path`, snap them to `mesh` and apply the landmark rule (the fit's:
+/// at most `limit_edges` mean edge lengths from the vertex, no two on one vertex). Returns the
+/// landmarks and their snap records (for the report).
+fn snap_landmarks(
+    path: &Path,
+    mesh: &lapshape::Mesh,
+    policy: SnapArg,
+    limit_edges: f64,
+    quiet: bool,
+) -> Result<(Vec<landmarks::Landmark>, serde_json::Value)> {
+    let lms = landmarks::read_landmarks(path, mesh)?;
+    let snaps = flags::landmark_snaps(&lms, mesh).map_err(|e| e.with_path(path))?;
+    let problems = flags::snap_problems(&snaps, mesh, limit_edges);
+    if !problems.is_empty() {
+        let joined = problems.join("; ");
+        if policy == SnapArg::Refuse {
+            return Err(Error::invalid_input(format!(
+                "{joined}; the landmarks are probably not in the image's frame (RAS mm): points \
+                 exported in LPS have x and y negated — convert them, or pass --landmark-snap \
+                 flag to write the template anyway"
+            ))
+            .with_path(path)
+            .into());
+        }
+        if !quiet {
+            eprintln!("warning: {}: {joined}", path.display());
+        }
+    }
+    let report = serde_json::json!({
+        "file": path,
+        "suspect": !problems.is_empty(),
+        "limit_edges": limit_edges,
+        "snaps": snaps,
+    });
+    Ok((lms, report))
 }
 
 /// Output paths, checked before any work.
@@ -164,6 +217,53 @@ fn announce_long_remesh(opts: &TemplateOptions, quiet: bool) {
     }
 }
 
+/// The live progress of a single-image template: the stage, then the remeshing iterations
+/// (pass, iteration and vertex count); shown for requests above [`LONG_REMESH_VERTICES`].
+struct RemeshBar {
+    bar: ProgressBar,
+}
+
+impl RemeshBar {
+    fn new(opts: &TemplateOptions, quiet: bool) -> RemeshBar {
+        let ro = tpl::RemeshOptions::default();
+        let total = (opts.remesh_iterations * ro.max_passes) as u64;
+        let bar = if quiet || opts.target_vertices <= LONG_REMESH_VERTICES {
+            ProgressBar::hidden()
+        } else {
+            let b = ProgressBar::new(total);
+            b.set_style(
+                ProgressStyle::with_template(
+                    "{spinner} {elapsed_precise} [{bar:30}] {pos}/{len} remeshing iterations {msg}",
+                )
+                .expect("a valid progress template")
+                .progress_chars("=> "),
+            );
+            b.enable_steady_tick(std::time::Duration::from_millis(250));
+            b
+        };
+        RemeshBar { bar }
+    }
+}
+
+impl TemplateObserver for RemeshBar {
+    fn stage(&mut self, stage: &str) {
+        self.bar.set_message(stage.to_string());
+    }
+    fn remesh(&mut self, p: &tpl::RemeshProgress) {
+        self.bar
+            .set_length((p.iterations * p.max_passes).max(1) as u64);
+        self.bar
+            .set_position((p.pass * p.iterations + p.iteration + 1) as u64);
+        self.bar.set_message(format!(
+            "(pass {} of at most {}: {} vertices, target {})",
+            p.pass + 1,
+            p.max_passes,
+            p.vertices,
+            p.target_vertices
+        ));
+    }
+}
+
 fn template_options(args: &Args) -> TemplateOptions {
     let mut opts = TemplateOptions::default();
     if let Some(s) = args.smooth {
@@ -208,14 +308,25 @@ fn run_single(args: &Args) -> Result<()> {
     opts.check()?;
     let img = image_io::read_image(image)?;
     announce_long_remesh(&opts, args.quiet);
-    let result = build_template(&img.volume, &selector, &opts).map_err(|e| e.with_path(image))?;
+    let mut progress = RemeshBar::new(&opts, args.quiet);
+    let result = build_template_with(&img.volume, &selector, &opts, &mut progress)
+        .map_err(|e| e.with_path(image))?;
+    progress.bar.finish_and_clear();
     // Landmarks are read (and validated) before anything is written.
-    let lms = match &args.landmarks {
-        Some(p) => Some(landmarks::read_landmarks(p, &result.mesh)?),
-        None => None,
+    let limit = QcThresholds::default().landmark_max_snap_edges;
+    let (lms, lm_report) = match &args.landmarks {
+        Some(p) => {
+            let (l, r) = snap_landmarks(p, &result.mesh, args.landmark_snap, limit, args.quiet)?;
+            (Some(l), Some(r))
+        }
+        None => (None, None),
     };
+    let mut report = serde_json::to_value(&result.report)?;
+    if let (Some(r), Some(obj)) = (lm_report, report.as_object_mut()) {
+        obj.insert("landmarks".into(), r);
+    }
     mesh_io::write_mesh(&args.output, &result.mesh, &mesh_io::PointData::default())?;
-    write_json(&out.report, &serde_json::to_value(&result.report)?)?;
+    write_json(&out.report, &report)?;
     if let (Some(lms), Some(dst)) = (&lms, &out.landmarks) {
         landmarks::write_landmarks(dst, lms, &result.mesh)?;
     }
@@ -400,9 +511,13 @@ fn run_group(args: &Args, manifest_path: &Path) -> Result<()> {
     progress.bar.finish_and_clear();
     let mesh = &result.template.mesh;
     // Landmarks are read (and validated) before anything is written.
-    let lms = match &args.landmarks {
-        Some(p) => Some(landmarks::read_landmarks(p, mesh)?),
-        None => None,
+    let limit = opts.fit.qc.landmark_max_snap_edges;
+    let (lms, lm_report) = match &args.landmarks {
+        Some(p) => {
+            let (l, r) = snap_landmarks(p, mesh, args.landmark_snap, limit, args.quiet)?;
+            (Some(l), Some(r))
+        }
+        None => (None, None),
     };
     mesh_io::write_mesh(&args.output, mesh, &mesh_io::PointData::default())?;
     if let Some(p) = &args.mean_image {
@@ -414,6 +529,7 @@ fn run_group(args: &Args, manifest_path: &Path) -> Result<()> {
         "reference_id": ids[result.report.reference],
         "group": result.report,
         "template": result.template.report,
+        "landmarks": lm_report,
     });
     write_json(&out.report, &report)?;
     if let (Some(lms), Some(dst)) = (&lms, &out.landmarks) {

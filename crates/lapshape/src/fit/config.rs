@@ -430,7 +430,6 @@ impl FitConfig {
         for p in FIT_PARAMS {
             p.check(self)?;
         }
-        self.qc.check()?;
         if let (Length::Mm(lo), Length::Mm(hi)) = (self.t_boundary_min, self.t_boundary_max) {
             if lo > hi {
                 return Err(Error::invalid_input(format!(

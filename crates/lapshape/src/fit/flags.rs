@@ -14,7 +14,7 @@
 //! | `high_surface_distance` | symmetric p95 surface distance > `max_p95_distance_voxels` · h (h = smallest voxel spacing) | 2 |
 //! | `distortion` | F_dist / F > `max_distorted_fraction`, F_dist = faces with normalised area ratio r_f outside [1/k, k], k = `distortion_ratio` | 0.05, k = 4 |
 //! | `low_dice` | Dice (Eq. 6) < `min_dice` (or NaN) | 0.9 |
-//! | `not_converged` | the fit stopped for another reason than convergence (iteration cap, or a stage ended by a rejected step) | — |
+//! | `not_converged` | the fit stopped for another reason than convergence (iteration cap, or a stage ended by the fold check: a rejected step, or one of which it held ≥ 5 % of the vertices) | — |
 //! | `placement_ambiguous` | two principal variances nearly equal (II.A) | — |
 //! | `landmark_snap` | with `landmark_snap = "flag"`: a landmark farther than `landmark_max_snap_edges` mean edge lengths from its vertex, or two landmarks on one vertex | 3 |
 //!
@@ -84,62 +84,6 @@ impl Default for QcThresholds {
             landmark_max_snap_edges: 3.0,
             landmark_snap: SnapPolicy::Refuse,
         }
-    }
-}
-
-impl QcThresholds {
-    /// Check every threshold against its documented range.
-    pub fn check(&self) -> Result<()> {
-        let range = |name: &str, v: f64, lo: f64, hi: f64, what: &str| -> Result<()> {
-            if v.is_finite() && v >= lo && v <= hi {
-                Ok(())
-            } else {
-                Err(Error::invalid_input(format!(
-                    "qc.{name} must be {what}, got {v}"
-                )))
-            }
-        };
-        range(
-            "max_flipped_fraction",
-            self.max_flipped_fraction,
-            0.0,
-            1.0,
-            "a fraction in [0, 1]",
-        )?;
-        range(
-            "max_rotation_deg",
-            self.max_rotation_deg,
-            0.0,
-            180.0,
-            "an angle in [0, 180] degrees",
-        )?;
-        range(
-            "max_distorted_fraction",
-            self.max_distorted_fraction,
-            0.0,
-            1.0,
-            "a fraction in [0, 1]",
-        )?;
-        range(
-            "min_dice",
-            self.min_dice,
-            0.0,
-            1.0,
-            "a Dice value in [0, 1]",
-        )?;
-        let above = |name: &str, v: f64, lo: f64| -> Result<()> {
-            if v.is_finite() && v > lo {
-                Ok(())
-            } else {
-                Err(Error::invalid_input(format!(
-                    "qc.{name} must be a finite number greater than {lo}, got {v}"
-                )))
-            }
-        };
-        above("max_p95_distance_voxels", self.max_p95_distance_voxels, 0.0)?;
-        above("distortion_ratio", self.distortion_ratio, 1.0)?;
-        above("landmark_max_snap_edges", self.landmark_max_snap_edges, 0.0)?;
-        Ok(())
     }
 }
 
@@ -267,17 +211,10 @@ fn mean_edge(mesh: &Mesh) -> f64 {
     .mean
 }
 
-/// The snap record of every landmark on `template` (distance to its vertex in mm and in mean
-/// edge lengths; the earlier landmark sharing its vertex). Errors (InvalidInput) for a vertex
-/// index outside the template, and — with `landmark_snap = "refuse"` — for a landmark farther
-/// than `landmark_max_snap_edges` mean edge lengths from its vertex or two landmarks on one
-/// vertex; the message names the landmark and the distance, and points at the frame (LPS vs
-/// RAS) as the likely cause.
-pub fn check_landmarks(
-    landmarks: &[Landmark],
-    template: &Mesh,
-    t: &QcThresholds,
-) -> Result<Vec<LandmarkSnap>> {
+/// The snap record of every landmark on `template`: distance to its vertex in mm and in mean
+/// edge lengths, and the earlier landmark sharing its vertex. Errors (InvalidInput) for a vertex
+/// index outside the template.
+pub fn landmark_snaps(landmarks: &[Landmark], template: &Mesh) -> Result<Vec<LandmarkSnap>> {
     if let Some(l) = landmarks
         .iter()
         .find(|l| l.vertex as usize >= template.n_vertices())
@@ -291,7 +228,7 @@ pub fn check_landmarks(
     }
     let edge = mean_edge(template);
     let mut owner: std::collections::BTreeMap<u32, &str> = Default::default();
-    let snaps: Vec<LandmarkSnap> = landmarks
+    Ok(landmarks
         .iter()
         .map(|l| {
             let shares = owner.get(&l.vertex).map(|n| n.to_string());
@@ -308,29 +245,47 @@ pub fn check_landmarks(
                 shares_vertex_with: shares,
             }
         })
-        .collect();
-    if t.landmark_snap == SnapPolicy::Refuse {
-        let limit = t.landmark_max_snap_edges;
-        let mut problems = Vec::new();
-        for s in &snaps {
-            if s.distance_edges.is_nan() || s.distance_edges > limit {
-                problems.push(format!(
-                    "landmark \"{}\" lies {:.3} mm from the nearest template vertex ({}), {:.1} \
-                     mean edge lengths (limit {limit} = {:.3} mm)",
-                    s.name,
-                    s.distance_mm,
-                    s.vertex,
-                    s.distance_edges,
-                    limit * edge
-                ));
-            }
-            if let Some(other) = &s.shares_vertex_with {
-                problems.push(format!(
-                    "landmarks \"{other}\" and \"{}\" both snap to template vertex {}",
-                    s.name, s.vertex
-                ));
-            }
+        .collect())
+}
+
+/// One sentence per suspect snap of `snaps` on `template` (farther than `limit_edges` mean edge lengths from
+/// its vertex, or sharing a vertex with an earlier landmark); empty when none is suspect.
+pub fn snap_problems(snaps: &[LandmarkSnap], template: &Mesh, limit_edges: f64) -> Vec<String> {
+    let edge = mean_edge(template);
+    let mut problems = Vec::new();
+    for s in snaps {
+        if s.distance_edges.is_nan() || s.distance_edges > limit_edges {
+            problems.push(format!(
+                "landmark \"{}\" lies {:.3} mm from the nearest template vertex ({}), {:.1} \
+                 mean edge lengths (limit {limit_edges} = {:.3} mm)",
+                s.name,
+                s.distance_mm,
+                s.vertex,
+                s.distance_edges,
+                limit_edges * edge
+            ));
         }
+        if let Some(other) = &s.shares_vertex_with {
+            problems.push(format!(
+                "landmarks \"{other}\" and \"{}\" both snap to template vertex {}",
+                s.name, s.vertex
+            ));
+        }
+    }
+    problems
+}
+
+/// The landmark check of a fit: [`landmark_snaps`], then — with `landmark_snap = "refuse"` —
+/// an error (InvalidInput) for any of [`snap_problems`]; the message names the landmark and the
+/// distance, and points at the frame (LPS vs RAS) as the likely cause.
+pub fn check_landmarks(
+    landmarks: &[Landmark],
+    template: &Mesh,
+    t: &QcThresholds,
+) -> Result<Vec<LandmarkSnap>> {
+    let snaps = landmark_snaps(landmarks, template)?;
+    if t.landmark_snap == SnapPolicy::Refuse {
+        let problems = snap_problems(&snaps, template, t.landmark_max_snap_edges);
         if !problems.is_empty() {
             return Err(Error::invalid_input(format!(
                 "{}; the landmarks are probably not in the template's frame (RAS mm): points \
@@ -391,37 +346,23 @@ mod tests {
     use super::*;
 
     #[test]
-    fn thresholds_round_trip_and_ranges_are_enforced() {
-        let t = QcThresholds::default();
-        t.check().unwrap();
-        for bad in [
-            QcThresholds {
-                max_flipped_fraction: 1.5,
-                ..t
-            },
-            QcThresholds {
-                max_rotation_deg: -1.0,
-                ..t
-            },
-            QcThresholds {
-                max_p95_distance_voxels: 0.0,
-                ..t
-            },
-            QcThresholds {
-                distortion_ratio: 1.0,
-                ..t
-            },
-            QcThresholds {
-                min_dice: f64::NAN,
-                ..t
-            },
-            QcThresholds {
-                landmark_max_snap_edges: f64::INFINITY,
-                ..t
-            },
+    fn thresholds_are_checked_against_their_ranges_by_the_config() {
+        use crate::fit::FitConfig;
+        FitConfig::from_toml_str("[qc]\nmin_dice = 0.9\n").unwrap();
+        for (key, value) in [
+            ("max_flipped_fraction", "1.5"),
+            ("max_rotation_deg", "-1.0"),
+            ("max_p95_distance_voxels", "0.0"),
+            ("distortion_ratio", "1.0"),
+            ("min_dice", "nan"),
+            ("landmark_max_snap_edges", "inf"),
         ] {
-            let e = bad.check().unwrap_err();
-            assert!(e.message().starts_with("qc."), "{}", e.message());
+            let e = FitConfig::from_toml_str(&format!("[qc]\n{key} = {value}\n")).unwrap_err();
+            assert!(
+                e.message().contains(&format!("qc.{key}")),
+                "{key} = {value}: {}",
+                e.message()
+            );
         }
     }
 

@@ -397,6 +397,10 @@ impl Domain {
 
 /// Rings over which the fold check blends a held region into the full step.
 const BLEND_RINGS: usize = 2;
+/// A stage that ends (E_deform < ε) on a step of which the fold check held at least this
+/// fraction of the vertices, while the solver's own step had E_deform ≥ ε, was stopped by the
+/// fold check, not converged ([`StopReason::StepsRejected`]); so does a rejected step.
+pub const FORCED_HOLD_FRACTION: f64 = 0.05;
 /// How many times the fold check grows a held region (by one ring) before rejecting the step.
 const FREEZE_ROUNDS: usize = 8;
 
@@ -618,6 +622,8 @@ pub fn fit(
             }
         };
         let mut next = sys.solve(alpha, &s, &targets, ltl_vref, &positions)?;
+        // E_deform of the step the solver asked for, before the fold check held or rejected it.
+        let e_solved = e_deform(&positions, &next);
         let solve_seconds = t_solve.elapsed().as_secs_f64();
         let t_fold = Instant::now();
         let mut rejected = false;
@@ -683,20 +689,26 @@ pub fn fit(
             step_rejected: rejected,
             held_by_fold_check: held,
             fold_seconds,
+            e_deform_solved: e_solved,
         };
+        // The stage ends below when E_deform < ε; when the solver's own step was not small and
+        // the fold check rejected it or held a large part of the mesh, that end was forced, not
+        // converged (a few held vertices are a local repair: the rest of the mesh converged).
+        let forced = (rejected || held as f64 >= FORCED_HOLD_FRACTION * n as f64)
+            && e_solved >= cfg.schedule.epsilon;
         observer.iteration(&record);
         trace.push(record);
         match state.record(e) {
             Step::Continue => {}
             Step::NextStage { .. } => {
-                // A rejected step leaves E_deform = 0 < ε: the stage stopped, it did not
-                // converge.
-                stages_ended_by_rejection += rejected as usize;
+                // A rejected (or mostly held) step leaves E_deform < ε: the stage stopped, it
+                // did not converge.
+                stages_ended_by_rejection += forced as usize;
                 sys.invalidate();
                 stage_dropped.iter_mut().for_each(|d| *d = None);
             }
             Step::Converged => {
-                stages_ended_by_rejection += rejected as usize;
+                stages_ended_by_rejection += forced as usize;
                 break;
             }
             Step::IterationCap => {

@@ -52,6 +52,10 @@ pub struct IterationRecord {
     /// Of which: the fold check (self-intersection test and re-solves), s.
     #[serde(default)]
     pub fold_seconds: f64,
+    /// E_deform (Eq. 4) of the solver's step before the fold check held or rejected parts of
+    /// it; equals `e_deform` when the fold check left the step whole.
+    #[serde(default)]
+    pub e_deform_solved: f64,
 }
 
 /// The state of one vertex's external reference after the last iteration.
@@ -128,8 +132,10 @@ pub enum StopReason {
     Converged,
     /// The iteration cap `max_iterations` was reached.
     MaxIterations,
-    /// At least one stage ended because the fold check rejected the step (kept the previous
-    /// mesh, so E_deform = 0): the stage was stopped, not converged.
+    /// At least one stage ended because the fold check rejected the step, or held at least
+    /// [`crate::fit::FORCED_HOLD_FRACTION`] of the vertices at their previous positions, so that
+    /// E_deform fell under ε although the solver's own step (`e_deform_solved`) did not: the
+    /// stage was stopped, not converged.
     StepsRejected,
 }
 
@@ -173,7 +179,8 @@ pub struct FitReport {
     /// Why the fit loop stopped.
     #[serde(default)]
     pub stop_reason: StopReason,
-    /// Stages that ended because the fold check rejected a step.
+    /// Stages that ended because the fold check rejected or mostly held a step whose solved
+    /// E_deform was at least ε ([`StopReason::StepsRejected`]).
     #[serde(default)]
     pub stages_ended_by_rejection: usize,
     /// Numeric Cholesky factorizations.

@@ -52,7 +52,9 @@ pub use group::{
     group_template, group_template_with, GroupObserver, GroupOptions, GroupReport, GroupResult,
     NoGroupObserver, ReferenceChoice, RefineRound, SubjectAlignment,
 };
-pub use remesh::{remesh, target_edge_length, RemeshOptions, RemeshReport};
+pub use remesh::{
+    remesh, remesh_with, target_edge_length, RemeshOptions, RemeshProgress, RemeshReport,
+};
 
 /// Default smoothing σ in mm (see the module docs).
 pub const DEFAULT_SIGMA_MM: f64 = 1.5;
@@ -286,19 +288,54 @@ pub fn build_template(
     selector: &LabelSelector,
     opts: &TemplateOptions,
 ) -> Result<TemplateResult> {
+    build_template_with(volume, selector, opts, &mut NoTemplateObserver)
+}
+
+/// Receives the progress of a template construction ([`build_template_with`]), e.g. for a
+/// progress bar: the stage being entered and every remeshing iteration.
+pub trait TemplateObserver {
+    /// Called when a stage starts: `"smooth"` (smoothing and extraction, repeated while σ is
+    /// raised for the expected genus), `"decimate"` or `"remesh"`.
+    fn stage(&mut self, _stage: &str) {}
+    /// Called after every remeshing iteration.
+    fn remesh(&mut self, _progress: &RemeshProgress) {}
+}
+
+/// A [`TemplateObserver`] that ignores everything.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct NoTemplateObserver;
+
+impl TemplateObserver for NoTemplateObserver {}
+
+/// [`build_template`] reporting its progress to `observer`.
+pub fn build_template_with(
+    volume: &Volume<f32>,
+    selector: &LabelSelector,
+    opts: &TemplateOptions,
+    observer: &mut dyn TemplateObserver,
+) -> Result<TemplateResult> {
     let mask = select_checked(volume, selector)?;
     if !mask.data().iter().any(|&v| v != 0) {
         return Err(Error::invalid_image(format!(
             "{selector} is absent/empty: no voxel of the image is selected; check the label value"
         )));
     }
-    build_template_from_mask(&mask, opts)
+    build_template_from_mask_with(&mask, opts, observer)
 }
 
 /// [`build_template`] for a 0/1 mask (voxels ≠ 0 are the organ).
 pub fn build_template_from_mask(
     mask: &Volume<u8>,
     opts: &TemplateOptions,
+) -> Result<TemplateResult> {
+    build_template_from_mask_with(mask, opts, &mut NoTemplateObserver)
+}
+
+/// [`build_template_from_mask`] reporting its progress to `observer`.
+pub fn build_template_from_mask_with(
+    mask: &Volume<u8>,
+    opts: &TemplateOptions,
+    observer: &mut dyn TemplateObserver,
 ) -> Result<TemplateResult> {
     opts.check()?;
     let t0 = Instant::now();
@@ -315,7 +352,7 @@ pub fn build_template_from_mask(
         Error::invalid_image("the mask is empty: no voxel is set, there is no surface to extract")
     })?;
     let crop_ms = ms(t0);
-    let mut r = template_from_field(&cropped, opts)?;
+    let mut r = template_from_field_with(&cropped, opts, observer)?;
     // Cropping counts as part of the smoothing stage.
     r.report.timings.smooth_ms += crop_ms;
     Ok(r)
@@ -348,7 +385,17 @@ fn check_smoothing_memory(mask: &Volume<u8>, pad: [usize; 3], sigma: f64) -> Res
 /// The field should have background (≤ ½) margins of about 3σ_max so the blur is not cut by the
 /// grid's edge.
 pub fn template_from_field(field: &Volume<f32>, opts: &TemplateOptions) -> Result<TemplateResult> {
+    template_from_field_with(field, opts, &mut NoTemplateObserver)
+}
+
+/// [`template_from_field`] reporting its progress to `observer`.
+pub fn template_from_field_with(
+    field: &Volume<f32>,
+    opts: &TemplateOptions,
+    observer: &mut dyn TemplateObserver,
+) -> Result<TemplateResult> {
     opts.check()?;
+    observer.stage("smooth");
     let t0 = Instant::now();
     let max_sigma = opts.max_sigma_mm.max(opts.smoothing_sigma_mm);
     let raw = extract(field, 0.5)?;
@@ -365,7 +412,7 @@ pub fn template_from_field(field: &Volume<f32>, opts: &TemplateOptions) -> Resul
         let ok = opts.expected_genus.is_none_or(|g| g == surf.genus);
         if ok {
             let smooth_ms = ms(t0);
-            let mut r = finish_template(surf, sigma, opts)?;
+            let mut r = finish_template(surf, sigma, opts, observer)?;
             r.report.genus_unsmoothed = genus_unsmoothed;
             r.report.timings.smooth_ms = smooth_ms - r.report.timings.extract_ms;
             return Ok(r);
@@ -442,13 +489,14 @@ pub fn surface_from_field(
             )));
         }
     }
-    finish_template(surf, opts.smoothing_sigma_mm, opts)
+    finish_template(surf, opts.smoothing_sigma_mm, opts, &mut NoTemplateObserver)
 }
 
 fn finish_template(
     surf: Surface,
     sigma_used: f64,
     opts: &TemplateOptions,
+    observer: &mut dyn TemplateObserver,
 ) -> Result<TemplateResult> {
     let Surface {
         dense,
@@ -464,6 +512,7 @@ fn finish_template(
     let mut fallback = None;
     let mut start = dense.clone();
     if opts.decimate && dense.n_vertices() > k {
+        observer.stage("decimate");
         let d = decimate::decimate(&dense, k, genus, 1.0)?;
         let rd = analyze(&d);
         if rd.genus == Some(genus) && rd.consistently_oriented && rd.outward {
@@ -486,7 +535,8 @@ fn finish_template(
             iterations: opts.remesh_iterations,
             ..RemeshOptions::default()
         };
-        let (m, rep) = remesh(&start, &dense, &ro)?;
+        observer.stage("remesh");
+        let (m, rep) = remesh_with(&start, &dense, &ro, &mut |p| observer.remesh(&p))?;
         (m, Some(rep))
     } else {
         (start, None)

@@ -499,6 +499,34 @@ pub(crate) fn projection_surface(mesh: &Mesh) -> Result<TriMesh> {
 /// genus is undefined); [`ErrorKind::InvalidInput`] for fewer than 20 requested vertices or zero
 /// iterations; [`ErrorKind::Numerical`] if the result lost its genus or manifoldness (a bug).
 pub fn remesh(mesh: &Mesh, reference: &Mesh, opts: &RemeshOptions) -> Result<(Mesh, RemeshReport)> {
+    remesh_with(mesh, reference, opts, &mut |_| {})
+}
+
+/// Where a running [`remesh_with`] is: after each split–collapse–flip–relax iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RemeshProgress {
+    /// The pass (0-based); each pass after the first rescales the target edge length.
+    pub pass: usize,
+    /// The iteration within the pass (0-based) that has just finished.
+    pub iteration: usize,
+    /// Iterations per pass ([`RemeshOptions::iterations`]).
+    pub iterations: usize,
+    /// The most passes that may run ([`RemeshOptions::max_passes`]).
+    pub max_passes: usize,
+    /// Vertices of the mesh now.
+    pub vertices: usize,
+    /// The requested vertex count.
+    pub target_vertices: usize,
+}
+
+/// [`remesh`], calling `progress` after every iteration (for a progress bar on long remeshes:
+/// about 2 ms per requested vertex).
+pub fn remesh_with(
+    mesh: &Mesh,
+    reference: &Mesh,
+    opts: &RemeshOptions,
+    progress: &mut dyn FnMut(RemeshProgress),
+) -> Result<(Mesh, RemeshReport)> {
     if opts.target_vertices < 20 {
         return Err(Error::invalid_input(format!(
             "remeshing needs at least 20 target vertices, got {}",
@@ -544,7 +572,7 @@ pub fn remesh(mesh: &Mesh, reference: &Mesh, opts: &RemeshOptions) -> Result<(Me
     };
     for pass in 0..opts.max_passes {
         let (low, high) = (0.8 * l, 4.0 / 3.0 * l);
-        for _ in 0..opts.iterations {
+        for iteration in 0..opts.iterations {
             report.splits += w.split_long(high);
             let (c, r) = w.collapse_short(low, high);
             report.collapses += c;
@@ -552,6 +580,14 @@ pub fn remesh(mesh: &Mesh, reference: &Mesh, opts: &RemeshOptions) -> Result<(Me
             w.compact()?;
             report.flips += w.flip_all();
             w.relax_project(&surface);
+            progress(RemeshProgress {
+                pass,
+                iteration,
+                iterations: opts.iterations,
+                max_passes: opts.max_passes,
+                vertices: w.n_alive,
+                target_vertices: k,
+            });
         }
         report.passes = pass + 1;
         report.pass_vertices.push(w.n_alive);
@@ -675,5 +711,36 @@ mod tests {
         let (out, _) = remesh(&t, &t, &opts).unwrap();
         assert_eq!(analyze(&out).genus, Some(1));
         assert_eq!(out.n_vertices(), 400);
+    }
+
+    #[test]
+    fn progress_is_reported_after_every_iteration_and_changes_nothing() {
+        let t = torus(10.0, 4.0, 48, 24, DVec3::ZERO);
+        let opts = RemeshOptions {
+            target_vertices: 400,
+            ..RemeshOptions::default()
+        };
+        let mut seen = Vec::new();
+        let (out, rep) = remesh_with(&t, &t, &opts, &mut |p| seen.push(p)).unwrap();
+        // One call per iteration of every pass run, in order.
+        assert_eq!(seen.len(), rep.passes * opts.iterations);
+        for (i, p) in seen.iter().enumerate() {
+            assert_eq!(
+                (p.pass, p.iteration),
+                (i / opts.iterations, i % opts.iterations)
+            );
+            assert_eq!(p.target_vertices, 400);
+        }
+        // The vertex count at the end of each pass is the report's.
+        let ends: Vec<usize> = seen
+            .iter()
+            .filter(|p| p.iteration + 1 == opts.iterations)
+            .map(|p| p.vertices)
+            .collect();
+        assert_eq!(ends, rep.pass_vertices);
+        // Same result as without an observer.
+        let (plain, _) = remesh(&t, &t, &opts).unwrap();
+        assert_eq!(out.positions(), plain.positions());
+        assert_eq!(out.faces(), plain.faces());
     }
 }
