@@ -2,9 +2,13 @@
 //!
 //! Builds the genus-3 C2-like phantom, runs the paper experiment on it (Table 1's six synthetic
 //! cases at 0.2 mm, each fitted with the progressive weighting scheme, and Fig. 4's fixed-α
-//! comparison) and prints Table 2. Everything is written under DIR.
+//! comparison), prints Table 2 and Fig. 4 and writes them, with the command, the template and the
+//! fit configuration, to `DIR/demo.md` (docs/measured-demo.md is that file of a release run).
+//! Everything is written under DIR: `c2_phantom.vtk`, `demo.md` and the experiment's outputs in
+//! `DIR/paper/`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use anyhow::Result;
 use lapshape::io::mesh as mesh_io;
@@ -38,18 +42,19 @@ pub struct Args {
 
 /// Run `lapshape demo`.
 pub fn run(args: Args) -> Result<()> {
+    let t0 = Instant::now();
     create_dir(&args.output)?;
     let mesh = phantom::build(phantom::Shape::C2, args.vertices);
     let mesh_path = args.output.join("c2_phantom.vtk");
     mesh_io::write_mesh(&mesh_path, &mesh, &mesh_io::PointData::default())?;
     let v = info::mesh_value(&mesh_path, &mesh);
-    eprintln!(
-        "template {}: {} vertices, genus {}, closed {}",
-        mesh_path.display(),
+    let template = format!(
+        "{} vertices, genus {}, closed {}",
         mesh.n_vertices(),
         v["topology"]["genus"],
         v["topology"]["closed"]
     );
+    eprintln!("template {}: {template}", mesh_path.display());
     let table = experiment::run_paper(
         Some(mesh_path),
         args.vertices,
@@ -57,8 +62,76 @@ pub fn run(args: Args) -> Result<()> {
         &args.output.join("paper"),
     )?;
     println!("{table}");
-    if let Ok(fig4) = std::fs::read_to_string(args.output.join("paper").join("fig4.md")) {
-        println!("{fig4}");
-    }
+    let fig4_path = args.output.join("paper").join("fig4.md");
+    let fig4 =
+        std::fs::read_to_string(&fig4_path).map_err(|e| lapshape::Error::io(&fig4_path, e))?;
+    println!("{fig4}");
+    let md = summary(&args, &template, &table, &fig4, t0.elapsed().as_secs_f64());
+    let md_path = args.output.join("demo.md");
+    write_text(&md_path, &md)?;
+    eprintln!("demo: wrote {}", md_path.display());
     Ok(())
+}
+
+/// The demo's record (`demo.md`): the command with its effective options, the template, the
+/// fit configuration (the keys that differ from `lapshape fit --print-config`), Table 2 and
+/// Fig. 4. The only timings are the `Seconds` rows of the tables and the `Run time` line.
+fn summary(args: &Args, template: &str, table2: &str, fig4: &str, seconds: f64) -> String {
+    let cfg = lapshape::experiment::paper::PaperConfig::new(args.spacing);
+    let changed = changed_keys(
+        &serde_json::to_value(&cfg.fit).unwrap_or_default(),
+        &serde_json::to_value(lapshape::fit::FitConfig::default()).unwrap_or_default(),
+        "",
+    );
+    let changed = if changed.is_empty() {
+        "none".to_string()
+    } else {
+        changed.join(", ")
+    };
+    format!(
+        "# `lapshape demo`\n\n\
+         Command: `lapshape demo --vertices {} --spacing {}`: the paper experiment (`lapshape \
+         experiment paper`) on the built-in C2 phantom.\n\n\
+         Template: `c2_phantom.vtk`, {template}.\n\n\
+         Fit configuration: the defaults of `lapshape fit --print-config` except {changed}; \
+         Fig. 4 repeats its case with α fixed.\n\n\
+         Outputs: this file, `c2_phantom.vtk`, and the experiment's tables, figures and meshes \
+         in `paper/` (docs/experiments.md lists them).\n\n\
+         Run time: {seconds:.1} s (the `Seconds` rows and this line are timings; they differ \
+         from run to run).\n\n\
+         {}\n\n{}\n",
+        args.vertices,
+        args.spacing,
+        table2.trim_end(),
+        fig4.trim_end()
+    )
+}
+
+/// `key = value` for every leaf of `a` that differs from `b` (TOML paths: `init.mode`).
+fn changed_keys(a: &serde_json::Value, b: &serde_json::Value, prefix: &str) -> Vec<String> {
+    match (a, b) {
+        (serde_json::Value::Object(ma), serde_json::Value::Object(mb)) => ma
+            .iter()
+            .flat_map(|(k, va)| {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                match mb.get(k) {
+                    Some(vb) => changed_keys(va, vb, &key),
+                    None => vec![format!("`{key} = {va}`")],
+                }
+            })
+            .collect(),
+        _ if a != b => vec![format!("`{prefix} = {a}`")],
+        _ => Vec::new(),
+    }
+}
+
+fn write_text(path: &Path, text: &str) -> lapshape::Result<()> {
+    lapshape::io::write_atomic(path, |w| {
+        w.write_all(text.as_bytes())
+            .map_err(|e| lapshape::Error::io(path, e))
+    })
 }
