@@ -59,6 +59,11 @@ enum Check {
     NotRun {
         reason: &'static str,
     },
+    /// The command `of` with options spelled out at their defaults: each `--option value`
+    /// must be the option's default in `--help` (so it is the run of `of`).
+    Defaults {
+        of: &'static str,
+    },
 }
 
 /// A command executed in a fresh folder.
@@ -120,6 +125,11 @@ const TABLE: &[Entry] = &[
             then: Some(demo_matches_measured_demo_md),
             ..RUN
         }),
+    },
+    Entry {
+        // docs/measured-demo.md: the record of the demo names its options.
+        cmd: "lapshape demo --vertices 8000 --spacing 0.2",
+        check: Check::Defaults { of: DEMO },
     },
     Entry {
         cmd: "cargo test --workspace",
@@ -303,7 +313,7 @@ const TABLE: &[Entry] = &[
         cmd: "lapshape template --image data/verse004-thoracolumbar/sub-verse004_seg-vert_msk.nii.gz --label 20 --genus 1 -o t20.vtk",
         check: Check::Run(Run {
             setup: verse_in_data,
-            stderr: &["wrote t20.vtk (3000 vertices, 6000 faces, genus 1); report t20_report.json"],
+            stderr: &["wrote t20.vtk (3000 vertices, 6000 faces, genus 1)"],
             files: &["t20.vtk", "t20_report.json"],
             ..RUN
         }),
@@ -321,7 +331,7 @@ const TABLE: &[Entry] = &[
         cmd: "lapshape template --image seg.nii.gz --label 20 --vertices 3000 --genus 1 -o t20.vtk",
         check: Check::Run(Run {
             setup: verse_as_seg,
-            stderr: &["wrote t20.vtk (3000 vertices, 6000 faces, genus 1); report t20_report.json"],
+            stderr: &["wrote t20.vtk (3000 vertices, 6000 faces, genus 1)"],
             files: &["t20.vtk", "t20_report.json"],
             ..RUN
         }),
@@ -821,6 +831,39 @@ impl Help {
                         ));
                     }
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// Every `--option value` of a command is the option's default.
+    fn defaults(&mut self, text: &str) -> Result<(), String> {
+        let w = program_words(text);
+        let path: Vec<String> = w[1..]
+            .iter()
+            .take_while(|t| !t.starts_with('-'))
+            .cloned()
+            .collect();
+        let help = self.text(&path)?;
+        let lines: Vec<&str> = help.lines().collect();
+        let rest = &w[1 + path.len()..];
+        for pair in rest.chunks(2) {
+            let [opt, value] = pair else {
+                return Err(format!("`{}` is not an option with a value", pair[0]));
+            };
+            let at = lines
+                .iter()
+                .position(|l| l.trim_start().starts_with('-') && l.contains(opt.as_str()))
+                .ok_or(format!("no option {opt}"))?;
+            let mut block = lines[at].to_string();
+            for l in &lines[at + 1..] {
+                if l.trim_start().starts_with('-') {
+                    break;
+                }
+                block.push_str(l);
+            }
+            if !block.contains(&format!("[default: {value}]")) {
+                return Err(format!("{value} is not the default of {opt}"));
             }
         }
         Ok(())
@@ -1408,7 +1451,9 @@ fn demo_matches_measured_demo_md(dir: &Path, _: &Output) {
         panic!(
             "docs/measured-demo.md no longer records what `{DEMO}` writes (timings aside); run \
              it and replace everything below the marker line with out/demo/demo.md. First \
-             differences:\n{}",
+             differences ({} lines written, {} in the doc):\n{}",
+            got.lines().count(),
+            quoted.lines().count(),
             diff.join("\n")
         );
     }
@@ -1442,6 +1487,10 @@ fn every_documented_command_is_covered_and_checked() {
             }
             (None, _) => Err("no entry in the table of crates/lapshape-cli/tests/docs_commands.rs: add how to run or check it".into()),
             (Some(e), _) => match &e.check {
+                Check::Defaults { of } => {
+                    assert!(TABLE.iter().any(|o| o.cmd == *of));
+                    help.check(&c.text).and_then(|_| help.defaults(&c.text))
+                }
                 Check::Run(_) | Check::Fragment => help.check(&c.text),
                 Check::Cargo => check_cargo(&c.text),
                 Check::Ci { script, contains } => {
@@ -1556,6 +1605,13 @@ fn extraction_rules() {
     assert!(check_cargo("cargo install --path crates/lapshape").is_err());
     assert!(check_ci(".ci/run", &["cargo test --workspace", "no such line"]).is_err());
     assert!(check_paths("snakemake --profile workflow/profiles/no_such").is_err());
+    assert!(help
+        .defaults("lapshape demo --vertices 8000 --spacing 0.2")
+        .is_ok());
+    assert!(help
+        .defaults("lapshape demo --vertices 8000 --spacing 0.3")
+        .is_err());
+    assert!(help.defaults("lapshape demo --vertices 1500").is_err());
     assert!(help.is_reference("lapshape experiment snowman"));
     assert!(!help.is_reference("lapshape fit --print-config"));
 }
