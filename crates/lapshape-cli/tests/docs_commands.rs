@@ -1543,6 +1543,90 @@ fn documented_commands_run_as_documented() {
     }
 }
 
+/// The README's table of parameter ranges: each option's `--help` states the range given for
+/// it.
+#[test]
+fn readme_parameter_ranges_are_the_help_texts() {
+    let readme = read("README.md");
+    let tbl = tables(section(&readme, "## Parameter ranges"));
+    let rows = &tbl.first().expect("the range table")[2..];
+    assert!(rows.len() >= 7);
+    let mut help = Help {
+        cache: HashMap::new(),
+    };
+    let mut problems = Vec::new();
+    let mut n = 0;
+    for row in rows {
+        let row = row.replace("\\|", "|").replace('−', "-");
+        let cells: Vec<&str> = row.trim_matches('|').split(" | ").collect();
+        let spans: Vec<String> = code_spans(cells[0]).into_iter().map(|s| s.1).collect();
+        let ranges: Vec<String> = cells[1]
+            .split('[')
+            .skip(1)
+            .map(|r| format!("[{}]", r.split(']').next().unwrap()))
+            .collect();
+        let mut sub: Vec<String> = Vec::new();
+        for (k, span) in spans.iter().enumerate() {
+            let range = if spans.len() == ranges.len() {
+                &ranges[k]
+            } else {
+                &ranges[0]
+            };
+            let w: Vec<&str> = span.split_whitespace().collect();
+            let (opt, head) = w.split_last().unwrap();
+            if !head.is_empty() {
+                sub = head.iter().map(|s| s.to_string()).collect();
+            }
+            // `phantom sphere`: a value, not a subcommand; `experiment paper|snowman`: both.
+            let mut paths: Vec<Vec<String>> = vec![vec![]];
+            for t in &sub {
+                let alts: Vec<&str> = t.split('|').collect();
+                let base = paths.clone();
+                let subs = help.subcommands(&base[0]).unwrap();
+                if alts.iter().all(|a| subs.iter().any(|s| s == a)) {
+                    paths = base
+                        .iter()
+                        .flat_map(|p| {
+                            alts.iter().map(move |a| {
+                                let mut q = p.clone();
+                                q.push(a.to_string());
+                                q
+                            })
+                        })
+                        .collect();
+                }
+            }
+            for path in paths {
+                n += 1;
+                let text = help.text(&path).unwrap();
+                let lines: Vec<&str> = text.lines().collect();
+                let Some(at) = lines.iter().position(|l| {
+                    l.trim_start().starts_with('-') && l.contains(&format!("{opt} "))
+                }) else {
+                    problems.push(format!("`lapshape {}` has no {opt}", path.join(" ")));
+                    continue;
+                };
+                let mut block = lines[at].to_string();
+                for l in &lines[at + 1..] {
+                    if l.trim_start().starts_with('-') {
+                        break;
+                    }
+                    block.push_str(l);
+                }
+                if !block.contains("Valid range") || !block.contains(range.as_str()) {
+                    problems.push(format!(
+                        "README range {range} for `{span}`: `lapshape {} --help` says: {}",
+                        path.join(" "),
+                        block.trim()
+                    ));
+                }
+            }
+        }
+    }
+    assert!(n >= 15, "{n} options checked");
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
+
 /// The extraction rules themselves, on a made-up document.
 #[test]
 fn extraction_rules() {
