@@ -35,8 +35,15 @@
 //!   - `NotRun`: cannot run here at all (a Slurm cluster); the reason is given, the paths and
 //!     `lapshape` options it names must exist.
 //!
-//! Also: a fenced block whose first line is `# <path>` of a repository file quotes that file
-//! (comments and blank lines aside, the same lines).
+//! Also compared with what the tool writes: docs/measured-demo.md (below its marker line, the
+//! `demo.md` of the full-size demo, timings aside), the Fig. 1 and Fig. 2 sections of
+//! docs/experiments.md and its list of each experiment's output files, the `--print-config`
+//! blocks of docs/fit.md, the README's parameter-range table (each option's `--help`), and every
+//! fenced block whose first line is `# <path>` of a repository file (that file, comments and
+//! blank lines aside).
+//!
+//! Run time: the full-size demo (≈ 25 s on two idle cores) runs in parallel with the other
+//! commands (≈ 20 s together).
 
 use std::collections::{BTreeSet, HashMap};
 use std::io::{BufRead, BufReader};
@@ -1119,6 +1126,9 @@ fn entry(cmd: &str) -> &'static Entry {
     TABLE.iter().find(|e| e.cmd == cmd).expect("an entry")
 }
 
+/// How long a `stop_after` run may take to print its line.
+const STOP_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
+
 /// Run one `Run` entry in a fresh folder; panics with the command on a failed check.
 fn run(e: &Entry) -> tempfile::TempDir {
     let Check::Run(r) = &e.check else {
@@ -1149,9 +1159,20 @@ fn run(e: &Entry) -> tempfile::TempDir {
                 .stderr(Stdio::piped())
                 .spawn()
                 .unwrap();
+            // Lines arrive through a channel, so that a run that never prints the line is
+            // stopped after STOP_TIMEOUT instead of running to its end.
+            let (tx, rx) = std::sync::mpsc::channel();
+            let pipe = child.stderr.take().unwrap();
+            std::thread::spawn(move || {
+                for l in BufReader::new(pipe).lines().map_while(Result::ok) {
+                    if tx.send(l).is_err() {
+                        break;
+                    }
+                }
+            });
+            let deadline = Instant::now() + STOP_TIMEOUT;
             let mut err = String::new();
-            for l in BufReader::new(child.stderr.take().unwrap()).lines() {
-                let l = l.unwrap();
+            while let Ok(l) = rx.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
                 err.push_str(&l);
                 err.push('\n');
                 if l.contains(pat) {
