@@ -26,7 +26,12 @@
 //!     `cargo run --release --` are the binary this test run built), the input files it names
 //!     provided there (small real or generated data), declared smaller sizes appended for the
 //!     slow ones; its exit code, key lines of stdout/stderr and the files it writes are checked,
-//!     and where the docs quote its output, the quote is compared with it.
+//!     and where the docs quote its output, the quote is compared with it. A command too slow
+//!     to finish here at any size (a 200 000-vertex remeshing) is stopped once it prints the
+//!     documented line that comes before the work.
+//!   - `Defaults`: the same command as another entry with options spelled at their defaults
+//!     (`lapshape demo --vertices 8000 --spacing 0.2`): each must be the `[default: …]` of
+//!     `--help`.
 //!   - `Fragment`: a part of a command in prose (`lapshape eval --template`): help check.
 //!   - `Cargo`: a cargo command: its package, test/bench/example targets, test-name filter,
 //!     `--ignored` tests, environment variables and paths exist; a `cargo test` without
@@ -42,8 +47,8 @@
 //! fenced block whose first line is `# <path>` of a repository file (that file, comments and
 //! blank lines aside).
 //!
-//! Run time: the full-size demo (≈ 25 s on two idle cores) runs in parallel with the other
-//! commands (≈ 20 s together).
+//! Run time: the full-size demo (≈ 20 s of CPU) runs in parallel with the other commands
+//! (≈ 15 s of CPU together); 41–46 s wall on two cores shared with other builds (load ≈ 6).
 
 use std::collections::{BTreeSet, HashMap};
 use std::io::{BufRead, BufReader};
