@@ -45,7 +45,8 @@
 //! docs/experiments.md and its list of each experiment's output files, the `--print-config`
 //! blocks of docs/fit.md, the README's parameter-range table (each option's `--help`), and every
 //! fenced block whose first line is `# <path>` of a repository file (that file, comments and
-//! blank lines aside).
+//! blank lines aside). A code span naming a repository path (`crates/…`, `docs/…`, `data/…`,
+//! `workflow/…`, `.ci/…`) must name an existing one.
 //!
 //! Run time: the full-size demo (≈ 20 s of CPU) runs in parallel with the other commands
 //! (≈ 15 s of CPU together); 41–46 s wall on two cores shared with other builds (load ≈ 6).
@@ -680,6 +681,15 @@ fn doc_commands() -> (Vec<DocCommand>, Vec<String>) {
         }
         for (line, span) in code_spans(&prose(&text)) {
             let t = normalise(&span);
+            // A repository path the docs name must exist.
+            if !t.contains(' ')
+                && ["crates/", "docs/", "data/", "workflow/", ".ci/"]
+                    .iter()
+                    .any(|p| t.starts_with(p))
+                && !repo().join(&t).exists()
+            {
+                problems.push(format!("{f}:{line}: `{t}` does not exist"));
+            }
             let w = program_words(&t);
             let Some(p) = w.first() else { continue };
             if !(PROGRAMS.contains(&p.as_str()) || is_script(p)) {
