@@ -48,13 +48,13 @@ pub fn run(args: Args) -> Result<()> {
     let mesh_path = args.output.join("c2_phantom.vtk");
     mesh_io::write_mesh(&mesh_path, &mesh, &mesh_io::PointData::default())?;
     let v = info::mesh_value(&mesh_path, &mesh);
-    let template = format!(
-        "{} vertices, genus {}, closed {}",
+    eprintln!(
+        "template {}: {} vertices, genus {}, closed {}",
+        mesh_path.display(),
         mesh.n_vertices(),
         v["topology"]["genus"],
         v["topology"]["closed"]
     );
-    eprintln!("template {}: {template}", mesh_path.display());
     let table = experiment::run_paper(
         Some(mesh_path),
         args.vertices,
@@ -66,17 +66,29 @@ pub fn run(args: Args) -> Result<()> {
     let fig4 =
         std::fs::read_to_string(&fig4_path).map_err(|e| lapshape::Error::io(&fig4_path, e))?;
     println!("{fig4}");
-    let md = summary(&args, &template, &table, &fig4, t0.elapsed().as_secs_f64());
-    let md_path = args.output.join("demo.md");
-    write_text(&md_path, &md)?;
-    eprintln!("demo: wrote {}", md_path.display());
+    write_record(
+        &args,
+        &mesh,
+        &v,
+        &format!("{table}\n{fig4}"),
+        &args.output,
+        t0,
+    )?;
     Ok(())
 }
 
-/// The demo's record (`demo.md`): the command with its effective options, the template, the
-/// fit configuration (the keys that differ from `lapshape fit --print-config`), Table 2 and
-/// Fig. 4. The only timings are the `Seconds` rows of the tables and the `Run time` line.
-fn summary(args: &Args, template: &str, table2: &str, fig4: &str, seconds: f64) -> String {
+/// Write the demo's record `dir/demo.md`: the command with its effective options, the template,
+/// the fit configuration (the keys that differ from `lapshape fit --print-config`) and
+/// `tables` (Table 2, then Fig. 4). The only timings in it are the `Seconds` rows of the tables
+/// and the `Run time` line.
+fn write_record(
+    args: &Args,
+    mesh: &lapshape::Mesh,
+    info: &serde_json::Value,
+    tables: &str,
+    dir: &Path,
+    t0: Instant,
+) -> lapshape::Result<()> {
     let cfg = lapshape::experiment::paper::PaperConfig::new(args.spacing);
     let changed = changed_keys(
         &serde_json::to_value(&cfg.fit).unwrap_or_default(),
@@ -88,23 +100,33 @@ fn summary(args: &Args, template: &str, table2: &str, fig4: &str, seconds: f64) 
     } else {
         changed.join(", ")
     };
-    format!(
+    let md = format!(
         "# `lapshape demo`\n\n\
          Command: `lapshape demo --vertices {} --spacing {}`: the paper experiment (`lapshape \
          experiment paper`) on the built-in C2 phantom.\n\n\
-         Template: `c2_phantom.vtk`, {template}.\n\n\
+         Template: `c2_phantom.vtk`, {} vertices, genus {}, closed {}.\n\n\
          Fit configuration: the defaults of `lapshape fit --print-config` except {changed}; \
          Fig. 4 repeats its case with α fixed.\n\n\
          Outputs: this file, `c2_phantom.vtk`, and the experiment's tables, figures and meshes \
          in `paper/` (docs/experiments.md lists them).\n\n\
-         Run time: {seconds:.1} s (the `Seconds` rows and this line are timings; they differ \
+         Run time: {:.1} s (the `Seconds` rows and this line are timings; they differ \
          from run to run).\n\n\
-         {}\n\n{}\n",
+         {}\n",
         args.vertices,
         args.spacing,
-        table2.trim_end(),
-        fig4.trim_end()
-    )
+        mesh.n_vertices(),
+        info["topology"]["genus"],
+        info["topology"]["closed"],
+        t0.elapsed().as_secs_f64(),
+        tables.trim_end()
+    );
+    let path = dir.join("demo.md");
+    lapshape::io::write_atomic(&path, |w| {
+        w.write_all(md.as_bytes())
+            .map_err(|e| lapshape::Error::io(&path, e))
+    })?;
+    eprintln!("demo: wrote {}", args.output.join("demo.md").display());
+    Ok(())
 }
 
 /// `key = value` for every leaf of `a` that differs from `b` (TOML paths: `init.mode`).
@@ -127,11 +149,4 @@ fn changed_keys(a: &serde_json::Value, b: &serde_json::Value, prefix: &str) -> V
         _ if a != b => vec![format!("`{prefix} = {a}`")],
         _ => Vec::new(),
     }
-}
-
-fn write_text(path: &Path, text: &str) -> lapshape::Result<()> {
-    lapshape::io::write_atomic(path, |w| {
-        w.write_all(text.as_bytes())
-            .map_err(|e| lapshape::Error::io(path, e))
-    })
 }
