@@ -87,11 +87,16 @@ def digest(path):
     data = open(path, "rb").read()
     name = os.path.basename(path)
     if name.endswith(".json"):
-        data = json.dumps(strip(json.loads(data)), sort_keys=True).encode()
+        doc = strip(json.loads(data))
+        if name == "done.json":
+            # The report's checksum covers its timings.
+            doc.get("outputs", {}).pop("report.json", None)
+        data = json.dumps(doc, sort_keys=True).encode()
     elif name.endswith(".csv") and not name.endswith("landmarks.csv"):
         rows = list(csv.reader(io.StringIO(data.decode())))
         if rows:
             keep = [i for i, h in enumerate(rows[0]) if not TIMING.search(h)]
+            rows = [r for r in rows if not (r and TIMING.search(r[0]))]
             data = "\n".join(",".join(r[i] for i in keep if i < len(r)) for r in rows).encode()
     elif name.endswith(".md") or name.endswith(".txt"):
         data = "\n".join(l for l in data.decode().splitlines() if not TIMING.search(l)).encode()
