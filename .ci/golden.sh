@@ -23,6 +23,7 @@ if [ "$MODE" != record ] && [ "$MODE" != check ]; then
     exit 2
 fi
 BIN=${2:-}
+[ -n "$BIN" ] && BIN=$(realpath "$BIN")
 if [ -z "$BIN" ]; then
     (cd "$ROOT" && cargo build --release --locked -p lapshape-cli -q)
     BIN=$ROOT/target/release/lapshape

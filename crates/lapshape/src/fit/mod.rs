@@ -1,14 +1,24 @@
-//! The fit loop (Section II, Eq. 2–5): place the template (II.A), then iterate
+//! The fit loop (Section II, Eq. 2–5). Each stage has its own file:
+//!
+//! 0. placement (II.A): [`crate::align::place_with`], then the affine refinement on the guarded
+//!    boundary hits (`placement.rs`); the placed template's sizes resolve the "auto" parameters
+//!    ([`config`]);
+//!
+//! then iterate
 //!
 //! 1. vertex normals of the current mesh;
 //! 2. boundary search along ±nᵢ within t_boundary(α) ([`crate::boundary`]) → cᵢ;
-//! 3. self-intersection guard ([`crate::intersect`]): drop cᵢ whose search segment crosses the
-//!    current mesh;
+//! 3. self-intersection guard (`guard.rs`, over [`crate::intersect`]): drop cᵢ whose search
+//!    segment crosses the current mesh;
 //! 4. solve the normal equations of Eq. (3) ([`solver`]) for V';
-//! 5. E_deform (Eq. 4) and the progressive weighting schedule (Eq. 5, [`crate::schedule`]);
+//! 5. fold check (`fold_check.rs`): a solution that adds self-intersections is repaired (drop
+//!    constraints and re-solve, hold the offending region) or rejected;
+//! 6. E_deform (Eq. 4) and the progressive weighting schedule (Eq. 5, [`crate::schedule`]);
 //!
-//! until the α_min stage converges or the iteration cap is reached. The fitted mesh keeps the
-//! template's vertex order and faces, so results are in vertex correspondence.
+//! until the α_min stage converges or the iteration cap is reached (a stage ended by the fold
+//! check is not convergence: [`StopReason::StepsRejected`]); then the QC ([`qc`]) and its flags
+//! ([`flags`]). The fitted mesh keeps the template's vertex order and faces, so results are in
+//! vertex correspondence.
 //!
 //! Determinism: every per-vertex step writes its own output slot (parallel maps collected in
 //! index order) and every reduction runs sequentially in index order, so results are bitwise
@@ -19,6 +29,9 @@
 
 pub mod config;
 pub mod flags;
+mod fold_check;
+mod guard;
+mod placement;
 pub mod qc;
 pub mod report;
 pub mod solver;
@@ -26,17 +39,21 @@ pub mod solver;
 use std::time::Instant;
 
 use glam::DVec3;
-use rayon::prelude::*;
 
 pub use config::{FitConfig, GuardMode, LaplacianReference, Length, ResolvedConfig};
 pub use flags::{QcFlags, QcThresholds, SnapPolicy};
+pub use fold_check::FORCED_HOLD_FRACTION;
 pub use report::{
     ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord, LandmarkSnap, StopReason,
 };
 pub use solver::{NormalSystem, SolveStrategy, SolverStats};
 
+use fold_check::fold_check;
+use guard::guard;
+use placement::{mean_edge_and_size, refine_placement};
+
 use crate::align::{place_with, Placement, VolumeOverlap};
-use crate::boundary::{search_all, Hit, MaskField, SearchParams};
+use crate::boundary::{search_all, MaskField, SearchParams};
 use crate::error::{Error, ErrorKind, Result};
 use crate::image::Volume;
 use crate::intersect::TriangleBvh;
@@ -45,7 +62,7 @@ use crate::laplacian::Laplacian;
 use crate::mesh::checks::require_closed_manifold_with;
 use crate::mesh::moments::volume_moments;
 use crate::mesh::self_intersections::SelfIntersectionCache;
-use crate::mesh::topology::{Csr, Topology};
+use crate::mesh::topology::Topology;
 use crate::mesh::{vertex_normals_of, Mesh};
 use crate::schedule::{e_deform, ScheduleState, Step};
 use flags::{check_landmarks, template_warnings};
@@ -79,289 +96,6 @@ pub struct FitResult {
     pub report: FitReport,
 }
 
-fn mean_edge_and_size(mesh: &Mesh, topology: &Topology) -> (f64, f64) {
-    let e = topology.edge_lengths(mesh.positions());
-    let mean_edge = if e.is_empty() {
-        0.0
-    } else {
-        e.iter().sum::<f64>() / e.len() as f64
-    };
-    let n = mesh.n_vertices().max(1) as f64;
-    let c = mesh.positions().iter().fold(DVec3::ZERO, |a, p| a + *p) / n;
-    let size = (mesh
-        .positions()
-        .iter()
-        .map(|p| (*p - c).length_squared())
-        .sum::<f64>()
-        / n)
-        .sqrt();
-    (mean_edge, size)
-}
-
-/// Affine refinement of the placement ([`crate::align::refine`]): point-to-plane steps on the
-/// guarded boundary hits at t_boundary_max until the mean step falls below ε, a step would lower
-/// the volume overlap with the mask ([`VolumeOverlap`], the placement's own score; that step is
-/// not taken), or the configured number of steps is reached. Updates the mesh and the
-/// placement's affine map.
-fn refine_placement(
-    placed: &mut Mesh,
-    placement: &mut Placement,
-    field: &MaskField<'_>,
-    overlap: Option<&VolumeOverlap<'_>>,
-    bvh: &mut TriangleBvh,
-    cfg: &ResolvedConfig,
-    min_spacing: f64,
-) {
-    let params = SearchParams {
-        t_sampling: cfg.t_sampling,
-        t_boundary: cfg.t_boundary_max,
-        tolerance: 1e-3 * min_spacing,
-    };
-    let mut lin = glam::DMat3::from_cols_array_2d(&placement.linear).transpose();
-    let mut tr = DVec3::from_array(placement.translation);
-    let score =
-        |lin: glam::DMat3, tr: DVec3| overlap.map_or(0.0, |o| o.score(lin, DVec3::ZERO, tr));
-    let mut best = score(lin, tr);
-    let mut steps = 0;
-    let start_positions = placed.positions().to_vec();
-    for _ in 0..cfg.affine_refinement {
-        let positions = placed.positions().to_vec();
-        let normals = placed.vertex_normals();
-        let hits = search_all(field, &positions, &normals, &params);
-        let dropped = guard(
-            bvh,
-            cfg.guard,
-            placed.faces(),
-            &positions,
-            &normals,
-            &hits,
-            cfg.t_sampling,
-            cfg.t_boundary_max,
-        );
-        let t: Vec<Option<f64>> = hits
-            .iter()
-            .zip(&dropped)
-            .map(|(h, &d)| if d { None } else { h.map(|h| h.t) })
-            .collect();
-        let Some((d, t, mean)) = crate::align::refine::affine_step(&positions, &normals, &t, 1e-4)
-        else {
-            break;
-        };
-        let next: Vec<DVec3> = positions.iter().map(|&p| p + d * (p - mean) + t).collect();
-        if next.iter().any(|p| !p.is_finite()) {
-            break;
-        }
-        let step = e_deform(&positions, &next);
-        // x ↦ lin x + tr, then p ↦ (I + D)(p − mean) + mean + t.
-        let m = glam::DMat3::IDENTITY + d;
-        let (lin_next, tr_next) = (m * lin, m * (tr - mean) + mean + t);
-        let s = score(lin_next, tr_next);
-        if s < best {
-            break;
-        }
-        best = s;
-        (lin, tr) = (lin_next, tr_next);
-        placed.set_positions(next).expect("same vertex count");
-        steps += 1;
-        if step < cfg.schedule.epsilon {
-            break;
-        }
-    }
-    if steps == 0 {
-        return;
-    }
-    placement.refinement_score = Some(best);
-    if best < cfg.affine_min_overlap {
-        // The target is not (close to) an affine image of the template: keep the moment
-        // placement (see `FitConfig::affine_min_overlap`).
-        placed
-            .set_positions(start_positions)
-            .expect("same vertex count");
-        return;
-    }
-    placement.linear = lin.transpose().to_cols_array_2d();
-    placement.translation = tr.to_array();
-    placement.refinement_steps = steps;
-    placement.score = best;
-}
-
-/// The self-intersection guard: for each vertex with a hit, whether the segment from
-/// vᵢ + nᵢ t_sampling to vᵢ + nᵢ t_boundary (or to the hit, for [`GuardMode::ToBoundary`]) in the
-/// searched direction crosses the current mesh (faces containing vᵢ excluded).
-#[allow(clippy::too_many_arguments)]
-fn guard(
-    bvh: &mut TriangleBvh,
-    mode: GuardMode,
-    faces: &[[u32; 3]],
-    positions: &[DVec3],
-    normals: &[DVec3],
-    hits: &[Option<Hit>],
-    t_sampling: f64,
-    t_boundary: f64,
-) -> Vec<bool> {
-    if mode == GuardMode::Off {
-        return vec![false; hits.len()];
-    }
-    bvh.refit(faces, positions);
-    (0..hits.len())
-        .into_par_iter()
-        .map(|i| {
-            let Some(h) = hits[i] else {
-                return false;
-            };
-            let dir = normals[i] * h.t.signum();
-            let end = match mode {
-                GuardMode::ToBoundary => h.t.abs().max(t_sampling),
-                _ => t_boundary,
-            };
-            bvh.segment_hits(
-                faces,
-                positions,
-                positions[i] + dir * t_sampling,
-                positions[i] + dir * end,
-                i as u32,
-            )
-        })
-        .collect()
-}
-
-/// Sorted face pairs `[f, g]`, f < g.
-type FacePairs = Vec<[u32; 2]>;
-
-/// The self-intersecting face pairs of the mesh at `positions` (by the fit's incremental
-/// `checker`, identical to [`crate::mesh::self_intersections::pairs_of`]), and those of them
-/// that are not in `allowed` (all sorted as `pairs_of` returns them).
-fn intersections(
-    checker: &mut SelfIntersectionCache,
-    positions: &[DVec3],
-    allowed: &[[u32; 2]],
-) -> Result<(FacePairs, FacePairs)> {
-    let all = checker.pairs(positions)?;
-    let new = all
-        .iter()
-        .copied()
-        .filter(|p| allowed.binary_search(p).is_err())
-        .collect();
-    Ok((all, new))
-}
-
-/// What the fold check decided for one iteration's solution.
-struct FoldOutcome {
-    /// The positions to take: the solution, a re-solve, a partly held step, or the previous
-    /// positions when the step was rejected.
-    next: Vec<DVec3>,
-    /// The self-intersecting pairs of `next` (the allowed set of the next iteration); `None`
-    /// when the step was rejected.
-    pairs: Option<Vec<[u32; 2]>>,
-    /// Vertices whose constraint the check dropped (their `s` is now 0).
-    dropped: Vec<usize>,
-    /// Vertices held at their previous positions.
-    held: usize,
-}
-
-/// The fold check ([`FitConfig::fold_check`]) of the solution `next` of one iteration from
-/// `positions`: while `next` has self-intersecting pairs not in `allowed`, drop the constraints
-/// within r − 1 rings of the offending faces' vertices (round r ≤ `rounds`) and solve again;
-/// then hold a growing neighbourhood of the offenders at `positions`, blended into the step over
-/// [`BLEND_RINGS`] rings, for up to [`FREEZE_ROUNDS`] rings; else reject the step.
-#[allow(clippy::too_many_arguments)]
-fn fold_check(
-    sys: &mut NormalSystem,
-    alpha: f64,
-    targets: &[DVec3],
-    ltl_vref: &[DVec3],
-    topo: &Csr,
-    faces: &[[u32; 3]],
-    positions: &[DVec3],
-    mut next: Vec<DVec3>,
-    checker: &mut SelfIntersectionCache,
-    allowed: &[[u32; 2]],
-    rounds: usize,
-    s: &mut [f64],
-) -> Result<FoldOutcome> {
-    let mut dropped = Vec::new();
-    for round in 1..=rounds + 1 {
-        let (all, new_pairs) = intersections(checker, &next, allowed)?;
-        if new_pairs.is_empty() {
-            return Ok(FoldOutcome {
-                next,
-                pairs: Some(all),
-                dropped,
-                held: 0,
-            });
-        }
-        if round > rounds {
-            return hold(
-                topo, faces, positions, &next, checker, allowed, new_pairs, dropped,
-            );
-        }
-        let seeds = pair_vertices(faces, &new_pairs);
-        let dist = ring_distance(topo, &seeds, round - 1);
-        for v in (0..s.len()).filter(|&v| dist[v].is_some()) {
-            if s[v] != 0.0 {
-                s[v] = 0.0;
-                dropped.push(v);
-            }
-        }
-        // The re-solve starts from the last solution, off only near the dropped constraints.
-        next = sys.solve_from(alpha, s, targets, ltl_vref, positions, Some(&next))?;
-    }
-    unreachable!("the last round returns")
-}
-
-/// The hold stage of [`fold_check`]: dropping constraints did not remove the new intersections
-/// `new_pairs` of `full`, so hold the offending vertices (and a neighbourhood growing by one ring
-/// per round) at `positions`, blending to the full step over [`BLEND_RINGS`] rings, until the
-/// mesh adds no intersection; at worst the step is rejected (the previous positions are kept,
-/// E_deform = 0 then ends the stage).
-#[allow(clippy::too_many_arguments)]
-fn hold(
-    topo: &Csr,
-    faces: &[[u32; 3]],
-    positions: &[DVec3],
-    full: &[DVec3],
-    checker: &mut SelfIntersectionCache,
-    allowed: &[[u32; 2]],
-    new_pairs: Vec<[u32; 2]>,
-    dropped: Vec<usize>,
-) -> Result<FoldOutcome> {
-    let mut seeds = pair_vertices(faces, &new_pairs);
-    for grow in 0..FREEZE_ROUNDS {
-        let dist = ring_distance(topo, &seeds, grow + BLEND_RINGS);
-        let partial: Vec<DVec3> = positions
-            .iter()
-            .zip(full)
-            .zip(&dist)
-            .map(|((&p, &q), d)| {
-                let lambda = match *d {
-                    Some(d) if d <= grow => 0.0,
-                    Some(d) => (d - grow) as f64 / (BLEND_RINGS + 1) as f64,
-                    None => 1.0,
-                };
-                p + (q - p) * lambda
-            })
-            .collect();
-        let (all, left) = intersections(checker, &partial, allowed)?;
-        if left.is_empty() {
-            return Ok(FoldOutcome {
-                next: partial,
-                pairs: Some(all),
-                dropped,
-                held: dist.iter().filter(|d| d.is_some_and(|d| d <= grow)).count(),
-            });
-        }
-        seeds.extend(pair_vertices(faces, &left));
-        seeds.sort_unstable();
-        seeds.dedup();
-    }
-    Ok(FoldOutcome {
-        next: positions.to_vec(),
-        pairs: None,
-        dropped,
-        held: 0,
-    })
-}
-
 /// The image's bounding box grown by its diagonal on every side: a vertex outside it has left
 /// the image for good (the fit diverged).
 struct Domain {
@@ -393,49 +127,6 @@ impl Domain {
     fn contains(&self, p: DVec3) -> bool {
         p.cmpge(self.lo).all() && p.cmple(self.hi).all()
     }
-}
-
-/// Rings over which the fold check blends a held region into the full step.
-const BLEND_RINGS: usize = 2;
-/// A stage that ends (E_deform < ε) on a step of which the fold check held at least this
-/// fraction of the vertices, while the solver's own step had E_deform ≥ ε, was stopped by the
-/// fold check, not converged ([`StopReason::StepsRejected`]); so does a rejected step.
-pub const FORCED_HOLD_FRACTION: f64 = 0.05;
-/// How many times the fold check grows a held region (by one ring) before rejecting the step.
-const FREEZE_ROUNDS: usize = 8;
-
-/// The vertices of the faces of `pairs`, sorted and without repeats.
-fn pair_vertices(faces: &[[u32; 3]], pairs: &[[u32; 2]]) -> Vec<usize> {
-    let mut v: Vec<usize> = pairs
-        .iter()
-        .flat_map(|&[f, g]| faces[f as usize].into_iter().chain(faces[g as usize]))
-        .map(|v| v as usize)
-        .collect();
-    v.sort_unstable();
-    v.dedup();
-    v
-}
-
-/// For every vertex, its distance in edges from `seeds` if at most `max`, else `None`.
-fn ring_distance(topo: &Csr, seeds: &[usize], max: usize) -> Vec<Option<usize>> {
-    let mut dist = vec![None; topo.n_rows()];
-    let mut frontier = seeds.to_vec();
-    for &v in seeds {
-        dist[v] = Some(0);
-    }
-    for d in 1..=max {
-        let mut next = Vec::new();
-        for &v in &frontier {
-            for &u in topo.row(v) {
-                if dist[u as usize].is_none() {
-                    dist[u as usize] = Some(d);
-                    next.push(u as usize);
-                }
-            }
-        }
-        frontier = next;
-    }
-    dist
 }
 
 /// Fit `template` to the object of the binary `mask` (voxels > 0) by `config`. `landmarks`

@@ -1,0 +1,123 @@
+//! The placement stage of the fit (Section II.A): the moment placement itself is
+//! [`crate::align::place_with`]; this file holds what the fit adds to it — the size measures of
+//! the placed template that resolve the "auto" parameters, and the affine refinement on the
+//! guarded boundary hits.
+
+use glam::DVec3;
+
+use super::guard::guard;
+use super::ResolvedConfig;
+use crate::align::{Placement, VolumeOverlap};
+use crate::boundary::{search_all, MaskField, SearchParams};
+use crate::intersect::TriangleBvh;
+use crate::mesh::topology::Topology;
+use crate::mesh::Mesh;
+use crate::schedule::e_deform;
+
+/// Mean edge length and RMS radius about the vertex centroid of `mesh` (mm): the sizes that
+/// resolve the "auto" search distances ([`super::FitConfig::resolve`]).
+pub(super) fn mean_edge_and_size(mesh: &Mesh, topology: &Topology) -> (f64, f64) {
+    let e = topology.edge_lengths(mesh.positions());
+    let mean_edge = if e.is_empty() {
+        0.0
+    } else {
+        e.iter().sum::<f64>() / e.len() as f64
+    };
+    let n = mesh.n_vertices().max(1) as f64;
+    let c = mesh.positions().iter().fold(DVec3::ZERO, |a, p| a + *p) / n;
+    let size = (mesh
+        .positions()
+        .iter()
+        .map(|p| (*p - c).length_squared())
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    (mean_edge, size)
+}
+
+/// Affine refinement of the placement ([`crate::align::refine`]): point-to-plane steps on the
+/// guarded boundary hits at t_boundary_max until the mean step falls below ε, a step would lower
+/// the volume overlap with the mask ([`VolumeOverlap`], the placement's own score; that step is
+/// not taken), or the configured number of steps is reached. Updates the mesh and the
+/// placement's affine map.
+pub(super) fn refine_placement(
+    placed: &mut Mesh,
+    placement: &mut Placement,
+    field: &MaskField<'_>,
+    overlap: Option<&VolumeOverlap<'_>>,
+    bvh: &mut TriangleBvh,
+    cfg: &ResolvedConfig,
+    min_spacing: f64,
+) {
+    let params = SearchParams {
+        t_sampling: cfg.t_sampling,
+        t_boundary: cfg.t_boundary_max,
+        tolerance: 1e-3 * min_spacing,
+    };
+    let mut lin = glam::DMat3::from_cols_array_2d(&placement.linear).transpose();
+    let mut tr = DVec3::from_array(placement.translation);
+    let score =
+        |lin: glam::DMat3, tr: DVec3| overlap.map_or(0.0, |o| o.score(lin, DVec3::ZERO, tr));
+    let mut best = score(lin, tr);
+    let mut steps = 0;
+    let start_positions = placed.positions().to_vec();
+    for _ in 0..cfg.affine_refinement {
+        let positions = placed.positions().to_vec();
+        let normals = placed.vertex_normals();
+        let hits = search_all(field, &positions, &normals, &params);
+        let dropped = guard(
+            bvh,
+            cfg.guard,
+            placed.faces(),
+            &positions,
+            &normals,
+            &hits,
+            cfg.t_sampling,
+            cfg.t_boundary_max,
+        );
+        let t: Vec<Option<f64>> = hits
+            .iter()
+            .zip(&dropped)
+            .map(|(h, &d)| if d { None } else { h.map(|h| h.t) })
+            .collect();
+        let Some((d, t, mean)) = crate::align::refine::affine_step(&positions, &normals, &t, 1e-4)
+        else {
+            break;
+        };
+        let next: Vec<DVec3> = positions.iter().map(|&p| p + d * (p - mean) + t).collect();
+        if next.iter().any(|p| !p.is_finite()) {
+            break;
+        }
+        let step = e_deform(&positions, &next);
+        // x ↦ lin x + tr, then p ↦ (I + D)(p − mean) + mean + t.
+        let m = glam::DMat3::IDENTITY + d;
+        let (lin_next, tr_next) = (m * lin, m * (tr - mean) + mean + t);
+        let s = score(lin_next, tr_next);
+        if s < best {
+            break;
+        }
+        best = s;
+        (lin, tr) = (lin_next, tr_next);
+        placed.set_positions(next).expect("same vertex count");
+        steps += 1;
+        if step < cfg.schedule.epsilon {
+            break;
+        }
+    }
+    if steps == 0 {
+        return;
+    }
+    placement.refinement_score = Some(best);
+    if best < cfg.affine_min_overlap {
+        // The target is not (close to) an affine image of the template: keep the moment
+        // placement (see `FitConfig::affine_min_overlap`).
+        placed
+            .set_positions(start_positions)
+            .expect("same vertex count");
+        return;
+    }
+    placement.linear = lin.transpose().to_cols_array_2d();
+    placement.translation = tr.to_array();
+    placement.refinement_steps = steps;
+    placement.score = best;
+}
