@@ -36,116 +36,162 @@ pub(super) struct FoldOutcome {
     /// The positions to take: the solution, a re-solve, a partly held step, or the previous
     /// positions when the step was rejected.
     pub next: Vec<DVec3>,
-    /// The self-intersecting pairs of `next` (the allowed set of the next iteration); `None`
-    /// when the step was rejected.
-    pub pairs: Option<Vec<[u32; 2]>>,
+    /// Whether the step was rejected (`next` is the previous positions).
+    pub rejected: bool,
     /// Vertices whose constraint the check dropped (their `s` is now 0).
     pub dropped: Vec<usize>,
     /// Vertices held at their previous positions.
     pub held: usize,
 }
 
-/// The fold check ([`FitConfig::fold_check`]) of the solution `next` of one iteration from
-/// `positions`: while `next` has self-intersecting pairs not in `allowed`, drop the constraints
-/// within r − 1 rings of the offending faces' vertices (round r ≤ `rounds`) and solve again;
-/// then hold a growing neighbourhood of the offenders at `positions`, blended into the step over
-/// [`BLEND_RINGS`] rings, for up to [`FREEZE_ROUNDS`] rings; else reject the step.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn fold_check(
-    sys: &mut NormalSystem,
-    alpha: f64,
-    targets: &[DVec3],
-    ltl_vref: &[DVec3],
-    topo: &Csr,
-    faces: &[[u32; 3]],
-    positions: &[DVec3],
-    mut next: Vec<DVec3>,
-    checker: &mut SelfIntersectionCache,
-    allowed: &[[u32; 2]],
-    rounds: usize,
-    s: &mut [f64],
-) -> Result<FoldOutcome> {
-    let mut dropped = Vec::new();
-    for round in 1..=rounds + 1 {
-        let (all, new_pairs) = intersections(checker, &next, allowed)?;
-        if new_pairs.is_empty() {
-            return Ok(FoldOutcome {
-                next,
-                pairs: Some(all),
-                dropped,
-                held: 0,
-            });
-        }
-        if round > rounds {
-            return hold(
-                topo, faces, positions, &next, checker, allowed, new_pairs, dropped,
-            );
-        }
-        let seeds = pair_vertices(faces, &new_pairs);
-        let dist = ring_distance(topo, &seeds, round - 1);
-        for v in (0..s.len()).filter(|&v| dist[v].is_some()) {
-            if s[v] != 0.0 {
-                s[v] = 0.0;
-                dropped.push(v);
-            }
-        }
-        // The re-solve starts from the last solution, off only near the dropped constraints.
-        next = sys.solve_from(alpha, s, targets, ltl_vref, positions, Some(&next))?;
-    }
-    unreachable!("the last round returns")
+/// The solve of one iteration, which the fold check repeats with fewer constraints (Eq. 3).
+pub(super) struct Resolve<'a> {
+    /// The normal equations.
+    pub sys: &'a mut NormalSystem,
+    /// The iteration's rigidity α.
+    pub alpha: f64,
+    /// The boundary targets cᵢ.
+    pub targets: &'a [DVec3],
+    /// LᵀL times the reference positions (the differential coordinates' right-hand side).
+    pub ltl_vref: &'a [DVec3],
 }
 
-/// The hold stage of [`fold_check`]: dropping constraints did not remove the new intersections
-/// `new_pairs` of `full`, so hold the offending vertices (and a neighbourhood growing by one ring
-/// per round) at `positions`, blending to the full step over [`BLEND_RINGS`] rings, until the
-/// mesh adds no intersection; at worst the step is rejected (the previous positions are kept,
-/// E_deform = 0 then ends the stage).
-#[allow(clippy::too_many_arguments)]
-fn hold(
-    topo: &Csr,
-    faces: &[[u32; 3]],
-    positions: &[DVec3],
-    full: &[DVec3],
-    checker: &mut SelfIntersectionCache,
-    allowed: &[[u32; 2]],
-    new_pairs: Vec<[u32; 2]>,
-    dropped: Vec<usize>,
-) -> Result<FoldOutcome> {
-    let mut seeds = pair_vertices(faces, &new_pairs);
-    for grow in 0..FREEZE_ROUNDS {
-        let dist = ring_distance(topo, &seeds, grow + BLEND_RINGS);
-        let partial: Vec<DVec3> = positions
-            .iter()
-            .zip(full)
-            .zip(&dist)
-            .map(|((&p, &q), d)| {
-                let lambda = match *d {
-                    Some(d) if d <= grow => 0.0,
-                    Some(d) => (d - grow) as f64 / (BLEND_RINGS + 1) as f64,
-                    None => 1.0,
-                };
-                p + (q - p) * lambda
-            })
-            .collect();
-        let (all, left) = intersections(checker, &partial, allowed)?;
-        if left.is_empty() {
-            return Ok(FoldOutcome {
-                next: partial,
-                pairs: Some(all),
-                dropped,
-                held: dist.iter().filter(|d| d.is_some_and(|d| d <= grow)).count(),
-            });
-        }
-        seeds.extend(pair_vertices(faces, &left));
-        seeds.sort_unstable();
-        seeds.dedup();
+/// The fold check of one fit ([`super::FitConfig::fold_check`]): the incremental
+/// self-intersection checker (its results are exactly those of the full test), the
+/// self-intersecting face pairs the current mesh already has (none for a clean template; only
+/// new ones are rejected), the 1-ring adjacency and the re-solve budget.
+pub(super) struct FoldCheck<'f> {
+    checker: SelfIntersectionCache<'f>,
+    allowed: FacePairs,
+    ring1: Csr,
+    rounds: usize,
+}
+
+impl<'f> FoldCheck<'f> {
+    /// The fold check of a mesh with `faces` at `positions` (1-ring adjacency `ring1`), with
+    /// `rounds` re-solves per iteration ([`super::FitConfig::fold_repair_rounds`]).
+    pub(super) fn new(
+        faces: &'f [[u32; 3]],
+        positions: &[DVec3],
+        ring1: Csr,
+        rounds: usize,
+    ) -> Result<FoldCheck<'f>> {
+        let mut checker = SelfIntersectionCache::new(faces, positions.len())?;
+        let allowed = checker.pairs(positions)?;
+        Ok(FoldCheck {
+            checker,
+            allowed,
+            ring1,
+            rounds,
+        })
     }
-    Ok(FoldOutcome {
-        next: positions.to_vec(),
-        pairs: None,
-        dropped,
-        held: 0,
-    })
+
+    /// Self-intersecting face pairs of the last accepted positions (after the last iteration:
+    /// of the fitted mesh, exactly the full test's count).
+    pub(super) fn pairs(&self) -> usize {
+        self.allowed.len()
+    }
+
+    /// The check of the solution `next` of one iteration from `positions`: while `next` has
+    /// self-intersecting pairs not in the allowed set, drop the constraints within r − 1 rings of
+    /// the offending faces' vertices (round r ≤ `rounds`; their `s` set to 0) and solve again;
+    /// then hold a growing neighbourhood of the offenders at `positions`, blended into the step
+    /// over [`BLEND_RINGS`] rings, for up to [`FREEZE_ROUNDS`] rings; else reject the step. An
+    /// accepted step's pairs become the allowed set.
+    pub(super) fn check(
+        &mut self,
+        solve: Resolve<'_>,
+        faces: &[[u32; 3]],
+        positions: &[DVec3],
+        mut next: Vec<DVec3>,
+        s: &mut [f64],
+    ) -> Result<FoldOutcome> {
+        let mut dropped = Vec::new();
+        for round in 1..=self.rounds + 1 {
+            let (all, new_pairs) = intersections(&mut self.checker, &next, &self.allowed)?;
+            if new_pairs.is_empty() {
+                self.allowed = all;
+                return Ok(FoldOutcome {
+                    next,
+                    rejected: false,
+                    dropped,
+                    held: 0,
+                });
+            }
+            if round > self.rounds {
+                return self.hold(faces, positions, &next, new_pairs, dropped);
+            }
+            let seeds = pair_vertices(faces, &new_pairs);
+            let dist = ring_distance(&self.ring1, &seeds, round - 1);
+            for v in (0..s.len()).filter(|&v| dist[v].is_some()) {
+                if s[v] != 0.0 {
+                    s[v] = 0.0;
+                    dropped.push(v);
+                }
+            }
+            // The re-solve starts from the last solution, off only near the dropped constraints.
+            next = solve.sys.solve_from(
+                solve.alpha,
+                s,
+                solve.targets,
+                solve.ltl_vref,
+                positions,
+                Some(&next),
+            )?;
+        }
+        unreachable!("the last round returns")
+    }
+
+    /// The hold stage of [`FoldCheck::check`]: dropping constraints did not remove the new
+    /// intersections `new_pairs` of `full`, so hold the offending vertices (and a neighbourhood
+    /// growing by one ring per round) at `positions`, blending to the full step over
+    /// [`BLEND_RINGS`] rings, until the mesh adds no intersection; at worst the step is rejected
+    /// (the previous positions are kept, E_deform = 0 then ends the stage).
+    fn hold(
+        &mut self,
+        faces: &[[u32; 3]],
+        positions: &[DVec3],
+        full: &[DVec3],
+        new_pairs: Vec<[u32; 2]>,
+        dropped: Vec<usize>,
+    ) -> Result<FoldOutcome> {
+        let mut seeds = pair_vertices(faces, &new_pairs);
+        for grow in 0..FREEZE_ROUNDS {
+            let dist = ring_distance(&self.ring1, &seeds, grow + BLEND_RINGS);
+            let partial: Vec<DVec3> = positions
+                .iter()
+                .zip(full)
+                .zip(&dist)
+                .map(|((&p, &q), d)| {
+                    let lambda = match *d {
+                        Some(d) if d <= grow => 0.0,
+                        Some(d) => (d - grow) as f64 / (BLEND_RINGS + 1) as f64,
+                        None => 1.0,
+                    };
+                    p + (q - p) * lambda
+                })
+                .collect();
+            let (all, left) = intersections(&mut self.checker, &partial, &self.allowed)?;
+            if left.is_empty() {
+                self.allowed = all;
+                return Ok(FoldOutcome {
+                    next: partial,
+                    rejected: false,
+                    dropped,
+                    held: dist.iter().filter(|d| d.is_some_and(|d| d <= grow)).count(),
+                });
+            }
+            seeds.extend(pair_vertices(faces, &left));
+            seeds.sort_unstable();
+            seeds.dedup();
+        }
+        Ok(FoldOutcome {
+            next: positions.to_vec(),
+            rejected: true,
+            dropped,
+            held: 0,
+        })
+    }
 }
 
 /// Rings over which the fold check blends a held region into the full step.

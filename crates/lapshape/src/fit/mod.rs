@@ -48,20 +48,18 @@ pub use report::{
 };
 pub use solver::{NormalSystem, SolveStrategy, SolverStats};
 
-use fold_check::fold_check;
-use guard::guard;
+use fold_check::{FoldCheck, Resolve};
+use guard::Guard;
 use placement::{mean_edge_and_size, refine_placement};
 
 use crate::align::{place_with, Placement, VolumeOverlap};
 use crate::boundary::{search_all, MaskField, SearchParams};
 use crate::error::{Error, ErrorKind, Result};
 use crate::image::Volume;
-use crate::intersect::TriangleBvh;
 use crate::io::landmarks::Landmark;
 use crate::laplacian::Laplacian;
 use crate::mesh::checks::require_closed_manifold_with;
 use crate::mesh::moments::volume_moments;
-use crate::mesh::self_intersections::SelfIntersectionCache;
 use crate::mesh::topology::Topology;
 use crate::mesh::{vertex_normals_of, Mesh};
 use crate::schedule::{e_deform, ScheduleState, Step};
@@ -189,14 +187,19 @@ pub fn fit(
 
     let mut placed = placed;
     let mut placement = placement;
-    let mut bvh = TriangleBvh::new(placed.faces(), placed.positions());
+    let mut guard = Guard::new(
+        placed.faces(),
+        placed.positions(),
+        cfg.guard,
+        cfg.t_sampling,
+    );
     if cfg.affine_refinement > 0 {
         refine_placement(
             &mut placed,
             &mut placement,
             &field,
             overlap.as_ref(),
-            &mut bvh,
+            &mut guard,
             &cfg,
             min_spacing,
         );
@@ -209,7 +212,7 @@ pub fn fit(
     let lap = Laplacian::uniform_with(topology, cfg.rings);
     // "auto" becomes the strategy used (the report's config shows it).
     cfg.solver = cfg.solver.resolve(n, lap.nnz(), mask.data().len());
-    let ring1 = topology.neighbor_rows().clone();
+    let ring1 = cfg.fold_check.then(|| topology.neighbor_rows().clone());
     drop(own_topology);
     let mut sys = NormalSystem::new(&lap, cfg.solver)?;
     drop(lap);
@@ -230,17 +233,14 @@ pub fn fit(
     // Vertices dropped for the rest of the current stage: by the guard (with
     // `FitConfig::sticky_guard`) or by the fold check.
     let mut stage_dropped: Vec<Option<ConstraintState>> = vec![None; n];
-    // The fold check's incremental checker (one per fit; its results are exactly those of the
-    // full test), and the self-intersecting face pairs the current mesh already has (none for a
-    // clean template): the fold check rejects only new ones.
-    let mut checker = if cfg.fold_check {
-        Some(SelfIntersectionCache::new(faces, n)?)
-    } else {
-        None
-    };
-    let mut allowed_pairs = match checker.as_mut() {
-        Some(c) => c.pairs(&positions)?,
-        None => Vec::new(),
+    let mut fold = match ring1 {
+        Some(ring1) => Some(FoldCheck::new(
+            faces,
+            &positions,
+            ring1,
+            cfg.fold_repair_rounds,
+        )?),
+        None => None,
     };
     loop {
         let t_iter = Instant::now();
@@ -255,16 +255,7 @@ pub fn fit(
         let normals = vertex_normals_of(faces, &positions);
         let hits = search_all(&field, &positions, &normals, &params);
         let search_seconds = t_iter.elapsed().as_secs_f64();
-        let guard_hits = guard(
-            &mut bvh,
-            cfg.guard,
-            faces,
-            &positions,
-            &normals,
-            &hits,
-            cfg.t_sampling,
-            t_boundary,
-        );
+        let guard_hits = guard.crossed(faces, &positions, &normals, &hits, t_boundary);
         let guard_seconds = t_iter.elapsed().as_secs_f64() - search_seconds;
         let t_solve = Instant::now();
         let before = sys.stats();
@@ -319,21 +310,14 @@ pub fn fit(
         let t_fold = Instant::now();
         let mut rejected = false;
         let mut held = 0usize;
-        if let Some(checker) = checker.as_mut() {
-            let outcome = fold_check(
-                &mut sys,
+        if let Some(fold) = fold.as_mut() {
+            let solve = Resolve {
+                sys: &mut sys,
                 alpha,
-                &targets,
+                targets: &targets,
                 ltl_vref,
-                &ring1,
-                faces,
-                &positions,
-                next,
-                checker,
-                &allowed_pairs,
-                cfg.fold_repair_rounds,
-                &mut s,
-            )?;
+            };
+            let outcome = fold.check(solve, faces, &positions, next, &mut s)?;
             for &v in &outcome.dropped {
                 constraints[v] = ConstraintState::DroppedByFoldCheck;
                 stage_dropped[v] = Some(ConstraintState::DroppedByFoldCheck);
@@ -341,11 +325,8 @@ pub fn fit(
             m -= outcome.dropped.len();
             fold_dropped += outcome.dropped.len();
             held = outcome.held;
+            rejected = outcome.rejected;
             next = outcome.next;
-            match outcome.pairs {
-                Some(pairs) => allowed_pairs = pairs,
-                None => rejected = true,
-            }
         }
         let fold_seconds = t_fold.elapsed().as_secs_f64();
         let after = sys.stats();
@@ -411,20 +392,10 @@ pub fn fit(
     let stats = sys.stats();
     // With the fold check on, the checker's last pairs are those of the final positions
     // (exactly the full test's): the QC reuses their count.
-    let known_pairs = checker.as_ref().map(|_| allowed_pairs.len());
+    let known_pairs = fold.as_ref().map(FoldCheck::pairs);
     // Free the solver, the guard's tree and the loop's buffers before the QC allocates its own
     // (peak memory: the two phases never overlap).
-    drop((
-        sys,
-        bvh,
-        template_ltl,
-        s,
-        targets,
-        stage_dropped,
-        allowed_pairs,
-        checker,
-        ring1,
-    ));
+    drop((sys, guard, template_ltl, s, targets, stage_dropped, fold));
     let placed = Mesh::new(placed_positions, faces.to_vec())?;
     let mesh = Mesh::new(positions, faces.to_vec())?;
     let final_constraints = [

@@ -5,11 +5,10 @@
 
 use glam::DVec3;
 
-use super::guard::guard;
+use super::guard::Guard;
 use super::ResolvedConfig;
 use crate::align::{Placement, VolumeOverlap};
 use crate::boundary::{search_all, MaskField, SearchParams};
-use crate::intersect::TriangleBvh;
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
 use crate::schedule::e_deform;
@@ -45,7 +44,7 @@ pub(super) fn refine_placement(
     placement: &mut Placement,
     field: &MaskField<'_>,
     overlap: Option<&VolumeOverlap<'_>>,
-    bvh: &mut TriangleBvh,
+    guard: &mut Guard,
     cfg: &ResolvedConfig,
     min_spacing: f64,
 ) {
@@ -65,14 +64,11 @@ pub(super) fn refine_placement(
         let positions = placed.positions().to_vec();
         let normals = placed.vertex_normals();
         let hits = search_all(field, &positions, &normals, &params);
-        let dropped = guard(
-            bvh,
-            cfg.guard,
+        let dropped = guard.crossed(
             placed.faces(),
             &positions,
             &normals,
             &hits,
-            cfg.t_sampling,
             cfg.t_boundary_max,
         );
         let t: Vec<Option<f64>> = hits
