@@ -1,0 +1,521 @@
+//! The assembled backend of the normal equations (every [`SolveStrategy`] but
+//! [`SolveStrategy::MatrixFree`]): LᵀL in a full symmetric CSC pattern, its symbolic Cholesky
+//! analysis (once per fit), the numeric factor of M = α² LᵀL + S + μI, and the per-strategy
+//! answers — refactor, low-rank (Woodbury) correction of the factor (module `lowrank`), or
+//! conjugate gradients preconditioned with the level's factor.
+
+// Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
+    SymbolicCholeskyRaw,
+};
+use faer::sparse::linalg::SupernodalThreshold;
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par, Side};
+use glam::DVec3;
+
+use super::{lowrank, SolveStrategy, SolverStats, TIKHONOV_MU};
+use crate::error::{Error, ErrorKind, Result};
+use crate::laplacian::Laplacian;
+
+/// The assembled normal-equation matrix of Eq. (3) for one mesh, with its symbolic
+/// factorization (every strategy but [`SolveStrategy::MatrixFree`]).
+pub(super) struct Direct {
+    n: usize,
+    /// Full symmetric CSC pattern of LᵀL (rows sorted in each column, diagonal included).
+    col_ptr: Vec<usize>,
+    pub(super) row_idx: Vec<usize>,
+    /// Values of LᵀL in that pattern.
+    ltl: Vec<f64>,
+    /// Position of the diagonal entry of each column in `row_idx`.
+    diag_pos: Vec<usize>,
+    symbolic: SymbolicCholesky<usize>,
+    /// Values of the current matrix M = α² LᵀL + S + μI.
+    m_vals: Vec<f64>,
+    /// The factored matrix: its L values, α and diagonal S.
+    factor: Option<Factor>,
+    strategy: SolveStrategy,
+    /// Scratch memory of the triangular solves (three right-hand sides), allocated once.
+    solve_mem: MemBuffer,
+    /// CG stops when the RMS residual of every column is below this (mm; the matrix is O(1) on
+    /// constrained vertices, so this bounds the RMS error of the solution in mm up to the
+    /// conditioning of the unconstrained part).
+    pub pcg_tolerance: f64,
+    /// CG iterations after which the solver refactors instead.
+    pub pcg_max_iterations: usize,
+    /// [`SolveStrategy::Adaptive`]: refactor when more than this many vertices changed their
+    /// constraint (S) since the factorization.
+    pub refactor_flips: usize,
+    /// [`SolveStrategy::Adaptive`]: refactor when the previous CG solve needed more than this
+    /// many iterations.
+    pub refactor_cg_iterations: usize,
+    /// [`SolveStrategy::LowRank`]: the largest number of flipped constraints corrected by
+    /// Woodbury before refactoring.
+    pub max_rank: usize,
+    /// [`SolveStrategy::LowRank`]: refactor when the sparse solves of one correction's new
+    /// columns would touch more than this multiple of nnz(L) entries.
+    pub max_new_column_work: f64,
+    /// Fill-reducing permutation: permuted position p holds original index `perm_fwd[p]`.
+    perm_fwd: Vec<usize>,
+    perm_inv: Vec<usize>,
+    /// Interleaved scratch of the low-rank solve.
+    lr_scratch: Vec<[f64; 3]>,
+    /// CG iterations of the previous solve answered by CG (0 after a direct solve).
+    last_cg_iterations: usize,
+    /// CG work vectors (3n each), kept between solves.
+    work: Vec<Vec<f64>>,
+    stats: SolverStats,
+}
+
+struct Factor {
+    l_vals: Vec<f64>,
+    alpha: f64,
+    s: Vec<f64>,
+    /// Woodbury column cache of this factor ([`SolveStrategy::LowRank`]).
+    lowrank: Option<lowrank::LowRank>,
+}
+
+impl Direct {
+    /// Build LᵀL of `lap` and its symbolic Cholesky analysis.
+    pub(super) fn new(lap: &Laplacian, strategy: SolveStrategy) -> Result<Direct> {
+        let n = lap.n();
+        // Columns of L: for a symmetric ring relation the pattern of column j equals that of row
+        // j, but the values differ (1/dᵢ), so transpose explicitly.
+        let mut lt_rows: Vec<Vec<(u32, f64)>> = vec![Vec::new(); n];
+        for i in 0..n {
+            let (c, v) = lap.row(i);
+            for (&j, &w) in c.iter().zip(v) {
+                lt_rows[j as usize].push((i as u32, w));
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::new();
+        let mut ltl = Vec::new();
+        let mut diag_pos = Vec::with_capacity(n);
+        let mut acc = vec![0.0f64; n];
+        let mut mark = vec![usize::MAX; n];
+        let mut touched: Vec<usize> = Vec::new();
+        col_ptr.push(0);
+        for j in 0..n {
+            touched.clear();
+            // (LᵀL)_kj = Σᵢ L_ik L_ij over the rows i where L_ij ≠ 0.
+            for &(i, lij) in &lt_rows[j] {
+                let (c, v) = lap.row(i as usize);
+                for (&k, &lik) in c.iter().zip(v) {
+                    let k = k as usize;
+                    if mark[k] != j {
+                        mark[k] = j;
+                        acc[k] = 0.0;
+                        touched.push(k);
+                    }
+                    acc[k] += lik * lij;
+                }
+            }
+            if mark[j] != j {
+                mark[j] = j;
+                acc[j] = 0.0;
+                touched.push(j);
+            }
+            touched.sort_unstable();
+            for &k in &touched {
+                if k == j {
+                    diag_pos.push(row_idx.len());
+                }
+                row_idx.push(k);
+                ltl.push(acc[k]);
+            }
+            col_ptr.push(row_idx.len());
+        }
+        let sym = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+        // The low-rank correction works on the supernodal layout, so it forces it (faer picks it
+        // anyway beyond a few hundred vertices).
+        let params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: if strategy == SolveStrategy::LowRank {
+                SupernodalThreshold::FORCE_SUPERNODAL
+            } else {
+                SupernodalThreshold::AUTO
+            },
+            ..Default::default()
+        };
+        let symbolic = factorize_symbolic_cholesky(sym, Side::Lower, Default::default(), params)
+            .map_err(|e| {
+                Error::new(
+                    ErrorKind::Numerical,
+                    format!("symbolic Cholesky analysis of the {n}×{n} system failed: {e:?}"),
+                )
+            })?;
+        let (perm_fwd, perm_inv) = match symbolic.perm() {
+            Some(p) => {
+                let (f, i) = p.arrays();
+                (f.to_vec(), i.to_vec())
+            }
+            None => ((0..n).collect(), (0..n).collect()),
+        };
+        let nnz = row_idx.len();
+        let solve_mem = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(3, Par::Seq))
+            .map_err(|_| Error::new(ErrorKind::Numerical, "out of memory for the solver"))?;
+        Ok(Direct {
+            solve_mem,
+            n,
+            col_ptr,
+            row_idx,
+            ltl,
+            diag_pos,
+            symbolic,
+            m_vals: vec![0.0; nnz],
+            factor: None,
+            strategy,
+            pcg_tolerance: 1e-7,
+            pcg_max_iterations: 60,
+            refactor_flips: 64,
+            refactor_cg_iterations: usize::MAX,
+            max_rank: 256,
+            max_new_column_work: 16.0,
+            perm_fwd,
+            perm_inv,
+            lr_scratch: Vec::new(),
+            last_cg_iterations: 0,
+            work: Vec::new(),
+            stats: SolverStats::default(),
+        })
+    }
+
+    /// Number of unknown vertices.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Work counters so far.
+    pub fn stats(&self) -> SolverStats {
+        self.stats
+    }
+
+    /// Forget the current factorization, so the next solve factors (e.g. at a new α level).
+    pub fn invalidate(&mut self) {
+        self.factor = None;
+    }
+
+    /// LᵀL·X for one vector per vertex.
+    pub fn ltl_apply(&self, x: &[DVec3]) -> Vec<DVec3> {
+        (0..self.n)
+            .map(|j| {
+                let r = self.col_ptr[j]..self.col_ptr[j + 1];
+                self.row_idx[r.clone()]
+                    .iter()
+                    .zip(&self.ltl[r])
+                    .fold(DVec3::ZERO, |a, (&k, &v)| a + x[k] * v)
+            })
+            .collect()
+    }
+
+    /// [`NormalSystem::solve`] on the assembled matrix, for the right-hand side `rhs` (one vector
+    /// per vertex); `v_cur` starts the CG strategies.
+    pub(super) fn solve(
+        &mut self,
+        alpha: f64,
+        s: &[f64],
+        rhs: &[DVec3],
+        v_cur: &[DVec3],
+    ) -> Result<Vec<DVec3>> {
+        let n = self.n;
+        let a2 = alpha * alpha;
+        // Column-major n×3, the layout of faer's triangular solves.
+        let mut b = vec![0.0f64; 3 * n];
+        for (i, r) in rhs.iter().enumerate() {
+            b[i] = r.x;
+            b[n + i] = r.y;
+            b[2 * n + i] = r.z;
+        }
+        let flips = match &self.factor {
+            Some(f) if f.alpha == alpha => Some(f.s.iter().zip(s).filter(|(a, b)| a != b).count()),
+            _ => None,
+        };
+        let reuse = match (flips, self.strategy) {
+            (Some(_), SolveStrategy::PerLevel) => true,
+            (Some(k), SolveStrategy::Adaptive) => {
+                k <= self.refactor_flips && self.last_cg_iterations <= self.refactor_cg_iterations
+            }
+            _ => false,
+        };
+        let lowrank_ok = self.strategy == SolveStrategy::LowRank
+            && matches!(self.symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_))
+            && flips.is_some_and(|k| k <= self.max_rank);
+        let x = if flips == Some(0) {
+            self.last_cg_iterations = 0;
+            self.stats.direct_solves += 1;
+            self.factor_solve(b)
+        } else if lowrank_ok {
+            match self.lowrank_solve(s, &b) {
+                Some(x) => {
+                    self.stats.lowrank_solves += 1;
+                    x
+                }
+                None => {
+                    self.refactor(alpha, s)?;
+                    self.stats.direct_solves += 1;
+                    self.factor_solve(b)
+                }
+            }
+        } else if reuse {
+            let before = self.stats.pcg_iterations;
+            let res = self.pcg(a2, s, &b, v_cur);
+            let its = self.stats.pcg_iterations - before;
+            match res {
+                Some(x) => {
+                    self.last_cg_iterations = its;
+                    self.stats.pcg_solves += 1;
+                    x
+                }
+                None => {
+                    self.last_cg_iterations = 0;
+                    self.refactor(alpha, s)?;
+                    self.stats.direct_solves += 1;
+                    self.factor_solve(b)
+                }
+            }
+        } else {
+            self.last_cg_iterations = 0;
+            self.refactor(alpha, s)?;
+            self.stats.direct_solves += 1;
+            self.factor_solve(b)
+        };
+        Ok((0..n)
+            .map(|i| DVec3::new(x[i], x[n + i], x[2 * n + i]))
+            .collect())
+    }
+
+    fn fill_matrix(&mut self, a2: f64, s: &[f64]) {
+        for (m, l) in self.m_vals.iter_mut().zip(&self.ltl) {
+            *m = a2 * l;
+        }
+        for j in 0..self.n {
+            self.m_vals[self.diag_pos[j]] += s[j] + TIKHONOV_MU;
+        }
+    }
+
+    fn refactor(&mut self, alpha: f64, s: &[f64]) -> Result<()> {
+        self.fill_matrix(alpha * alpha, s);
+        let n = self.n;
+        let (mut l_vals, mut lowrank) = match self.factor.take() {
+            Some(f) => (f.l_vals, f.lowrank),
+            None => (vec![0.0f64; self.symbolic.len_val()], None),
+        };
+        let sym = SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
+        let a = SparseColMatRef::new(sym, &self.m_vals);
+        let mut mem = MemBuffer::try_new(
+            self.symbolic
+                .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+        )
+        .map_err(|_| {
+            Error::new(
+                ErrorKind::Numerical,
+                "out of memory for the Cholesky factor",
+            )
+        })?;
+        self.symbolic
+            .factorize_numeric_llt(
+                &mut l_vals,
+                a,
+                Side::Lower,
+                Default::default(),
+                Par::Seq,
+                MemStack::new(&mut mem),
+                Default::default(),
+            )
+            .map_err(|e| {
+                Error::new(
+                    ErrorKind::Numerical,
+                    format!("the normal-equation matrix is not positive definite: {e:?}"),
+                )
+            })?;
+        self.stats.numeric_factorizations += 1;
+        if let Some(lr) = lowrank.as_mut() {
+            lr.clear();
+        }
+        self.factor = Some(Factor {
+            l_vals,
+            alpha,
+            s: s.to_vec(),
+            lowrank,
+        });
+        Ok(())
+    }
+
+    /// Solve with the stored factor, in place on a column-major n×k buffer.
+    fn factor_apply(&mut self, b: &mut [f64]) {
+        let f = self.factor.as_ref().expect("factor present");
+        let llt = LltRef::new(&self.symbolic, &f.l_vals);
+        let rhs = MatMut::from_column_major_slice_mut(b, self.n, 3);
+        llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.solve_mem));
+    }
+
+    /// Exact solve for the flipped diagonal by a Woodbury correction of the stored factor
+    /// (column-major `b`, three columns); `None` if the capacitance matrix is singular.
+    fn lowrank_solve(&mut self, s: &[f64], b: &[f64]) -> Option<Vec<f64>> {
+        let n = self.n;
+        let SymbolicCholeskyRaw::Supernodal(sn) = self.symbolic.raw() else {
+            return None;
+        };
+        let f = self.factor.as_mut()?;
+        let flips: Vec<(usize, f64)> = (0..n)
+            .filter(|&i| f.s[i] != s[i])
+            .map(|i| (i, s[i] - f.s[i]))
+            .collect();
+        let lr = f.lowrank.get_or_insert_with(|| lowrank::LowRank::new(sn));
+        // Measured on the C2 phantom (docs/fit.md): a numeric factorization costs about as much
+        // as sparse column solves touching 16–20 × nnz(L) entries (by this upper bound). Refactor
+        // (which also resets the flip set) once this solve's new columns would cost more.
+        if lr.new_column_cost(&flips, &self.perm_inv)
+            > self.max_new_column_work * f.l_vals.len() as f64
+        {
+            return None;
+        }
+        let before = lr.cached();
+        let mut x: Vec<[f64; 3]> = (0..n).map(|i| [b[i], b[n + i], b[2 * n + i]]).collect();
+        let ok = lr.solve(
+            sn,
+            &f.l_vals,
+            &self.perm_fwd,
+            &self.perm_inv,
+            &flips,
+            &mut x,
+            &mut self.lr_scratch,
+        );
+        self.stats.lowrank_columns += lr.cached() - before;
+        ok?;
+        let mut out = vec![0.0f64; 3 * n];
+        for i in 0..n {
+            out[i] = x[i][0];
+            out[n + i] = x[i][1];
+            out[2 * n + i] = x[i][2];
+        }
+        Some(out)
+    }
+
+    fn factor_solve(&mut self, mut b: Vec<f64>) -> Vec<f64> {
+        self.factor_apply(&mut b);
+        b
+    }
+
+    /// y = M x for the current matrix values `a2`, `s` (three columns, one pass over LᵀL).
+    fn matvec(&self, a2: f64, s: &[f64], x: &[f64], y: &mut [f64]) {
+        let n = self.n;
+        let (x0, x1, x2) = (&x[..n], &x[n..2 * n], &x[2 * n..3 * n]);
+        let (y0, rest) = y.split_at_mut(n);
+        let (y1, y2) = rest.split_at_mut(n);
+        for j in 0..n {
+            let r = self.col_ptr[j]..self.col_ptr[j + 1];
+            let (mut a0, mut a1, mut a2_) = (0.0, 0.0, 0.0);
+            for (&k, &v) in self.row_idx[r.clone()].iter().zip(&self.ltl[r]) {
+                a0 += v * x0[k];
+                a1 += v * x1[k];
+                a2_ += v * x2[k];
+            }
+            let d = s[j] + TIKHONOV_MU;
+            y0[j] = a2 * a0 + d * x0[j];
+            y1[j] = a2 * a1 + d * x1[j];
+            y2[j] = a2 * a2_ + d * x2[j];
+        }
+    }
+
+    /// Conjugate gradients on the three columns, preconditioned by the stored factor, started at
+    /// `x0`. `None` if they did not reach the tolerance within the iteration cap.
+    fn pcg(&mut self, a2: f64, s: &[f64], b: &[f64], x0: &[DVec3]) -> Option<Vec<f64>> {
+        let n = self.n;
+        let mut work = std::mem::take(&mut self.work);
+        work.resize_with(4, Vec::new);
+        for w in work.iter_mut() {
+            w.resize(3 * n, 0.0);
+        }
+        let out = self.pcg_with(a2, s, b, x0, &mut work);
+        self.work = work;
+        out
+    }
+
+    fn pcg_with(
+        &mut self,
+        a2: f64,
+        s: &[f64],
+        b: &[f64],
+        x0: &[DVec3],
+        work: &mut [Vec<f64>],
+    ) -> Option<Vec<f64>> {
+        let n = self.n;
+        let [r, z, p, q] = work else {
+            unreachable!("four work vectors")
+        };
+        let mut x = vec![0.0f64; 3 * n];
+        for i in 0..n {
+            x[i] = x0[i].x;
+            x[n + i] = x0[i].y;
+            x[2 * n + i] = x0[i].z;
+        }
+        self.matvec(a2, s, &x, r);
+        for (ri, bi) in r.iter_mut().zip(b) {
+            *ri = bi - *ri;
+        }
+        let col = |v: &[f64], c: usize| -> f64 {
+            v[c * n..(c + 1) * n].iter().map(|a| a * a).sum::<f64>()
+        };
+        let bnorm: [f64; 3] = [(n as f64).sqrt(); 3];
+        z.copy_from_slice(r);
+        self.factor_apply(z);
+        p.copy_from_slice(z);
+        let dot = |u: &[f64], v: &[f64], c: usize| -> f64 {
+            u[c * n..(c + 1) * n]
+                .iter()
+                .zip(&v[c * n..(c + 1) * n])
+                .map(|(a, b)| a * b)
+                .sum::<f64>()
+        };
+        let mut rz: [f64; 3] = std::array::from_fn(|c| dot(r, z, c));
+        let mut done: [bool; 3] =
+            std::array::from_fn(|c| col(r, c).sqrt() <= self.pcg_tolerance * bnorm[c]);
+        let mut it = 0;
+        while !done.iter().all(|&d| d) {
+            if it >= self.pcg_max_iterations {
+                self.stats.pcg_iterations += it;
+                return None;
+            }
+            it += 1;
+            self.matvec(a2, s, p, q);
+            for c in 0..3 {
+                if done[c] {
+                    continue;
+                }
+                let pq = dot(p, q, c);
+                if pq.is_nan() || pq <= 0.0 {
+                    done[c] = true;
+                    continue;
+                }
+                let a = rz[c] / pq;
+                for i in c * n..(c + 1) * n {
+                    x[i] += a * p[i];
+                    r[i] -= a * q[i];
+                }
+            }
+            z.copy_from_slice(r);
+            self.factor_apply(z);
+            for c in 0..3 {
+                if done[c] {
+                    continue;
+                }
+                if col(r, c).sqrt() <= self.pcg_tolerance * bnorm[c] {
+                    done[c] = true;
+                    continue;
+                }
+                let rz_new = dot(r, z, c);
+                let beta = rz_new / rz[c];
+                rz[c] = rz_new;
+                for i in c * n..(c + 1) * n {
+                    p[i] = z[i] + beta * p[i];
+                }
+            }
+        }
+        self.stats.pcg_iterations += it;
+        Some(x)
+    }
+}
