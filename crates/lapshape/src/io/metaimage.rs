@@ -27,7 +27,7 @@ use crate::io::image::{
     check_dims, check_file_holds, fmt_f64, write_samples, DataType, Encoding, ImageMeta, RawImage,
     VoxelType,
 };
-use crate::io::nrrd::{data_path, read_text_header};
+use crate::io::text_header::{data_path, read_text_header};
 use crate::io::{write_atomic, write_err, ImageFormat, ReadLimits};
 
 fn met_type(t: &str) -> Result<DataType> {

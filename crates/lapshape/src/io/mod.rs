@@ -11,13 +11,16 @@
 pub mod image;
 pub mod landmarks;
 pub mod mesh;
+mod mesh_data;
 pub mod metaimage;
 pub mod nifti;
 pub mod nrrd;
 pub mod obj;
 pub mod off;
+mod parse;
 pub mod ply;
 pub mod stl;
+mod text_header;
 pub mod vtk;
 
 use std::io::Write;

@@ -11,7 +11,8 @@ use std::io::Write;
 
 use glam::DVec3;
 
-use super::mesh::{fan, fan_warning, finite_point, parse_f64, parse_i64, put, MeshFile, PointData};
+use super::mesh_data::{MeshFile, PointData};
+use super::parse::{fan, fan_warning, finite_point, parse_f64, parse_i64, put};
 use crate::error::{Error, Result};
 use crate::io::ReadLimits;
 use crate::mesh::Mesh;

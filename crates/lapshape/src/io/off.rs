@@ -8,9 +8,10 @@ use std::io::Write;
 
 use glam::DVec3;
 
-use super::mesh::{
+use super::mesh_data::{MeshFile, PointData};
+use super::parse::{
     check_count, fan, fan_warning, finite_point, parse_count, parse_f64, parse_i64, put,
-    vertex_index, Cursor, MeshFile, PointData,
+    vertex_index, Cursor,
 };
 use crate::error::{Error, Result};
 use crate::io::ReadLimits;

@@ -12,7 +12,8 @@ use std::io::Write;
 
 use glam::DVec3;
 
-use super::mesh::{check_count, finite_point, parse_f64, put, Cursor, MeshFile, PointData};
+use super::mesh_data::{MeshFile, PointData};
+use super::parse::{check_count, finite_point, parse_f64, put, Cursor};
 use crate::error::{Error, Result};
 use crate::io::ReadLimits;
 use crate::mesh::Mesh;

@@ -21,9 +21,9 @@ use std::io::Write;
 
 use glam::DVec3;
 
-use super::mesh::{
+use super::mesh_data::{MeshFile, PointData};
+use super::parse::{
     check_count, fan, fan_warning, finite_point, parse_count, parse_f64, parse_i64, put, Cursor,
-    MeshFile, PointData,
 };
 use crate::error::{Error, Result};
 use crate::io::ReadLimits;
@@ -564,7 +564,7 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
     for (fi, cell) in polys.iter().enumerate() {
         idx.clear();
         for &v in cell {
-            idx.push(super::mesh::vertex_index(v, n, fi)?);
+            idx.push(super::parse::vertex_index(v, n, fi)?);
         }
         if fan(&idx, fi, &mut faces)? {
             n_fan += 1;
@@ -574,7 +574,7 @@ pub fn read(bytes: &[u8], limits: &ReadLimits) -> Result<MeshFile> {
         let fi = polys.len() + si;
         idx.clear();
         for &v in cell {
-            idx.push(super::mesh::vertex_index(v, n, fi)?);
+            idx.push(super::parse::vertex_index(v, n, fi)?);
         }
         if idx.len() < 3 {
             return Err(Error::invalid_mesh(format!(
