@@ -93,10 +93,16 @@ fn sigkill_midway_then_rerun_completes() {
     assert!(leftovers.is_empty(), "{leftovers:?}");
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    let skipped = summary["counts"]["skipped"].as_u64().unwrap();
+    let reused = summary["counts"]["reused"].as_u64().unwrap();
     let ok = summary["counts"]["ok"].as_u64().unwrap();
-    assert!(skipped >= 1, "the finished subject is kept");
-    assert_eq!(skipped + ok, 5);
+    assert!(reused >= 1, "the finished subject is kept");
+    assert_eq!(ok, 5, "reused subjects count as ok");
+    let rows = summary["subjects"].as_array().unwrap();
+    assert_eq!(
+        rows.iter().filter(|r| r["reused"] == true).count() as u64,
+        reused
+    );
+    assert!(rows.iter().all(|r| r["status"] == "ok"));
     for k in 1..=5 {
         let d = out.join(format!("sub-{k:02}"));
         assert!(d.join("done.json").is_file());
@@ -159,8 +165,8 @@ fn exit_codes_manifest_errors_and_summary_only() {
     let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 3);
-    assert!(lines[1].starts_with("good,ok,1,"), "{csv}");
-    assert!(lines[2].starts_with("gone,failed,1,"), "{csv}");
+    assert!(lines[1].starts_with("good,ok,false,1,"), "{csv}");
+    assert!(lines[2].starts_with("gone,failed,false,1,"), "{csv}");
     // --strict refuses to start.
     let r = run(&m, &dir.path().join("strict"), &["--strict"]);
     assert_eq!(r.status.code(), Some(2));

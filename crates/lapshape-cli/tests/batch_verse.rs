@@ -142,12 +142,13 @@ fn nine_vertebrae_two_broken_entries_resume_and_rerun() {
     let csv = std::fs::read_to_string(out.join(batch::SUMMARY_CSV)).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 12, "{csv}");
-    assert!(lines[0].starts_with("id,status,") && lines[0].ends_with(",level"));
-    assert!(lines[1].starts_with("v16,ok,") && lines[1].ends_with(",9"));
+    assert!(lines[0].starts_with("id,status,reused,") && lines[0].ends_with(",level"));
+    assert!(lines[1].starts_with("v16,ok,false,") && lines[1].ends_with(",9"));
     assert!(lines[10].starts_with("missing,failed,"));
     assert!(lines[11].starts_with("corrupt,failed,"));
 
-    // Nothing changed: every fitted subject is skipped, much faster; the failures fail again.
+    // Nothing changed: every fitted subject's outputs are reused (status ok, reused true),
+    // much faster; the failures fail again.
     let meshes: Vec<Vec<u8>> = (16..=24)
         .map(|l| std::fs::read(out.join(format!("v{l}")).join(batch::MESH_FILE)).unwrap())
         .collect();
@@ -159,11 +160,14 @@ fn nine_vertebrae_two_broken_entries_resume_and_rerun() {
     assert_eq!(o.status.code(), Some(4));
     assert!(second < 0.1 * first, "{second} s vs {first} s");
     let s2 = summary(&out);
-    assert_eq!(s2.count(Status::Skipped), 9);
+    assert_eq!(s2.count(Status::Ok), 9);
+    assert_eq!(s2.reused(), 9);
     assert_eq!(s2.count(Status::Failed), 2);
     for (a, b) in s1.subjects[..9].iter().zip(&s2.subjects[..9]) {
-        assert_eq!(a.qc, b.qc, "skipped subjects keep their QC");
+        assert!(b.reused && !a.reused);
+        assert_eq!(a.qc, b.qc, "reused subjects keep their QC");
     }
+    assert!(s2.subjects[9..].iter().all(|s| !s.reused));
     for (l, m) in (16..=24).zip(&meshes) {
         assert_eq!(
             &std::fs::read(out.join(format!("v{l}")).join(batch::MESH_FILE)).unwrap(),
@@ -177,8 +181,9 @@ fn nine_vertebrae_two_broken_entries_resume_and_rerun() {
     let (o, _) = run_batch(&manifest, &template_path, &out);
     assert_eq!(o.status.code(), Some(4));
     let s3 = summary(&out);
-    assert_eq!(s3.count(Status::Skipped), 8);
+    assert_eq!(s3.reused(), 8);
     assert_eq!(s3.subjects[8].status, Status::Ok);
+    assert!(!s3.subjects[8].reused);
     assert_eq!(s3.subjects[8].label, "23");
     assert_eq!(
         std::fs::read(out.join("v23").join(batch::MESH_FILE)).unwrap(),

@@ -124,6 +124,13 @@ impl Error {
         self
     }
 
+    /// The same error about `path` instead of the file it names (a file written under a
+    /// temporary name reported under its final one).
+    pub fn with_path_replaced(mut self, path: impl AsRef<Path>) -> Self {
+        self.path = Some(path.as_ref().to_path_buf());
+        self
+    }
+
     /// The same error with `what: ` before its message (what was being done when it happened).
     pub fn prefixed(mut self, what: impl fmt::Display) -> Self {
         self.message = format!("{what}: {}", self.message);

@@ -34,6 +34,11 @@ fn statuses(s: &batch::BatchSummary) -> Vec<Status> {
     s.subjects.iter().map(|r| r.status).collect()
 }
 
+/// Which subjects' outputs were reused from an earlier run.
+fn reused(s: &batch::BatchSummary) -> Vec<bool> {
+    s.subjects.iter().map(|r| r.reused).collect()
+}
+
 #[test]
 fn jobs_independent_resumable_and_input_sensitive() {
     let dir = tempfile::tempdir().unwrap();
@@ -53,6 +58,7 @@ fn jobs_independent_resumable_and_input_sensitive() {
     .unwrap();
     assert_eq!(statuses(&s1), [Status::Ok; 3]);
     assert_eq!(statuses(&s2), [Status::Ok; 3]);
+    assert_eq!(reused(&s1), [false; 3]);
     for (a, b) in s1.subjects.iter().zip(&s2.subjects) {
         let (qa, qb) = (a.qc.as_ref().unwrap(), b.qc.as_ref().unwrap());
         // A sanity bound: the coarse synthetic cohort's worst subject measures Dice 0.866.
@@ -86,7 +92,10 @@ fn jobs_independent_resumable_and_input_sensitive() {
         &NoBatchObserver,
     )
     .unwrap();
-    assert_eq!(statuses(&s), [Status::Skipped, Status::Ok, Status::Ok]);
+    // The kept subject is ok (a filter on status finds it) and marked reused.
+    assert_eq!(statuses(&s), [Status::Ok; 3]);
+    assert_eq!(reused(&s), [true, false, false]);
+    assert_eq!((s.counts["ok"], s.counts["reused"], s.counts["failed"]), (3, 1, 0));
     assert!(!d2.join(".fit.vtk.99999.tmp").exists());
     for id in ids {
         assert_eq!(
@@ -95,7 +104,7 @@ fn jobs_independent_resumable_and_input_sensitive() {
             "{id} after resume"
         );
     }
-    assert_eq!(s.subjects[0].qc, s1.subjects[0].qc, "skipped keeps its QC");
+    assert_eq!(s.subjects[0].qc, s1.subjects[0].qc, "a reused subject keeps its QC");
 
     // A changed configuration reruns everything; so does force.
     let mut sp = spec(&cohort.manifest, &cohort.template, &out1, 2);
@@ -103,11 +112,14 @@ fn jobs_independent_resumable_and_input_sensitive() {
     let s = batch::run(&sp, &NoBatchObserver).unwrap();
     assert_eq!(statuses(&s), [Status::Ok; 3]);
     assert_ne!(mesh_bytes(&out1, "sub-01"), mesh_bytes(&out2, "sub-01"));
+    assert_eq!(reused(&s), [false; 3]);
     let s = batch::run(&sp, &NoBatchObserver).unwrap();
-    assert_eq!(statuses(&s), [Status::Skipped; 3]);
+    assert_eq!(statuses(&s), [Status::Ok; 3]);
+    assert_eq!(reused(&s), [true; 3]);
     sp.force = true;
     let s = batch::run(&sp, &NoBatchObserver).unwrap();
     assert_eq!(statuses(&s), [Status::Ok; 3]);
+    assert_eq!(reused(&s), [false; 3]);
 
     // A changed template reruns everything.
     let t = read_mesh(&cohort.template).unwrap();
@@ -196,8 +208,8 @@ fn landmarks_are_written_and_hashed_and_bad_shared_inputs_abort() {
         [("tip".to_string(), 6)]
     );
     assert_eq!(
-        statuses(&batch::run(&sp, &NoBatchObserver).unwrap()),
-        [Status::Skipped]
+        reused(&batch::run(&sp, &NoBatchObserver).unwrap()),
+        [true]
     );
     // Without landmarks the subject reruns and the earlier landmarks.csv is gone (a stale
     // file would disagree with the next mesh as soon as anything else changes).

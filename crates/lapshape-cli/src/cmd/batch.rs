@@ -123,7 +123,7 @@ impl BatchObserver for Progress {
         self.bar.set_length(to_run as u64);
         if total > to_run {
             self.line(format!(
-                "{} of {total} subjects already done with the same inputs: skipped",
+                "{} of {total} subjects already done with the same inputs: their outputs are reused",
                 total - to_run
             ));
         }
@@ -146,10 +146,10 @@ fn print_totals(summary: &BatchSummary, out: &std::path::Path, quiet: bool, seco
     }
     let flagged = summary.subjects.iter().filter(|s| s.flags.any()).count();
     eprintln!(
-        "batch: {} ok, {} failed, {} skipped, {flagged} flagged, {:.1} s; summary in {}",
+        "batch: {} ok ({} reused), {} failed, {flagged} flagged, {:.1} s; summary in {}",
         summary.count(Status::Ok),
+        summary.reused(),
         summary.count(Status::Failed),
-        summary.count(Status::Skipped),
         seconds,
         out.join(batch::SUMMARY_CSV).display()
     );
@@ -173,6 +173,7 @@ fn print_totals(summary: &BatchSummary, out: &std::path::Path, quiet: bool, seco
 /// Run `lapshape batch`. Exits with code 4 (partial failure) when some subjects failed.
 pub fn run(args: Args) -> Result<()> {
     let t0 = Instant::now();
+    crate::outputs::check_folder(&args.output)?;
     let manifest = Manifest::read(&args.manifest)?;
     let default_label = parse_selector(&args.label)?;
     if args.summary_only {

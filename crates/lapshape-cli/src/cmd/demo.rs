@@ -10,7 +10,6 @@ use anyhow::Result;
 use lapshape::io::mesh as mesh_io;
 
 use crate::cmd::{experiment, info, phantom};
-use crate::outputs::create_dir;
 
 /// Arguments of `lapshape demo`.
 #[derive(Debug, clap::Args)]
@@ -38,10 +37,14 @@ pub struct Args {
 
 /// Run `lapshape demo`.
 pub fn run(args: Args) -> Result<()> {
-    create_dir(&args.output)?;
+    let (staging, work) = experiment::stage_folder(&args.output)?;
     let mesh = phantom::build(phantom::Shape::C2, args.vertices);
     let mesh_path = args.output.join("c2_phantom.vtk");
-    mesh_io::write_mesh(&mesh_path, &mesh, &mesh_io::PointData::default())?;
+    mesh_io::write_mesh(
+        &work.join("c2_phantom.vtk"),
+        &mesh,
+        &mesh_io::PointData::default(),
+    )?;
     let v = info::mesh_value(&mesh_path, &mesh);
     eprintln!(
         "template {}: {} vertices, genus {}, closed {}",
@@ -50,15 +53,13 @@ pub fn run(args: Args) -> Result<()> {
         v["topology"]["genus"],
         v["topology"]["closed"]
     );
-    let table = experiment::run_paper(
-        Some(mesh_path),
-        args.vertices,
+    let text = experiment::run_paper_in(
+        &mesh,
         args.spacing,
+        &work.join("paper"),
         &args.output.join("paper"),
     )?;
-    println!("{table}");
-    if let Ok(fig4) = std::fs::read_to_string(args.output.join("paper").join("fig4.md")) {
-        println!("{fig4}");
-    }
+    staging.commit()?;
+    println!("{text}");
     Ok(())
 }

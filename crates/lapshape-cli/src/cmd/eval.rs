@@ -6,7 +6,7 @@ use anyhow::Result;
 use lapshape::eval;
 
 use crate::cmd::fit::{parse_selector, read_target, read_template, write_json};
-use crate::outputs::check_output;
+use crate::outputs::{Kind, OutputPlan};
 
 /// Arguments of `lapshape eval`.
 #[derive(Debug, clap::Args)]
@@ -37,11 +37,12 @@ pub struct Args {
 
 /// Run `lapshape eval`.
 pub fn run(args: Args) -> Result<()> {
+    let mut inputs = vec![args.mesh.as_path(), args.image.as_path()];
+    inputs.extend(args.template.as_deref());
+    inputs.extend(args.truth.as_deref());
+    let mut plan = OutputPlan::new(&inputs, args.force);
     if let Some(out) = &args.json {
-        let mut inputs = vec![args.mesh.as_path(), args.image.as_path()];
-        inputs.extend(args.template.as_deref());
-        inputs.extend(args.truth.as_deref());
-        check_output(out, &inputs, args.force)?;
+        plan.file(out, Kind::Json)?;
     }
     let selector = parse_selector(&args.label)?;
     let mesh = read_template(&args.mesh)?;
@@ -52,7 +53,11 @@ pub fn run(args: Args) -> Result<()> {
         .map_err(|e| e.with_path(&args.mesh))?;
     let value = serde_json::to_value(&report)?;
     match &args.json {
-        Some(out) => write_json(out, &value)?,
+        Some(out) => {
+            let mut staging = plan.begin()?;
+            staging.write(out, |p| write_json(p, &value))?;
+            staging.commit()?;
+        }
         None => println!("{}", serde_json::to_string_pretty(&value)?),
     }
     Ok(())

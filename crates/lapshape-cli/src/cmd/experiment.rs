@@ -1,6 +1,6 @@
 //! `lapshape experiment paper|rigidity|snowman`: the paper's experiments, end to end.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use lapshape::experiment::{paper, rigidity, snowman};
@@ -8,7 +8,7 @@ use lapshape::fixtures::phantom;
 use lapshape::synth::SPACING_RANGE;
 
 use crate::cmd::fit::read_template;
-use crate::outputs::create_dir;
+use crate::outputs::{OutputPlan, Staging};
 
 /// Arguments of `lapshape experiment`.
 #[derive(Debug, clap::Args)]
@@ -79,29 +79,40 @@ fn say(line: &str) {
     eprintln!("{line}");
 }
 
-/// Run the paper experiment and return the Table 2 Markdown (also used by `demo`).
-pub fn run_paper(
-    template: Option<PathBuf>,
-    vertices: usize,
-    spacing: f64,
-    output: &std::path::Path,
-) -> Result<String> {
-    let mesh = match &template {
-        Some(p) => read_template(p)?,
-        None => phantom::c2(vertices),
-    };
-    create_dir(output)?;
+/// A staging folder whose contents replace those of `output` when the experiment succeeds;
+/// `output` is checked (a folder, or one that can be created) before any work.
+pub fn stage_folder(output: &Path) -> Result<(Staging, PathBuf)> {
+    let mut plan = OutputPlan::new(&[], true);
+    plan.folder(output)?;
+    let mut staging = plan.begin()?;
+    let dir = staging.folder(output)?;
+    Ok((staging, dir))
+}
+
+/// Run the paper experiment, writing into `work` (a staging folder of `output`), and return
+/// the Table 2 Markdown followed by Fig. 4's (also used by `demo`).
+pub fn run_paper_in(mesh: &lapshape::Mesh, spacing: f64, work: &Path, output: &Path) -> Result<String> {
     let mut progress = say;
-    let results = paper::run_paper(&mesh, spacing, output, &mut progress)?;
-    let table = std::fs::read_to_string(output.join("table2.md"))
+    let results = paper::run_paper(mesh, spacing, work, &mut progress)?;
+    let mut text = std::fs::read_to_string(work.join("table2.md"))
         .map_err(|e| lapshape::Error::io(output.join("table2.md"), e))?;
+    if let Ok(fig4) = std::fs::read_to_string(work.join("fig4.md")) {
+        text.push('\n');
+        text.push_str(&fig4);
+    }
     eprintln!(
         "experiment paper: {} cases + Fig. 4 in {:.1} s; outputs in {}",
         results.cases.len(),
         results.seconds,
         output.display()
     );
-    Ok(table)
+    Ok(text)
+}
+
+fn print_file(work: &Path, name: &str) {
+    if let Ok(t) = std::fs::read_to_string(work.join(name)) {
+        println!("{t}");
+    }
 }
 
 /// Run `lapshape experiment`.
@@ -113,26 +124,28 @@ pub fn run(args: Args) -> Result<()> {
             spacing,
             output,
         } => {
-            let table = run_paper(template, vertices, spacing, &output)?;
-            println!("{table}");
-            if let Ok(fig4) = std::fs::read_to_string(output.join("fig4.md")) {
-                println!("{fig4}");
-            }
+            let (staging, work) = stage_folder(&output)?;
+            let mesh = match &template {
+                Some(p) => read_template(p)?,
+                None => phantom::c2(vertices),
+            };
+            let text = run_paper_in(&mesh, spacing, &work, &output)?;
+            staging.commit()?;
+            println!("{text}");
         }
         Which::Rigidity { output } => {
-            create_dir(&output)?;
+            let (staging, work) = stage_folder(&output)?;
             let mut progress = say;
-            rigidity::run_rigidity(&rigidity::RigidityConfig::default(), &output, &mut progress)?;
-            if let Ok(t) = std::fs::read_to_string(output.join("rigidity.md")) {
-                println!("{t}");
-            }
+            rigidity::run_rigidity(&rigidity::RigidityConfig::default(), &work, &mut progress)?;
+            print_file(&work, "rigidity.md");
+            staging.commit()?;
         }
         Which::Snowman {
             output,
             vertices,
             spacing,
         } => {
-            create_dir(&output)?;
+            let (staging, work) = stage_folder(&output)?;
             let template = phantom::sphere(vertices);
             let target_mesh = phantom::snowman(20_000);
             let grid = lapshape::voxelize::grid_around(&target_mesh, spacing, 2.0)
@@ -143,12 +156,11 @@ pub fn run(args: Args) -> Result<()> {
                 &template,
                 &target,
                 &snowman::SnowmanConfig::default(),
-                &output,
+                &work,
                 &mut progress,
             )?;
-            if let Ok(t) = std::fs::read_to_string(output.join("snowman.md")) {
-                println!("{t}");
-            }
+            print_file(&work, "snowman.md");
+            staging.commit()?;
         }
     }
     Ok(())

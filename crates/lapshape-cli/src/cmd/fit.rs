@@ -7,10 +7,10 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use lapshape::fit::{self, FitConfig, FitObserver, FitResult, IterationRecord};
 use lapshape::image::label::LabelSelector;
-use lapshape::io::{self, image as image_io, landmarks, mesh as mesh_io};
+use lapshape::io::{self, image as image_io, landmarks, mesh as mesh_io, MeshFormat};
 use lapshape::{Error, ErrorKind, Mesh, Volume};
 
-use crate::outputs::check_output;
+use crate::outputs::{Kind, OutputPlan};
 
 /// Arguments of `lapshape fit`.
 #[derive(Debug, clap::Args)]
@@ -72,14 +72,7 @@ pub fn parse_selector(text: &str) -> Result<LabelSelector> {
 /// Read the target mask, with a clear error when the selection is empty.
 pub fn read_target(path: &Path, selector: &LabelSelector) -> Result<Volume<u8>> {
     let mask = image_io::read_mask(path, selector, &io::ReadLimits::default())?;
-    if !mask.data().iter().any(|&v| v > 0) {
-        return Err(Error::invalid_image(format!(
-            "--label {selector} selects no voxel; list the labels present with `lapshape info {}`",
-            path.display()
-        ))
-        .with_path(path)
-        .into());
-    }
+    lapshape::image::label::require_selected(&mask, selector, path)?;
     Ok(mask)
 }
 
@@ -161,14 +154,27 @@ pub fn report_json(
 }
 
 /// Write JSON atomically.
-pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
-    let text = serde_json::to_string_pretty(value)?;
+pub fn write_json(path: &Path, value: &serde_json::Value) -> lapshape::Result<()> {
+    let text = serde_json::to_string_pretty(value)
+        .map_err(|e| Error::new(ErrorKind::Format, e.to_string()))?;
     io::write_atomic(path, |w| {
         w.write_all(text.as_bytes())
             .and_then(|_| w.write_all(b"\n"))
             .map_err(|e| Error::new(ErrorKind::Io, e.to_string()))
-    })?;
-    Ok(())
+    })
+}
+
+/// Warn (once) that a mesh in correspondence with its template loses its vertex order when
+/// written as STL.
+pub fn warn_if_stl(out: &Path) {
+    if matches!(MeshFormat::from_path(out), Ok(MeshFormat::Stl)) {
+        eprintln!(
+            "lapshape: warning: {}: STL stores no shared vertices, so the vertex order (the \
+             correspondence with the template) is lost when the file is read back; write \
+             .vtk, .ply, .obj or .off to keep it",
+            out.display()
+        );
+    }
 }
 
 /// The fit's summary line: stop reason, Dice, symmetric surface distance, self-intersections,
@@ -250,11 +256,11 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(l) = &args.landmarks {
         inputs.push(l);
     }
-    for o in [Some(&out), Some(&report_path), lm_out.as_ref()]
-        .into_iter()
-        .flatten()
-    {
-        check_output(o, &inputs, args.force)?;
+    let mut plan = OutputPlan::new(&inputs, args.force);
+    plan.file(&out, Kind::Mesh)?;
+    plan.file(&report_path, Kind::Json)?;
+    if let Some(p) = &lm_out {
+        plan.file(p, Kind::Csv)?;
     }
 
     let template = read_template(&template_path)?;
@@ -279,14 +285,17 @@ pub fn run(args: Args) -> Result<()> {
         })?;
     progress.finish();
 
-    mesh_io::write_mesh(&out, &result.fitted, &point_data(&result))?;
-    write_json(
-        &report_path,
-        &report_json(&result, &template_path, &image_path, &selector)?,
-    )?;
+    let mut staging = plan.begin()?;
+    warn_if_stl(&out);
+    staging.write(&out, |p| {
+        mesh_io::write_mesh(p, &result.fitted, &point_data(&result))
+    })?;
+    let report = report_json(&result, &template_path, &image_path, &selector)?;
+    staging.write(&report_path, |p| write_json(p, &report))?;
     if let (Some(lms), Some(p)) = (&lms, &lm_out) {
-        landmarks::write_landmarks(p, lms, &result.fitted)?;
+        staging.write(p, |t| landmarks::write_landmarks(t, lms, &result.fitted))?;
     }
+    staging.commit()?;
     let r = &result.report;
     for w in &r.warnings {
         eprintln!("lapshape: warning: {}: {w}", template_path.display());

@@ -6,7 +6,7 @@ use anyhow::Result;
 use lapshape::fixtures::phantom;
 use lapshape::io::mesh as mesh_io;
 
-use crate::outputs::check_output;
+use crate::outputs::{Kind, OutputPlan};
 
 /// Which generated shape.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -67,9 +67,14 @@ pub fn build(shape: Shape, vertices: usize) -> lapshape::Mesh {
 /// Run `lapshape phantom`.
 pub fn run(args: Args) -> Result<()> {
     check_vertices(args.shape, args.vertices)?;
-    check_output(&args.output, &[], args.force)?;
+    let mut plan = OutputPlan::new(&[], args.force);
+    plan.file(&args.output, Kind::Mesh)?;
     let mesh = build(args.shape, args.vertices);
-    mesh_io::write_mesh(&args.output, &mesh, &mesh_io::PointData::default())?;
+    let mut staging = plan.begin()?;
+    staging.write(&args.output, |p| {
+        mesh_io::write_mesh(p, &mesh, &mesh_io::PointData::default())
+    })?;
+    staging.commit()?;
     eprintln!(
         "wrote {} ({} vertices, {} faces)",
         args.output.display(),

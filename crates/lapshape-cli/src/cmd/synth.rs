@@ -11,7 +11,7 @@ use lapshape::synth::{
 };
 
 use crate::cmd::fit::{read_template, write_json};
-use crate::outputs::{check_output, create_dir};
+use crate::outputs::{Kind, OutputPlan};
 
 /// Arguments of `lapshape synth`.
 #[derive(Debug, clap::Args)]
@@ -130,17 +130,23 @@ pub fn run(args: Args) -> Result<()> {
     let label = args.out.join("label.nii.gz");
     let truth = args.out.join("truth.vtk");
     let transform = args.out.join("transform.json");
-    for o in [&label, &truth, &transform] {
-        check_output(o, &[&args.mesh], args.force)?;
-    }
+    let mut plan = OutputPlan::new(&[&args.mesh], args.force);
+    plan.folder(&args.out)?;
+    plan.file(&label, Kind::Image)?;
+    plan.file(&truth, Kind::Mesh)?;
+    plan.file(&transform, Kind::Json)?;
     let mesh = read_template(&args.mesh)?;
     let s = synth::synthesize(&mesh, &spec)
         .map_err(|e| e.with_path(&args.mesh))
         .with_context(|| format!("--spacing {}", args.spacing))?;
-    create_dir(&args.out)?;
-    image_io::write_image(&label, &s.mask)?;
-    mesh_io::write_mesh(&truth, &s.truth, &mesh_io::PointData::default())?;
-    write_json(&transform, &serde_json::to_value(&s.transform)?)?;
+    let mut staging = plan.begin()?;
+    staging.write(&label, |p| image_io::write_image(p, &s.mask))?;
+    staging.write(&truth, |p| {
+        mesh_io::write_mesh(p, &s.truth, &mesh_io::PointData::default())
+    })?;
+    let transform_json = serde_json::to_value(&s.transform)?;
+    staging.write(&transform, |p| write_json(p, &transform_json))?;
+    staging.commit()?;
     eprintln!(
         "wrote {}, {}, {} ({} voxels)",
         label.display(),

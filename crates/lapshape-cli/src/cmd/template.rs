@@ -10,17 +10,17 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use lapshape::batch::Manifest;
-use lapshape::image::label::{select_checked, LabelSelector};
+use lapshape::image::label::{require_selected, select_checked, LabelSelector};
 use lapshape::io::{image as image_io, landmarks, mesh as mesh_io};
 use lapshape::template as tpl;
 use lapshape::template::{
-    build_template, group_template_with, GroupObserver, GroupOptions, ReferenceChoice, RefineRound,
+    build_template_from_mask, group_template_with, GroupObserver, GroupOptions, ReferenceChoice, RefineRound,
     SubjectAlignment, TemplateOptions, TemplateResult,
 };
 use lapshape::{Error, Volume};
 
 use crate::cmd::fit::{parse_selector, read_config, sibling, write_json};
-use crate::outputs::check_output;
+use crate::outputs::{Kind, OutputPlan};
 
 /// Arguments of `lapshape template`.
 #[derive(Debug, clap::Args)]
@@ -119,9 +119,10 @@ pub struct Args {
 struct Outputs {
     report: PathBuf,
     landmarks: Option<PathBuf>,
+    plan: OutputPlan,
 }
 
-fn plan_outputs(args: &Args, inputs: &[&Path], extra: &[&Path]) -> Result<Outputs> {
+fn plan_outputs(args: &Args, inputs: &[&Path]) -> Result<Outputs> {
     let report = args
         .report
         .clone()
@@ -130,22 +131,19 @@ fn plan_outputs(args: &Args, inputs: &[&Path], extra: &[&Path]) -> Result<Output
         .landmarks
         .as_ref()
         .map(|_| sibling(&args.output, "_landmarks.csv"));
-    let mut all: Vec<&Path> = vec![args.output.as_path(), report.as_path()];
-    all.extend(lm_out.as_deref());
-    all.extend(extra.iter().copied());
-    for (i, o) in all.iter().enumerate() {
-        if all[..i].iter().any(|p| p == o) {
-            return Err(Error::invalid_input(format!(
-                "{} is given as two different outputs",
-                o.display()
-            ))
-            .into());
-        }
-        check_output(o, inputs, args.force)?;
+    let mut plan = OutputPlan::new(inputs, args.force);
+    plan.file(&args.output, Kind::Mesh)?;
+    plan.file(&report, Kind::Json)?;
+    if let Some(p) = &lm_out {
+        plan.file(p, Kind::Csv)?;
+    }
+    if let Some(p) = &args.mean_image {
+        plan.file(p, Kind::Image)?;
     }
     Ok(Outputs {
         report,
         landmarks: lm_out,
+        plan,
     })
 }
 
@@ -203,22 +201,29 @@ fn run_single(args: &Args) -> Result<()> {
     let selector = parse_selector(&args.label)?;
     let mut inputs = vec![image];
     inputs.extend(args.landmarks.as_deref());
-    let out = plan_outputs(args, &inputs, &[])?;
+    let out = plan_outputs(args, &inputs)?;
     let opts = template_options(args);
     opts.check()?;
     let img = image_io::read_image(image)?;
     announce_long_remesh(&opts, args.quiet);
-    let result = build_template(&img.volume, &selector, &opts).map_err(|e| e.with_path(image))?;
+    let mask = select_checked(&img.volume, &selector).map_err(|e| e.with_path(image))?;
+    require_selected(&mask, &selector, image)?;
+    let result = build_template_from_mask(&mask, &opts).map_err(|e| e.with_path(image))?;
     // Landmarks are read (and validated) before anything is written.
     let lms = match &args.landmarks {
         Some(p) => Some(landmarks::read_landmarks(p, &result.mesh)?),
         None => None,
     };
-    mesh_io::write_mesh(&args.output, &result.mesh, &mesh_io::PointData::default())?;
-    write_json(&out.report, &serde_json::to_value(&result.report)?)?;
+    let report = serde_json::to_value(&result.report)?;
+    let mut staging = out.plan.begin()?;
+    staging.write(&args.output, |p| {
+        mesh_io::write_mesh(p, &result.mesh, &mesh_io::PointData::default())
+    })?;
+    staging.write(&out.report, |p| write_json(p, &report))?;
     if let (Some(lms), Some(dst)) = (&lms, &out.landmarks) {
-        landmarks::write_landmarks(dst, lms, &result.mesh)?;
+        staging.write(dst, |p| landmarks::write_landmarks(p, lms, &result.mesh))?;
     }
+    staging.commit()?;
     if !args.quiet {
         eprintln!(
             "wrote {} ({} vertices, {} faces, genus {}); report {}",
@@ -327,18 +332,14 @@ fn read_subjects(manifest: &Manifest, default_label: &LabelSelector) -> Result<V
                     s.id
                 )
             })?;
-        if !mask.data().iter().any(|&v| v != 0) {
-            return Err(Error::invalid_image(format!(
-                "line {}: subject \"{}\": {sel} selects no voxel of {}; list the labels present \
-                 with `lapshape info {}`",
+        require_selected(&mask, &sel, &s.image).with_context(|| {
+            format!(
+                "{}: line {}: subject \"{}\"",
+                manifest.path.display(),
                 s.line,
-                s.id,
-                s.image.display(),
-                s.image.display()
-            ))
-            .with_path(&manifest.path)
-            .into());
-        }
+                s.id
+            )
+        })?;
         masks.push(mask);
     }
     Ok(masks)
@@ -362,8 +363,7 @@ fn run_group(args: &Args, manifest_path: &Path) -> Result<()> {
     inputs.extend(manifest.subjects.iter().map(|s| s.image.as_path()));
     inputs.extend(args.landmarks.as_deref());
     inputs.extend(args.config.as_deref());
-    let extra: Vec<&Path> = args.mean_image.iter().map(|p| p.as_path()).collect();
-    let out = plan_outputs(args, &inputs, &extra)?;
+    let out = plan_outputs(args, &inputs)?;
     let mut opts = GroupOptions {
         template: template_options(args),
         reference,
@@ -404,9 +404,12 @@ fn run_group(args: &Args, manifest_path: &Path) -> Result<()> {
         Some(p) => Some(landmarks::read_landmarks(p, mesh)?),
         None => None,
     };
-    mesh_io::write_mesh(&args.output, mesh, &mesh_io::PointData::default())?;
-    if let Some(p) = &args.mean_image {
-        image_io::write_image(p, &result.mean_image)?;
+    let mut staging = out.plan.begin()?;
+    staging.write(&args.output, |p| {
+        mesh_io::write_mesh(p, mesh, &mesh_io::PointData::default())
+    })?;
+    if let Some(dst) = &args.mean_image {
+        staging.write(dst, |p| image_io::write_image(p, &result.mean_image))?;
     }
     let report = serde_json::json!({
         "manifest": manifest_path,
@@ -415,10 +418,11 @@ fn run_group(args: &Args, manifest_path: &Path) -> Result<()> {
         "group": result.report,
         "template": result.template.report,
     });
-    write_json(&out.report, &report)?;
+    staging.write(&out.report, |p| write_json(p, &report))?;
     if let (Some(lms), Some(dst)) = (&lms, &out.landmarks) {
-        landmarks::write_landmarks(dst, lms, mesh)?;
+        staging.write(dst, |p| landmarks::write_landmarks(p, lms, mesh))?;
     }
+    staging.commit()?;
     if !args.quiet {
         eprintln!(
             "wrote {} ({} vertices, {} faces, genus {}) from {} subjects (reference {}, {} \

@@ -94,7 +94,7 @@ pub struct BatchSpec {
 /// Receives the progress of a batch, from the worker threads.
 pub trait BatchObserver: Sync {
     /// Called once before any fit: `total` subjects of which `to_run` will be fitted (the
-    /// others are skipped as done).
+    /// others are done with the same inputs: their outputs are reused).
     fn planned(&self, _total: usize, _to_run: usize) {}
     /// Called once before any fit with each warning about the shared inputs (e.g. a template
     /// with slivers, [`crate::fit::flags::template_warnings`]).
@@ -290,13 +290,7 @@ fn fit_subject(
     input_hash: &str,
 ) -> Result<crate::fit::FitReport> {
     let mask = image_io::read_mask(&subject.image, label, &ReadLimits::default())?;
-    if !mask.data().iter().any(|&v| v > 0) {
-        return Err(Error::invalid_image(format!(
-            "the selection \"{label}\" selects no voxel (wrong label? `lapshape info {}` lists the labels present)",
-            subject.image.display()
-        ))
-        .with_path(&subject.image));
-    }
+    crate::image::label::require_selected(&mask, label, &subject.image)?;
     let result = fit(
         &shared.template,
         &mask,
@@ -364,11 +358,11 @@ fn run_subject(
             // The row from the report as written (and parsed back), so that this run, a
             // later skip and `summarize_dir` give bitwise the same numbers.
             let row =
-                SubjectSummary::from_dir(subject, &label, &dir, Status::Ok, spec.dice_threshold);
+                SubjectSummary::from_dir(subject, &label, &dir, false, spec.dice_threshold);
             return if row.qc.is_some() {
                 row
             } else {
-                SubjectSummary::fitted(subject, &label, Status::Ok, &report, spec.dice_threshold)
+                SubjectSummary::fitted(subject, &label, false, &report, spec.dice_threshold)
             };
         }
         Ok(Err(e)) => (e.kind().as_str().to_string(), e.to_string()),
@@ -417,6 +411,12 @@ pub fn run(spec: &BatchSpec, observer: &dyn BatchObserver) -> Result<BatchSummar
     for w in crate::fit::flags::template_warnings(&shared.template) {
         observer.warning(&format!("{}: {w}", spec.template.display()));
     }
+    if spec.out_dir.exists() && !spec.out_dir.is_dir() {
+        return Err(Error::invalid_input(
+            "the output must be a folder, but this path is a file",
+        )
+        .with_path(&spec.out_dir));
+    }
     std::fs::create_dir_all(&spec.out_dir).map_err(|e| Error::io(&spec.out_dir, e))?;
     check_outputs_are_not_inputs(spec)?;
     remove_stale_temporaries(&spec.out_dir);
@@ -450,7 +450,7 @@ pub fn run(spec: &BatchSpec, observer: &dyn BatchObserver) -> Result<BatchSummar
                         s,
                         &label,
                         &dir,
-                        Status::Skipped,
+                        true,
                         spec.dice_threshold,
                     ));
                 } else {

@@ -13,16 +13,15 @@ use crate::fit::flags::FLAG_NAMES;
 use crate::fit::{FitReport, QcFlags};
 use crate::image::label::LabelSelector;
 
-/// What happened to a subject in this run.
+/// Whether a subject has a fit. A subject whose outputs of an earlier run with the same inputs
+/// were kept is `Ok`, with [`SubjectSummary::reused`] set.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
-    /// Fitted in this run.
+    /// Fitted (in this run, or reused from an earlier one).
     Ok,
     /// Failed (see the error).
     Failed,
-    /// Outputs of an earlier run with the same inputs were kept.
-    Skipped,
 }
 
 impl Status {
@@ -31,7 +30,6 @@ impl Status {
         match self {
             Status::Ok => "ok",
             Status::Failed => "failed",
-            Status::Skipped => "skipped",
         }
     }
 }
@@ -76,15 +74,18 @@ pub struct SubjectQc {
 pub struct SubjectSummary {
     /// Subject id.
     pub id: String,
-    /// Status in this run.
+    /// Ok or failed.
     pub status: Status,
+    /// Whether the outputs are those of an earlier run with the same inputs, kept instead of
+    /// refitting (false for a subject fitted in this run and for a failed one).
+    pub reused: bool,
     /// The label selector used.
     pub label: String,
     /// The `group` column.
     pub group: String,
     /// The image as written in the manifest.
     pub image: String,
-    /// QC, for fitted (ok or skipped) subjects.
+    /// QC, for fitted (ok) subjects.
     pub qc: Option<SubjectQc>,
     /// QC flags (those of the report; `low_dice` re-evaluated when the batch has its own Dice
     /// threshold).
@@ -113,6 +114,7 @@ impl SubjectSummary {
         SubjectSummary {
             id: subject.id.clone(),
             status,
+            reused: false,
             label: label.as_arg(),
             group: subject.group.clone(),
             image: subject.image_field.clone(),
@@ -125,15 +127,17 @@ impl SubjectSummary {
     }
 
     /// A fitted subject's row from its report: its QC numbers and its flags; with
-    /// `dice_threshold`, `low_dice` is re-evaluated as Dice < threshold.
+    /// `dice_threshold`, `low_dice` is re-evaluated as Dice < threshold. `reused`: the outputs
+    /// are an earlier run's.
     pub fn fitted(
         subject: &Subject,
         label: &LabelSelector,
-        status: Status,
+        reused: bool,
         report: &FitReport,
         dice_threshold: Option<f64>,
     ) -> SubjectSummary {
-        let mut s = Self::base(subject, label, status);
+        let mut s = Self::base(subject, label, Status::Ok);
+        s.reused = reused;
         let q = &report.qc;
         s.qc = Some(SubjectQc {
             dice: q.dice,
@@ -168,14 +172,14 @@ impl SubjectSummary {
         s
     }
 
-    /// The row of a subject from what its folder holds (used for skipped subjects and by
-    /// [`summarize_dir`]): a readable `report.json` next to `fit.vtk` → fitted with `status`; else the
-    /// `error.json` of a failed run; else failed with kind `missing`.
+    /// The row of a subject from what its folder holds (used for reused subjects and by
+    /// [`summarize_dir`]): a readable `report.json` next to `fit.vtk` → ok, with `reused`; else
+    /// the `error.json` of a failed run; else failed with kind `missing`.
     pub fn from_dir(
         subject: &Subject,
         label: &LabelSelector,
         dir: &Path,
-        status: Status,
+        reused: bool,
         dice_threshold: Option<f64>,
     ) -> SubjectSummary {
         let report = std::fs::read_to_string(dir.join(REPORT_FILE))
@@ -183,7 +187,7 @@ impl SubjectSummary {
             .and_then(|t| serde_json::from_str::<FitReport>(&t).ok())
             .filter(|_| dir.join(MESH_FILE).is_file());
         if let Some(r) = report {
-            return Self::fitted(subject, label, status, &r, dice_threshold);
+            return Self::fitted(subject, label, reused, &r, dice_threshold);
         }
         let err = std::fs::read_to_string(dir.join(ERROR_FILE))
             .ok()
@@ -220,16 +224,18 @@ pub struct BatchSummary {
     pub flag_counts: BTreeMap<String, usize>,
     /// Covariate column names, in manifest order.
     pub covariate_names: Vec<String>,
-    /// Subjects ok / failed / skipped in this run.
+    /// Subjects `ok` and `failed`, and `reused`: the ok ones whose outputs of an earlier run
+    /// were kept.
     pub counts: BTreeMap<String, usize>,
     /// One row per subject.
     pub subjects: Vec<SubjectSummary>,
 }
 
 /// Header of `summary.csv` before the flag columns.
-pub const CSV_COLUMNS: [&str; 20] = [
+pub const CSV_COLUMNS: [&str; 21] = [
     "id",
     "status",
+    "reused",
     "label",
     "group",
     "image",
@@ -277,12 +283,15 @@ impl BatchSummary {
                 *flag_counts.entry(n.clone()).or_default() += 1;
             }
         }
-        let mut counts: BTreeMap<String, usize> = ["ok", "failed", "skipped"]
+        let mut counts: BTreeMap<String, usize> = ["ok", "failed", "reused"]
             .iter()
             .map(|s| (s.to_string(), 0))
             .collect();
         for s in &subjects {
             *counts.entry(s.status.as_str().to_string()).or_default() += 1;
+            if s.reused {
+                *counts.entry("reused".to_string()).or_default() += 1;
+            }
         }
         BatchSummary {
             lapshape_version: env!("CARGO_PKG_VERSION").to_string(),
@@ -301,6 +310,11 @@ impl BatchSummary {
         self.subjects.iter().filter(|s| s.status == status).count()
     }
 
+    /// Number of subjects whose outputs of an earlier run were kept.
+    pub fn reused(&self) -> usize {
+        self.subjects.iter().filter(|s| s.reused).count()
+    }
+
     /// The CSV text: [`csv_header`] then the covariates; numbers with full precision, empty
     /// fields where a value does not apply, booleans as `true`/`false`.
     pub fn to_csv(&self) -> Result<String> {
@@ -317,6 +331,7 @@ impl BatchSummary {
             let mut row = vec![
                 s.id.clone(),
                 s.status.as_str().to_string(),
+                s.reused.to_string(),
                 s.label.clone(),
                 s.group.clone(),
                 s.image.clone(),
@@ -372,7 +387,7 @@ impl BatchSummary {
 
 /// Summarise an output folder for a manifest without fitting anything (`lapshape batch
 /// --summary-only`, the last step of the Snakemake workflow): every subject's row is built by
-/// [`SubjectSummary::from_dir`] with status ok.
+/// [`SubjectSummary::from_dir`], none marked reused.
 pub fn summarize_dir(
     manifest: &Manifest,
     template: &Path,
@@ -385,7 +400,7 @@ pub fn summarize_dir(
         .iter()
         .map(|s| {
             let label = s.label.unwrap_or(*default_label);
-            SubjectSummary::from_dir(s, &label, &out_dir.join(&s.id), Status::Ok, dice_threshold)
+            SubjectSummary::from_dir(s, &label, &out_dir.join(&s.id), false, dice_threshold)
         })
         .collect();
     BatchSummary::new(manifest, template, dice_threshold, rows)

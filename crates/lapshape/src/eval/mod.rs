@@ -71,12 +71,22 @@ fn same_connectivity(mesh: &Mesh, other: &Mesh, what: &str) -> Result<()> {
         )));
     }
     if mesh.faces() != other.faces() {
-        return Err(Error::invalid_input(format!(
-            "the mesh and the {what} have different faces ({} vs {}); evaluation against a \
-             {what} needs the same connectivity",
-            mesh.n_faces(),
-            other.n_faces()
-        )));
+        return Err(Error::invalid_input(if mesh.n_faces() == other.n_faces() {
+            format!(
+                "the mesh has as many faces as the {what} ({}) but a different connectivity: it \
+                 does not keep the {what}'s vertex order (e.g. after a round trip through STL, \
+                 which stores no shared vertices); evaluate the mesh as `lapshape fit` wrote it, \
+                 in .vtk, .ply, .obj or .off",
+                mesh.n_faces()
+            )
+        } else {
+            format!(
+                "the mesh has {} faces but the {what} {}; evaluation against a {what} needs \
+                 the same connectivity (a fit result of that template)",
+                mesh.n_faces(),
+                other.n_faces()
+            )
+        }));
     }
     Ok(())
 }

@@ -6,6 +6,7 @@
 
 use std::collections::BTreeMap;
 use std::fmt;
+use std::path::Path;
 use std::str::FromStr;
 
 use glam::{DMat3, DVec3};
@@ -123,6 +124,34 @@ pub fn select_checked(vol: &Volume<f32>, sel: &LabelSelector) -> Result<Volume<u
         t.require_binary()?;
     }
     Ok(select(vol, sel))
+}
+
+/// Refuse a mask in which `sel` picked no voxel of `image` ([`empty_selection`]).
+pub fn require_selected(mask: &Volume<u8>, sel: &LabelSelector, image: &Path) -> Result<()> {
+    if mask.data().iter().any(|&v| v != 0) {
+        Ok(())
+    } else {
+        Err(empty_selection(sel, Some(image)))
+    }
+}
+
+/// The error for a selection that picks no voxel: [`ErrorKind::InvalidImage`] about `image`,
+/// naming the selection as `--label` takes it and how to list the labels present. The one
+/// message for an empty selection, whichever command (fit, eval, template, batch) read the
+/// image.
+///
+/// [`ErrorKind::InvalidImage`]: crate::ErrorKind::InvalidImage
+pub fn empty_selection(sel: &LabelSelector, image: Option<&Path>) -> Error {
+    let e = Error::invalid_image(format!(
+        "the label selection `{}` selects no voxel of this image; list the labels present with \
+         `lapshape info {}`",
+        sel.as_arg(),
+        image.map_or_else(|| "IMAGE".to_string(), |p| p.display().to_string())
+    ));
+    match image {
+        Some(p) => e.with_path(p),
+        None => e,
+    }
 }
 
 /// Most distinct non-zero values [`ValueTally`] keeps counts of.
@@ -310,11 +339,7 @@ pub fn mask_moments(mask: &Volume<u8>) -> Option<MaskMoments> {
 /// [`mask_moments`] of a mask made with `sel`, with an [`crate::ErrorKind::InvalidImage`] error
 /// naming the selector when the mask is empty.
 pub fn selected_moments(mask: &Volume<u8>, sel: &LabelSelector) -> Result<MaskMoments> {
-    mask_moments(mask).ok_or_else(|| {
-        Error::invalid_image(format!(
-            "{sel} is absent/empty: no voxel of the image is selected; check the label value (see the image's label list)"
-        ))
-    })
+    mask_moments(mask).ok_or_else(|| empty_selection(sel, None))
 }
 
 #[cfg(test)]

@@ -288,9 +288,7 @@ pub fn build_template(
 ) -> Result<TemplateResult> {
     let mask = select_checked(volume, selector)?;
     if !mask.data().iter().any(|&v| v != 0) {
-        return Err(Error::invalid_image(format!(
-            "{selector} is absent/empty: no voxel of the image is selected; check the label value"
-        )));
+        return Err(crate::image::label::empty_selection(selector, None));
     }
     build_template_from_mask(&mask, opts)
 }
