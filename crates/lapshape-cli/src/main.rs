@@ -6,6 +6,8 @@
 
 mod cmd;
 mod exit;
+#[cfg(test)]
+mod message_tests;
 mod outputs;
 mod progress;
 mod ranges;

@@ -105,10 +105,10 @@ impl OutputPlan {
             return Err(Error::invalid_input(problem).with_path(path));
         }
         if path.is_dir() {
-            return Err(Error::invalid_input(
-                "the output is an existing folder; give a file name",
-            )
-            .with_path(path));
+            return Err(
+                Error::invalid_input("the output is an existing folder; give a file name")
+                    .with_path(path),
+            );
         }
         let canon = resolved(path);
         if self.inputs.contains(&canon) {
@@ -119,7 +119,9 @@ impl OutputPlan {
             .with_path(path));
         }
         if self.files.iter().any(|(_, c)| *c == canon) {
-            return Err(Error::invalid_input("the same path is given for two outputs").with_path(path));
+            return Err(
+                Error::invalid_input("the same path is given for two outputs").with_path(path),
+            );
         }
         if !self.force && std::fs::symlink_metadata(path).is_ok() {
             return Err(Error::new(
@@ -356,14 +358,16 @@ mod tests {
         plan.file(&b, Kind::Csv).unwrap();
         {
             let mut s = plan.begin().unwrap();
-            s.write(&a, |p| {
-                std::fs::write(p, "{}").map_err(|e| Error::io(p, e))
-            })
-            .unwrap();
+            s.write(&a, |p| std::fs::write(p, "{}").map_err(|e| Error::io(p, e)))
+                .unwrap();
             let e = s
                 .write(&b, |p| Err::<(), _>(Error::format("boom").with_path(p)))
                 .unwrap_err();
-            assert_eq!(e.path(), Some(b.as_path()), "the error names the final path");
+            assert_eq!(
+                e.path(),
+                Some(b.as_path()),
+                "the error names the final path"
+            );
         }
         let left: Vec<_> = std::fs::read_dir(d.path()).unwrap().collect();
         assert!(left.is_empty(), "left behind: {left:?}");
@@ -409,13 +413,19 @@ mod tests {
         );
         assert_eq!(kind(plan.file(&input, Kind::Mesh)), ErrorKind::OutputExists);
         let dotted = d.path().join(".").join("in.vtk");
-        assert_eq!(kind(plan.file(&dotted, Kind::Mesh)), ErrorKind::OutputExists);
+        assert_eq!(
+            kind(plan.file(&dotted, Kind::Mesh)),
+            ErrorKind::OutputExists
+        );
         plan.file(&d.path().join("r.json"), Kind::Json).unwrap();
         assert_eq!(
             kind(plan.file(&d.path().join("./r.json"), Kind::Json)),
             ErrorKind::InvalidInput
         );
-        assert_eq!(kind(plan.folder(&input.join("sub"))), ErrorKind::InvalidInput);
+        assert_eq!(
+            kind(plan.folder(&input.join("sub"))),
+            ErrorKind::InvalidInput
+        );
         assert_eq!(kind(plan.folder(&input)), ErrorKind::InvalidInput);
     }
 }

@@ -95,7 +95,10 @@ fn jobs_independent_resumable_and_input_sensitive() {
     // The kept subject is ok (a filter on status finds it) and marked reused.
     assert_eq!(statuses(&s), [Status::Ok; 3]);
     assert_eq!(reused(&s), [true, false, false]);
-    assert_eq!((s.counts["ok"], s.counts["reused"], s.counts["failed"]), (3, 1, 0));
+    assert_eq!(
+        (s.counts["ok"], s.counts["reused"], s.counts["failed"]),
+        (3, 1, 0)
+    );
     assert!(!d2.join(".fit.vtk.99999.tmp").exists());
     for id in ids {
         assert_eq!(
@@ -104,7 +107,10 @@ fn jobs_independent_resumable_and_input_sensitive() {
             "{id} after resume"
         );
     }
-    assert_eq!(s.subjects[0].qc, s1.subjects[0].qc, "a reused subject keeps its QC");
+    assert_eq!(
+        s.subjects[0].qc, s1.subjects[0].qc,
+        "a reused subject keeps its QC"
+    );
 
     // A changed configuration reruns everything; so does force.
     let mut sp = spec(&cohort.manifest, &cohort.template, &out1, 2);
@@ -207,10 +213,7 @@ fn landmarks_are_written_and_hashed_and_bad_shared_inputs_abort() {
         landmarks_match_mesh(&out, "sub-01"),
         [("tip".to_string(), 6)]
     );
-    assert_eq!(
-        reused(&batch::run(&sp, &NoBatchObserver).unwrap()),
-        [true]
-    );
+    assert_eq!(reused(&batch::run(&sp, &NoBatchObserver).unwrap()), [true]);
     // Without landmarks the subject reruns and the earlier landmarks.csv is gone (a stale
     // file would disagree with the next mesh as soon as anything else changes).
     sp.landmarks = None;

@@ -91,7 +91,12 @@ pub fn stage_folder(output: &Path) -> Result<(Staging, PathBuf)> {
 
 /// Run the paper experiment, writing into `work` (a staging folder of `output`), and return
 /// the Table 2 Markdown followed by Fig. 4's (also used by `demo`).
-pub fn run_paper_in(mesh: &lapshape::Mesh, spacing: f64, work: &Path, output: &Path) -> Result<String> {
+pub fn run_paper_in(
+    mesh: &lapshape::Mesh,
+    spacing: f64,
+    work: &Path,
+    output: &Path,
+) -> Result<String> {
     let mut progress = say;
     let results = paper::run_paper(mesh, spacing, work, &mut progress)?;
     let mut text = std::fs::read_to_string(work.join("table2.md"))

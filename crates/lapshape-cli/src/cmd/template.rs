@@ -14,8 +14,8 @@ use lapshape::image::label::{require_selected, select_checked, LabelSelector};
 use lapshape::io::{image as image_io, landmarks, mesh as mesh_io};
 use lapshape::template as tpl;
 use lapshape::template::{
-    build_template_from_mask, group_template_with, GroupObserver, GroupOptions, ReferenceChoice, RefineRound,
-    SubjectAlignment, TemplateOptions, TemplateResult,
+    build_template_from_mask, group_template_with, GroupObserver, GroupOptions, ReferenceChoice,
+    RefineRound, SubjectAlignment, TemplateOptions, TemplateResult,
 };
 use lapshape::{Error, Volume};
 

@@ -357,8 +357,7 @@ fn run_subject(
         Ok(Ok(report)) => {
             // The row from the report as written (and parsed back), so that this run, a
             // later skip and `summarize_dir` give bitwise the same numbers.
-            let row =
-                SubjectSummary::from_dir(subject, &label, &dir, false, spec.dice_threshold);
+            let row = SubjectSummary::from_dir(subject, &label, &dir, false, spec.dice_threshold);
             return if row.qc.is_some() {
                 row
             } else {
@@ -412,10 +411,10 @@ pub fn run(spec: &BatchSpec, observer: &dyn BatchObserver) -> Result<BatchSummar
         observer.warning(&format!("{}: {w}", spec.template.display()));
     }
     if spec.out_dir.exists() && !spec.out_dir.is_dir() {
-        return Err(Error::invalid_input(
-            "the output must be a folder, but this path is a file",
-        )
-        .with_path(&spec.out_dir));
+        return Err(
+            Error::invalid_input("the output must be a folder, but this path is a file")
+                .with_path(&spec.out_dir),
+        );
     }
     std::fs::create_dir_all(&spec.out_dir).map_err(|e| Error::io(&spec.out_dir, e))?;
     check_outputs_are_not_inputs(spec)?;

@@ -408,7 +408,22 @@ mod tests {
         let empty = Volume::new([2, 2, 2], vec![0u8; 8], DMat4::IDENTITY).unwrap();
         let e = selected_moments(&empty, &LabelSelector::Label(7.0)).unwrap_err();
         assert_eq!(e.kind(), crate::ErrorKind::InvalidImage);
-        assert!(e.message().contains("label 7"));
+        assert_eq!(
+            e.message(),
+            "the label selection `7` selects no voxel of this image; list the labels present \
+             with `lapshape info IMAGE`"
+        );
+        let img = Path::new("a/seg.nii.gz");
+        let e = require_selected(&empty, &LabelSelector::Threshold(0.5), img).unwrap_err();
+        assert_eq!(e.kind(), crate::ErrorKind::InvalidImage);
+        assert_eq!(e.path(), Some(img));
+        assert_eq!(
+            e.message(),
+            "the label selection `>=0.5` selects no voxel of this image; list the labels present \
+             with `lapshape info a/seg.nii.gz`"
+        );
+        let full = Volume::new([1, 1, 1], vec![1u8], DMat4::IDENTITY).unwrap();
+        require_selected(&full, &LabelSelector::Binary, img).unwrap();
     }
 
     #[test]

@@ -332,7 +332,7 @@ fn check_smoothing_memory(mask: &Volume<u8>, pad: [usize; 3], sigma: f64) -> Res
     check_allocation(
         voxels * 4.0 * 3.0,
         &format!("smoothing with σ = {sigma} mm (the mask padded by 3σ: {pad:?} voxels a side)"),
-        "use a smaller --smooth (smoothing_sigma_mm, max_sigma_mm)",
+        "use a smaller --smooth",
     )
 }
 
@@ -374,11 +374,13 @@ pub fn template_from_field(field: &Volume<f32>, opts: &TemplateOptions) -> Resul
                 .map(|(s, g)| format!("σ {s} mm → genus {g}"))
                 .collect();
             return Err(Error::invalid_mesh(format!(
-                "no smoothing up to max_sigma_mm = {max_sigma} mm gives the expected genus {} \
-                 ({}): the label has handles or holes the template should not have; clean the \
-                 segmentation or raise max_sigma_mm",
+                "no smoothing up to σ = {max_sigma} mm gives the expected genus {} ({}): the \
+                 label has handles or holes the template should not have; clean the \
+                 segmentation, or start from a --smooth above {max_sigma} mm (σ is raised from \
+                 --smooth up to the larger of --smooth and {} mm)",
                 opts.expected_genus.unwrap_or(0),
-                list.join(", ")
+                list.join(", "),
+                opts.max_sigma_mm
             )));
         }
         sigma += SIGMA_STEP_MM;
