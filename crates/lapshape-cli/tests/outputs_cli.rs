@@ -292,6 +292,22 @@ fn bad_outputs_are_refused_before_any_work_and_leave_nothing() {
         folder,
     );
     assert_eq!(std::fs::read_to_string(&existing).unwrap(), "keep");
+
+    // An experiment that fails after creating its output folder removes it again: no half
+    // folder is left to look like a result.
+    let fresh = dir.join("fresh/paper");
+    let before = tree(dir);
+    let o = lapshape(&[
+        "experiment",
+        "paper",
+        "--template",
+        s(&gone),
+        "-o",
+        s(&fresh),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains(s(&gone)), "{}", stderr(&o));
+    assert_eq!(tree(dir), before);
 }
 
 #[test]

@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use lapshape::batch::Manifest;
 use lapshape::image::label::{require_selected, select_checked, LabelSelector};
-use lapshape::io::{image as image_io, landmarks, mesh as mesh_io};
+use lapshape::io::{image as image_io, landmarks, mesh as mesh_io, MeshFormat};
 use lapshape::template as tpl;
 use lapshape::template::{
     build_template_from_mask, group_template_with, GroupObserver, GroupOptions, ReferenceChoice,
@@ -147,6 +147,20 @@ fn plan_outputs(args: &Args, inputs: &[&Path]) -> Result<Outputs> {
     })
 }
 
+/// Warn that landmark indices written next to an STL template refer to a vertex order the STL
+/// file does not keep.
+fn warn_stl_landmarks(out: &Path, landmarks: &Path) {
+    if matches!(MeshFormat::from_path(out), Ok(MeshFormat::Stl)) {
+        eprintln!(
+            "lapshape: warning: {}: STL stores no shared vertices, so the vertex indices in {} \
+             do not match the template read back from it; write .vtk, .ply, .obj or .off to keep \
+             the vertex order",
+            out.display(),
+            landmarks.display()
+        );
+    }
+}
+
 /// Above this many requested vertices the remeshing takes long enough to be announced.
 const LONG_REMESH_VERTICES: usize = 20_000;
 
@@ -221,6 +235,7 @@ fn run_single(args: &Args) -> Result<()> {
     })?;
     staging.write(&out.report, |p| write_json(p, &report))?;
     if let (Some(lms), Some(dst)) = (&lms, &out.landmarks) {
+        warn_stl_landmarks(&args.output, dst);
         staging.write(dst, |p| landmarks::write_landmarks(p, lms, &result.mesh))?;
     }
     staging.commit()?;
@@ -420,6 +435,7 @@ fn run_group(args: &Args, manifest_path: &Path) -> Result<()> {
     });
     staging.write(&out.report, |p| write_json(p, &report))?;
     if let (Some(lms), Some(dst)) = (&lms, &out.landmarks) {
+        warn_stl_landmarks(&args.output, dst);
         staging.write(dst, |p| landmarks::write_landmarks(p, lms, mesh))?;
     }
     staging.commit()?;
