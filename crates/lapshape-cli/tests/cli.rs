@@ -347,3 +347,46 @@ fn template_from_a_verse_label_is_a_closed_genus_one_surface() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(!out2.exists());
 }
+
+/// `synth` warns before it builds a large label image (over 128 M voxels), naming its size and
+/// the fix, and its closing line states the image's dimensions and voxel count rather than only
+/// the voxels inside the object.
+#[test]
+fn synth_warns_about_a_large_image_and_states_its_size() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("s.vtk");
+    let m = lapshape::fixtures::icosphere(3, 20.0, lapshape::glam::DVec3::ZERO);
+    lapshape::io::mesh::write_mesh(&mesh, &m, &Default::default()).unwrap();
+    // 40 mm + 2 × (3 voxels + 1 mm) margins: 532³ = 150.6 M voxels at 0.08 mm; 49³ at 1 mm.
+    for (spacing, n, warned) in [("0.08", 532usize, true), ("1", 49, false)] {
+        let out = dir.path().join(format!("t{spacing}"));
+        let o = lapshape(&[
+            "synth",
+            "--mesh",
+            mesh.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--spacing",
+            spacing,
+        ]);
+        let err = stderr(&o);
+        assert!(o.status.success(), "{err}");
+        assert_eq!(err.contains("warning"), warned, "{err}");
+        if warned {
+            assert!(
+                err.contains("532×532×532 label image (151 M voxels"),
+                "{err}"
+            );
+            assert!(err.contains("a coarser --spacing"), "{err}");
+        }
+        let dims = lapshape::io::image::read_image(&out.join("label.nii.gz"))
+            .unwrap()
+            .volume
+            .dims();
+        assert_eq!(dims, [n, n, n]);
+        assert!(
+            err.contains(&format!("(image {n}×{n}×{n} = {} voxels", n * n * n)),
+            "{err}"
+        );
+    }
+}

@@ -11,7 +11,7 @@ use lapshape::synth::{
 };
 
 use crate::cmd::fit::{read_template, write_json};
-use crate::outputs::{check_output, create_dir};
+use crate::outputs::{Kind, OutputPlan};
 
 /// Arguments of `lapshape synth`.
 #[derive(Debug, clap::Args)]
@@ -119,6 +119,10 @@ fn parse_warp(s: &str) -> Result<(f64, u64)> {
     Ok((a, seed))
 }
 
+/// Above this many voxels `synth` warns that the label image is large (128 M voxels: a femur at
+/// the default 0.2 mm has 648 M).
+const LARGE_IMAGE_VOXELS: usize = 1 << 27;
+
 /// Run `lapshape synth`.
 pub fn run(args: Args) -> Result<()> {
     let spec = SynthSpec {
@@ -130,22 +134,48 @@ pub fn run(args: Args) -> Result<()> {
     let label = args.out.join("label.nii.gz");
     let truth = args.out.join("truth.vtk");
     let transform = args.out.join("transform.json");
-    for o in [&label, &truth, &transform] {
-        check_output(o, &[&args.mesh], args.force)?;
-    }
+    let mut plan = OutputPlan::new(&[&args.mesh], args.force);
+    plan.folder(&args.out)?;
+    plan.file(&label, Kind::Image)?;
+    plan.file(&truth, Kind::Mesh)?;
+    plan.file(&transform, Kind::Json)?;
     let mesh = read_template(&args.mesh)?;
+    let grid = synth::target_grid(&mesh, &spec)
+        .map_err(|e| e.with_path(&args.mesh))
+        .with_context(|| format!("--spacing {}", args.spacing))?;
+    let voxels: usize = grid.dims.iter().product();
+    if voxels > LARGE_IMAGE_VOXELS {
+        eprintln!(
+            "lapshape: warning: --spacing {} mm makes a {}×{}×{} label image ({:.0} M voxels, \
+             {:.1} GiB in memory); fits on it are slow and memory-hungry: a coarser --spacing \
+             (the voxel count falls with its cube) is usually enough",
+            args.spacing,
+            grid.dims[0],
+            grid.dims[1],
+            grid.dims[2],
+            voxels as f64 / 1e6,
+            voxels as f64 / (1u64 << 30) as f64
+        );
+    }
     let s = synth::synthesize(&mesh, &spec)
         .map_err(|e| e.with_path(&args.mesh))
         .with_context(|| format!("--spacing {}", args.spacing))?;
-    create_dir(&args.out)?;
-    image_io::write_image(&label, &s.mask)?;
-    mesh_io::write_mesh(&truth, &s.truth, &mesh_io::PointData::default())?;
-    write_json(&transform, &serde_json::to_value(&s.transform)?)?;
+    let mut staging = plan.begin()?;
+    staging.write(&label, |p| image_io::write_image(p, &s.mask))?;
+    staging.write(&truth, |p| {
+        mesh_io::write_mesh(p, &s.truth, &mesh_io::PointData::default())
+    })?;
+    let transform_json = serde_json::to_value(&s.transform)?;
+    staging.write(&transform, |p| write_json(p, &transform_json))?;
+    staging.commit()?;
+    let [nx, ny, nz] = s.mask.dims();
     eprintln!(
-        "wrote {}, {}, {} ({} voxels)",
+        "wrote {}, {}, {} (image {nx}×{ny}×{nz} = {} voxels at {} mm, {} inside the object)",
         label.display(),
         truth.display(),
         transform.display(),
+        nx * ny * nz,
+        args.spacing,
         s.mask.data().iter().filter(|&&v| v > 0).count()
     );
     Ok(())

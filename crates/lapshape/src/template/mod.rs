@@ -316,9 +316,7 @@ pub fn build_template_with(
 ) -> Result<TemplateResult> {
     let mask = select_checked(volume, selector)?;
     if !mask.data().iter().any(|&v| v != 0) {
-        return Err(Error::invalid_image(format!(
-            "{selector} is absent/empty: no voxel of the image is selected; check the label value"
-        )));
+        return Err(crate::image::label::empty_selection(selector, None));
     }
     build_template_from_mask_with(&mask, opts, observer)
 }
@@ -371,7 +369,7 @@ fn check_smoothing_memory(mask: &Volume<u8>, pad: [usize; 3], sigma: f64) -> Res
     check_allocation(
         voxels * 4.0 * 3.0,
         &format!("smoothing with σ = {sigma} mm (the mask padded by 3σ: {pad:?} voxels a side)"),
-        "use a smaller --smooth (smoothing_sigma_mm, max_sigma_mm)",
+        "use a smaller --smooth",
     )
 }
 
@@ -423,11 +421,13 @@ pub fn template_from_field_with(
                 .map(|(s, g)| format!("σ {s} mm → genus {g}"))
                 .collect();
             return Err(Error::invalid_mesh(format!(
-                "no smoothing up to max_sigma_mm = {max_sigma} mm gives the expected genus {} \
-                 ({}): the label has handles or holes the template should not have; clean the \
-                 segmentation or raise max_sigma_mm",
+                "no smoothing up to σ = {max_sigma} mm gives the expected genus {} ({}): the \
+                 label has handles or holes the template should not have; clean the \
+                 segmentation, or start from a --smooth above {max_sigma} mm (σ is raised from \
+                 --smooth up to the larger of --smooth and {} mm)",
                 opts.expected_genus.unwrap_or(0),
-                list.join(", ")
+                list.join(", "),
+                opts.max_sigma_mm
             )));
         }
         sigma += SIGMA_STEP_MM;
