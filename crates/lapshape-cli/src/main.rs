@@ -6,6 +6,7 @@
 
 mod cmd;
 mod exit;
+mod inputs;
 #[cfg(test)]
 mod message_tests;
 mod outputs;

@@ -342,6 +342,16 @@ fn resolved(p: &Path) -> PathBuf {
     }
 }
 
+/// `OUT` with its extension(s) replaced by `suffix`.
+pub fn sibling(out: &Path, suffix: &str) -> PathBuf {
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let stem = name.split('.').next().unwrap_or("fit").to_string();
+    out.with_file_name(format!("{stem}{suffix}"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,8 +13,8 @@ use lapshape::batch::{
     self, BatchObserver, BatchSpec, BatchSummary, Manifest, Status, SubjectSummary,
 };
 
-use crate::cmd::fit::{parse_selector, read_config};
 use crate::exit;
+use crate::inputs::{parse_selector, read_config};
 
 /// Arguments of `lapshape batch`.
 #[derive(Debug, clap::Args)]

@@ -4,8 +4,9 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use lapshape::eval;
+use lapshape::io::write_json;
 
-use crate::cmd::fit::{parse_selector, read_target, read_template, write_json};
+use crate::inputs::{parse_selector, read_target, read_template};
 use crate::outputs::{Kind, OutputPlan};
 
 /// Arguments of `lapshape eval`.

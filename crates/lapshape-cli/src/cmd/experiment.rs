@@ -7,7 +7,7 @@ use lapshape::experiment::{paper, rigidity, snowman};
 use lapshape::fixtures::phantom;
 use lapshape::synth::SPACING_RANGE;
 
-use crate::cmd::fit::read_template;
+use crate::inputs::read_template;
 use crate::outputs::{OutputPlan, Staging};
 
 /// Arguments of `lapshape experiment`.

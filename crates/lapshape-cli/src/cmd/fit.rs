@@ -5,12 +5,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use lapshape::fit::{self, FitConfig, FitObserver, FitResult, IterationRecord};
+use lapshape::fit::{self, FitObserver, FitResult, IterationRecord};
 use lapshape::image::label::LabelSelector;
-use lapshape::io::{self, image as image_io, landmarks, mesh as mesh_io, MeshFormat};
-use lapshape::{Error, ErrorKind, Mesh, Volume};
+use lapshape::io::{landmarks, mesh as mesh_io, write_json, MeshFormat};
 
-use crate::outputs::{Kind, OutputPlan};
+use crate::inputs::{parse_selector, read_config, read_target, read_template};
+use crate::outputs::{sibling, Kind, OutputPlan};
 
 /// Arguments of `lapshape fit`.
 #[derive(Debug, clap::Args)]
@@ -51,48 +51,6 @@ pub struct Args {
     /// No progress bar and no summary line.
     #[arg(long, short)]
     pub quiet: bool,
-}
-
-/// Read a fit configuration file.
-pub fn read_config(path: Option<&Path>) -> Result<FitConfig> {
-    match path {
-        None => Ok(FitConfig::default()),
-        Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
-            Ok(FitConfig::from_toml_str(&text).map_err(|e| e.with_path(p))?)
-        }
-    }
-}
-
-/// Parse a `--label` argument.
-pub fn parse_selector(text: &str) -> Result<LabelSelector> {
-    text.parse::<LabelSelector>().context("invalid --label")
-}
-
-/// Read the target mask, with a clear error when the selection is empty.
-pub fn read_target(path: &Path, selector: &LabelSelector) -> Result<Volume<u8>> {
-    let mask = image_io::read_mask(path, selector, &io::ReadLimits::default())?;
-    lapshape::image::label::require_selected(&mask, selector, path)?;
-    Ok(mask)
-}
-
-/// Read a template mesh, printing reader warnings.
-pub fn read_template(path: &Path) -> Result<Mesh> {
-    let file = mesh_io::read_mesh_with(path, &io::ReadLimits::default())?;
-    for w in &file.warnings {
-        eprintln!("lapshape: warning: {}: {w}", path.display());
-    }
-    Ok(file.mesh)
-}
-
-/// `OUT` with its extension(s) replaced by `suffix`.
-pub fn sibling(out: &Path, suffix: &str) -> PathBuf {
-    let name = out
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let stem = name.split('.').next().unwrap_or("fit").to_string();
-    out.with_file_name(format!("{stem}{suffix}"))
 }
 
 /// A progress bar over the α stages of the progressive scheme.
@@ -138,7 +96,7 @@ impl FitObserver for Progress {
 /// same bytes): displacement from the placed template and the last constraint state (0
 /// constrained, 1 dropped by the guard, 2 no boundary, 3 dropped by the fold check).
 pub fn point_data(result: &FitResult) -> mesh_io::PointData {
-    lapshape::batch::outputs::point_data(result)
+    lapshape::fit::outputs::point_data(result)
 }
 
 /// The report JSON with the inputs recorded (shared with `lapshape batch`).
@@ -148,20 +106,9 @@ pub fn report_json(
     image: &Path,
     label: &LabelSelector,
 ) -> Result<serde_json::Value> {
-    Ok(lapshape::batch::outputs::report_json(
+    Ok(lapshape::fit::outputs::report_json(
         result, template, image, label,
     )?)
-}
-
-/// Write JSON atomically.
-pub fn write_json(path: &Path, value: &serde_json::Value) -> lapshape::Result<()> {
-    let text = serde_json::to_string_pretty(value)
-        .map_err(|e| Error::new(ErrorKind::Format, e.to_string()))?;
-    io::write_atomic(path, |w| {
-        w.write_all(text.as_bytes())
-            .and_then(|_| w.write_all(b"\n"))
-            .map_err(|e| Error::new(ErrorKind::Io, e.to_string()))
-    })
 }
 
 /// Warn (once) that a mesh in correspondence with its template loses its vertex order when

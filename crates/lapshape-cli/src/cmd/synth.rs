@@ -5,12 +5,12 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use lapshape::glam::DVec3;
-use lapshape::io::{image as image_io, mesh as mesh_io};
+use lapshape::io::{image as image_io, mesh as mesh_io, write_json};
 use lapshape::synth::{
     self, SynthSpec, ROTATE_RANGE, SCALE_RANGE, SPACING_RANGE, WARP_AMPLITUDE_RANGE,
 };
 
-use crate::cmd::fit::{read_template, write_json};
+use crate::inputs::read_template;
 use crate::outputs::{Kind, OutputPlan};
 
 /// Arguments of `lapshape synth`.

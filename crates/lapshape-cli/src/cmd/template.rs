@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use lapshape::batch::Manifest;
 use lapshape::fit::flags::{self, QcThresholds};
 use lapshape::image::label::{require_selected, select_checked, LabelSelector};
-use lapshape::io::{image as image_io, landmarks, mesh as mesh_io, MeshFormat};
+use lapshape::io::{image as image_io, landmarks, mesh as mesh_io, write_json, MeshFormat};
 use lapshape::template as tpl;
 use lapshape::template::{
     build_template_from_mask_with, group_template_with, GroupObserver, GroupOptions,
@@ -21,8 +21,8 @@ use lapshape::template::{
 };
 use lapshape::{Error, Volume};
 
-use crate::cmd::fit::{parse_selector, read_config, sibling, write_json};
-use crate::outputs::{Kind, OutputPlan};
+use crate::inputs::{parse_selector, read_config};
+use crate::outputs::{sibling, Kind, OutputPlan};
 
 /// Arguments of `lapshape template`.
 #[derive(Debug, clap::Args)]

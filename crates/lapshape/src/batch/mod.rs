@@ -8,8 +8,8 @@
 //! - [`run`]: the runner.
 //!
 //! # Output layout
-//! `OUT/<id>/fit.vtk` (the fitted mesh with point data, see [`outputs::point_data`]),
-//! `OUT/<id>/report.json` (the fit report, [`outputs::report_json`]), `OUT/<id>/landmarks.csv`
+//! `OUT/<id>/fit.vtk` (the fitted mesh with point data, see [`crate::fit::outputs::point_data`]),
+//! `OUT/<id>/report.json` (the fit report, [`crate::fit::outputs::report_json`]), `OUT/<id>/landmarks.csv`
 //! (when landmarks are given), `OUT/<id>/done.json` (written last) or `OUT/<id>/error.json` (a
 //! failed subject), and `OUT/summary.csv`, `OUT/summary.json`. Every file is written atomically
 //! ([`crate::io::write_atomic`]): a process killed at any moment leaves either the old file or
@@ -25,7 +25,6 @@
 
 pub mod hash;
 pub mod manifest;
-pub mod outputs;
 pub mod summary;
 pub mod synthetic;
 
@@ -35,6 +34,7 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use crate::error::{Error, ErrorKind, Result};
+use crate::fit::outputs as fit_outputs;
 use crate::fit::{fit, FitConfig, NoObserver};
 use crate::image::label::LabelSelector;
 use crate::io::landmarks::{self, Landmark};
@@ -308,11 +308,15 @@ fn fit_subject(
         Error::new(e.kind(), msg)
     })?;
     let mesh_path = dir.join(MESH_FILE);
-    mesh_io::write_mesh(&mesh_path, &result.fitted, &outputs::point_data(&result))?;
+    mesh_io::write_mesh(
+        &mesh_path,
+        &result.fitted,
+        &fit_outputs::point_data(&result),
+    )?;
     let report_path = dir.join(REPORT_FILE);
-    outputs::write_json(
+    crate::io::write_json(
         &report_path,
-        &outputs::report_json(&result, &spec.template, &subject.image, label)?,
+        &fit_outputs::report_json(&result, &spec.template, &subject.image, label)?,
     )?;
     let mut written = vec![MESH_FILE, REPORT_FILE];
     if let Some(lms) = &shared.landmarks {
@@ -390,7 +394,7 @@ fn record_failure(
     if std::fs::create_dir_all(dir).is_ok() {
         let _ = remove_if_exists(&dir.join(DONE_FILE));
         let _ = remove_outputs(dir);
-        let _ = outputs::write_json(&dir.join(ERROR_FILE), &rec);
+        let _ = crate::io::write_json(&dir.join(ERROR_FILE), &rec);
     }
     SubjectSummary::failed(subject, label, kind, message)
 }

@@ -381,7 +381,7 @@ impl BatchSummary {
         crate::io::write_atomic(&p, |w| {
             w.write_all(csv.as_bytes()).map_err(crate::io::write_err)
         })?;
-        crate::batch::outputs::write_json(&dir.join(crate::batch::SUMMARY_JSON), self)
+        crate::io::write_json(&dir.join(crate::batch::SUMMARY_JSON), self)
     }
 }
 

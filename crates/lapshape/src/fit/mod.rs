@@ -31,6 +31,7 @@ pub mod config;
 pub mod flags;
 mod fold_check;
 mod guard;
+pub mod outputs;
 mod placement;
 pub mod qc;
 pub mod report;

@@ -9,6 +9,7 @@
 //! [`ReadLimits`] before allocating.
 
 pub mod image;
+mod json;
 pub mod landmarks;
 pub mod mesh;
 mod mesh_data;
@@ -22,6 +23,8 @@ pub mod ply;
 pub mod stl;
 mod text_header;
 pub mod vtk;
+
+pub use json::write_json;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

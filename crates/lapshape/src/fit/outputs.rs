@@ -1,5 +1,6 @@
 //! What a fit writes, shared by `lapshape fit` and the batch runner so that both produce the
-//! same bytes: the point data of the fitted mesh and the report JSON.
+//! same bytes: the point data of the fitted mesh and the report JSON (written with
+//! [`crate::io::write_json`]).
 
 use std::path::Path;
 
@@ -61,15 +62,4 @@ pub fn report_json(
         );
     }
     Ok(v)
-}
-
-/// Write a JSON value, pretty-printed with a final newline, atomically.
-pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
-    let text = serde_json::to_string_pretty(value)
-        .map_err(|e| Error::new(ErrorKind::Io, format!("cannot serialise JSON: {e}")))?;
-    crate::io::write_atomic(path, |w| {
-        w.write_all(text.as_bytes())
-            .and_then(|_| w.write_all(b"\n"))
-            .map_err(crate::io::write_err)
-    })
 }
