@@ -538,7 +538,7 @@ fn verse_variants() {
                 "\n    L{label}: it {} conv {} dice {:.4} si {} flip {} msd {:.3} score {:.3} placed dice {:.3} angle {:.1}",
                 r.report.iterations, r.report.converged, q.dice, q.self_intersecting_pairs, q.flipped_faces,
                 q.mean_surface_distance, r.report.placement.score,
-                lapshape::fit::qc::dice(&lapshape::voxelize::voxelize_like(&r.placed, &mask).unwrap(), &mask),
+                lapshape::eval::dice_masks(&lapshape::voxelize::voxelize_like(&r.placed, &mask).unwrap(), &mask),
                 r.report.placement.rotation_angle_deg,
             );
         }

@@ -88,3 +88,42 @@ pub fn overlap(mesh: &Mesh, mask: &Volume<u8>) -> Result<Overlap> {
 pub fn dice(mesh: &Mesh, mask: &Volume<u8>) -> Result<f64> {
     Ok(overlap(mesh, mask)?.dice())
 }
+
+/// Dice (Eq. 6) of two masks on the same grid: 2|A∩B| / (|A| + |B|) by [`overlap_masks`]; 1 for
+/// two empty masks (identical sets) and 0 for masks on different grids (they share no voxel).
+pub fn dice_masks(a: &Volume<u8>, b: &Volume<u8>) -> f64 {
+    match overlap_masks(a, b) {
+        Ok(o) if o.mesh_voxels + o.mask_voxels == 0 => 1.0,
+        Ok(o) => o.dice(),
+        Err(_) => 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DMat4;
+
+    #[test]
+    fn dice_of_masks_counts_overlap_and_answers_the_empty_cases() {
+        let mut a = Volume::new([10, 10, 10], vec![0u8; 1000], DMat4::IDENTITY).unwrap();
+        for k in 3..7 {
+            for j in 3..7 {
+                for i in 3..7 {
+                    a.data_mut()[i + 10 * (j + 10 * k)] = 1;
+                }
+            }
+        }
+        let mut b = a.clone();
+        // Remove one of 64 voxels and add one outside: |A∩B| = 63, |A| = 64, |B| = 64.
+        b.data_mut()[3 + 10 * (3 + 10 * 3)] = 0;
+        b.data_mut()[0] = 1;
+        assert!((dice_masks(&a, &b) - 2.0 * 63.0 / 128.0).abs() < 1e-12);
+        assert_eq!(dice_masks(&a, &a), 1.0);
+        let empty = Volume::new([10, 10, 10], vec![0u8; 1000], DMat4::IDENTITY).unwrap();
+        assert_eq!(dice_masks(&empty, &empty), 1.0);
+        assert_eq!(dice_masks(&a, &empty), 0.0);
+        let other = Volume::new([5, 5, 5], vec![1u8; 125], DMat4::IDENTITY).unwrap();
+        assert_eq!(dice_masks(&a, &other), 0.0);
+    }
+}

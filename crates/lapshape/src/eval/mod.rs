@@ -15,7 +15,7 @@ pub mod dice;
 pub mod surface_distance;
 
 pub use correspondence::{correspondence_error, correspondence_errors, CorrespondenceError};
-pub use dice::{dice, overlap, overlap_masks, Overlap};
+pub use dice::{dice, dice_masks, overlap, overlap_masks, Overlap};
 pub use surface_distance::{surface_distance, SurfaceDistance};
 
 use serde::Serialize;

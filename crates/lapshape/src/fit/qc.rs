@@ -15,24 +15,12 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::error::Result;
-use crate::eval::overlap_masks;
 use crate::fit::report::{EdgeSummary, FitQc};
 use crate::image::Volume;
 use crate::mesh::quality::{edge_stats_of, flipped_faces, relative_sd};
 use crate::mesh::self_intersections::count_self_intersections;
 use crate::mesh::topology::{edge_lengths_of, unique_edges};
 use crate::mesh::Mesh;
-
-/// Dice (Eq. 6) of two masks on the same grid: 2|A∩B| / (|A| + |B|); 1 for two empty masks.
-/// The counting is [`crate::eval::overlap_masks`]'s (the evaluation's single source of Dice).
-pub fn dice(a: &Volume<u8>, b: &Volume<u8>) -> f64 {
-    match overlap_masks(a, b) {
-        Ok(o) if o.mesh_voxels + o.mask_voxels == 0 => 1.0,
-        Ok(o) => o.dice(),
-        // Different grids share no voxel.
-        Err(_) => 0.0,
-    }
-}
 
 /// Edge-length statistics of `mesh` over its unique `edges`.
 fn summary(mesh: &Mesh, edges: &[[u32; 2]]) -> EdgeSummary {
@@ -107,26 +95,6 @@ pub fn quality(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::{DMat4, DVec4};
-
-    fn cube_mask() -> Volume<u8> {
-        // 10×10×10 grid of 0.5 mm, voxels 3..=6 set in each axis: the solid [1.25, 3.25]³ mm.
-        let aff = DMat4::from_cols(
-            DVec4::new(0.5, 0.0, 0.0, 0.0),
-            DVec4::new(0.0, 0.5, 0.0, 0.0),
-            DVec4::new(0.0, 0.0, 0.5, 0.0),
-            DVec4::new(0.0, 0.0, 0.0, 1.0),
-        );
-        let mut d = vec![0u8; 1000];
-        for k in 3..7 {
-            for j in 3..7 {
-                for i in 3..7 {
-                    d[i + 10 * (j + 10 * k)] = 1;
-                }
-            }
-        }
-        Volume::new([10, 10, 10], d, aff).unwrap()
-    }
 
     #[test]
     fn distortion_ignores_a_uniform_scale_and_counts_stretched_faces() {
@@ -142,16 +110,5 @@ mod tests {
         b.positions_mut()[f[0] as usize] = q;
         let n = distorted_faces(&b, &a, 4.0);
         assert!((2..=6).contains(&n), "{n}");
-    }
-
-    #[test]
-    fn dice_counts_overlap() {
-        let a = cube_mask();
-        let mut b = a.clone();
-        // Remove one of 64 voxels and add one outside: |A∩B| = 63, |A| = 64, |B| = 64.
-        b.data_mut()[3 + 10 * (3 + 10 * 3)] = 0;
-        b.data_mut()[0] = 1;
-        assert!((dice(&a, &b) - 2.0 * 63.0 / 128.0).abs() < 1e-12);
-        assert_eq!(dice(&a, &a), 1.0);
     }
 }
