@@ -134,14 +134,17 @@ pub enum SnapArg {
 
 /// Read the landmarks of `path`, snap them to `mesh` and apply the landmark rule (the fit's:
 /// at most `limit_edges` mean edge lengths from the vertex, no two on one vertex). Returns the
-/// landmarks and their snap records (for the report).
+/// landmarks and their snap records (for the report); nothing without `path`.
 fn snap_landmarks(
-    path: &Path,
+    path: Option<&Path>,
     mesh: &lapshape::Mesh,
     policy: SnapArg,
     limit_edges: f64,
     quiet: bool,
-) -> Result<(Vec<landmarks::Landmark>, serde_json::Value)> {
+) -> Result<(Option<Vec<landmarks::Landmark>>, Option<serde_json::Value>)> {
+    let Some(path) = path else {
+        return Ok((None, None));
+    };
     let lms = landmarks::read_landmarks(path, mesh)?;
     let snaps = flags::landmark_snaps(&lms, mesh).map_err(|e| e.with_path(path))?;
     let problems = flags::snap_problems(&snaps, mesh, limit_edges);
@@ -166,7 +169,7 @@ fn snap_landmarks(
         "limit_edges": limit_edges,
         "snaps": snaps,
     });
-    Ok((lms, report))
+    Ok((Some(lms), Some(report)))
 }
 
 /// Output paths, checked before any work.
@@ -264,8 +267,6 @@ impl TemplateObserver for RemeshBar {
     }
     fn remesh(&mut self, p: &tpl::RemeshProgress) {
         self.bar
-            .set_length((p.iterations * p.max_passes).max(1) as u64);
-        self.bar
             .set_position((p.pass * p.iterations + p.iteration + 1) as u64);
         self.bar.set_message(format!(
             "(pass {} of at most {}: {} vertices, target {})",
@@ -329,13 +330,13 @@ fn run_single(args: &Args) -> Result<()> {
     progress.bar.finish_and_clear();
     // Landmarks are read (and validated) before anything is written.
     let limit = QcThresholds::default().landmark_max_snap_edges;
-    let (lms, lm_report) = match &args.landmarks {
-        Some(p) => {
-            let (l, r) = snap_landmarks(p, &result.mesh, args.landmark_snap, limit, args.quiet)?;
-            (Some(l), Some(r))
-        }
-        None => (None, None),
-    };
+    let (lms, lm_report) = snap_landmarks(
+        args.landmarks.as_deref(),
+        &result.mesh,
+        args.landmark_snap,
+        limit,
+        args.quiet,
+    )?;
     let mut report = serde_json::to_value(&result.report)?;
     if let (Some(r), Some(obj)) = (lm_report, report.as_object_mut()) {
         obj.insert("landmarks".into(), r);
@@ -527,13 +528,13 @@ fn run_group(args: &Args, manifest_path: &Path) -> Result<()> {
     let mesh = &result.template.mesh;
     // Landmarks are read (and validated) before anything is written.
     let limit = opts.fit.qc.landmark_max_snap_edges;
-    let (lms, lm_report) = match &args.landmarks {
-        Some(p) => {
-            let (l, r) = snap_landmarks(p, mesh, args.landmark_snap, limit, args.quiet)?;
-            (Some(l), Some(r))
-        }
-        None => (None, None),
-    };
+    let (lms, lm_report) = snap_landmarks(
+        args.landmarks.as_deref(),
+        mesh,
+        args.landmark_snap,
+        limit,
+        args.quiet,
+    )?;
     let mut staging = out.plan.begin()?;
     staging.write(&args.output, |p| {
         mesh_io::write_mesh(p, mesh, &mesh_io::PointData::default())
