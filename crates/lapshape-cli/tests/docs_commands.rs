@@ -311,6 +311,30 @@ const TABLE: &[Entry] = &[
         check: Check::Cargo,
     },
     Entry {
+        cmd: "cargo run --release -p lapshape --example placement_cohorts -- c2",
+        check: Check::Cargo,
+    },
+    Entry {
+        cmd: "cargo test -p lapshape --test fit_qc_flags",
+        check: Check::Cargo,
+    },
+    Entry {
+        cmd: "cargo test -p lapshape --test fit_table1",
+        check: Check::Cargo,
+    },
+    Entry {
+        cmd: "cargo test -p lapshape --test fit_verse",
+        check: Check::Cargo,
+    },
+    Entry {
+        cmd: "cargo test -p lapshape --test template_verse",
+        check: Check::Cargo,
+    },
+    Entry {
+        cmd: "cargo test -p lapshape --test template_group",
+        check: Check::Cargo,
+    },
+    Entry {
         cmd: "cargo test -p lapshape --test fit_table1 --test fit_verse -- --nocapture",
         check: Check::Cargo,
     },

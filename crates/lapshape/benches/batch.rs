@@ -10,8 +10,13 @@
 //!
 //! `cargo bench -p lapshape --bench batch` (options: `-- SUBJECTS VERTICES SPACING_MM REPEATS`,
 //! defaults 6 10000 0.5 3)
+//!
+//! The medians are written to `docs/results/bench_batch.md`, which docs/batch.md quotes.
 
 use std::time::Instant;
+
+#[path = "../tests/fit_support/results.rs"]
+mod results;
 
 use lapshape::batch::synthetic::write_phantom_cohort;
 use lapshape::batch::{self, BatchSpec, Manifest, NoBatchObserver, Status};
@@ -123,8 +128,15 @@ fn main() {
         }
     }
     let ratios: Vec<f64> = walls[0].iter().zip(&walls[1]).map(|(a, b)| a / b).collect();
+    let mut rows = Vec::new();
     for jobs in [1usize, 2] {
         let w = median(walls[jobs - 1].clone());
+        rows.push(vec![
+            jobs.to_string(),
+            format!("{w:.1} s"),
+            format!("{:.1}", subjects as f64 * 60.0 / w),
+            format!("{:.2}", median(cpus[jobs - 1].clone())),
+        ]);
         println!(
             "median jobs {jobs}: {w:.1} s wall = {:.2} subjects/min, {:.2} CPU s/subject",
             subjects as f64 * 60.0 / w,
@@ -141,4 +153,20 @@ fn main() {
         median(ratios.clone())
     );
     println!("all runs wrote byte-identical meshes");
+    let head = format!(
+        "median wall ({subjects} subjects, {} vertices, {spacing} mm)",
+        template.n_vertices()
+    );
+    results::record(
+        "bench_batch",
+        "cargo bench -p lapshape --bench batch",
+        &format!(
+            "{}\nSpeed-up of 2 jobs over 1: median {:.2}× over {repeats} alternating repeats on \
+             {cores} cores (load average {:.2} at the end); every run wrote byte-identical meshes.",
+            results::table(&["jobs", &head, "subjects/min", "CPU s/subject"], &rows).trim_end(),
+            median(ratios),
+            load_average()
+        ),
+        results::Mode::Write,
+    );
 }

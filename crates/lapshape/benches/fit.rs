@@ -13,11 +13,17 @@
 //! counts it.
 //!
 //! `cargo bench -p lapshape --bench fit`
+//!
+//! The table (with the machine's load before and after) is written to
+//! `docs/results/bench_fit.md`, which docs/fit.md quotes.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
+
+#[path = "../tests/fit_support/results.rs"]
+mod results;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use glam::{DMat3, DVec3};
@@ -135,6 +141,8 @@ fn load() -> String {
 
 fn bench(c: &mut Criterion) {
     let mut cases = Vec::new();
+    let mut rows = Vec::new();
+    let mut notes = Vec::new();
     for n in [8000usize, 20000] {
         let template = c2(n);
         let mask = case6(&template);
@@ -165,6 +173,7 @@ fn bench(c: &mut Criterion) {
             ("refactor, no affine", SolveStrategy::Refactor, false),
             ("refactor (naive)", SolveStrategy::Refactor, true),
         ];
+        let load_before = load();
         let runs: Vec<(&str, Run)> = variants
             .iter()
             .map(|&(name, s, affine)| (name, run(&template, &mask, s, affine)))
@@ -172,6 +181,24 @@ fn bench(c: &mut Criterion) {
         let naive = runs.last().expect("refactor run").1.wall;
         for (name, r) in &runs {
             let own = r.peak + voxels + mesh_bytes;
+            rows.push(vec![
+                template.n_vertices().to_string(),
+                name.to_string(),
+                format!("{:.3} s", r.wall),
+                format!("{:.2}", r.wall / naive),
+                r.iterations.to_string(),
+                format!(
+                    "{} ({:.1} per α level)",
+                    r.factorizations,
+                    r.factorizations as f64 / r.levels.max(1) as f64
+                ),
+                r.converged.to_string(),
+                format!(
+                    "{:.1} MB ({:.2}×)",
+                    own as f64 / 1e6,
+                    own as f64 / budget as f64
+                ),
+            ]);
             println!(
                 "  {name:20} {:7.3} s  {:3} iterations  {:3} factorizations ({:.1} per α level, \
                  {} levels)  converged {}  wall/naive {:.2}  peak heap above the fit's start \
@@ -189,8 +216,38 @@ fn bench(c: &mut Criterion) {
             );
         }
         println!("  load after: {}", load());
+        notes.push(format!(
+            "{} vertices: {nx}×{ny}×{nz} voxels, budget {:.1} MB, load average {load_before} \
+             before the runs, {} after.",
+            template.n_vertices(),
+            budget as f64 / 1e6,
+            load()
+        ));
         cases.push((n, template, mask));
     }
+    results::record(
+        "bench_fit",
+        "cargo bench -p lapshape --bench fit",
+        &format!(
+            "{}\n{}",
+            results::table(
+                &[
+                    "vertices",
+                    "solver",
+                    "wall",
+                    "wall / naive",
+                    "iterations",
+                    "factorizations",
+                    "converged",
+                    "peak heap with mask and template (× budget)",
+                ],
+                &rows,
+            )
+            .trim_end(),
+            notes.join(" ")
+        ),
+        results::Mode::Write,
+    );
     if std::env::var_os("FIT_BENCH_QUICK").is_some() {
         return;
     }

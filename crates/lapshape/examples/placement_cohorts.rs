@@ -19,6 +19,9 @@
 //!   given relative to the template's RMS radius.
 //!
 //! The cohort generators are the ones of `tests/fit_placement.rs`.
+//!
+//! The summary of each cohort (c2, sym) is written to `docs/results/placement_COHORT.md`, or
+//! `placement_COHORT_STEM.md` with a CONFIG file `STEM.toml`, which the docs quote.
 
 use std::process::ExitCode;
 
@@ -29,6 +32,8 @@ use lapshape::Mesh;
 
 #[path = "../tests/fit_support/cohorts.rs"]
 mod cohorts;
+#[path = "../tests/fit_support/results.rs"]
+mod results;
 
 use cohorts::*;
 
@@ -44,6 +49,38 @@ struct Row {
     rms: f64,
     extra: String,
 }
+
+/// One summary row of a cohort: n, the largest placement rotation, the smallest Dice, the mean
+/// and largest per-subject mean correspondence error, the largest p95, the largest mean error
+/// over the template's RMS radius, the largest share of faces flipped against the truth.
+fn summary_row(title: &str, rows: &[Row]) -> Vec<String> {
+    let max = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+    let min = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).fold(f64::INFINITY, f64::min);
+    let mean = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).sum::<f64>() / rows.len() as f64;
+    vec![
+        title.to_string(),
+        rows.len().to_string(),
+        format!("{:.1}", max(&|r| r.placed_angle)),
+        format!("{:.4}", min(&|r| r.dice)),
+        format!("{:.3}", mean(&|r| r.mean)),
+        format!("{:.3}", max(&|r| r.mean)),
+        format!("{:.3}", max(&|r| r.p95)),
+        format!("{:.3}", max(&|r| r.mean / r.rms)),
+        format!("{:.1}", max(&|r| 100.0 * r.flipped as f64 / r.faces as f64)),
+    ]
+}
+
+const SUMMARY_HEAD: [&str; 9] = [
+    "cohort",
+    "subjects",
+    "largest placement rotation, °",
+    "smallest Dice",
+    "corr. error: mean of subjects, mm",
+    "corr. error: worst subject's mean, mm",
+    "worst p95, mm",
+    "worst mean / RMS radius",
+    "most faces flipped vs truth, %",
+];
 
 fn print_rows(title: &str, rows: &[Row]) {
     println!("\n## {title}");
@@ -153,6 +190,20 @@ fn main() -> ExitCode {
         },
     };
     let n: Option<usize> = args.get(2).and_then(|t| t.parse().ok());
+    let stem = match args.get(1).map(String::as_str) {
+        None | Some("-") => String::new(),
+        Some(p) => format!(
+            "_{}",
+            std::path::Path::new(p)
+                .file_stem()
+                .map_or("config".into(), |s| s.to_string_lossy())
+        ),
+    };
+    let command = format!(
+        "cargo run --release -p lapshape --example placement_cohorts -- {}",
+        args.join(" ")
+    );
+    let mut summaries = Vec::new();
     let t0 = std::time::Instant::now();
     match cohort.as_str() {
         "c2" => {
@@ -160,7 +211,9 @@ fn main() -> ExitCode {
             let rows: Vec<Row> = (0..n.unwrap_or(20) as u64)
                 .map(|i| run_known(&template, &c2_subject(&template, i, 0.3), &cfg))
                 .collect();
-            print_rows("C2 phantom, stretched + rotated ≤ 30° + warped", &rows);
+            let title = "C2 phantom, stretched + rotated ≤ 30° + warped";
+            print_rows(title, &rows);
+            summaries.push(summary_row(title, &rows));
         }
         "verse" => {
             let image = lapshape::io::image::read_image(std::path::Path::new(VERSE_SEG))
@@ -217,13 +270,23 @@ fn main() -> ExitCode {
                 let rows: Vec<Row> = (0..n)
                     .map(|i| run_known(&template, &symmetric_subject(&template, i, 1.0), &cfg))
                     .collect();
-                print_rows(&format!("near-symmetric: {name}"), &rows);
+                let title = format!("near-symmetric: {name}");
+                print_rows(&title, &rows);
+                summaries.push(summary_row(&title, &rows));
             }
         }
         other => {
             eprintln!("placement_cohorts: unknown cohort \"{other}\" (c2, verse or sym)");
             return ExitCode::from(2);
         }
+    }
+    if !summaries.is_empty() {
+        results::record(
+            &format!("placement_{cohort}{stem}"),
+            &command,
+            &results::table(&SUMMARY_HEAD, &summaries),
+            results::Mode::Write,
+        );
     }
     eprintln!("wall {:.1} s", t0.elapsed().as_secs_f64());
     ExitCode::SUCCESS

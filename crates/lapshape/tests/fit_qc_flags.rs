@@ -13,6 +13,9 @@
 //! - landmarks in the wrong frame (x and y negated, LPS read as RAS): refused with a message
 //!   naming the landmark, its distance and the frame; `qc.landmark_snap = "flag"` fits and flags.
 
+#[path = "fit_support/results.rs"]
+mod results;
+
 use glam::{DMat3, DVec3};
 use lapshape::eval::evaluate;
 use lapshape::fit::flags::check_landmarks;
@@ -22,6 +25,7 @@ use lapshape::io::landmarks::parse_landmarks;
 use lapshape::mesh::moments::volume_moments;
 use lapshape::voxelize::{grid_around, voxelize};
 use lapshape::{ErrorKind, Mesh, Volume};
+use results::{record, table, Mode};
 
 fn transformed(template: &Mesh, a: DMat3) -> Mesh {
     let c = volume_moments(template).unwrap().centroid;
@@ -61,6 +65,39 @@ fn describe(r: &FitReport) -> String {
     )
 }
 
+const HEAD: [&str; 9] = [
+    "fit",
+    "stop",
+    "Dice",
+    "p95 surface distance, mm",
+    "flipped faces",
+    "distorted faces",
+    "self-int. pairs",
+    "placement rotation, °",
+    "flags raised",
+];
+
+/// One row of the measured tables: the fit's QC, its raised flags.
+fn row(name: &str, r: &FitReport, flags: &[String]) -> Vec<String> {
+    vec![
+        name.to_string(),
+        r.stop_reason.as_str().to_string(),
+        format!("{:.4}", r.qc.dice),
+        format!("{:.2}", r.qc.p95_surface_distance),
+        format!("{} / {}", r.qc.flipped_faces, r.qc.n_faces),
+        r.qc.distorted_faces.to_string(),
+        r.qc.self_intersecting_pairs.to_string(),
+        format!("{:.1}", r.placement.rotation_angle_deg),
+        if flags.is_empty() {
+            "none".to_string()
+        } else {
+            flags.join(", ")
+        },
+    ]
+}
+
+const CMD: &str = "cargo test -p lapshape --test fit_qc_flags";
+
 #[test]
 fn an_upside_down_fit_raises_flags() {
     let template = c2(1500);
@@ -72,6 +109,11 @@ fn an_upside_down_fit_raises_flags() {
     let r = fit(&template, &mask, &no_placement(), None, &mut NoObserver).unwrap();
     let rep = &r.report;
     eprintln!("upside down, init none: {}", describe(rep));
+    let mut rows = vec![row(
+        "its own 180°-rotated copy, `init = { mode = \"none\" }`",
+        rep,
+        &rep.flags.raised,
+    )];
     // Measured: Dice 0.73, p95 14.6 mm, 32 of 3008 faces flipped.
     assert!(rep.flags.any(), "{}", describe(rep));
     assert!(
@@ -96,6 +138,12 @@ fn an_upside_down_fit_raises_flags() {
     .unwrap();
     let rep = &r.report;
     eprintln!("upside down, default placement: {}", describe(rep));
+    rows.push(row(
+        "its own 180°-rotated copy, default placement",
+        rep,
+        &rep.flags.raised,
+    ));
+    record("fit_qc_upside_down", CMD, &table(&HEAD, &rows), Mode::Check);
     if rep.placement.rotation_angle_deg > 45.0 {
         assert!(rep.flags.large_rotation, "{}", describe(rep));
     } else {
@@ -122,6 +170,11 @@ fn a_clean_fit_raises_no_flag_and_its_qc_is_evals() {
     .unwrap();
     let rep = &r.report;
     eprintln!("clean: {}", describe(rep));
+    let mut rows = vec![row(
+        "scale (1.3, 1.1, 0.9), 10° + 10° rotation, defaults",
+        rep,
+        &rep.flags.raised,
+    )];
     assert_eq!(rep.stop_reason, StopReason::Converged);
     assert!(rep.converged);
     assert!(rep.flags.raised.is_empty(), "{}", describe(rep));
@@ -192,6 +245,13 @@ fn a_clean_fit_raises_no_flag_and_its_qc_is_evals() {
         "folded: self-int {}, flipped {}, flags {:?}",
         rep2.qc.self_intersecting_pairs, rep2.qc.flipped_faces, flags.raised
     );
+    rows.push(row(
+        "that fit with one end pushed through the body (by hand)",
+        &rep2,
+        &flags.raised,
+    ));
+    rows[1][1] = "—".to_string();
+    record("fit_qc_clean", CMD, &table(&HEAD, &rows), Mode::Check);
     assert_eq!(e.self_intersections, rep2.qc.self_intersecting_pairs);
     assert_eq!(e.flipped_faces, Some(rep2.qc.flipped_faces));
     assert!(rep2.qc.self_intersecting_pairs > 0);
@@ -330,6 +390,23 @@ fn a_fold_check_stopped_fit_is_not_converged() {
     let cfg = FitConfig::default();
     let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
     let eps = r.report.config.schedule.epsilon;
+    let held: Vec<usize> = r
+        .report
+        .trace
+        .iter()
+        .skip(1)
+        .map(|it| it.held_by_fold_check)
+        .collect();
+    let mut rows = vec![row(
+        &format!(
+            "sliver icosphere ({} vertices, every edge split at 1/1000) to its copy with a 4 mm \
+             bump; the fold check held up to {} vertices in one iteration",
+            template.n_vertices(),
+            held.iter().max().unwrap()
+        ),
+        &r.report,
+        &r.report.flags.raised,
+    )];
     assert_eq!(
         r.report.stop_reason,
         StopReason::StepsRejected,
@@ -358,6 +435,20 @@ fn a_fold_check_stopped_fit_is_not_converged() {
     let clean = lapshape::fixtures::icosphere(3, 8.0, DVec3::ZERO);
     let mask = mask_of(&bump(&clean), 0.5);
     let r = fit(&clean, &mask, &cfg, None, &mut NoObserver).unwrap();
+    rows.push(row(
+        &format!(
+            "the clean icosphere ({} vertices) on the same target",
+            clean.n_vertices()
+        ),
+        &r.report,
+        &r.report.flags.raised,
+    ));
+    record(
+        "fit_qc_fold_stopped",
+        CMD,
+        &table(&HEAD, &rows),
+        Mode::Check,
+    );
     assert_eq!(
         r.report.stop_reason,
         StopReason::Converged,

@@ -7,6 +7,7 @@
 
 mod fit_support;
 
+use fit_support::results::{record, table, Mode};
 use glam::{DMat3, DVec3};
 use lapshape::fit::{fit, FitConfig, NoObserver};
 use lapshape::fixtures::phantom::c2;
@@ -53,6 +54,7 @@ fn transformed(template: &Mesh, a: DMat3) -> Mesh {
 fn table1_cases_on_the_c2_phantom() {
     let template = c2(3000);
     let mut failures = Vec::new();
+    let mut rows = Vec::new();
     for k in 0..CASES.len() {
         let truth = transformed(&template, case_linear(k));
         let grid = grid_around(&truth, 0.2, 2.0).unwrap();
@@ -78,6 +80,24 @@ fn table1_cases_on_the_c2_phantom() {
             .sum::<f64>()
             / template.n_vertices() as f64;
         let edge = edge_stats(&truth).mean;
+        let placed = r
+            .placed
+            .positions()
+            .iter()
+            .zip(truth.positions())
+            .map(|(a, b)| (*a - *b).length())
+            .sum::<f64>()
+            / template.n_vertices() as f64;
+        rows.push(vec![
+            (k + 1).to_string(),
+            format!("{:.4}", qc.dice),
+            qc.self_intersecting_pairs.to_string(),
+            format!("{:.3}", (rel - rel_truth).abs().max_element()),
+            format!("{:.2}", corr / edge),
+            format!("{:.2}", placed / edge),
+            rep.iterations.to_string(),
+            rep.stop_reason.as_str().to_string(),
+        ]);
         eprintln!(
             "case {}: it {} conv {} fact {} {:.2}s dice {:.4} selfint {} relSD {:.3?} (truth \
              {:.3?}) corr {:.3} mm = {:.2} edge, msd {:.3} p95 {:.3} placement score {:.3} \
@@ -107,6 +127,24 @@ fn table1_cases_on_the_c2_phantom() {
             failures.push(k + 1);
         }
     }
+    record(
+        "fit_table1",
+        "cargo test -p lapshape --test fit_table1",
+        &table(
+            &[
+                "case",
+                "Dice",
+                "self-int. pairs",
+                "max Δ relSD",
+                "corr. error (mean edges)",
+                "placed only (mean edges)",
+                "iterations",
+                "stop",
+            ],
+            &rows,
+        ),
+        Mode::Check,
+    );
     assert!(
         failures.is_empty(),
         "cases failing a criterion: {failures:?}"

@@ -5,6 +5,7 @@
 
 mod fit_support;
 
+use fit_support::results::{record, table, Mode};
 use fit_support::{verse_template, VERSE_SEG as SEG};
 
 use lapshape::fit::{fit, FitConfig, NoObserver};
@@ -20,6 +21,7 @@ fn verse_vertebra_template_fits_the_other_eight_labels() {
     eprintln!("template: {} vertices", template.n_vertices());
     let cfg = FitConfig::default();
     let mut failures = Vec::new();
+    let mut rows = Vec::new();
     for label in (16..=24).filter(|&l| l != 20) {
         let mask = select(&image, &LabelSelector::Label(label as f64));
         let r = fit(&template, &mask, &cfg, None, &mut NoObserver).unwrap();
@@ -38,6 +40,19 @@ fn verse_vertebra_template_fits_the_other_eight_labels() {
             r.report.placement.rotation_angle_deg,
             r.report.wall_seconds
         );
+        rows.push(vec![
+            label.to_string(),
+            format!("{:.4}", q.dice),
+            q.self_intersecting_pairs.to_string(),
+            q.flipped_faces.to_string(),
+            format!(
+                "{:.2} / {:.2}",
+                q.mean_surface_distance, q.p95_surface_distance
+            ),
+            format!("{:.1}", r.report.placement.rotation_angle_deg),
+            r.report.iterations.to_string(),
+            r.report.stop_reason.as_str().to_string(),
+        ]);
         // The QC count (taken from the fold check's incremental checker) equals the full test on
         // the output.
         let pairs = count_self_intersections(&r.fitted);
@@ -51,6 +66,24 @@ fn verse_vertebra_template_fits_the_other_eight_labels() {
             failures.push((label, r.report.converged, q.dice, pairs));
         }
     }
+    record(
+        "fit_verse",
+        "cargo test -p lapshape --test fit_verse",
+        &table(
+            &[
+                "label",
+                "Dice",
+                "self-int. pairs",
+                "flipped faces",
+                "surface distance mean / p95, mm (symmetric)",
+                "placement rotation, °",
+                "iterations",
+                "stop",
+            ],
+            &rows,
+        ),
+        Mode::Check,
+    );
     assert!(
         failures.is_empty(),
         "labels failing a criterion (label, converged, dice, self-intersecting pairs): {failures:?}"

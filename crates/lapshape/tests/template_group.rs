@@ -5,6 +5,9 @@
 //! alignment recovers a known similarity; refinement on two vertebrae at a coarse resolution
 //! averages and reports its change per round.
 
+#[path = "fit_support/results.rs"]
+mod results;
+
 use glam::{DMat3, DMat4, DVec3};
 use lapshape::fit::{fit, FitConfig, NoObserver};
 use lapshape::image::label::{select, LabelSelector};
@@ -14,6 +17,7 @@ use lapshape::mesh::self_intersections::count_self_intersections;
 use lapshape::template::{group_template, GroupOptions, ReferenceChoice, TemplateOptions};
 use lapshape::voxelize::voxelize_like;
 use lapshape::{Mesh, Volume};
+use results::{record, table, Mode};
 
 const SEG: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -168,6 +172,47 @@ fn nine_vertebrae_give_a_genus_one_group_template_that_fits_back_to_each() {
         "fit-back of the refined template (label, converged, iterations, Dice, self-int.): \
          {rows:.4?}, {:.1} s",
         t.elapsed().as_secs_f64()
+    );
+    let cells = |name: &str, f: &dyn Fn(usize) -> String| {
+        let mut r = vec![name.to_string()];
+        r.extend((0..9).map(f));
+        r
+    };
+    let summary = vec![
+        cells("aligned Dice vs the reference", &|i| {
+            format!("{:.2}", g.report.subjects[i].dice)
+        }),
+        cells("mean-image template: fit-back Dice", &|i| {
+            format!("{:.4}", r0.fit_dice[i])
+        }),
+        cells("after 1 round: fit-back Dice", &|i| {
+            format!("{:.4}", rows[i].3)
+        }),
+        cells("after 1 round: iterations", &|i| rows[i].2.to_string()),
+    ];
+    let head: Vec<String> = std::iter::once("label".to_string())
+        .chain((16..=24).map(|l: i32| l.to_string()))
+        .collect();
+    let head: Vec<&str> = head.iter().map(|s| s.as_str()).collect();
+    record(
+        "template_group",
+        "cargo test -p lapshape --test template_group",
+        &format!(
+            "{}\nReference label {} (closest to the mean volume); template {} vertices, genus {}, \
+             edge-length CV {:.3} before refinement, {:.3} after one round (minimum angle \
+             {:.1}° → {:.1}°); round change: RMS {:.3} mm, surface {:.3} mm.",
+            table(&head, &summary).trim_end(),
+            16 + g.report.reference,
+            refined.n_vertices(),
+            ra.genus.unwrap(),
+            g.report.surface.edges.cv,
+            q.result.edges.cv,
+            g.report.surface.min_angle_deg,
+            q.result.min_angle_deg,
+            r0.rms_change_mm,
+            r0.surface_change_mm
+        ),
+        Mode::Check,
     );
 }
 

@@ -3,6 +3,9 @@
 //! regular edge lengths (CV ≤ 0.25), free of self-intersections, and covers its own label with
 //! Dice ≥ 0.90 on the scan's grid.
 
+#[path = "fit_support/results.rs"]
+mod results;
+
 use lapshape::image::label::LabelSelector;
 use lapshape::io::image::read_image;
 use lapshape::mesh::checks::analyze;
@@ -10,6 +13,7 @@ use lapshape::mesh::self_intersections::count_self_intersections;
 use lapshape::template::{build_template, TemplateOptions};
 use lapshape::voxelize::voxelize_like;
 use lapshape::Volume;
+use results::{record, table, Mode};
 
 const SEG: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -33,6 +37,7 @@ fn every_verse_vertebra_gives_a_regular_genus_one_template() {
         target_vertices: 3000,
         ..TemplateOptions::default()
     };
+    let mut rows = Vec::new();
     for label in 16..=24 {
         let t = std::time::Instant::now();
         let sel = LabelSelector::Label(label as f64);
@@ -59,6 +64,23 @@ fn every_verse_vertebra_gives_a_regular_genus_one_template() {
             t.elapsed().as_secs_f64(),
             q.timings,
         );
+        rows.push(vec![
+            label.to_string(),
+            format!("{:.2}", q.sigma_used_mm),
+            format!(
+                "{} → {}",
+                q.genus_unsmoothed
+                    .map_or("—".to_string(), |g| g.to_string()),
+                q.genus
+            ),
+            format!("{} → {}", q.extracted.vertices, m.n_vertices()),
+            format!("{:.3} → {:.3}", q.extracted.edges.cv, q.result.edges.cv),
+            format!(
+                "{:.2} → {:.1}",
+                q.extracted.min_angle_deg, q.result.min_angle_deg
+            ),
+            format!("{d:.4}"),
+        ]);
         assert!(
             rep.closed && rep.edge_manifold && rep.vertex_manifold,
             "label {label}"
@@ -77,6 +99,23 @@ fn every_verse_vertebra_gives_a_regular_genus_one_template() {
         assert_eq!(count_self_intersections(m), 0, "label {label}");
         assert!(d >= 0.90, "label {label}: Dice {d}");
     }
+    record(
+        "template_verse",
+        "cargo test -p lapshape --test template_verse",
+        &table(
+            &[
+                "label",
+                "σ used, mm",
+                "genus raw → smoothed",
+                "vertices extracted → final",
+                "edge-length CV",
+                "minimum angle, °",
+                "Dice vs label",
+            ],
+            &rows,
+        ),
+        Mode::Check,
+    );
 }
 
 #[test]

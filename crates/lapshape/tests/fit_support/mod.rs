@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 pub mod cohorts;
+pub mod results;
 
 use glam::{DMat4, DVec3, DVec4};
 use lapshape::image::label::LabelSelector;
