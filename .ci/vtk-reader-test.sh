@@ -5,7 +5,7 @@
 # must equal lapshape's, and the title line must declare the coordinate system (SPACE=RAS).
 # Environment:
 #   CARGO_TARGET_DIR   default <repo>/target
-#   VTK_PROFILE        cargo profile of the binary (default release; .ci/run passes `test`)
+#   VTK_PROFILE        cargo profile of the binary (default release; `test` = the binary of the README's `cargo test --workspace --release`, which .ci/run passes)
 #   VTK_VENV           reuse a venv there (created when it lacks vtk)
 #   VTK_VERSION        default 9.7.2
 set -euo pipefail
@@ -33,8 +33,8 @@ if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c "import vtk" 2>/dev/nu
 fi
 
 if [ "$PROFILE" = test ]; then
-    (cd "$ROOT" && cargo test --workspace --locked --no-run --quiet)
-    BIN=$TARGET/debug/lapshape
+    (cd "$ROOT" && cargo test --workspace --release --locked --no-run --quiet)
+    BIN=$TARGET/release/lapshape
 else
     (cd "$ROOT" && cargo build --profile "$PROFILE" --locked --quiet -p lapshape-cli --bin lapshape)
     BIN=$TARGET/$PROFILE/lapshape

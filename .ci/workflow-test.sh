@@ -8,7 +8,7 @@
 # batch_cohort: 3 transformed C2 phantoms voxelised to NIfTI), runs both with 2 cores.
 # Environment:
 #   CARGO_TARGET_DIR    default <repo>/target
-#   WORKFLOW_PROFILE    cargo profile of the binaries (default release; .ci/run passes `test`
+#   WORKFLOW_PROFILE    cargo profile of the binaries (default release; `test` = the binaries of the README's `cargo test --workspace --release`; .ci/run passes `test`
 #                       to reuse the build of `cargo test --workspace`, which holds both)
 #   WORKFLOW_VENV       reuse a venv there (created when it lacks snakemake)
 #   SNAKEMAKE_VERSION   default 9.27.1
@@ -50,17 +50,17 @@ t_venv=$(date +%s)
 
 echo "== workflow-test: building the binary and the cohort generator (profile $PROFILE)"
 if [ "$PROFILE" = test ]; then
-    # Exactly the build of `cargo test --workspace` (same targets, same features: a no-op right
+    # Exactly the build of `cargo test --workspace --release` (same targets, same features: a no-op right
     # after the tests). `cargo build --bin` alone would resolve the dependencies' features
     # without the dev-dependencies and recompile the library.
-    (cd "$ROOT" && cargo test --workspace --locked --no-run --quiet)
+    (cd "$ROOT" && cargo test --workspace --release --locked --no-run --quiet)
 else
     (cd "$ROOT" && cargo build --profile "$PROFILE" --locked --quiet -p lapshape-cli --bin lapshape && \
         cargo build --profile "$PROFILE" --locked --quiet -p lapshape --example batch_cohort)
 fi
 case "$PROFILE" in
-    dev | test) OUTDIR=$TARGET/debug ;;
-    bench) OUTDIR=$TARGET/release ;;
+    dev) OUTDIR=$TARGET/debug ;;
+    test | bench) OUTDIR=$TARGET/release ;;
     *) OUTDIR=$TARGET/$PROFILE ;;
 esac
 BIN=$OUTDIR/lapshape

@@ -15,7 +15,7 @@
 
 use std::time::Instant;
 
-#[path = "../tests/fit_support/results.rs"]
+#[path = "../tests/it/support/results.rs"]
 mod results;
 
 use lapshape::batch::synthetic::write_phantom_cohort;

@@ -22,7 +22,7 @@ use std::hint::black_box;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-#[path = "../tests/fit_support/results.rs"]
+#[path = "../tests/it/support/results.rs"]
 mod results;
 
 use criterion::{criterion_group, criterion_main, Criterion};

@@ -18,7 +18,7 @@
 //!   pose within 10° and, for half of them, a bump on the +z cap; voxels 1 mm. The error is
 //!   given relative to the template's RMS radius.
 //!
-//! The cohort generators are the ones of `tests/fit_placement.rs`.
+//! The cohort generators are the ones of `tests/it/fit_placement.rs`.
 //!
 //! The summary of each cohort (c2, sym) is written to `docs/results/placement_COHORT.md`, or
 //! `placement_COHORT_STEM.md` with a CONFIG file `STEM.toml`, which the docs quote.
@@ -30,9 +30,9 @@ use lapshape::eval::correspondence_error;
 use lapshape::fit::{fit, FitConfig, NoObserver};
 use lapshape::Mesh;
 
-#[path = "../tests/fit_support/cohorts.rs"]
+#[path = "../tests/it/support/cohorts.rs"]
 mod cohorts;
-#[path = "../tests/fit_support/results.rs"]
+#[path = "../tests/it/support/results.rs"]
 mod results;
 
 use cohorts::*;

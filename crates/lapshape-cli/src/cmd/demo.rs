@@ -82,7 +82,7 @@ fn write_record(
     dir: &Path,
     t0: Instant,
 ) -> lapshape::Result<()> {
-    let cfg = lapshape::experiment::paper::PaperConfig::new(args.spacing);
+    let cfg = lapshape_experiments::paper::PaperConfig::new(args.spacing);
     let changed = changed_keys(
         &serde_json::to_value(&cfg.fit).unwrap_or_default(),
         &serde_json::to_value(lapshape::fit::FitConfig::default()).unwrap_or_default(),

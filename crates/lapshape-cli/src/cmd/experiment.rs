@@ -3,9 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use lapshape::experiment::{paper, rigidity, snowman};
 use lapshape::fixtures::phantom;
 use lapshape::synth::SPACING_RANGE;
+use lapshape_experiments::{paper, rigidity, snowman};
 
 use crate::inputs::read_template;
 use crate::outputs::{OutputPlan, Staging};

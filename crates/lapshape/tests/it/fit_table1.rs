@@ -1,0 +1,152 @@
+//! Table 1 of the paper on the genus-3 C2 phantom: six affine variants of the template
+//! (uniform, non-uniform, non-uniform + rotation about x and y by 10°, applied about the
+//! centroid), voxelised at 0.2 mm; the template is fitted to each with the default
+//! configuration. Criteria: Dice ≥ 0.99, no self-intersecting triangles, relative SD (Eq. 7) per
+//! axis within 0.02 of the truth's, mean per-vertex correspondence error against the known
+//! transform ≤ 0.3 × mean edge length of the truth.
+
+use crate::support;
+
+use glam::{DMat3, DVec3};
+use lapshape::fit::{fit, FitConfig, NoObserver};
+use lapshape::fixtures::phantom::c2;
+use lapshape::mesh::moments::volume_moments;
+use lapshape::mesh::quality::{edge_stats, relative_sd};
+use lapshape::voxelize::{grid_around, voxelize};
+use lapshape::Mesh;
+use support::results::{record, table, Mode};
+
+/// (scale, rotated) of Table 1's six cases.
+const CASES: [([f64; 3], bool); 6] = [
+    ([1.3, 1.3, 1.3], false),
+    ([0.7, 0.7, 0.7], false),
+    ([1.5, 1.3, 1.1], false),
+    ([0.5, 0.7, 0.9], false),
+    ([1.5, 1.3, 1.1], true),
+    ([0.5, 0.7, 0.9], true),
+];
+
+/// The linear part of case `k`: scale, then rotate about x by 10°, then about y by 10°.
+fn case_linear(k: usize) -> DMat3 {
+    let (s, rot) = CASES[k];
+    let r = if rot {
+        DMat3::from_rotation_y(10f64.to_radians()) * DMat3::from_rotation_x(10f64.to_radians())
+    } else {
+        DMat3::IDENTITY
+    };
+    r * DMat3::from_diagonal(DVec3::from_array(s))
+}
+
+fn transformed(template: &Mesh, a: DMat3) -> Mesh {
+    let c = volume_moments(template).unwrap().centroid;
+    Mesh::new(
+        template
+            .positions()
+            .iter()
+            .map(|&p| c + a * (p - c))
+            .collect(),
+        template.faces().to_vec(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn table1_cases_on_the_c2_phantom() {
+    let template = c2(3000);
+    let mut failures = Vec::new();
+    let mut rows = Vec::new();
+    for k in 0..CASES.len() {
+        let truth = transformed(&template, case_linear(k));
+        let grid = grid_around(&truth, 0.2, 2.0).unwrap();
+        let mask = voxelize(&truth, grid.dims, grid.affine).unwrap();
+        let r = fit(
+            &template,
+            &mask,
+            &FitConfig::default(),
+            None,
+            &mut NoObserver,
+        )
+        .unwrap();
+        let rep = &r.report;
+        let qc = &rep.qc;
+        let rel = relative_sd(&r.fitted, &template);
+        let rel_truth = relative_sd(&truth, &template);
+        let corr = r
+            .fitted
+            .positions()
+            .iter()
+            .zip(truth.positions())
+            .map(|(a, b)| (*a - *b).length())
+            .sum::<f64>()
+            / template.n_vertices() as f64;
+        let edge = edge_stats(&truth).mean;
+        let placed = r
+            .placed
+            .positions()
+            .iter()
+            .zip(truth.positions())
+            .map(|(a, b)| (*a - *b).length())
+            .sum::<f64>()
+            / template.n_vertices() as f64;
+        rows.push(vec![
+            (k + 1).to_string(),
+            format!("{:.4}", qc.dice),
+            qc.self_intersecting_pairs.to_string(),
+            format!("{:.3}", (rel - rel_truth).abs().max_element()),
+            format!("{:.2}", corr / edge),
+            format!("{:.2}", placed / edge),
+            rep.iterations.to_string(),
+            rep.stop_reason.as_str().to_string(),
+        ]);
+        eprintln!(
+            "case {}: it {} conv {} fact {} {:.2}s dice {:.4} selfint {} relSD {:.3?} (truth \
+             {:.3?}) corr {:.3} mm = {:.2} edge, msd {:.3} p95 {:.3} placement score {:.3} \
+             ambiguous {}",
+            k + 1,
+            rep.iterations,
+            rep.converged,
+            rep.numeric_factorizations,
+            rep.wall_seconds,
+            qc.dice,
+            qc.self_intersecting_pairs,
+            rel,
+            rel_truth,
+            corr,
+            corr / edge,
+            qc.mean_surface_distance,
+            qc.p95_surface_distance,
+            rep.placement.score,
+            rep.placement.ambiguous
+        );
+        if !(rep.converged
+            && qc.dice >= 0.99
+            && qc.self_intersecting_pairs == 0
+            && (rel - rel_truth).abs().max_element() <= 0.02
+            && corr <= 0.3 * edge)
+        {
+            failures.push(k + 1);
+        }
+    }
+    record(
+        "fit_table1",
+        "cargo test -p lapshape --test it fit_table1",
+        &table(
+            &[
+                "case",
+                "Dice",
+                "self-int. pairs",
+                "max Δ relSD",
+                "corr. error (mean edges)",
+                "placed only (mean edges)",
+                "iterations",
+                "stop",
+            ],
+            &rows,
+        ),
+        Mode::Check,
+    );
+    assert!(
+        failures.is_empty(),
+        "cases failing a criterion: {failures:?}"
+    );
+}
