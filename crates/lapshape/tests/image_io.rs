@@ -292,7 +292,12 @@ fn nifti_big_endian_scaling_qform_and_pixdim_paths() {
     let p = write_file(dir.path(), "plain.nii.gz", &plain);
     let img = read_image(&p).unwrap();
     assert_eq!(img.volume.data(), &[7.0, 9.0]);
-    assert_eq!(img.meta.nifti.as_ref().unwrap().sform_code, 0);
+    assert_eq!(img.meta.affine_source, "pixdim");
+    assert!(img
+        .meta
+        .header
+        .contains(&("sform_code".to_string(), "0".to_string())));
+    assert_eq!(read_header(&p).unwrap().sform_code, 0);
     // dim[4] == 1 is accepted as 3D.
     let mut h = Hdr1::new([1, 1, 1], 2, 8);
     h.dim[0] = 4;

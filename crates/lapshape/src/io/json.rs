@@ -4,14 +4,15 @@
 use std::path::Path;
 
 use crate::error::{Error, ErrorKind, Result};
+use crate::io::files::{write_atomic, write_err};
 
 /// Write a JSON value, pretty-printed with a final newline, atomically.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     let text = serde_json::to_string_pretty(value)
         .map_err(|e| Error::new(ErrorKind::Io, format!("cannot serialise JSON: {e}")))?;
-    crate::io::write_atomic(path, |w| {
+    write_atomic(path, |w| {
         w.write_all(text.as_bytes())
             .and_then(|_| w.write_all(b"\n"))
-            .map_err(crate::io::write_err)
+            .map_err(write_err)
     })
 }

@@ -15,7 +15,7 @@ use std::path::Path;
 use glam::DVec3;
 
 use crate::error::{Error, Result};
-use crate::io::{read_file, write_atomic, write_err};
+use crate::io::files::{read_file, write_atomic, write_err};
 use crate::mesh::Mesh;
 
 /// A named template vertex.

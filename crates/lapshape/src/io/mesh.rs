@@ -18,7 +18,8 @@ use std::path::Path;
 use glam::DVec3;
 
 use crate::error::{Error, ErrorKind, Result, ResultExt};
-use crate::io::{read_file, write_atomic, MeshFormat, ReadLimits};
+use crate::io::files::{read_file, write_atomic};
+use crate::io::{MeshFormat, ReadLimits};
 use crate::mesh::Mesh;
 
 use super::{obj, off, ply, stl, vtk};

@@ -23,12 +23,13 @@ use glam::{DMat3, DMat4, DVec3, DVec4};
 
 use crate::error::{Error, ErrorKind, Result};
 use crate::image::{check_affine, Volume};
-use crate::io::image::{
-    check_dims, check_file_holds, fmt_f64, write_samples, DataType, Encoding, ImageMeta, RawImage,
-    VoxelType,
+use crate::io::files::{write_atomic, write_err};
+use crate::io::header::{check_dims, check_file_holds, ImageHeader, RawImage};
+use crate::io::samples::{
+    skip as skip_bytes, write_samples, DataType, Encoding, SampleFormat, SampleStream, VoxelType,
 };
-use crate::io::text_header::{data_path, read_text_header};
-use crate::io::{write_atomic, write_err, ImageFormat, ReadLimits};
+use crate::io::text_header::{data_path, fmt_f64, read_text_header};
+use crate::io::{ImageFormat, ReadLimits};
 
 fn met_type(t: &str) -> Result<DataType> {
     Ok(match t.trim().to_ascii_uppercase().as_str() {
@@ -265,7 +266,7 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
                 h
             }
         };
-        crate::io::image::skip(&mut br, skip, "MetaImage HeaderSize")?;
+        skip_bytes(&mut br, skip, "MetaImage HeaderSize")?;
         (Box::new(br), len, skip)
     };
     let reader: Box<dyn Read> = if compressed {
@@ -291,22 +292,20 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
         reader
     };
     Ok(RawImage {
-        dims,
-        dtype,
-        big_endian,
-        affine,
-        scaling: None,
-        encoding: Encoding::Binary,
-        reader,
-        compressed,
-        meta: ImageMeta {
+        header: ImageHeader {
             format: ImageFormat::MetaImage,
-            datatype: dtype.name().to_string(),
-            big_endian,
+            dims,
+            affine,
             affine_source: "TransformMatrix, ElementSpacing, Offset (LPS)".to_string(),
-            header: fields,
-            nifti: None,
+            samples: SampleFormat {
+                dtype,
+                big_endian,
+                scaling: None,
+                encoding: Encoding::Binary,
+            },
+            fields,
         },
+        stream: SampleStream { reader, compressed },
     })
 }
 

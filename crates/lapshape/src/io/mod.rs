@@ -7,7 +7,27 @@
 //!
 //! Readers check every size a file declares against the bytes it really holds and against
 //! [`ReadLimits`] before allocating.
+//!
+//! Modules, in dependency order (each imports only modules above it; this file holds the format
+//! names and [`ReadLimits`] and imports only `files` and `json`, to re-export them):
+//!
+//! | module | what it holds |
+//! |---|---|
+//! | `files` | whole-file reads, [`write_atomic`] |
+//! | `json` | [`write_json`], the one JSON writer |
+//! | `samples` | sample types, byte order, scaling, decoding a (compressed) sample stream, writing samples |
+//! | `header` | the format-neutral image header every image reader fills, declared-size checks |
+//! | `text_header` | the text headers of NRRD and MetaImage (lines, detached data file, exact numbers) |
+//! | [`nifti`], [`nrrd`], [`metaimage`] | one image format each (NIfTI's full typed header stays in `nifti`) |
+//! | [`image`] | image reading and writing dispatched by extension |
+//! | `parse` | the parsing helpers every mesh reader uses |
+//! | `mesh_data` | [`mesh::MeshFile`] and its point data |
+//! | [`vtk`], [`ply`], [`obj`], [`stl`], [`off`] | one mesh format each |
+//! | [`mesh`] | mesh reading and writing dispatched by extension |
+//! | [`landmarks`] | landmark files |
 
+mod files;
+mod header;
 pub mod image;
 mod json;
 pub mod landmarks;
@@ -20,14 +40,16 @@ pub mod obj;
 pub mod off;
 mod parse;
 pub mod ply;
+mod samples;
 pub mod stl;
 mod text_header;
 pub mod vtk;
 
+pub(crate) use files::write_err;
+pub use files::{read_file, write_atomic};
 pub use json::write_json;
 
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::error::{Error, ErrorKind, Result};
 
@@ -161,48 +183,6 @@ fn lower_name(path: &Path) -> String {
         .unwrap_or_default()
 }
 
-/// Read a whole file, mapping failure to an [`ErrorKind::Io`] error naming it.
-pub fn read_file(path: &Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(|e| Error::io(path, e))
-}
-
-/// Write `path` atomically: `fill` writes into a temporary file in the same folder, which is
-/// flushed, synced and renamed over `path` only if `fill` succeeds. On any error the temporary
-/// file is removed and `path` is untouched.
-pub fn write_atomic(path: &Path, fill: impl FnOnce(&mut dyn Write) -> Result<()>) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .ok_or_else(|| Error::invalid_input("output path has no file name").with_path(path))?;
-    let tmp = dir.join(format!(
-        ".{}.{}.tmp",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| -> Result<()> {
-        let file = std::fs::File::create(&tmp).map_err(|e| Error::io(path, e))?;
-        let mut w = std::io::BufWriter::new(file);
-        fill(&mut w).map_err(|e| e.with_path(path))?;
-        let file = w
-            .into_inner()
-            .map_err(|e| Error::io(path, e.into_error()))?;
-        file.sync_all().map_err(|e| Error::io(path, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
-
-/// Map an `std::io::Error` from writing into a temporary buffer to the library error.
-pub(crate) fn write_err(e: std::io::Error) -> Error {
-    Error::from_io(e)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -220,19 +200,5 @@ mod tests {
         let e = MeshFormat::from_path(Path::new("mesh.xyz")).unwrap_err();
         assert_eq!(e.kind(), ErrorKind::UnsupportedFormat);
         assert!(e.to_string().contains("mesh.xyz"));
-    }
-
-    #[test]
-    fn failed_atomic_write_leaves_nothing() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("out.vtk");
-        let r = write_atomic(&p, |w| {
-            w.write_all(b"partial").map_err(write_err)?;
-            Err(Error::format("boom"))
-        });
-        assert!(r.is_err());
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
-        write_atomic(&p, |w| w.write_all(b"ok").map_err(write_err)).unwrap();
-        assert_eq!(std::fs::read(&p).unwrap(), b"ok");
     }
 }

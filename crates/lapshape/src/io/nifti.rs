@@ -27,11 +27,12 @@ use glam::{DMat3, DMat4, DVec3, DVec4};
 
 use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::image::{check_affine, Volume};
-use crate::io::image::{
-    check_dims, check_file_holds, fill, skip, write_samples, DataType, Encoding, ImageMeta,
-    RawImage, VoxelType,
+use crate::io::files::write_err;
+use crate::io::header::{check_dims, check_file_holds, ImageHeader, RawImage};
+use crate::io::samples::{
+    fill, skip, write_samples, DataType, Encoding, SampleFormat, SampleStream, VoxelType,
 };
-use crate::io::{write_err, ImageFormat, ReadLimits};
+use crate::io::{ImageFormat, ReadLimits};
 
 /// The fields of a NIfTI-1 or NIfTI-2 header that lapshape uses (NIfTI-2 fields widened).
 #[derive(Debug, Clone, PartialEq)]
@@ -615,21 +616,22 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
         ("descrip".to_string(), h.descrip.clone()),
     ];
     Ok(RawImage {
-        dims,
-        dtype,
-        big_endian: h.big_endian,
-        affine,
-        scaling,
-        encoding: Encoding::Binary,
-        reader: r,
-        compressed: gz,
-        meta: ImageMeta {
+        header: ImageHeader {
             format: ImageFormat::Nifti { gz },
-            datatype: dtype.name().to_string(),
-            big_endian: h.big_endian,
+            dims,
+            affine,
             affine_source: source.to_string(),
-            header,
-            nifti: Some(h.clone()),
+            samples: SampleFormat {
+                dtype,
+                big_endian: h.big_endian,
+                scaling,
+                encoding: Encoding::Binary,
+            },
+            fields: header,
+        },
+        stream: SampleStream {
+            reader: r,
+            compressed: gz,
         },
     })
 }

@@ -18,12 +18,13 @@ use glam::{DMat4, DVec3, DVec4};
 
 use crate::error::{Error, ErrorKind, Result};
 use crate::image::{check_affine, Volume};
-use crate::io::image::{
-    check_dims, check_file_holds, fmt_f64, skip, write_samples, DataType, Encoding, ImageMeta,
-    RawImage, VoxelType,
+use crate::io::files::{write_atomic, write_err};
+use crate::io::header::{check_dims, check_file_holds, ImageHeader, RawImage};
+use crate::io::samples::{
+    skip, write_samples, DataType, Encoding, SampleFormat, SampleStream, VoxelType,
 };
-use crate::io::text_header::{data_path, read_text_header};
-use crate::io::{write_atomic, write_err, ImageFormat, ReadLimits};
+use crate::io::text_header::{data_path, fmt_f64, read_text_header};
+use crate::io::{ImageFormat, ReadLimits};
 
 fn nrrd_type(t: &str) -> Result<DataType> {
     let t = t.trim().to_ascii_lowercase();
@@ -318,26 +319,26 @@ pub(crate) fn open(path: &Path, limits: &ReadLimits) -> Result<RawImage> {
         reader = Box::new(MultiGzDecoder::new(reader));
     }
     skip(reader.as_mut(), skip_bytes, "NRRD byte skip")?;
-    let header = fields.clone();
     Ok(RawImage {
-        dims,
-        dtype,
-        big_endian,
-        affine,
-        scaling: None,
-        encoding: enc,
-        reader,
-        compressed: gz || matches!(enc, Encoding::Ascii),
-        meta: ImageMeta {
+        header: ImageHeader {
             format: ImageFormat::Nrrd,
-            datatype: dtype.name().to_string(),
-            big_endian,
+            dims,
+            affine,
             affine_source: format!(
                 "space directions ({})",
                 space.as_deref().unwrap_or("none: LPS assumed")
             ),
-            header,
-            nifti: None,
+            samples: SampleFormat {
+                dtype,
+                big_endian,
+                scaling: None,
+                encoding: enc,
+            },
+            fields,
+        },
+        stream: SampleStream {
+            reader,
+            compressed: gz || matches!(enc, Encoding::Ascii),
         },
     })
 }

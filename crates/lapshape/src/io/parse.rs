@@ -7,7 +7,8 @@ use std::io::Write;
 use glam::DVec3;
 
 use crate::error::{Error, ErrorKind, Result};
-use crate::io::{write_err, ReadLimits};
+use crate::io::files::write_err;
+use crate::io::ReadLimits;
 
 /// A cursor over file bytes that never panics.
 pub(crate) struct Cursor<'a> {

@@ -1,11 +1,15 @@
 //! Text headers of the detached-header image formats (NRRD and MetaImage): reading the header
-//! lines up to their end marker within a size cap, and resolving a detached data file name.
+//! lines up to their end marker within a size cap, resolving a detached data file name, and
+//! writing numbers that parse back exactly.
+//!
+//! Depends on [`super::samples`] only (for its read-error mapping).
 
 use std::fs::File;
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
+use crate::io::samples::read_err;
 
 /// Longest text header accepted (NRRD and MetaImage).
 pub(crate) const MAX_HEADER: u64 = 1 << 20;
@@ -28,7 +32,7 @@ pub(crate) fn read_text_header(
             .by_ref()
             .take(MAX_HEADER + 1 - used)
             .read_until(b'\n', &mut buf)
-            .map_err(|e| crate::io::image::read_err(e, what))?;
+            .map_err(|e| read_err(e, what))?;
         used += n as u64;
         if used > MAX_HEADER {
             return Err(Error::format(format!(
@@ -73,5 +77,26 @@ pub(crate) fn data_path(header: &Path, name: &str) -> PathBuf {
             .parent()
             .map(|d| d.join(p))
             .unwrap_or_else(|| p.to_path_buf())
+    }
+}
+
+/// Format a float so that it parses back to the same `f64` (shortest round-trip form).
+pub(crate) fn fmt_f64(v: f64) -> String {
+    let v = if v == 0.0 { 0.0 } else { v };
+    format!("{v:?}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn float_formatting_round_trips() {
+        for v in [0.1, -1.0 / 3.0, 1e-300, 12345.678, -0.0] {
+            assert_eq!(
+                fmt_f64(v).parse::<f64>().unwrap(),
+                if v == 0.0 { 0.0 } else { v }
+            );
+        }
     }
 }
