@@ -1,21 +1,91 @@
-//! The placement stage of the fit (Section II.A): the moment placement itself is
+//! The placement stage of the fit (step 0, Section II.A): the moment placement itself is
 //! [`crate::align::place_with`]; this file holds what the fit adds to it — the size measures of
-//! the placed template that resolve the "auto" parameters, and the affine refinement on the
-//! guarded boundary hits.
+//! the placed template that resolve the "auto" parameters, the check that the placed template
+//! meets the target, and the affine refinement on the guarded boundary hits.
 
 use glam::DVec3;
 
 use super::guard::Guard;
-use super::ResolvedConfig;
-use crate::align::{Placement, VolumeOverlap};
+use super::{FitConfig, ResolvedConfig};
+use crate::align::{place_with, Placement, VolumeOverlap};
 use crate::boundary::{search_all, MaskField, SearchParams};
+use crate::error::{Error, ErrorKind, Result};
+use crate::image::Volume;
+use crate::mesh::moments::volume_moments;
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
 use crate::schedule::e_deform;
 
+/// The template after placement and what the placement sized.
+pub(super) struct Placed {
+    /// The placed template.
+    pub mesh: Mesh,
+    /// The placement's details (refinement included).
+    pub placement: Placement,
+    /// The configuration with every "auto" resolved by the placed template's sizes (the
+    /// solver's strategy is resolved later, with the system's size).
+    pub cfg: ResolvedConfig,
+    /// The self-intersection guard, built on the placed template (the refinement used it).
+    pub guard: Guard,
+}
+
+/// Place `template` (connectivity `topology`) on the object of `mask` by `config`: the moment
+/// placement scored by volume overlap ([`place_with`]), the "auto" parameters resolved by the
+/// placed template's mean edge and size, and the affine refinement
+/// ([`FitConfig::affine_refinement`] steps). Errors: a template that meets no part of the target
+/// after placement (FitFailed), the placement's and the configuration's own errors.
+pub(super) fn place(
+    template: &Mesh,
+    topology: &Topology,
+    mask: &Volume<u8>,
+    config: &FitConfig,
+) -> Result<Placed> {
+    let min_spacing = mask.spacing().min_element();
+    let overlap = match volume_moments(template) {
+        Some(m) if m.volume > 0.0 => Some(VolumeOverlap::new(template, m.volume, mask)?),
+        _ => None,
+    };
+    let (mut mesh, mut placement) = place_with(
+        template,
+        mask,
+        config.init,
+        &config.placement_rule(),
+        overlap.as_ref(),
+    )?;
+    let (mean_edge, size) = mean_edge_and_size(&mesh, topology);
+    let cfg = config.resolve(min_spacing, mean_edge, size)?;
+    let field = MaskField::new(mask);
+    if !mesh.positions().iter().any(|&p| field.value(p) > 0.0) {
+        return Err(Error::new(
+            ErrorKind::FitFailed,
+            "after placement no template vertex lies on or near the target object; the \
+             template and the image do not overlap (check the world frames or the init mode)",
+        ));
+    }
+    let mut guard = Guard::new(mesh.faces(), mesh.positions(), cfg.guard, cfg.t_sampling);
+    if cfg.affine_refinement > 0 {
+        refine_placement(
+            &mut mesh,
+            &mut placement,
+            &field,
+            overlap.as_ref(),
+            &mut guard,
+            &cfg,
+            min_spacing,
+        );
+    }
+    // The placement's samples are freed here (peak memory).
+    Ok(Placed {
+        mesh,
+        placement,
+        cfg,
+        guard,
+    })
+}
+
 /// Mean edge length and RMS radius about the vertex centroid of `mesh` (mm): the sizes that
 /// resolve the "auto" search distances ([`super::FitConfig::resolve`]).
-pub(super) fn mean_edge_and_size(mesh: &Mesh, topology: &Topology) -> (f64, f64) {
+fn mean_edge_and_size(mesh: &Mesh, topology: &Topology) -> (f64, f64) {
     let e = topology.edge_lengths(mesh.positions());
     let mean_edge = if e.is_empty() {
         0.0
@@ -39,7 +109,7 @@ pub(super) fn mean_edge_and_size(mesh: &Mesh, topology: &Topology) -> (f64, f64)
 /// the volume overlap with the mask ([`VolumeOverlap`], the placement's own score; that step is
 /// not taken), or the configured number of steps is reached. Updates the mesh and the
 /// placement's affine map.
-pub(super) fn refine_placement(
+fn refine_placement(
     placed: &mut Mesh,
     placement: &mut Placement,
     field: &MaskField<'_>,

@@ -8,6 +8,8 @@ use crate::eval::SurfaceDistance;
 use crate::fit::config::ResolvedConfig;
 use crate::fit::flags::QcFlags;
 use crate::fit::solver::SolverStats;
+use crate::io::landmarks::Landmark;
+use crate::mesh::Mesh;
 
 /// One iteration of the fit loop.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -206,4 +208,32 @@ pub struct FitReport {
     pub warnings: Vec<String>,
     /// Total wall time, s.
     pub wall_seconds: f64,
+}
+
+/// Vertices per final constraint state: `[constrained, dropped by the guard, no boundary]`
+/// ([`FitReport::final_constraints`]).
+pub(super) fn constraint_counts(constraints: &[ConstraintState]) -> [usize; 3] {
+    let count = |state| constraints.iter().filter(|c| **c == state).count();
+    [
+        count(ConstraintState::Constrained),
+        count(ConstraintState::DroppedByGuard),
+        count(ConstraintState::NoBoundary),
+    ]
+}
+
+/// Every landmark's name, template vertex and position on `fitted` ([`FitReport::landmarks`]).
+pub(super) fn fitted_landmarks(
+    landmarks: &[Landmark],
+    fitted: &Mesh,
+) -> Vec<(String, u32, [f64; 3])> {
+    landmarks
+        .iter()
+        .map(|l| {
+            (
+                l.name.clone(),
+                l.vertex,
+                fitted.positions()[l.vertex as usize].to_array(),
+            )
+        })
+        .collect()
 }
