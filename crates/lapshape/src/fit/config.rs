@@ -22,7 +22,6 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::align::{InitMode, PlacementFrame, PlacementRule};
 use crate::error::{Error, Result};
-use crate::fit::flags::QcThresholds;
 use crate::fit::solver::SolveStrategy;
 use crate::params::{Param, Range, Valid, Value};
 use crate::schedule::Schedule;
@@ -510,6 +509,63 @@ impl FitConfig {
             mean_edge,
             size,
         })
+    }
+}
+
+/// What to do with a landmark that snaps far from the template, or onto the vertex of another.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SnapPolicy {
+    /// Refuse the fit with an error (exit code 2), before any work (default).
+    #[default]
+    Refuse,
+    /// Fit anyway and raise the `landmark_snap` flag.
+    Flag,
+}
+
+/// The thresholds of the QC flags: the `[qc]` table of the fit configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct QcThresholds {
+    /// Largest fraction of faces flipped against the template, in [0, 1]. Default 0.01.
+    pub max_flipped_fraction: f64,
+    /// Largest placement rotation, degrees, in [0, 180]. The images of a study share the
+    /// scanner's anatomical frame, so a large rotation is more often a wrong axis assignment
+    /// than the truth. Default 45.
+    pub max_rotation_deg: f64,
+    /// Largest number of self-intersecting face pairs (≥ 0). Default 0.
+    pub max_self_intersecting_pairs: usize,
+    /// Largest symmetric p95 surface distance in units of the smallest voxel spacing, > 0.
+    /// Default 2.
+    pub max_p95_distance_voxels: f64,
+    /// k of the distortion test: a face is distorted when its normalised area ratio is outside
+    /// [1/k, k]; > 1. Default 4.
+    pub distortion_ratio: f64,
+    /// Largest fraction of distorted faces, in [0, 1]. Default 0.05.
+    pub max_distorted_fraction: f64,
+    /// Least Dice (Eq. 6), in [0, 1]. Default 0.9.
+    pub min_dice: f64,
+    /// Farthest a landmark given as a point may lie from the vertex it snaps to, in mean edge
+    /// lengths of the template, > 0. Default 3.
+    pub landmark_max_snap_edges: f64,
+    /// "refuse" (default): a far snap or two landmarks on one vertex is an error; "flag": fit
+    /// and raise `landmark_snap`.
+    pub landmark_snap: SnapPolicy,
+}
+
+impl Default for QcThresholds {
+    fn default() -> Self {
+        QcThresholds {
+            max_flipped_fraction: 0.01,
+            max_rotation_deg: 45.0,
+            max_self_intersecting_pairs: 0,
+            max_p95_distance_voxels: 2.0,
+            distortion_ratio: 4.0,
+            max_distorted_fraction: 0.05,
+            min_dice: 0.9,
+            landmark_max_snap_edges: 3.0,
+            landmark_snap: SnapPolicy::Refuse,
+        }
     }
 }
 

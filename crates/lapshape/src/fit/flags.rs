@@ -4,7 +4,9 @@
 //! The thresholds are the `[qc]` table of the fit configuration ([`QcThresholds`], each with a
 //! default and a valid range checked by [`crate::fit::FitConfig::check`]); the flags
 //! ([`QcFlags`]) are a pure function of the report's numbers and the thresholds
-//! ([`QcFlags::evaluate`]), stored in [`crate::fit::FitReport::flags`].
+//! ([`QcFlags::evaluate`]), stored in [`crate::fit::FitReport::flags`]. The thresholds' type lives
+//! with the configuration ([`crate::fit::config`]) and the flags' type with the report
+//! ([`crate::fit::report`]); this module computes them.
 //!
 //! | flag | raised when | default |
 //! |---|---|---|
@@ -21,8 +23,6 @@
 //! The normalised area ratio of face f is r_f = (A_f / Ā_f) / (Σ A / Σ Ā), with A the fitted and
 //! Ā the placed template's face areas: a uniform scale gives r_f = 1 everywhere.
 
-use serde::{Deserialize, Serialize};
-
 use crate::error::{Error, Result};
 use crate::fit::report::{FitReport, LandmarkSnap, StopReason};
 use crate::io::landmarks::Landmark;
@@ -30,101 +30,8 @@ use crate::mesh::quality::edge_stats_of;
 use crate::mesh::topology::{edge_lengths_of, unique_edges};
 use crate::mesh::Mesh;
 
-/// What to do with a landmark that snaps far from the template, or onto the vertex of another.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum SnapPolicy {
-    /// Refuse the fit with an error (exit code 2), before any work (default).
-    #[default]
-    Refuse,
-    /// Fit anyway and raise the `landmark_snap` flag.
-    Flag,
-}
-
-/// The thresholds of the QC flags: the `[qc]` table of the fit configuration.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct QcThresholds {
-    /// Largest fraction of faces flipped against the template, in [0, 1]. Default 0.01.
-    pub max_flipped_fraction: f64,
-    /// Largest placement rotation, degrees, in [0, 180]. The images of a study share the
-    /// scanner's anatomical frame, so a large rotation is more often a wrong axis assignment
-    /// than the truth. Default 45.
-    pub max_rotation_deg: f64,
-    /// Largest number of self-intersecting face pairs (≥ 0). Default 0.
-    pub max_self_intersecting_pairs: usize,
-    /// Largest symmetric p95 surface distance in units of the smallest voxel spacing, > 0.
-    /// Default 2.
-    pub max_p95_distance_voxels: f64,
-    /// k of the distortion test: a face is distorted when its normalised area ratio is outside
-    /// [1/k, k]; > 1. Default 4.
-    pub distortion_ratio: f64,
-    /// Largest fraction of distorted faces, in [0, 1]. Default 0.05.
-    pub max_distorted_fraction: f64,
-    /// Least Dice (Eq. 6), in [0, 1]. Default 0.9.
-    pub min_dice: f64,
-    /// Farthest a landmark given as a point may lie from the vertex it snaps to, in mean edge
-    /// lengths of the template, > 0. Default 3.
-    pub landmark_max_snap_edges: f64,
-    /// "refuse" (default): a far snap or two landmarks on one vertex is an error; "flag": fit
-    /// and raise `landmark_snap`.
-    pub landmark_snap: SnapPolicy,
-}
-
-impl Default for QcThresholds {
-    fn default() -> Self {
-        QcThresholds {
-            max_flipped_fraction: 0.01,
-            max_rotation_deg: 45.0,
-            max_self_intersecting_pairs: 0,
-            max_p95_distance_voxels: 2.0,
-            distortion_ratio: 4.0,
-            max_distorted_fraction: 0.05,
-            min_dice: 0.9,
-            landmark_max_snap_edges: 3.0,
-            landmark_snap: SnapPolicy::Refuse,
-        }
-    }
-}
-
-/// The QC flags of one fit: one bool per flag and the names of the raised ones.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct QcFlags {
-    /// Too many faces flipped against the template.
-    pub flipped_faces: bool,
-    /// The placement rotated the template by more than the threshold.
-    pub large_rotation: bool,
-    /// The fitted mesh intersects itself.
-    pub self_intersections: bool,
-    /// The symmetric p95 surface distance is high for the voxel size.
-    pub high_surface_distance: bool,
-    /// Too many faces changed their area strongly against the placed template.
-    pub distortion: bool,
-    /// Dice below the threshold.
-    pub low_dice: bool,
-    /// The fit did not converge (see [`StopReason`]).
-    pub not_converged: bool,
-    /// Two principal variances were nearly equal (the placement's rotation is ill-defined).
-    pub placement_ambiguous: bool,
-    /// A landmark snapped far from its point, or two landmarks snapped onto one vertex.
-    pub landmark_snap: bool,
-    /// The names of the raised flags, in the order above.
-    pub raised: Vec<String>,
-}
-
-/// Every flag name, in the order of [`QcFlags`]'s fields (and of the summary's columns).
-pub const FLAG_NAMES: [&str; 9] = [
-    "flipped_faces",
-    "large_rotation",
-    "self_intersections",
-    "high_surface_distance",
-    "distortion",
-    "low_dice",
-    "not_converged",
-    "placement_ambiguous",
-    "landmark_snap",
-];
+pub use crate::fit::config::{QcThresholds, SnapPolicy};
+pub use crate::fit::report::{QcFlags, FLAG_NAMES};
 
 impl QcFlags {
     /// The flag values in the order of [`FLAG_NAMES`].

@@ -6,7 +6,7 @@
 
 use glam::DVec3;
 
-use super::NormalSystem;
+use super::solver::NormalSystem;
 use crate::error::Result;
 use crate::mesh::self_intersections::SelfIntersectionCache;
 use crate::mesh::topology::Csr;

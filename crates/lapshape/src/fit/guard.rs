@@ -5,7 +5,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::GuardMode;
+use super::config::GuardMode;
 use crate::boundary::Hit;
 use crate::intersect::TriangleBvh;
 

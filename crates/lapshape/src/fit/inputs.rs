@@ -3,8 +3,9 @@
 //! distances, [`super::flags::check_landmarks`]), the template's warnings and a non-empty target
 //! mask.
 
+use super::config::FitConfig;
 use super::flags::{check_landmarks, template_warnings};
-use super::{FitConfig, LandmarkSnap};
+use super::report::LandmarkSnap;
 use crate::error::{Error, Result};
 use crate::image::Volume;
 use crate::io::landmarks::Landmark;

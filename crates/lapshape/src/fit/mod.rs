@@ -29,6 +29,10 @@
 //! The fitted mesh keeps the template's vertex order and faces, so results are in vertex
 //! correspondence.
 //!
+//! Module order: each file imports only the ones before it, none imports this one —
+//! `solver`, `config`, `report`, `qc`, `flags`, `guard`, `fold_check`, `inputs`, `placement`,
+//! `step`, `stages`; `outputs` builds on [`FitResult`].
+//!
 //! Determinism: every per-vertex step writes its own output slot (parallel maps collected in
 //! index order) and every reduction runs sequentially in index order, so results are bitwise
 //! identical for any number of rayon threads.
@@ -55,8 +59,8 @@ pub use report::{
     ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord, LandmarkSnap, StopReason,
 };
 pub use solver::{NormalSystem, SolveStrategy, SolverStats};
+pub use stages::{FitObserver, NoObserver};
 
-use inputs::TemplateTopology;
 use report::{constraint_counts, fitted_landmarks};
 use step::{FitStep, System};
 
@@ -65,20 +69,6 @@ use crate::error::Result;
 use crate::image::Volume;
 use crate::io::landmarks::Landmark;
 use crate::mesh::Mesh;
-
-/// Receives the fit's progress (e.g. for a progress bar).
-pub trait FitObserver {
-    /// Called after every iteration with its record.
-    fn iteration(&mut self, record: &IterationRecord);
-}
-
-/// An observer that ignores everything.
-#[derive(Debug, Default, Clone, Copy)]
-pub struct NoObserver;
-
-impl FitObserver for NoObserver {
-    fn iteration(&mut self, _record: &IterationRecord) {}
-}
 
 /// Everything a fit produces.
 #[derive(Debug, Clone)]

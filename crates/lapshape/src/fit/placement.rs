@@ -5,8 +5,8 @@
 
 use glam::DVec3;
 
+use super::config::{FitConfig, ResolvedConfig};
 use super::guard::Guard;
-use super::{FitConfig, ResolvedConfig};
 use crate::align::{place_with, Placement, VolumeOverlap};
 use crate::boundary::{search_all, MaskField, SearchParams};
 use crate::error::{Error, ErrorKind, Result};

@@ -6,7 +6,6 @@ use serde::{Deserialize, Serialize};
 use crate::align::Placement;
 use crate::eval::SurfaceDistance;
 use crate::fit::config::ResolvedConfig;
-use crate::fit::flags::QcFlags;
 use crate::fit::solver::SolverStats;
 use crate::io::landmarks::Landmark;
 use crate::mesh::Mesh;
@@ -209,6 +208,45 @@ pub struct FitReport {
     /// Total wall time, s.
     pub wall_seconds: f64,
 }
+
+/// The QC flags of one fit: one bool per flag and the names of the raised ones.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct QcFlags {
+    /// Too many faces flipped against the template.
+    pub flipped_faces: bool,
+    /// The placement rotated the template by more than the threshold.
+    pub large_rotation: bool,
+    /// The fitted mesh intersects itself.
+    pub self_intersections: bool,
+    /// The symmetric p95 surface distance is high for the voxel size.
+    pub high_surface_distance: bool,
+    /// Too many faces changed their area strongly against the placed template.
+    pub distortion: bool,
+    /// Dice below the threshold.
+    pub low_dice: bool,
+    /// The fit did not converge (see [`StopReason`]).
+    pub not_converged: bool,
+    /// Two principal variances were nearly equal (the placement's rotation is ill-defined).
+    pub placement_ambiguous: bool,
+    /// A landmark snapped far from its point, or two landmarks snapped onto one vertex.
+    pub landmark_snap: bool,
+    /// The names of the raised flags, in the order above.
+    pub raised: Vec<String>,
+}
+
+/// Every flag name, in the order of [`QcFlags`]'s fields (and of the summary's columns).
+pub const FLAG_NAMES: [&str; 9] = [
+    "flipped_faces",
+    "large_rotation",
+    "self_intersections",
+    "high_surface_distance",
+    "distortion",
+    "low_dice",
+    "not_converged",
+    "placement_ambiguous",
+    "landmark_snap",
+];
 
 /// Vertices per final constraint state: `[constrained, dropped by the guard, no boundary]`
 /// ([`FitReport::final_constraints`]).

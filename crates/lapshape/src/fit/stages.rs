@@ -4,10 +4,25 @@
 //! ended by the fold check (a rejected or mostly held step whose solver step was not small) is
 //! counted apart: it stopped, it did not converge ([`StopReason::StepsRejected`]).
 
+use super::fold_check::FORCED_HOLD_FRACTION;
+use super::report::{IterationRecord, StopReason};
 use super::step::FitStep;
-use super::{FitObserver, IterationRecord, StopReason, FORCED_HOLD_FRACTION};
 use crate::error::Result;
 use crate::schedule::{Schedule, ScheduleState, Step};
+
+/// Receives the fit's progress (e.g. for a progress bar).
+pub trait FitObserver {
+    /// Called after every iteration with its record.
+    fn iteration(&mut self, record: &IterationRecord);
+}
+
+/// An observer that ignores everything.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct NoObserver;
+
+impl FitObserver for NoObserver {
+    fn iteration(&mut self, _record: &IterationRecord) {}
+}
 
 /// How the schedule ran.
 pub(super) struct StagesRun {
@@ -82,4 +97,58 @@ pub(super) fn run(
     }
     run.iterations = state.iterations();
     Ok(run)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(rejected: bool, held: usize, e_solved: f64) -> IterationRecord {
+        IterationRecord {
+            iteration: 1,
+            alpha: 1.0,
+            kappa: 0,
+            e_deform: 0.0,
+            m: 0,
+            dropped_by_guard: 0,
+            t_boundary: 1.0,
+            factorized: false,
+            pcg_iterations: 0,
+            seconds: 0.0,
+            search_seconds: 0.0,
+            guard_seconds: 0.0,
+            solve_seconds: 0.0,
+            dropped_by_fold_check: 0,
+            step_rejected: rejected,
+            held_by_fold_check: held,
+            fold_seconds: 0.0,
+            e_deform_solved: e_solved,
+        }
+    }
+
+    #[test]
+    fn a_stage_end_is_forced_only_by_a_large_rejected_or_mostly_held_step() {
+        let (n, eps) = (1000, 0.01);
+        // The solver asked for a real step and the fold check refused all of it.
+        assert!(forced_by_fold_check(&record(true, 0, 0.5), n, eps));
+        // 5 % of the vertices held: forced; one vertex fewer: a local repair.
+        assert!(forced_by_fold_check(&record(false, 50, 0.5), n, eps));
+        assert!(!forced_by_fold_check(&record(false, 49, 0.5), n, eps));
+        // The solver's own step was already below ε: the stage converged.
+        assert!(!forced_by_fold_check(&record(true, 0, 0.005), n, eps));
+        assert!(!forced_by_fold_check(&record(false, 0, 0.5), n, eps));
+    }
+
+    #[test]
+    fn the_stop_reason_puts_the_cap_first() {
+        let run = |capped, ended_by_rejection| StagesRun {
+            trace: Vec::new(),
+            iterations: 3,
+            capped,
+            ended_by_rejection,
+        };
+        assert_eq!(run(true, 2).stop_reason(), StopReason::MaxIterations);
+        assert_eq!(run(false, 1).stop_reason(), StopReason::StepsRejected);
+        assert_eq!(run(false, 0).stop_reason(), StopReason::Converged);
+    }
 }

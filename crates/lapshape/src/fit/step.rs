@@ -11,10 +11,12 @@ use std::time::Instant;
 
 use glam::DVec3;
 
+use super::config::{LaplacianReference, ResolvedConfig};
 use super::fold_check::{FoldCheck, Resolve};
 use super::guard::Guard;
-use super::{ConstraintState, IterationRecord, LaplacianReference, NormalSystem, ResolvedConfig};
-use super::{SolverStats, TemplateTopology};
+use super::inputs::TemplateTopology;
+use super::report::{ConstraintState, IterationRecord};
+use super::solver::{NormalSystem, SolverStats};
 use crate::boundary::{search_all, Hit, MaskField, SearchParams};
 use crate::error::{Error, ErrorKind, Result};
 use crate::image::Volume;
