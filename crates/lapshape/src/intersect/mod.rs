@@ -4,39 +4,14 @@
 //! iteration. This stops vertices from being pulled across a hole or a thin gap to the opposite
 //! side of the object, which would make the surface self-intersect.
 //!
-//! [`TriangleBvh`] is a compact bounding-volume hierarchy over the faces. Its tree is built once
-//! from the template (median splits on face centroids); when the vertices move only the boxes are
+//! [`TriangleBvh`] is the mesh's bounding-volume tree (`mesh::bvh`) over the faces, eight per
+//! leaf. Its tree is built once from the template; when the vertices move only the boxes are
 //! recomputed bottom-up ([`TriangleBvh::refit`]), which keeps queries exact because every box
 //! contains its faces at the current positions (single-precision bounds rounded outward).
 
-// Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
-#![allow(clippy::needless_range_loop)]
-
 use glam::DVec3;
 
-use crate::mesh::self_intersections::{f32_down_of, f32_up_of};
-
-/// A node in 32 bytes: its box in single precision rounded outward (so it contains the exact
-/// box of its faces and the slab test stays conservative), and either a leaf's face range or an
-/// inner node's right child (the left child is always the next node).
-#[derive(Debug, Clone, Copy)]
-struct Node {
-    lo: [f32; 3],
-    hi: [f32; 3],
-    /// A leaf: the first of its faces in `order`; an inner node: the index of its right child.
-    start_or_right: u32,
-    /// A leaf: its face count (> 0); an inner node: 0.
-    count: u32,
-}
-
-impl Node {
-    fn lo(&self) -> DVec3 {
-        DVec3::new(self.lo[0] as f64, self.lo[1] as f64, self.lo[2] as f64)
-    }
-    fn hi(&self) -> DVec3 {
-        DVec3::new(self.hi[0] as f64, self.hi[1] as f64, self.hi[2] as f64)
-    }
-}
+use crate::mesh::bvh::{Box32, Bvh};
 
 /// Faces per leaf at most. Eight keeps the tree (#F / 3 nodes of 32 bytes) small at the cost of
 /// a few more triangle tests per visited leaf.
@@ -47,44 +22,27 @@ const LEAF_SIZE: usize = 8;
 /// faces, positions of the last [`TriangleBvh::refit`]).
 #[derive(Debug, Clone)]
 pub struct TriangleBvh {
-    nodes: Vec<Node>,
-    /// Face indices in leaf order.
-    order: Vec<u32>,
+    tree: Bvh,
     n_vertices: usize,
 }
 
-/// The number of nodes [`build`] makes for `count` faces.
-fn node_count(count: usize) -> usize {
-    if count <= LEAF_SIZE {
-        1
-    } else {
-        1 + node_count(count / 2) + node_count(count - count / 2)
-    }
+/// The box of face `f` of `faces` at `positions`.
+fn face_box(faces: &[[u32; 3]], positions: &[DVec3], f: u32) -> Box32 {
+    Box32::around(&faces[f as usize].map(|v| positions[v as usize]))
 }
 
 impl TriangleBvh {
     /// Build the tree over `faces` at `positions`.
     pub fn new(faces: &[[u32; 3]], positions: &[DVec3]) -> TriangleBvh {
-        let centroids: Vec<DVec3> = faces
-            .iter()
-            .map(|f| {
-                (positions[f[0] as usize] + positions[f[1] as usize] + positions[f[2] as usize])
-                    / 3.0
-            })
-            .collect();
-        let mut order: Vec<u32> = (0..faces.len() as u32).collect();
-        let mut nodes = Vec::new();
-        if !faces.is_empty() {
-            nodes.reserve_exact(node_count(faces.len()));
-            build(&mut nodes, &mut order, &centroids, 0, faces.len());
-        }
-        let mut bvh = TriangleBvh {
-            nodes,
-            order,
+        let tree = Bvh::build(
+            |f| face_box(faces, positions, f),
+            (0..faces.len() as u32).collect(),
+            LEAF_SIZE,
+        );
+        TriangleBvh {
+            tree,
             n_vertices: positions.len(),
-        };
-        bvh.refit(faces, positions);
-        bvh
+        }
     }
 
     /// Refit every box to the vertices at `positions` (same faces and vertex count as at build).
@@ -94,32 +52,8 @@ impl TriangleBvh {
             self.n_vertices,
             "refit with a different vertex count"
         );
-        assert_eq!(faces.len(), self.order.len(), "refit with other faces");
-        // Children are always created after their parent, so a reverse sweep is bottom-up.
-        for ni in (0..self.nodes.len()).rev() {
-            let nd = self.nodes[ni];
-            let (lo, hi) = if nd.count > 0 {
-                let mut lo = DVec3::splat(f64::INFINITY);
-                let mut hi = DVec3::splat(f64::NEG_INFINITY);
-                let range = nd.start_or_right as usize..(nd.start_or_right + nd.count) as usize;
-                for &f in &self.order[range] {
-                    for &v in &faces[f as usize] {
-                        let p = positions[v as usize];
-                        lo = lo.min(p);
-                        hi = hi.max(p);
-                    }
-                }
-                (lo.to_array().map(f32_down_of), hi.to_array().map(f32_up_of))
-            } else {
-                let (l, r) = (self.nodes[ni + 1], self.nodes[nd.start_or_right as usize]);
-                (
-                    std::array::from_fn(|k| l.lo[k].min(r.lo[k])),
-                    std::array::from_fn(|k| l.hi[k].max(r.hi[k])),
-                )
-            };
-            self.nodes[ni].lo = lo;
-            self.nodes[ni].hi = hi;
-        }
+        assert_eq!(faces.len(), self.tree.n_items(), "refit with other faces");
+        self.tree.refit(|f| face_box(faces, positions, f));
     }
 
     /// Whether the closed segment `a`–`b` crosses any of `faces` (at `positions`) that does not
@@ -132,137 +66,16 @@ impl TriangleBvh {
         b: DVec3,
         skip: u32,
     ) -> bool {
-        if self.nodes.is_empty() {
-            return false;
-        }
         let d = b - a;
-        let inv = DVec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
-        let hits_box = |ni: u32| {
-            let nd = &self.nodes[ni as usize];
-            segment_box(a, inv, nd.lo(), nd.hi())
-        };
-        if !hits_box(0) {
-            return false;
-        }
-        // Depth-first, testing both children's boxes before descending, so only nodes whose box
-        // the segment meets are visited. The tree is balanced (median splits halve the face
-        // count), so its depth is at most log2(#F) + 1 and a fixed stack of 64 always suffices.
-        let mut stack = [0u32; 64];
-        let mut top = 0usize;
-        let mut ni = 0u32;
-        loop {
-            let nd = &self.nodes[ni as usize];
-            if nd.count > 0 {
-                let range = nd.start_or_right as usize..(nd.start_or_right + nd.count) as usize;
-                for &f in &self.order[range] {
-                    let tri = faces[f as usize];
-                    if tri.contains(&skip) {
-                        continue;
-                    }
-                    let [p, q, r] = tri.map(|v| positions[v as usize]);
-                    if segment_triangle(a, d, p, q, r) {
-                        return true;
-                    }
-                }
-            } else {
-                let (left, right) = (ni + 1, nd.start_or_right);
-                match (hits_box(left), hits_box(right)) {
-                    (true, true) => {
-                        stack[top] = right;
-                        top += 1;
-                        ni = left;
-                        continue;
-                    }
-                    (true, false) => {
-                        ni = left;
-                        continue;
-                    }
-                    (false, true) => {
-                        ni = right;
-                        continue;
-                    }
-                    (false, false) => {}
-                }
-            }
-            if top == 0 {
+        self.tree.segment_query(a, b, |f| {
+            let tri = faces[f as usize];
+            if tri.contains(&skip) {
                 return false;
             }
-            top -= 1;
-            ni = stack[top];
-        }
+            let [p, q, r] = tri.map(|v| positions[v as usize]);
+            segment_triangle(a, d, p, q, r)
+        })
     }
-}
-
-fn build(
-    nodes: &mut Vec<Node>,
-    order: &mut [u32],
-    cent: &[DVec3],
-    start: usize,
-    end: usize,
-) -> u32 {
-    let idx = nodes.len() as u32;
-    nodes.push(Node {
-        lo: [0.0; 3],
-        hi: [0.0; 3],
-        start_or_right: start as u32,
-        count: 0,
-    });
-    let count = end - start;
-    if count <= LEAF_SIZE {
-        nodes[idx as usize].count = count as u32;
-        return idx;
-    }
-    let slice = &mut order[start..end];
-    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-    for &f in slice.iter() {
-        lo = lo.min(cent[f as usize]);
-        hi = hi.max(cent[f as usize]);
-    }
-    let ext = hi - lo;
-    let axis = if ext.x >= ext.y && ext.x >= ext.z {
-        0
-    } else if ext.y >= ext.z {
-        1
-    } else {
-        2
-    };
-    let mid = count / 2;
-    slice.select_nth_unstable_by(mid, |&x, &y| {
-        cent[x as usize][axis]
-            .total_cmp(&cent[y as usize][axis])
-            .then(x.cmp(&y))
-    });
-    let l = build(nodes, order, cent, start, start + mid);
-    debug_assert_eq!(l, idx + 1, "the left child follows its parent");
-    let r = build(nodes, order, cent, start + mid, end);
-    nodes[idx as usize].start_or_right = r;
-    idx
-}
-
-/// Slab test of the segment a + s·d, s ∈ [0, 1], against a box.
-#[inline]
-fn segment_box(a: DVec3, inv: DVec3, lo: DVec3, hi: DVec3) -> bool {
-    let mut t0 = 0.0f64;
-    let mut t1 = 1.0f64;
-    for k in 0..3 {
-        let (o, i) = (a[k], inv[k]);
-        if i.is_infinite() {
-            if o < lo[k] || o > hi[k] {
-                return false;
-            }
-            continue;
-        }
-        let (mut ta, mut tb) = ((lo[k] - o) * i, (hi[k] - o) * i);
-        if ta > tb {
-            std::mem::swap(&mut ta, &mut tb);
-        }
-        t0 = t0.max(ta);
-        t1 = t1.min(tb);
-        if t0 > t1 {
-            return false;
-        }
-    }
-    true
 }
 
 /// Möller–Trumbore: does a + s·d, s ∈ [0, 1], meet triangle (p, q, r)?
@@ -310,16 +123,6 @@ mod tests {
             let [p, q, r] = mesh.triangle(f);
             segment_triangle(a, b - a, p, q, r)
         })
-    }
-
-    #[test]
-    fn node_count_matches_the_built_tree() {
-        for nf in [1usize, 7, 8, 9, 17, 100, 1000, 4097] {
-            let mesh = torus(10.0, 3.0, nf.max(3), 3, DVec3::ZERO);
-            let bvh = TriangleBvh::new(&mesh.faces()[..nf.min(mesh.n_faces())], mesh.positions());
-            assert_eq!(bvh.nodes.len(), node_count(nf.min(mesh.n_faces())));
-            assert_eq!(bvh.nodes.capacity(), bvh.nodes.len());
-        }
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! Faces are fixed once the mesh is built; positions may change (a fit moves vertices), which keeps
 //! every connectivity cache valid. Geometry (normals, areas, volume) is computed on each call.
 
+pub(crate) mod bvh;
 pub mod checks;
 pub mod moments;
 pub mod quality;

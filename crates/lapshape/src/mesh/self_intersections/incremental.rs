@@ -7,9 +7,11 @@ use std::sync::atomic::{AtomicU8, Ordering};
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::tree::{Aabb, Box32, Tree};
-use super::{distinct, pairs_of, share_vertex, testable, triangle_of, triangles_intersect};
+use super::{
+    distinct, pairs_of, share_vertex, testable, triangle_of, triangles_intersect, Aabb, LEAF_SIZE,
+};
 use crate::error::{Error, ErrorKind, Result};
+use crate::mesh::bvh::{Box32, Bvh};
 
 /// Faces per parallel work item of the checker.
 pub(super) const CHUNK: usize = 256;
@@ -129,7 +131,7 @@ pub(super) struct Skin {
     /// outward to `f32` (contains that position: rounding is monotone, `p − m ≤ p ≤ p + m`).
     pub(super) boxes: Vec<Box32>,
     /// A tree over the boxes G_f of the faces with distinct indices, refitted after updates.
-    pub(super) tree: Tree,
+    pub(super) tree: Bvh,
     pub(super) rows: Rows,
     pub(super) margin: f64,
     /// Faces updated since the tree was built (a refitted tree loosens; rebuild after F).
@@ -334,7 +336,11 @@ impl<'a> SelfIntersectionCache<'a> {
         let items: Vec<u32> = (0..nf as u32)
             .filter(|&f| self.distinct(f as usize))
             .collect();
-        let tree = Tree::build(|f| grown_box(&boxes, self.faces[f as usize]), items);
+        let tree = Bvh::build(
+            |f| grown_box(&boxes, self.faces[f as usize]),
+            items,
+            LEAF_SIZE,
+        );
         let mut list = Skin {
             boxes,
             tree,

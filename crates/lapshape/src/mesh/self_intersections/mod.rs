@@ -8,20 +8,20 @@
 //! products). Triangles are closed sets, so touching counts as intersecting, and coplanar
 //! overlapping triangles intersect.
 //!
-//! Broad phase: a median-split bounding-box tree over the faces, queried once per face in
-//! parallel; the results are collected in face order, so the output is deterministic.
+//! Broad phase: the mesh's bounding-volume tree (`mesh::bvh`, single-precision boxes rounded
+//! outward, [`LEAF_SIZE`] faces per leaf) over the faces, queried once per face in parallel; the
+//! results are sorted per face and collected in face order, so the output is deterministic.
 //!
 //! Only faces that share no vertex index are tested (faces sharing a vertex always touch there).
 //! Degenerate faces (exactly collinear corners, or a repeated index) are skipped: they have no
 //! plane, and [`crate::mesh::checks::analyze`] reports them.
 //!
 //! Files: `predicates.rs` (exact orientation signs), `tri_tri.rs` (the triangle–triangle test),
-//! `tree.rs` (the box tree), `incremental.rs` (the fold check's incremental checker); this file
-//! holds the full test.
+//! `incremental.rs` (the fold check's incremental checker); this file holds the full test. The
+//! box tree is the mesh's shared one (`mesh/bvh.rs`).
 
 mod incremental;
 mod predicates;
-mod tree;
 mod tri_tri;
 
 use glam::DVec3;
@@ -31,9 +31,32 @@ pub use incremental::{CacheStats, SelfIntersectionCache};
 pub use predicates::is_degenerate_triangle;
 pub use tri_tri::triangles_intersect;
 
+use super::bvh::{Box32, Bvh};
 use super::Mesh;
-pub(crate) use tree::{f32_down_of, f32_up_of};
-use tree::{Aabb, Box32, Tree};
+
+/// Most faces in a leaf of the tree (a range is split while it has more). 4, 8 and 16 query at
+/// the same speed at 20k vertices; 16 has the fewest nodes (at most F / 4).
+pub(super) const LEAF_SIZE: usize = 16;
+
+/// A closed box in double precision (a triangle's exact box).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Aabb {
+    pub(super) lo: DVec3,
+    pub(super) hi: DVec3,
+}
+
+impl Aabb {
+    pub(super) fn of(t: &[DVec3; 3]) -> Self {
+        Aabb {
+            lo: t[0].min(t[1]).min(t[2]),
+            hi: t[0].max(t[1]).max(t[2]),
+        }
+    }
+    /// Closed boxes overlap (touching counts).
+    pub(super) fn overlaps(&self, o: &Aabb) -> bool {
+        self.lo.cmple(o.hi).all() && o.lo.cmple(self.hi).all()
+    }
+}
 
 pub(super) fn share_vertex(a: &[u32; 3], b: &[u32; 3]) -> bool {
     a.iter().any(|v| b.contains(v))
@@ -74,7 +97,7 @@ pub fn pairs_of(faces: &[[u32; 3]], positions: &[DVec3]) -> Vec<[u32; 2]> {
         .collect();
     let items: Vec<u32> = (0..nf as u32).filter(|&f| ok[f as usize]).collect();
     let box32 = |f: usize| Box32::outward(boxes[f].lo, boxes[f].hi);
-    let tree = Tree::build(|f| box32(f as usize), items.clone());
+    let tree = Bvh::build(|f| box32(f as usize), items.clone(), LEAF_SIZE);
     let per_face: Vec<Vec<u32>> = items
         .par_iter()
         .map(|&f| {
@@ -135,7 +158,6 @@ pub fn self_intersecting_pairs_brute_force(mesh: &Mesh) -> Vec<[u32; 2]> {
 mod tests {
     use super::incremental::{mean_edge_length, vertex_box, Rows};
     use super::predicates::{orient2d, orient3d};
-    use super::tree::f32_up;
     use super::*;
 
     #[test]
@@ -244,49 +266,19 @@ mod tests {
         assert!(!is_degenerate_triangle(&t));
     }
     #[test]
-    fn outward_f32_bounds_contain_the_f64_ones() {
-        let xs = [
-            0.1,
-            -0.1,
-            1.0 / 3.0,
-            16_777_217.0, // 2^24 + 1
-            1e300,
-            -1e300,
-            1e-50,
-            -1e-50,
-            0.0,
-            -0.0,
-            f64::MAX,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            1.5,
-        ];
-        for x in xs {
-            let (lo, hi) = (f32_down_of(x), f32_up_of(x));
-            assert!(
-                f64::from(lo) <= x && x <= f64::from(hi),
-                "{x}: [{lo}, {hi}]"
-            );
-            // The tightest such bounds.
-            if x.is_finite() {
-                assert!(f64::from(f32_up(lo)) > x || f64::from(lo) == x, "{x}");
-                assert!(f64::from(-f32_up(-hi)) < x || f64::from(hi) == x, "{x}");
-            }
-            if f64::from(x as f32) == x {
-                assert!(lo == hi && f64::from(lo) == x, "{x} is representable");
+    fn a_vertex_box_contains_its_point() {
+        for p in [
+            DVec3::new(0.1, -1.0 / 3.0, 16_777_217.0),
+            DVec3::new(1e-50, -0.0, 1e300),
+        ] {
+            for m in [0.0, 1e-9, 0.5] {
+                let b = vertex_box(p, m);
+                assert!(
+                    b.contains(p) && b.contains(p + m) && b.contains(p - m),
+                    "{p} ± {m}"
+                );
             }
         }
-        assert_eq!(f32_down_of(f64::NAN), f32::NEG_INFINITY);
-        assert_eq!(f32_up_of(f64::NAN), f32::INFINITY);
-        let p = DVec3::new(0.1, -1.0 / 3.0, 16_777_217.0);
-        let b = Box32::outward(p, p);
-        assert!(b.contains(p) && vertex_box(p, 0.0).contains(p));
-        assert!(b.lo.iter().zip(&b.hi).all(|(l, h)| l < h));
-        // Boxes that touch exactly at an unrepresentable coordinate still overlap.
-        let third = 1.0 / 3.0;
-        let a = Box32::outward(DVec3::ZERO, DVec3::splat(third));
-        let c = Box32::outward(DVec3::splat(third), DVec3::ONE);
-        assert!(a.overlaps(&c) && c.overlaps(&a));
     }
 
     #[test]
@@ -409,7 +401,7 @@ mod tests {
             let items: Vec<u32> = (0..nf as u32).filter(|&f| ok[f as usize]).collect();
             let t = Instant::now();
             let box32 = |f: usize| Box32::outward(boxes[f].lo, boxes[f].hi);
-            let tree = Tree::build(|f| box32(f as usize), items.clone());
+            let tree = Bvh::build(|f| box32(f as usize), items.clone(), LEAF_SIZE);
             let t_build = t.elapsed().as_secs_f64();
             let t = Instant::now();
             let mut cand = Vec::new();

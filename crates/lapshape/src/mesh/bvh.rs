@@ -1,0 +1,527 @@
+//! The bounding-volume tree of the mesh's geometric queries: a median-split tree over items
+//! (faces) with single-precision boxes rounded outward, built once over a set of items and
+//! refitted when the boxes move (same structure, every box recomputed bottom-up). It answers two
+//! queries, each a superset the caller then tests exactly: the items of the leaves whose box
+//! overlaps a query box ([`Bvh::query`], the self-intersection test and its incremental checker)
+//! and those of the leaves whose box a segment meets ([`Bvh::segment_query`], the fit's
+//! segment–mesh guard). Because the boxes contain the items' exact boxes, the queries never miss
+//! an item whose exact box meets the query.
+
+// Index loops over parallel arrays (axes, nodes) read clearer than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
+use glam::DVec3;
+
+/// The next `f32` above `x` (`x` itself for +∞ and NaN); `f32::next_up` needs Rust 1.86.
+pub(crate) fn f32_up(x: f32) -> f32 {
+    if x.is_nan() || x == f32::INFINITY {
+        x
+    } else if x == 0.0 {
+        f32::from_bits(1)
+    } else if x > 0.0 {
+        f32::from_bits(x.to_bits() + 1)
+    } else {
+        f32::from_bits(x.to_bits() - 1)
+    }
+}
+
+/// The largest `f32` ≤ `x` (−∞ for NaN: a bound that excludes nothing).
+pub(crate) fn f32_down_of(x: f64) -> f32 {
+    if x.is_nan() {
+        return f32::NEG_INFINITY;
+    }
+    let y = x as f32;
+    if f64::from(y) > x {
+        -f32_up(-y)
+    } else {
+        y
+    }
+}
+
+/// The smallest `f32` ≥ `x` (+∞ for NaN).
+pub(crate) fn f32_up_of(x: f64) -> f32 {
+    -f32_down_of(-x)
+}
+
+/// A closed box with single-precision bounds; built from double-precision ones by rounding
+/// outward, so it contains them (overlap tests on such boxes are conservative).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Box32 {
+    pub(crate) lo: [f32; 3],
+    pub(crate) hi: [f32; 3],
+}
+
+impl Box32 {
+    /// The smallest box with `f32` bounds containing `[lo, hi]` (a NaN bound becomes infinite).
+    pub(crate) fn outward(lo: DVec3, hi: DVec3) -> Box32 {
+        Box32 {
+            lo: lo.to_array().map(f32_down_of),
+            hi: hi.to_array().map(f32_up_of),
+        }
+    }
+
+    /// The smallest such box containing the points `ps` (rounding is monotone, so this is
+    /// also the union of the points' boxes).
+    pub(crate) fn around(ps: &[DVec3]) -> Box32 {
+        let (lo, hi) = ps.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), &p| (lo.min(p), hi.max(p)),
+        );
+        Box32::outward(lo, hi)
+    }
+
+    pub(crate) fn union(self, o: Box32) -> Box32 {
+        Box32 {
+            lo: [0, 1, 2].map(|k| self.lo[k].min(o.lo[k])),
+            hi: [0, 1, 2].map(|k| self.hi[k].max(o.hi[k])),
+        }
+    }
+
+    /// Closed boxes overlap (touching counts), compared exactly.
+    #[inline]
+    pub(crate) fn overlaps(&self, o: &Box32) -> bool {
+        (self.lo[0] <= o.hi[0])
+            & (o.lo[0] <= self.hi[0])
+            & (self.lo[1] <= o.hi[1])
+            & (o.lo[1] <= self.hi[1])
+            & (self.lo[2] <= o.hi[2])
+            & (o.lo[2] <= self.hi[2])
+    }
+
+    /// `p` lies in the closed box, compared exactly (in double precision).
+    pub(crate) fn contains(&self, p: DVec3) -> bool {
+        (0..3).all(|k| f64::from(self.lo[k]) <= p[k] && p[k] <= f64::from(self.hi[k]))
+    }
+
+    /// Twice the centre (a split key; may overflow to ±∞ or be NaN, compared by `total_cmp`).
+    fn centre2(&self) -> [f32; 3] {
+        [0, 1, 2].map(|k| self.lo[k] + self.hi[k])
+    }
+
+    /// Whether the segment a + s·d, s ∈ [0, 1], meets the box (`inv` = 1/d per axis; a slab
+    /// test in double precision).
+    #[inline]
+    fn meets_segment(&self, a: DVec3, inv: DVec3) -> bool {
+        let mut t0 = 0.0f64;
+        let mut t1 = 1.0f64;
+        for k in 0..3 {
+            let (lo, hi) = (f64::from(self.lo[k]), f64::from(self.hi[k]));
+            let (o, i) = (a[k], inv[k]);
+            if i.is_infinite() {
+                if o < lo || o > hi {
+                    return false;
+                }
+                continue;
+            }
+            let (mut ta, mut tb) = ((lo - o) * i, (hi - o) * i);
+            if ta > tb {
+                std::mem::swap(&mut ta, &mut tb);
+            }
+            t0 = t0.max(ta);
+            t1 = t1.min(tb);
+            if t0 > t1 {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+/// Marks a leaf in [`Node::a`].
+const LEAF: u32 = 1 << 31;
+
+/// A node of the tree (32 bytes): a leaf (`a` = [`LEAF`] | start, `b` = end: the items
+/// `order[start..end]`) or an inner node (its left child is the next node, `a` its right child).
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    bbox: Box32,
+    a: u32,
+    b: u32,
+}
+
+/// A bounding-volume tree over items `u32` (fewer than 2^31) with boxes given by the caller at
+/// build and refit. It holds only its nodes (32 bytes per leaf of up to `leaf_size` items, and
+/// as many inner nodes less one) and the items in leaf order (4 bytes each).
+#[derive(Debug, Clone)]
+pub(crate) struct Bvh {
+    /// In pre-order: children come after their parent.
+    nodes: Vec<Node>,
+    /// The items, permuted so each leaf covers a contiguous range.
+    order: Vec<u32>,
+}
+
+/// The number of nodes of a tree over `n` > 0 items with at most `leaf_size` per leaf (the
+/// splits depend only on the sizes).
+pub(crate) fn node_count(n: usize, leaf_size: usize) -> usize {
+    if n <= leaf_size {
+        1
+    } else {
+        1 + node_count(n / 2, leaf_size) + node_count(n - n / 2, leaf_size)
+    }
+}
+
+impl Bvh {
+    /// The tree over `items` whose boxes are `box_of(item)`, with at most `leaf_size` (≥ 1)
+    /// items per leaf: every range of more items is split at the median of the boxes' centres
+    /// along the widest axis of those centres (ties by item index).
+    pub(crate) fn build(box_of: impl Fn(u32) -> Box32, items: Vec<u32>, leaf_size: usize) -> Bvh {
+        let n = items.len();
+        let leaf_size = leaf_size.max(1);
+        let mut tree = Bvh {
+            nodes: Vec::with_capacity(if n == 0 { 0 } else { node_count(n, leaf_size) }),
+            order: items,
+        };
+        if n > 0 {
+            // The split key of every item, indexed by item.
+            let top = tree.order.iter().max().map_or(0, |&m| m as usize + 1);
+            let mut centres = vec![[0f32; 3]; top];
+            for &f in &tree.order {
+                centres[f as usize] = box_of(f).centre2();
+            }
+            tree.build_range(&box_of, &centres, leaf_size, 0, n);
+            debug_assert_eq!(tree.nodes.len(), tree.nodes.capacity());
+        }
+        tree
+    }
+
+    fn build_range(
+        &mut self,
+        box_of: &impl Fn(u32) -> Box32,
+        centres: &[[f32; 3]],
+        leaf_size: usize,
+        start: usize,
+        end: usize,
+    ) -> u32 {
+        let id = self.nodes.len() as u32;
+        let slice = &mut self.order[start..end];
+        if end - start <= leaf_size {
+            let bbox = slice
+                .iter()
+                .map(|&f| box_of(f))
+                .reduce(Box32::union)
+                .expect("non-empty range");
+            self.nodes.push(Node {
+                bbox,
+                a: LEAF | start as u32,
+                b: end as u32,
+            });
+            return id;
+        }
+        // Split at the median centre along the widest axis of the centres.
+        let centre = |f: u32| centres[f as usize];
+        let (clo, chi) = slice.iter().fold(
+            ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
+            |(lo, hi), &f| {
+                let c = centre(f);
+                (
+                    [0, 1, 2].map(|k| lo[k].min(c[k])),
+                    [0, 1, 2].map(|k| hi[k].max(c[k])),
+                )
+            },
+        );
+        let ext = [0, 1, 2].map(|k| chi[k] - clo[k]);
+        let axis = if ext[0] >= ext[1] && ext[0] >= ext[2] {
+            0
+        } else if ext[1] >= ext[2] {
+            1
+        } else {
+            2
+        };
+        let mid = slice.len() / 2;
+        slice.select_nth_unstable_by(mid, |&a, &b| {
+            centre(a)[axis].total_cmp(&centre(b)[axis]).then(a.cmp(&b))
+        });
+        // Placeholder replaced once the children exist.
+        self.nodes.push(Node {
+            bbox: Box32 {
+                lo: [0.0; 3],
+                hi: [0.0; 3],
+            },
+            a: 0,
+            b: 0,
+        });
+        let left = self.build_range(box_of, centres, leaf_size, start, start + mid);
+        debug_assert_eq!(left, id + 1);
+        let right = self.build_range(box_of, centres, leaf_size, start + mid, end);
+        let bbox = self.nodes[left as usize]
+            .bbox
+            .union(self.nodes[right as usize].bbox);
+        self.nodes[id as usize] = Node {
+            bbox,
+            a: right,
+            b: 0,
+        };
+        id
+    }
+
+    /// The number of nodes.
+    #[cfg(test)]
+    pub(crate) fn n_nodes(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// The number of items.
+    pub(crate) fn n_items(&self) -> usize {
+        self.order.len()
+    }
+
+    /// Recomputes every node's box from the items' boxes `box_of` (same structure): the tree
+    /// stays exact for queries, only looser when the boxes moved a lot.
+    pub(crate) fn refit(&mut self, box_of: impl Fn(u32) -> Box32) {
+        for n in (0..self.nodes.len()).rev() {
+            let Node { a, b, .. } = self.nodes[n];
+            let bbox = if a & LEAF != 0 {
+                self.order[(a & !LEAF) as usize..b as usize]
+                    .iter()
+                    .map(|&f| box_of(f))
+                    .reduce(Box32::union)
+                    .expect("non-empty leaf")
+            } else {
+                self.nodes[n + 1].bbox.union(self.nodes[a as usize].bbox)
+            };
+            self.nodes[n].bbox = bbox;
+        }
+    }
+
+    /// Calls `visit` for every item of every leaf whose box overlaps `q` (a superset of the
+    /// items whose boxes overlap `q`: the caller tests each). The order of the calls is that
+    /// of the traversal; callers that collect the items sort them.
+    pub(crate) fn query(&self, q: &Box32, mut visit: impl FnMut(u32)) {
+        if self.nodes.is_empty() || !self.nodes[0].bbox.overlaps(q) {
+            return;
+        }
+        // Median splits halve every range, so the depth is at most 33 for u32 items; a node is
+        // pushed only when its box overlaps `q`.
+        let mut stack = [0u32; 64];
+        let mut sp = 1;
+        while sp > 0 {
+            sp -= 1;
+            let id = stack[sp] as usize;
+            let Node { a, b, .. } = self.nodes[id];
+            if a & LEAF != 0 {
+                for &f in &self.order[(a & !LEAF) as usize..b as usize] {
+                    visit(f);
+                }
+            } else {
+                for child in [a, id as u32 + 1] {
+                    if self.nodes[child as usize].bbox.overlaps(q) {
+                        stack[sp] = child;
+                        sp += 1;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Calls `visit` for the items of the leaves whose box the closed segment `a`–`b` meets,
+    /// until a call returns true; returns whether one did (a first-hit test: which item stops
+    /// it depends on the traversal, the answer does not).
+    pub(crate) fn segment_query(
+        &self,
+        a: DVec3,
+        b: DVec3,
+        mut visit: impl FnMut(u32) -> bool,
+    ) -> bool {
+        if self.nodes.is_empty() {
+            return false;
+        }
+        let d = b - a;
+        let inv = DVec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+        let meets = |id: u32| self.nodes[id as usize].bbox.meets_segment(a, inv);
+        if !meets(0) {
+            return false;
+        }
+        // Depth-first, testing both children's boxes before descending, so only nodes whose box
+        // the segment meets are visited (depth ≤ 33 as above).
+        let mut stack = [0u32; 64];
+        let mut top = 0usize;
+        let mut id = 0u32;
+        loop {
+            let Node { a: na, b: nb, .. } = self.nodes[id as usize];
+            if na & LEAF != 0 {
+                for &f in &self.order[(na & !LEAF) as usize..nb as usize] {
+                    if visit(f) {
+                        return true;
+                    }
+                }
+            } else {
+                let (left, right) = (id + 1, na);
+                match (meets(left), meets(right)) {
+                    (true, true) => {
+                        stack[top] = right;
+                        top += 1;
+                        id = left;
+                        continue;
+                    }
+                    (true, false) => {
+                        id = left;
+                        continue;
+                    }
+                    (false, true) => {
+                        id = right;
+                        continue;
+                    }
+                    (false, false) => {}
+                }
+            }
+            if top == 0 {
+                return false;
+            }
+            top -= 1;
+            id = stack[top];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Boxes of random-ish small cubes along a curve, and their item ids.
+    fn cubes(n: u32) -> Vec<Box32> {
+        (0..n)
+            .map(|i| {
+                let t = f64::from(i);
+                let c = DVec3::new((t * 0.37).sin() * 9.0, (t * 0.71).cos() * 9.0, t * 0.01);
+                Box32::outward(c - 0.3, c + 0.3 * (1.0 + (t * 1.7).sin().abs()))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn node_count_matches_the_built_tree() {
+        for leaf in [1usize, 8, 16] {
+            for n in [1u32, 7, 8, 9, 16, 17, 100, 1000, 4097] {
+                let b = cubes(n);
+                let t = Bvh::build(|f| b[f as usize], (0..n).collect(), leaf);
+                assert_eq!(t.n_nodes(), node_count(n as usize, leaf), "{n} / {leaf}");
+                assert_eq!(t.nodes.capacity(), t.nodes.len());
+                assert_eq!(t.n_items(), n as usize);
+            }
+        }
+        let t = Bvh::build(|_| unreachable!("no items"), Vec::new(), 8);
+        assert_eq!(t.n_nodes(), 0);
+        assert!(!t.segment_query(DVec3::ZERO, DVec3::ONE, |_| true));
+    }
+
+    #[test]
+    fn queries_find_every_overlapping_item_before_and_after_refit() {
+        let n = 600u32;
+        let mut b = cubes(n);
+        // A subset of the items, as the self-intersection test builds it.
+        let items: Vec<u32> = (0..n).filter(|i| i % 7 != 3).collect();
+        let mut t = Bvh::build(|f| b[f as usize], items.clone(), 16);
+        for round in 0..2 {
+            for (qi, q) in cubes(50).iter().enumerate() {
+                let q = Box32::outward(
+                    DVec3::from_array(q.lo.map(f64::from)) * 0.9,
+                    DVec3::from_array(q.hi.map(f64::from)) * 1.1 + qi as f64 * 0.01,
+                );
+                let mut got = Vec::new();
+                t.query(&q, |f| got.push(f));
+                got.sort_unstable();
+                let mut unique = got.clone();
+                unique.dedup();
+                assert_eq!(unique, got, "an item is visited once");
+                for &f in &items {
+                    if b[f as usize].overlaps(&q) {
+                        assert!(got.binary_search(&f).is_ok(), "round {round}: {f} missed");
+                    }
+                }
+                assert!(got.iter().all(|f| items.contains(f)));
+            }
+            // Move the boxes (a shear) and refit.
+            for x in &mut b {
+                let lo = DVec3::from_array(x.lo.map(f64::from));
+                let hi = DVec3::from_array(x.hi.map(f64::from));
+                let s = DVec3::new(0.0, 0.3 * lo.x, 0.0);
+                *x = Box32::outward(lo + s, hi + s + 0.1);
+            }
+            t.refit(|f| b[f as usize]);
+        }
+    }
+
+    #[test]
+    fn segment_query_meets_the_boxes_it_should() {
+        let n = 300u32;
+        let b = cubes(n);
+        let t = Bvh::build(|f| b[f as usize], (0..n).collect(), 8);
+        let mut any = 0;
+        for i in 0..200 {
+            let s = f64::from(i);
+            let a = DVec3::new((s * 0.3).cos() * 12.0, (s * 0.5).sin() * 12.0, 1.0);
+            let e = -a * 0.5 + DVec3::new(0.0, 0.0, (s * 0.1).sin() * 2.0);
+            let mut seen = Vec::new();
+            assert!(!t.segment_query(a, e, |f| {
+                seen.push(f);
+                false
+            }));
+            // Every box the segment meets (by the same slab test) belongs to a visited leaf.
+            let d = e - a;
+            let inv = DVec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+            for f in 0..n {
+                if b[f as usize].meets_segment(a, inv) {
+                    any += 1;
+                    assert!(seen.contains(&f), "segment {i} missed item {f}");
+                    // Stopping at that item reports a hit.
+                    assert!(t.segment_query(a, e, |g| g == f));
+                }
+            }
+        }
+        assert!(any > 50, "{any}");
+        // An axis-parallel segment (infinite inverse components) and a point.
+        let c = DVec3::from_array(b[5].lo.map(f64::from)) + 0.01;
+        assert!(t.segment_query(c - DVec3::X * 50.0, c + DVec3::X * 50.0, |f| f == 5));
+        assert!(t.segment_query(c, c, |f| f == 5));
+    }
+
+    #[test]
+    fn outward_f32_bounds_contain_the_f64_ones() {
+        let xs = [
+            0.1,
+            -0.1,
+            1.0 / 3.0,
+            16_777_217.0, // 2^24 + 1
+            1e300,
+            -1e300,
+            1e-50,
+            -1e-50,
+            0.0,
+            -0.0,
+            f64::MAX,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            1.5,
+        ];
+        for x in xs {
+            let (lo, hi) = (f32_down_of(x), f32_up_of(x));
+            assert!(
+                f64::from(lo) <= x && x <= f64::from(hi),
+                "{x}: [{lo}, {hi}]"
+            );
+            // The tightest such bounds.
+            if x.is_finite() {
+                assert!(f64::from(f32_up(lo)) > x || f64::from(lo) == x, "{x}");
+                assert!(f64::from(-f32_up(-hi)) < x || f64::from(hi) == x, "{x}");
+            }
+            if f64::from(x as f32) == x {
+                assert!(lo == hi && f64::from(lo) == x, "{x} is representable");
+            }
+        }
+        assert_eq!(f32_down_of(f64::NAN), f32::NEG_INFINITY);
+        assert_eq!(f32_up_of(f64::NAN), f32::INFINITY);
+        let p = DVec3::new(0.1, -1.0 / 3.0, 16_777_217.0);
+        let b = Box32::outward(p, p);
+        assert!(b.contains(p));
+        assert!(b.lo.iter().zip(&b.hi).all(|(l, h)| l < h));
+        assert_eq!(
+            Box32::around(&[p, -p]),
+            Box32::outward(p.min(-p), p.max(-p))
+        );
+        // Boxes that touch exactly at an unrepresentable coordinate still overlap.
+        let third = 1.0 / 3.0;
+        let a = Box32::outward(DVec3::ZERO, DVec3::splat(third));
+        let c = Box32::outward(DVec3::splat(third), DVec3::ONE);
+        assert!(a.overlaps(&c) && c.overlaps(&a));
+    }
+}
