@@ -25,11 +25,13 @@
 //!
 //! This file holds the system and its dispatch; each backend has its own file: `direct` (the
 //! assembled strategies), `lowrank` (its Woodbury correction), `matrix_free` (conjugate gradients
-//! on the operator, preconditioned by `ic0`).
+//! on the operator, preconditioned by `ic0`). Both backends' conjugate gradients are the one loop
+//! of `cg`, behind a preconditioner (the level's factor, IC(0) or Jacobi).
 
 // Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
+mod cg;
 mod direct;
 mod ic0;
 mod lowrank;
@@ -169,7 +171,7 @@ impl NormalSystem {
         let strategy = strategy.resolve(lap.n(), lap.nnz(), usize::MAX);
         let backend = match strategy {
             SolveStrategy::MatrixFree => Backend::MatrixFree(Box::new(
-                matrix_free::MatrixFree::new(lap, matrix_free::Preconditioner::Ic0)?,
+                matrix_free::MatrixFree::new(lap, matrix_free::PreconditionerKind::Ic0)?,
             )),
             _ => Backend::Direct(Box::new(Direct::new(lap, strategy)?)),
         };
@@ -284,11 +286,12 @@ impl NormalSystem {
         let x = match &mut self.backend {
             Backend::Direct(d) => d.solve(alpha, s, &b, v_cur)?,
             Backend::MatrixFree(m) => {
-                let stop = matrix_free::Stop {
-                    tolerance: self.cg_tolerance,
-                    relative: self.cg_relative,
-                    max_iterations: self.cg_max_iterations,
-                };
+                let stop = cg::Stop::rms(
+                    self.cg_tolerance,
+                    self.cg_relative,
+                    self.cg_max_iterations,
+                    s.len(),
+                );
                 m.solve_system(alpha, s, b, v_cur, guess, stop)
             }
         };
@@ -585,15 +588,11 @@ mod tests {
         let mut direct = NormalSystem::new(&lap, SolveStrategy::Refactor).unwrap();
         let ltl_direct = direct.ltl_apply(&v);
         let want = direct.solve(alpha, &s, &c, &ltl_direct, &v).unwrap();
-        let stop = matrix_free::Stop {
-            tolerance: 1e-11,
-            relative: 0.0,
-            max_iterations: 20_000,
-        };
+        let stop = cg::Stop::rms(1e-11, 0.0, 20_000, n);
         let mut its = Vec::new();
         for pre in [
-            matrix_free::Preconditioner::Jacobi,
-            matrix_free::Preconditioner::Ic0,
+            matrix_free::PreconditionerKind::Jacobi,
+            matrix_free::PreconditionerKind::Ic0,
         ] {
             let mut mf = matrix_free::MatrixFree::new(&lap, pre).unwrap();
             let ltlv = mf.ltl_apply(&v);

@@ -17,7 +17,7 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 use glam::DVec3;
 
-use super::{lowrank, SolveStrategy, SolverStats, TIKHONOV_MU};
+use super::{cg, lowrank, SolveStrategy, SolverStats, TIKHONOV_MU};
 use crate::error::{Error, ErrorKind, Result};
 use crate::laplacian::Laplacian;
 
@@ -65,8 +65,6 @@ pub(super) struct Direct {
     lr_scratch: Vec<[f64; 3]>,
     /// CG iterations of the previous solve answered by CG (0 after a direct solve).
     last_cg_iterations: usize,
-    /// CG work vectors (3n each), kept between solves.
-    work: Vec<Vec<f64>>,
     stats: SolverStats,
 }
 
@@ -178,7 +176,6 @@ impl Direct {
             perm_inv,
             lr_scratch: Vec::new(),
             last_cg_iterations: 0,
-            work: Vec::new(),
             stats: SolverStats::default(),
         })
     }
@@ -261,13 +258,13 @@ impl Direct {
             }
         } else if reuse {
             let before = self.stats.pcg_iterations;
-            let res = self.pcg(a2, s, &b, v_cur);
+            let res = self.pcg(a2, s, rhs.to_vec(), v_cur);
             let its = self.stats.pcg_iterations - before;
             match res {
                 Some(x) => {
                     self.last_cg_iterations = its;
                     self.stats.pcg_solves += 1;
-                    x
+                    return Ok(x);
                 }
                 None => {
                     self.last_cg_iterations = 0;
@@ -400,122 +397,79 @@ impl Direct {
         b
     }
 
-    /// y = M x for the current matrix values `a2`, `s` (three columns, one pass over LᵀL).
-    fn matvec(&self, a2: f64, s: &[f64], x: &[f64], y: &mut [f64]) {
+    /// Conjugate gradients (module `cg`) on the three columns, preconditioned by the stored
+    /// factor, started at `x0`, until the RMS residual of every column is at most
+    /// `pcg_tolerance` (the norm test √(rᵀr) ≤ tolerance · √n). `None` if they did not reach it
+    /// within `pcg_max_iterations` (their iterations are counted either way).
+    fn pcg(&mut self, a2: f64, s: &[f64], b: Vec<DVec3>, x0: &[DVec3]) -> Option<Vec<DVec3>> {
         let n = self.n;
-        let (x0, x1, x2) = (&x[..n], &x[n..2 * n], &x[2 * n..3 * n]);
-        let (y0, rest) = y.split_at_mut(n);
-        let (y1, y2) = rest.split_at_mut(n);
-        for j in 0..n {
+        let stop = cg::Stop::norm(
+            self.pcg_tolerance * (n as f64).sqrt(),
+            self.pcg_max_iterations,
+        );
+        let f = self.factor.as_ref().expect("factor present");
+        let m = Assembled {
+            col_ptr: &self.col_ptr,
+            row_idx: &self.row_idx,
+            ltl: &self.ltl,
+            a2,
+            s,
+        };
+        let mut pre = FactorPreconditioner {
+            llt: LltRef::new(&self.symbolic, &f.l_vals),
+            mem: &mut self.solve_mem,
+            buf: vec![0.0; 3 * n],
+        };
+        let out = cg::solve(&m, &mut pre, b, x0, None, stop, cg::Sums::Sequential);
+        self.stats.pcg_iterations += out.iterations;
+        out.converged.then_some(out.x)
+    }
+}
+
+/// M = α² LᵀL + S + μI on the assembled LᵀL (one pass over its columns, three coordinates).
+struct Assembled<'a> {
+    col_ptr: &'a [usize],
+    row_idx: &'a [usize],
+    ltl: &'a [f64],
+    a2: f64,
+    s: &'a [f64],
+}
+
+impl cg::Operator for Assembled<'_> {
+    fn apply(&self, x: &[DVec3], _scratch: &mut [DVec3], y: &mut [DVec3]) {
+        for j in 0..y.len() {
             let r = self.col_ptr[j]..self.col_ptr[j + 1];
-            let (mut a0, mut a1, mut a2_) = (0.0, 0.0, 0.0);
-            for (&k, &v) in self.row_idx[r.clone()].iter().zip(&self.ltl[r]) {
-                a0 += v * x0[k];
-                a1 += v * x1[k];
-                a2_ += v * x2[k];
-            }
-            let d = s[j] + TIKHONOV_MU;
-            y0[j] = a2 * a0 + d * x0[j];
-            y1[j] = a2 * a1 + d * x1[j];
-            y2[j] = a2 * a2_ + d * x2[j];
-        }
-    }
-
-    /// Conjugate gradients on the three columns, preconditioned by the stored factor, started at
-    /// `x0`. `None` if they did not reach the tolerance within the iteration cap.
-    fn pcg(&mut self, a2: f64, s: &[f64], b: &[f64], x0: &[DVec3]) -> Option<Vec<f64>> {
-        let n = self.n;
-        let mut work = std::mem::take(&mut self.work);
-        work.resize_with(4, Vec::new);
-        for w in work.iter_mut() {
-            w.resize(3 * n, 0.0);
-        }
-        let out = self.pcg_with(a2, s, b, x0, &mut work);
-        self.work = work;
-        out
-    }
-
-    fn pcg_with(
-        &mut self,
-        a2: f64,
-        s: &[f64],
-        b: &[f64],
-        x0: &[DVec3],
-        work: &mut [Vec<f64>],
-    ) -> Option<Vec<f64>> {
-        let n = self.n;
-        let [r, z, p, q] = work else {
-            unreachable!("four work vectors")
-        };
-        let mut x = vec![0.0f64; 3 * n];
-        for i in 0..n {
-            x[i] = x0[i].x;
-            x[n + i] = x0[i].y;
-            x[2 * n + i] = x0[i].z;
-        }
-        self.matvec(a2, s, &x, r);
-        for (ri, bi) in r.iter_mut().zip(b) {
-            *ri = bi - *ri;
-        }
-        let col = |v: &[f64], c: usize| -> f64 {
-            v[c * n..(c + 1) * n].iter().map(|a| a * a).sum::<f64>()
-        };
-        let bnorm: [f64; 3] = [(n as f64).sqrt(); 3];
-        z.copy_from_slice(r);
-        self.factor_apply(z);
-        p.copy_from_slice(z);
-        let dot = |u: &[f64], v: &[f64], c: usize| -> f64 {
-            u[c * n..(c + 1) * n]
+            let acc = self.row_idx[r.clone()]
                 .iter()
-                .zip(&v[c * n..(c + 1) * n])
-                .map(|(a, b)| a * b)
-                .sum::<f64>()
-        };
-        let mut rz: [f64; 3] = std::array::from_fn(|c| dot(r, z, c));
-        let mut done: [bool; 3] =
-            std::array::from_fn(|c| col(r, c).sqrt() <= self.pcg_tolerance * bnorm[c]);
-        let mut it = 0;
-        while !done.iter().all(|&d| d) {
-            if it >= self.pcg_max_iterations {
-                self.stats.pcg_iterations += it;
-                return None;
-            }
-            it += 1;
-            self.matvec(a2, s, p, q);
-            for c in 0..3 {
-                if done[c] {
-                    continue;
-                }
-                let pq = dot(p, q, c);
-                if pq.is_nan() || pq <= 0.0 {
-                    done[c] = true;
-                    continue;
-                }
-                let a = rz[c] / pq;
-                for i in c * n..(c + 1) * n {
-                    x[i] += a * p[i];
-                    r[i] -= a * q[i];
-                }
-            }
-            z.copy_from_slice(r);
-            self.factor_apply(z);
-            for c in 0..3 {
-                if done[c] {
-                    continue;
-                }
-                if col(r, c).sqrt() <= self.pcg_tolerance * bnorm[c] {
-                    done[c] = true;
-                    continue;
-                }
-                let rz_new = dot(r, z, c);
-                let beta = rz_new / rz[c];
-                rz[c] = rz_new;
-                for i in c * n..(c + 1) * n {
-                    p[i] = z[i] + beta * p[i];
-                }
-            }
+                .zip(&self.ltl[r])
+                .fold(DVec3::ZERO, |a, (&k, &v)| a + x[k] * v);
+            y[j] = acc * self.a2 + x[j] * (self.s[j] + TIKHONOV_MU);
         }
-        self.stats.pcg_iterations += it;
-        Some(x)
+    }
+}
+
+/// z = (LLᵀ)⁻¹ r by the level's Cholesky factor (faer's triangular solves on a column-major
+/// copy).
+struct FactorPreconditioner<'a> {
+    llt: LltRef<'a, usize, f64>,
+    mem: &'a mut MemBuffer,
+    /// Column-major n×3 scratch.
+    buf: Vec<f64>,
+}
+
+impl cg::Preconditioner for FactorPreconditioner<'_> {
+    fn apply(&mut self, r: &[DVec3], z: &mut [DVec3]) {
+        let n = r.len();
+        for (i, v) in r.iter().enumerate() {
+            self.buf[i] = v.x;
+            self.buf[n + i] = v.y;
+            self.buf[2 * n + i] = v.z;
+        }
+        let rhs = MatMut::from_column_major_slice_mut(&mut self.buf, n, 3);
+        self.llt
+            .solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(self.mem));
+        for (i, o) in z.iter_mut().enumerate() {
+            *o = DVec3::new(self.buf[i], self.buf[n + i], self.buf[2 * n + i]);
+        }
     }
 }

@@ -23,40 +23,26 @@
 //! iterations (piecewise-constant aggregates miss the smooth modes of the biharmonic LᵀL) and
 //! was not kept.
 //!
-//! All dot products are summed over fixed chunks in index order, so every solve is bitwise
-//! reproducible.
+//! The iteration is the solver's one CG loop (module `cg`); its dot products are summed over
+//! fixed chunks in index order, so every solve is bitwise reproducible.
 
 // Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
 use glam::DVec3;
-use rayon::prelude::*;
 
 use crate::error::{Error, ErrorKind, Result};
 use crate::laplacian::Laplacian;
 
+use super::cg::{self, each_chunk, Jacobi, Outcome, Stop, Sums, CHUNK};
 use super::ic0::{Ic0, Operator};
 use super::{SolverStats, TIKHONOV_MU};
-
-/// Vertices per chunk of the parallel passes and of the ordered reductions.
-const CHUNK: usize = 2048;
 
 /// Below this many vertices every pass runs on the calling thread: a CG iteration of a small
 /// mesh is tens of microseconds, and handing its six passes to the thread pool cost more than
 /// the work (two context switches each; measured 0.75 ms per iteration at 3000 vertices). The
 /// chunks and the reductions' order are the same either way, so the results are bitwise equal.
 const PARALLEL_FROM: usize = 16_384;
-
-/// `f(chunk index, chunk)` over `out` in chunks of [`CHUNK`], in parallel when `par`.
-fn each_chunk<T: Send>(out: &mut [T], par: bool, f: impl Fn(usize, &mut [T]) + Sync + Send) {
-    if par {
-        out.par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, o)| f(c, o));
-    } else {
-        out.chunks_mut(CHUNK).enumerate().for_each(|(c, o)| f(c, o));
-    }
-}
 
 /// The IC(0) view of the neighbour lists (`offsets`, `cols`) and weights of a [`MatrixFree`]
 /// (a function of its fields, not of `self`, so the factor can be refreshed while it is held).
@@ -94,7 +80,7 @@ pub(super) struct MatrixFree {
 
 /// The preconditioner of the matrix-free solver.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) enum Preconditioner {
+pub(super) enum PreconditionerKind {
     /// diag(M)⁻¹ (kept for the comparison in the tests and docs/fit.md).
     #[cfg_attr(not(test), allow(dead_code))]
     Jacobi,
@@ -103,28 +89,29 @@ pub(super) enum Preconditioner {
     Ic0,
 }
 
-/// When CG stops.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Stop {
-    /// RMS residual per column, mm.
-    pub tolerance: f64,
-    /// Fraction of the initial RMS residual per column.
-    pub relative: f64,
-    /// Iteration cap.
-    pub max_iterations: usize,
+/// M = α² LᵀL + S + μI applied by the matrix-free passes.
+struct Normal<'a> {
+    mf: &'a MatrixFree,
+    a2: f64,
+    s: &'a [f64],
 }
 
-/// Result of one CG solve.
-pub(super) struct CgOutcome {
-    pub x: Vec<DVec3>,
-    pub iterations: usize,
-    pub converged: bool,
+impl cg::Operator for Normal<'_> {
+    fn apply(&self, x: &[DVec3], scratch: &mut [DVec3], y: &mut [DVec3]) {
+        self.mf.matvec(self.a2, self.s, x, scratch, y);
+    }
+}
+
+impl cg::Preconditioner for &Ic0 {
+    fn apply(&mut self, r: &[DVec3], z: &mut [DVec3]) {
+        Ic0::apply(self, r, z);
+    }
 }
 
 impl MatrixFree {
     /// Take the neighbour structure of `lap`. Errors (Numerical) if `lap` is not a uniform
     /// Laplacian over a symmetric neighbour relation.
-    pub fn new(lap: &Laplacian, pre: Preconditioner) -> Result<MatrixFree> {
+    pub fn new(lap: &Laplacian, pre: PreconditionerKind) -> Result<MatrixFree> {
         let n = lap.n();
         let mut offsets = Vec::with_capacity(n + 1);
         let mut cols = Vec::with_capacity(lap.nnz().saturating_sub(n));
@@ -183,7 +170,7 @@ impl MatrixFree {
                         .sum::<f64>()
             })
             .collect();
-        if pre == Preconditioner::Ic0 {
+        if pre == PreconditionerKind::Ic0 {
             let op = operator(&mf.offsets, &mf.cols, &mf.diag, &mf.w);
             mf.ic = Some(Ic0::new(n, &op));
         }
@@ -279,25 +266,11 @@ impl MatrixFree {
         });
     }
 
-    /// z = P⁻¹r: IC(0) when `ic` (a factor of the current α and S), else Jacobi.
-    fn precondition(&self, ic: bool, a2: f64, s: &[f64], r: &[DVec3], z: &mut [DVec3]) {
-        if let Some(f) = self.ic.as_ref().filter(|_| ic) {
-            f.apply(r, z);
-            return;
-        }
-        each_chunk(z, self.par, |c, out| {
-            let base = c * CHUNK;
-            for (q, o) in out.iter_mut().enumerate() {
-                let j = base + q;
-                *o = r[j] / (a2 * self.ltl_diag[j] + s[j] + TIKHONOV_MU);
-            }
-        });
-    }
-
-    /// Solve M X = B by preconditioned CG on the three columns, until the RMS residual of every
-    /// column is at most `stop.tolerance` (mm) or at most `stop.relative` times its residual at
-    /// `x0` (the current positions), or `stop.max_iterations` are done. CG starts at `guess` when
-    /// its residual is smaller than at `x0`, else at `x0`.
+    /// Solve M X = B by the preconditioned CG of module `cg` on the three columns, until the
+    /// RMS residual of every column is at most the stop's (mm) or its relative fraction of the
+    /// residual at `x0` (the current positions), or the cap is reached. CG starts at `guess`
+    /// when its residual is smaller than at `x0`, else at `x0`. The preconditioner is IC(0)
+    /// (refreshed for α and `s`), or Jacobi without it or where it fails.
     pub fn solve(
         &mut self,
         alpha: f64,
@@ -306,116 +279,23 @@ impl MatrixFree {
         x0: &[DVec3],
         guess: Option<&[DVec3]>,
         stop: Stop,
-    ) -> CgOutcome {
-        let Stop {
-            tolerance,
-            relative,
-            max_iterations,
-        } = stop;
-        let n = self.n;
-        let par = self.par;
+    ) -> Outcome {
         let a2 = alpha * alpha;
         let op = operator(&self.offsets, &self.cols, &self.diag, &self.w);
         let ic = self.ic.as_mut().is_some_and(|f| f.refresh(&op, alpha, s));
-        // Five vectors in all (peak memory): x, r (in b's storage), q = M·p, z = P⁻¹r (also the
-        // scratch of M·p, dead while it runs) and p (the scratch of the start's products).
-        let mut x = x0.to_vec();
-        let mut q = vec![DVec3::ZERO; n];
-        let mut z = vec![DVec3::ZERO; n];
-        let mut p = vec![DVec3::ZERO; n];
-        self.matvec(a2, s, &x, &mut p, &mut q);
-        let guess = guess.filter(|g| g.len() == n);
-        if let Some(g) = guess {
-            // The guess's residual, in z.
-            self.matvec(a2, s, g, &mut p, &mut z);
-            for (zi, bi) in z.iter_mut().zip(&b) {
-                *zi = *bi - *zi;
-            }
-        }
-        let mut r = b;
-        for (ri, qi) in r.iter_mut().zip(&q) {
-            *ri -= *qi;
-        }
-        let mut rr = dot(&r, &r, par);
-        // The stop is relative to the residual at `x0` (the current positions) wherever CG starts.
-        let limit = (rr * relative * relative).max(DVec3::splat(tolerance * tolerance * n as f64));
-        if let Some(g) = guess {
-            let rrg = dot(&z, &z, par);
-            if rrg.element_sum() < rr.element_sum() {
-                x.copy_from_slice(g);
-                std::mem::swap(&mut r, &mut z);
-                rr = rrg;
-            }
-        }
-        self.precondition(ic, a2, s, &r, &mut z);
-        p.copy_from_slice(&z);
-        let mut rz = dot(&r, &z, par);
-        let mut it = 0;
-        let done = |rr: DVec3| rr.cmple(limit).all();
-        while !done(rr) && it < max_iterations {
-            it += 1;
-            self.matvec(a2, s, &p, &mut z, &mut q);
-            let pq = dot(&p, &q, par);
-            // Columns already converged (or without curvature) take no step.
-            let active = rr.cmpgt(limit) & pq.cmpgt(DVec3::ZERO);
-            let a = DVec3::select(active, rz / pq, DVec3::ZERO);
-            let step = |c: usize, xs: &mut [DVec3], rs: &mut [DVec3]| {
-                let base = c * CHUNK;
-                for k in 0..xs.len() {
-                    xs[k] += a * p[base + k];
-                    rs[k] -= a * q[base + k];
-                }
-            };
-            if par {
-                x.par_chunks_mut(CHUNK)
-                    .zip(r.par_chunks_mut(CHUNK))
-                    .enumerate()
-                    .for_each(|(c, (xs, rs))| step(c, xs, rs));
-            } else {
-                x.chunks_mut(CHUNK)
-                    .zip(r.chunks_mut(CHUNK))
-                    .enumerate()
-                    .for_each(|(c, (xs, rs))| step(c, xs, rs));
-            }
-            rr = dot(&r, &r, par);
-            if done(rr) {
-                break;
-            }
-            self.precondition(ic, a2, s, &r, &mut z);
-            let rz_new = dot(&r, &z, par);
-            let beta = DVec3::select(active, rz_new / rz, DVec3::ZERO);
-            rz = DVec3::select(active, rz_new, rz);
-            each_chunk(&mut p, par, |c, ps| {
-                let base = c * CHUNK;
-                for k in 0..ps.len() {
-                    ps[k] = z[base + k] + beta * ps[k];
-                }
-            });
-        }
-        CgOutcome {
-            x,
-            iterations: it,
-            converged: done(rr),
-        }
+        let par = self.par;
+        let mut jacobi = Jacobi {
+            a2,
+            ltl_diag: &self.ltl_diag,
+            s,
+            par,
+        };
+        let mut ic0 = self.ic.as_ref().filter(|_| ic);
+        let pre: &mut dyn cg::Preconditioner = match &mut ic0 {
+            Some(f) => f,
+            None => &mut jacobi,
+        };
+        let m = Normal { mf: self, a2, s };
+        cg::solve(&m, pre, b, x0, guess, stop, Sums::Chunked { parallel: par })
     }
-}
-
-/// Column-wise dot products of two per-vertex vector fields, summed over fixed chunks in index
-/// order (bitwise reproducible for any thread count, and the same on the calling thread).
-fn dot(u: &[DVec3], v: &[DVec3], par: bool) -> DVec3 {
-    let chunk =
-        |(a, b): (&[DVec3], &[DVec3])| a.iter().zip(b).fold(DVec3::ZERO, |s, (x, y)| s + *x * *y);
-    if !par {
-        return u
-            .chunks(CHUNK)
-            .zip(v.chunks(CHUNK))
-            .map(chunk)
-            .fold(DVec3::ZERO, |s, x| s + x);
-    }
-    let partial: Vec<DVec3> = u
-        .par_chunks(CHUNK)
-        .zip(v.par_chunks(CHUNK))
-        .map(chunk)
-        .collect();
-    partial.into_iter().fold(DVec3::ZERO, |s, x| s + x)
 }
