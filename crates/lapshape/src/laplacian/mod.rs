@@ -6,13 +6,17 @@
 //! operator depends only on the connectivity, never on positions.
 //!
 //! Storage is compressed rows with the diagonal first in each row, then the neighbours ascending.
+//! LᵀL, the smoothness block of the normal equations, is built from these rows in [`ltl`].
 
 // Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
+pub mod ltl;
+
 use glam::DVec3;
 
 use crate::mesh::Mesh;
+pub use ltl::{ltl_diagonal, Column, LtlColumns, UniformRows};
 
 /// A sparse n×n uniform Laplacian (Eq. 1) in compressed-row form.
 #[derive(Debug, Clone, PartialEq)]

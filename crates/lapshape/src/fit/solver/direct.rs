@@ -19,7 +19,7 @@ use glam::DVec3;
 
 use super::{cg, lowrank, SolveStrategy, SolverStats, TIKHONOV_MU};
 use crate::error::{Error, ErrorKind, Result};
-use crate::laplacian::Laplacian;
+use crate::laplacian::{Laplacian, LtlColumns};
 
 /// The assembled normal-equation matrix of Eq. (3) for one mesh, with its symbolic
 /// factorization (every strategy but [`SolveStrategy::MatrixFree`]).
@@ -77,53 +77,23 @@ struct Factor {
 }
 
 impl Direct {
-    /// Build LᵀL of `lap` and its symbolic Cholesky analysis.
+    /// Assemble LᵀL of `lap` (`laplacian::ltl`) and its symbolic Cholesky analysis.
     pub(super) fn new(lap: &Laplacian, strategy: SolveStrategy) -> Result<Direct> {
         let n = lap.n();
-        // Columns of L: for a symmetric ring relation the pattern of column j equals that of row
-        // j, but the values differ (1/dᵢ), so transpose explicitly.
-        let mut lt_rows: Vec<Vec<(u32, f64)>> = vec![Vec::new(); n];
-        for i in 0..n {
-            let (c, v) = lap.row(i);
-            for (&j, &w) in c.iter().zip(v) {
-                lt_rows[j as usize].push((i as u32, w));
-            }
-        }
         let mut col_ptr = Vec::with_capacity(n + 1);
         let mut row_idx = Vec::new();
         let mut ltl = Vec::new();
         let mut diag_pos = Vec::with_capacity(n);
-        let mut acc = vec![0.0f64; n];
-        let mut mark = vec![usize::MAX; n];
-        let mut touched: Vec<usize> = Vec::new();
+        let mut columns = LtlColumns::new(n);
         col_ptr.push(0);
         for j in 0..n {
-            touched.clear();
-            // (LᵀL)_kj = Σᵢ L_ik L_ij over the rows i where L_ij ≠ 0.
-            for &(i, lij) in &lt_rows[j] {
-                let (c, v) = lap.row(i as usize);
-                for (&k, &lik) in c.iter().zip(v) {
-                    let k = k as usize;
-                    if mark[k] != j {
-                        mark[k] = j;
-                        acc[k] = 0.0;
-                        touched.push(k);
-                    }
-                    acc[k] += lik * lij;
-                }
-            }
-            if mark[j] != j {
-                mark[j] = j;
-                acc[j] = 0.0;
-                touched.push(j);
-            }
-            touched.sort_unstable();
-            for &k in &touched {
-                if k == j {
+            let column = columns.column(lap, j, usize::MAX);
+            for &k in column.rows {
+                if k as usize == j {
                     diag_pos.push(row_idx.len());
                 }
-                row_idx.push(k);
-                ltl.push(acc[k]);
+                row_idx.push(k as usize);
+                ltl.push(column.value(k));
             }
             col_ptr.push(row_idx.len());
         }

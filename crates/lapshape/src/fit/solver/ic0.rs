@@ -5,7 +5,8 @@
 //! diagonal last in each row), with the factor's values in single precision (the factor only
 //! preconditions; the arithmetic is double): 8 bytes per stored entry, about 80 bytes per vertex
 //! for the 1-ring Laplacian. LᵀL's values are recomputed from the neighbour lists row by row at
-//! each factorization instead of stored (they cost as much as the factorization's own loop).
+//! each factorization (`laplacian::ltl`) instead of stored (they cost as much as the
+//! factorization's own loop).
 //! The factor LₙLₙᵀ ≈ M keeps only the entries of the pattern (no fill), so factoring
 //! costs O(Σ row²) and applying it two sparse triangular sweeps; it is recomputed whenever α or the
 //! constrained set changed. M is not an M-matrix (LᵀL has positive entries between vertices two
@@ -21,6 +22,7 @@
 use glam::DVec3;
 
 use super::TIKHONOV_MU;
+use crate::laplacian::{LtlColumns, UniformRows};
 
 /// The largest diagonal shift tried before giving up on IC(0).
 const MAX_SHIFT: f64 = 1.0;
@@ -39,74 +41,17 @@ pub(super) struct Ic0 {
     shift: f64,
 }
 
-/// The uniform Laplacian the factor belongs to: neighbour lists `neighbors(i)` (a symmetric
-/// relation), diagonal `diag` and off-diagonal weights −`w`.
-pub(super) struct Operator<'a, F: Fn(usize) -> &'a [u32]> {
-    pub neighbors: F,
-    pub diag: &'a [f64],
-    pub w: &'a [f64],
-}
-
-/// Work space of [`ltl_row`]: one accumulator and one mark per vertex.
-struct RowScratch {
-    acc: Vec<f64>,
-    mark: Vec<u32>,
-    touched: Vec<u32>,
-}
-
-impl RowScratch {
-    fn new(n: usize) -> RowScratch {
-        RowScratch {
-            acc: vec![0.0; n],
-            mark: vec![u32::MAX; n],
-            touched: Vec::new(),
-        }
-    }
-}
-
-/// Row i of the lower triangle of LᵀL: its columns k ≤ i, ascending, in `sc.touched`, the values
-/// in `sc.acc[k]`. (LᵀL)_ik = Σ_j L_ji L_jk over j in the closed neighbourhoods of both i and k.
-fn ltl_row<'a, F: Fn(usize) -> &'a [u32]>(op: &Operator<'a, F>, i: usize, sc: &mut RowScratch) {
-    // L_ji for j in the closed neighbourhood of i.
-    let l = |j: usize, i: usize| if j == i { op.diag[i] } else { -op.w[j] };
-    sc.touched.clear();
-    let closed_i = std::iter::once(i as u32).chain((op.neighbors)(i).iter().copied());
-    for j in closed_i {
-        let j = j as usize;
-        let lji = l(j, i);
-        let closed_j = std::iter::once(j as u32).chain((op.neighbors)(j).iter().copied());
-        for k in closed_j {
-            if k as usize > i {
-                continue;
-            }
-            let ljk = l(j, k as usize);
-            if sc.mark[k as usize] != i as u32 {
-                sc.mark[k as usize] = i as u32;
-                sc.acc[k as usize] = 0.0;
-                sc.touched.push(k);
-            }
-            sc.acc[k as usize] += lji * ljk;
-        }
-    }
-    if sc.mark[i] != i as u32 {
-        // A vertex without neighbours: keep its diagonal entry (0 in LᵀL).
-        sc.mark[i] = i as u32;
-        sc.acc[i] = 0.0;
-        sc.touched.push(i as u32);
-    }
-    sc.touched.sort_unstable();
-}
-
 impl Ic0 {
     /// The lower pattern of LᵀL for the uniform Laplacian `op`.
-    pub fn new<'a, F: Fn(usize) -> &'a [u32]>(n: usize, op: &Operator<'a, F>) -> Ic0 {
+    pub fn new<R: UniformRows + ?Sized>(op: &R) -> Ic0 {
+        let n = op.n();
         let mut offsets = Vec::with_capacity(n + 1);
         let mut cols: Vec<u32> = Vec::new();
-        let mut sc = RowScratch::new(n);
+        let mut ltl = LtlColumns::new(n);
         offsets.push(0u32);
         for i in 0..n {
-            ltl_row(op, i, &mut sc);
-            cols.extend_from_slice(&sc.touched);
+            // Row i of the lower triangle is column i above the diagonal (LᵀL is symmetric).
+            cols.extend_from_slice(ltl.column(op, i, i).rows);
             offsets.push(cols.len() as u32);
         }
         cols.shrink_to_fit();
@@ -123,12 +68,7 @@ impl Ic0 {
 
     /// Make sure the factor is that of α and `s` for the operator `op` it was made from; false if
     /// IC(0) failed for every shift tried (the caller then preconditions otherwise).
-    pub fn refresh<'a, F: Fn(usize) -> &'a [u32]>(
-        &mut self,
-        op: &Operator<'a, F>,
-        alpha: f64,
-        s: &[f64],
-    ) -> bool {
+    pub fn refresh<R: UniformRows + ?Sized>(&mut self, op: &R, alpha: f64, s: &[f64]) -> bool {
         // Refactoring costs about ten CG iterations; keeping the factor of an older constrained
         // set saved no iterations on the C2 phantom and let the solution drift further from the
         // exact one (the relative stop then lands elsewhere), so any change refactors.
@@ -139,9 +79,13 @@ impl Ic0 {
         }
         self.made_for = None;
         let mut shift = self.shift * 0.25;
-        let mut sc = RowScratch::new(self.n);
+        // One work space for every attempt: a retry repeats the columns of the failed attempt,
+        // so the LᵀL entries that attempt's last writer left behind are summed twice (see
+        // `LtlColumns`); the factor is still a symmetric preconditioner and CG converges to the
+        // same tolerance.
+        let mut ltl = LtlColumns::new(self.n);
         loop {
-            if self.factor(op, &mut sc, alpha * alpha, s, shift) {
+            if self.factor(op, &mut ltl, alpha * alpha, s, shift) {
                 self.shift = shift;
                 self.made_for = Some((alpha, s.to_vec()));
                 return true;
@@ -156,10 +100,10 @@ impl Ic0 {
     /// IC(0) of α²LᵀL + S + μI with its diagonal scaled by 1 + `shift`; false at a pivot that is
     /// not positive. LᵀL's entries are recomputed row by row (not stored) and rounded to single
     /// precision, as the factor's are.
-    fn factor<'a, F: Fn(usize) -> &'a [u32]>(
+    fn factor<R: UniformRows + ?Sized>(
         &mut self,
-        op: &Operator<'a, F>,
-        sc: &mut RowScratch,
+        op: &R,
+        cols: &mut LtlColumns,
         a2: f64,
         s: &[f64],
         shift: f64,
@@ -167,8 +111,8 @@ impl Ic0 {
         for i in 0..self.n {
             let (start, end) = (self.offsets[i] as usize, self.offsets[i + 1] as usize);
             let last = end - 1;
-            ltl_row(op, i, sc);
-            let ltl = |k: u32| f64::from(sc.acc[k as usize] as f32);
+            let column = cols.column(op, i, i);
+            let ltl = |k: u32| f64::from(column.value(k) as f32);
             for p in start..last {
                 let k = self.cols[p] as usize;
                 // v = a_ik − Σ_{j<k} L_ij L_kj over j in both rows.
@@ -237,18 +181,10 @@ mod tests {
         let mesh = torus(5.0, 2.0, 9, 7, DVec3::ZERO);
         let n = mesh.n_vertices();
         let lap = Laplacian::uniform(&mesh, 1);
-        let nb: Vec<Vec<u32>> = (0..n).map(|i| lap.row(i).0[1..].to_vec()).collect();
-        let diag: Vec<f64> = (0..n).map(|i| lap.row(i).1[0]).collect();
-        let w: Vec<f64> = (0..n).map(|i| -lap.row(i).1[1]).collect();
-        let op = Operator {
-            neighbors: |i: usize| nb[i].as_slice(),
-            diag: &diag,
-            w: &w,
-        };
-        let mut ic = Ic0::new(n, &op);
+        let mut ic = Ic0::new(&lap);
         let s: Vec<f64> = (0..n).map(|i| if i % 4 == 0 { 0.0 } else { 1.0 }).collect();
         let alpha = 3.0;
-        assert!(ic.refresh(&op, alpha, &s));
+        assert!(ic.refresh(&lap, alpha, &s));
         // Dense M = α²LᵀL + S + μI.
         let mut l = vec![vec![0.0; n]; n];
         for i in 0..n {

@@ -32,10 +32,10 @@
 use glam::DVec3;
 
 use crate::error::{Error, ErrorKind, Result};
-use crate::laplacian::Laplacian;
+use crate::laplacian::{ltl_diagonal, Laplacian, UniformRows};
 
 use super::cg::{self, each_chunk, Jacobi, Outcome, Stop, Sums, CHUNK};
-use super::ic0::{Ic0, Operator};
+use super::ic0::Ic0;
 use super::{SolverStats, TIKHONOV_MU};
 
 /// Below this many vertices every pass runs on the calling thread: a CG iteration of a small
@@ -44,18 +44,28 @@ use super::{SolverStats, TIKHONOV_MU};
 /// chunks and the reductions' order are the same either way, so the results are bitwise equal.
 const PARALLEL_FROM: usize = 16_384;
 
-/// The IC(0) view of the neighbour lists (`offsets`, `cols`) and weights of a [`MatrixFree`]
-/// (a function of its fields, not of `self`, so the factor can be refreshed while it is held).
-fn operator<'a>(
+/// The neighbour lists (`offsets`, `cols`) and weights of a [`MatrixFree`] as the rows of a
+/// uniform Laplacian (borrowing its fields, not `self`, so the factor can be refreshed while it
+/// is held).
+struct Rows<'a> {
     offsets: &'a [u32],
     cols: &'a [u32],
     diag: &'a [f64],
     w: &'a [f64],
-) -> Operator<'a, impl Fn(usize) -> &'a [u32]> {
-    Operator {
-        neighbors: move |i: usize| &cols[offsets[i] as usize..offsets[i + 1] as usize],
-        diag,
-        w,
+}
+
+impl UniformRows for Rows<'_> {
+    fn n(&self) -> usize {
+        self.diag.len()
+    }
+    fn diag(&self, i: usize) -> f64 {
+        self.diag[i]
+    }
+    fn weight(&self, i: usize) -> f64 {
+        self.w[i]
+    }
+    fn neighbors(&self, i: usize) -> &[u32] {
+        &self.cols[self.offsets[i] as usize..self.offsets[i + 1] as usize]
     }
 }
 
@@ -161,18 +171,9 @@ impl MatrixFree {
                 }
             }
         }
-        mf.ltl_diag = (0..n)
-            .map(|j| {
-                mf.diag[j] * mf.diag[j]
-                    + mf.neighbors(j)
-                        .iter()
-                        .map(|&i| mf.w[i as usize] * mf.w[i as usize])
-                        .sum::<f64>()
-            })
-            .collect();
+        mf.ltl_diag = ltl_diagonal(&mf.rows());
         if pre == PreconditionerKind::Ic0 {
-            let op = operator(&mf.offsets, &mf.cols, &mf.diag, &mf.w);
-            mf.ic = Some(Ic0::new(n, &op));
+            mf.ic = Some(Ic0::new(&mf.rows()));
         }
         Ok(mf)
     }
@@ -186,6 +187,16 @@ impl MatrixFree {
 
     fn neighbors(&self, i: usize) -> &[u32] {
         &self.cols[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    }
+
+    /// The Laplacian's rows (borrowing the fields).
+    fn rows(&self) -> Rows<'_> {
+        Rows {
+            offsets: &self.offsets,
+            cols: &self.cols,
+            diag: &self.diag,
+            w: &self.w,
+        }
     }
 
     /// Number of unknown vertices.
@@ -281,7 +292,12 @@ impl MatrixFree {
         stop: Stop,
     ) -> Outcome {
         let a2 = alpha * alpha;
-        let op = operator(&self.offsets, &self.cols, &self.diag, &self.w);
+        let op = Rows {
+            offsets: &self.offsets,
+            cols: &self.cols,
+            diag: &self.diag,
+            w: &self.w,
+        };
         let ic = self.ic.as_mut().is_some_and(|f| f.refresh(&op, alpha, s));
         let par = self.par;
         let mut jacobi = Jacobi {
