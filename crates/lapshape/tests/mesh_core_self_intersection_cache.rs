@@ -1,4 +1,4 @@
-//! The incremental self-intersection checker (`SelfIntersectionCache`) returns exactly the pairs
+//! The incremental self-intersection checker (`IncrementalChecker`) returns exactly the pairs
 //! of the full search (`pairs_of`, and the brute force on small meshes) over sequences of
 //! perturbations: tiny and large, local and global, ones that create intersections, snaps to a
 //! coarse grid (touching and coplanar contacts), blends, repeats, and candidates that are tested
@@ -7,7 +7,7 @@
 use glam::DVec3;
 use lapshape::fixtures::{icosphere, torus};
 use lapshape::mesh::self_intersections::{
-    pairs_of, self_intersecting_pairs_brute_force, SelfIntersectionCache,
+    pairs_of, self_intersecting_pairs_brute_force, IncrementalChecker,
 };
 use lapshape::{ErrorKind, Mesh};
 use proptest::prelude::*;
@@ -160,11 +160,11 @@ fn run(
     skin: f64,
     steps: &[(Step, bool)],
     brute: bool,
-) -> (usize, lapshape::mesh::self_intersections::CacheStats) {
+) -> (usize, lapshape::mesh::self_intersections::CheckerStats) {
     let faces = mesh.faces().to_vec();
     let e = mean_edge(mesh);
     let centre = mesh.positions().iter().copied().sum::<DVec3>() / mesh.n_vertices() as f64;
-    let mut cache = SelfIntersectionCache::with_skin(&faces, mesh.n_vertices(), skin).unwrap();
+    let mut cache = IncrementalChecker::with_skin(&faces, mesh.n_vertices(), skin).unwrap();
     let mut base = mesh.positions().to_vec();
     let mut prev = base.clone();
     let mut seen = 0;
@@ -219,7 +219,7 @@ proptest! {
         steps in prop::collection::vec((step(), any::<bool>()), 1..10),
     ) {
         let mesh = icosphere(5, 20.0, DVec3::new(1.0, 2.0, 3.0));
-        run(&mesh, SelfIntersectionCache::DEFAULT_SKIN, &steps, false);
+        run(&mesh, IncrementalChecker::DEFAULT_SKIN, &steps, false);
     }
 }
 
@@ -282,7 +282,7 @@ fn a_fit_like_sequence_exercises_every_path() {
         ),
         (Step::Snap { q: 0.5 }, true),
     ];
-    let (seen, stats) = run(&mesh, SelfIntersectionCache::DEFAULT_SKIN, &steps, true);
+    let (seen, stats) = run(&mesh, IncrementalChecker::DEFAULT_SKIN, &steps, true);
     assert!(seen > 0, "the sequence must create intersections");
     assert!(stats.rebuilds >= 2, "{stats:?}");
     assert!(stats.updates >= 1 && stats.updated_faces > 0, "{stats:?}");
@@ -294,13 +294,13 @@ fn bad_input_is_an_error_and_non_finite_positions_fall_back() {
     let mesh = icosphere(1, 1.0, DVec3::ZERO);
     let faces = mesh.faces().to_vec();
     let n = mesh.n_vertices();
-    let err = SelfIntersectionCache::new(&[[0, 1, n as u32]], n).unwrap_err();
+    let err = IncrementalChecker::new(&[[0, 1, n as u32]], n).unwrap_err();
     assert_eq!(err.kind(), ErrorKind::InvalidMesh);
-    let err = SelfIntersectionCache::with_skin(&faces, n, f64::NAN).unwrap_err();
+    let err = IncrementalChecker::with_skin(&faces, n, f64::NAN).unwrap_err();
     assert_eq!(err.kind(), ErrorKind::InvalidInput);
-    let err = SelfIntersectionCache::with_skin(&faces, n, -1.0).unwrap_err();
+    let err = IncrementalChecker::with_skin(&faces, n, -1.0).unwrap_err();
     assert_eq!(err.kind(), ErrorKind::InvalidInput);
-    let mut cache = SelfIntersectionCache::new(&faces, n).unwrap();
+    let mut cache = IncrementalChecker::new(&faces, n).unwrap();
     let err = cache.pairs(&mesh.positions()[1..]).unwrap_err();
     assert_eq!(err.kind(), ErrorKind::InvalidInput);
     let mut p = mesh.positions().to_vec();
@@ -311,9 +311,9 @@ fn bad_input_is_an_error_and_non_finite_positions_fall_back() {
     p[3] = mesh.positions()[3];
     assert_eq!(cache.pairs(&p).unwrap(), pairs_of(&faces, &p));
     // A mesh without faces, and faces with a repeated index.
-    let mut empty = SelfIntersectionCache::new(&[], 3).unwrap();
+    let mut empty = IncrementalChecker::new(&[], 3).unwrap();
     assert!(empty.pairs(&[DVec3::ZERO; 3]).unwrap().is_empty());
-    let mut rep = SelfIntersectionCache::new(&[[0, 0, 1], [1, 2, 3]], 4).unwrap();
+    let mut rep = IncrementalChecker::new(&[[0, 0, 1], [1, 2, 3]], 4).unwrap();
     assert!(rep
         .pairs(&[DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z])
         .unwrap()
@@ -377,7 +377,7 @@ fn checker_memory_probe() {
     let b0 = live();
     reset();
     let t = Instant::now();
-    let mut cache = SelfIntersectionCache::new(&faces, positions.len()).unwrap();
+    let mut cache = IncrementalChecker::new(&faces, positions.len()).unwrap();
     let first = cache.pairs(&positions).unwrap();
     let t_first = t.elapsed().as_secs_f64() * 1e3;
     drop(first);

@@ -8,7 +8,7 @@ use glam::DVec3;
 
 use super::NormalSystem;
 use crate::error::Result;
-use crate::mesh::self_intersections::SelfIntersectionCache;
+use crate::mesh::self_intersections::IncrementalChecker;
 use crate::mesh::topology::Csr;
 
 /// Sorted face pairs `[f, g]`, f < g.
@@ -18,7 +18,7 @@ type FacePairs = Vec<[u32; 2]>;
 /// `checker`, identical to [`crate::mesh::self_intersections::pairs_of`]), and those of them
 /// that are not in `allowed` (all sorted as `pairs_of` returns them).
 fn intersections(
-    checker: &mut SelfIntersectionCache,
+    checker: &mut IncrementalChecker,
     positions: &[DVec3],
     allowed: &[[u32; 2]],
 ) -> Result<(FacePairs, FacePairs)> {
@@ -61,7 +61,7 @@ pub(super) struct Resolve<'a> {
 /// self-intersecting face pairs the current mesh already has (none for a clean template; only
 /// new ones are rejected), the 1-ring adjacency and the re-solve budget.
 pub(super) struct FoldCheck<'f> {
-    checker: SelfIntersectionCache<'f>,
+    checker: IncrementalChecker<'f>,
     allowed: FacePairs,
     ring1: Csr,
     rounds: usize,
@@ -76,7 +76,7 @@ impl<'f> FoldCheck<'f> {
         ring1: Csr,
         rounds: usize,
     ) -> Result<FoldCheck<'f>> {
-        let mut checker = SelfIntersectionCache::new(faces, positions.len())?;
+        let mut checker = IncrementalChecker::new(faces, positions.len())?;
         let allowed = checker.pairs(positions)?;
         Ok(FoldCheck {
             checker,

@@ -16,10 +16,10 @@ use crate::mesh::bvh::{Box32, Bvh};
 /// Faces per parallel work item of the checker.
 pub(super) const CHUNK: usize = 256;
 
-/// Counters of a [`SelfIntersectionCache`] since it was created.
+/// Counters of an [`IncrementalChecker`] since it was created.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct CacheStats {
-    /// Calls of [`SelfIntersectionCache::pairs`].
+pub struct CheckerStats {
+    /// Calls of [`IncrementalChecker::pairs`].
     pub calls: usize,
     /// Calls that rebuilt the whole candidate list (the first call always does).
     pub rebuilds: usize,
@@ -116,7 +116,7 @@ impl Rows {
     }
 }
 
-/// The candidate list of a [`SelfIntersectionCache`].
+/// The candidate list of an [`IncrementalChecker`].
 ///
 /// Invariant, for the vertex boxes B_v (`boxes`, single-precision bounds, the values compared
 /// exactly) and the face boxes G_f (the union of the boxes of f's vertices, computed when
@@ -175,7 +175,7 @@ pub(super) const UPDATE_BATCH: usize = 16 * CHUNK;
 /// bounds rounded outward, the candidates are one array with offsets, and a call allocates
 /// O(faces) bytes and flags, no per-face boxes.
 #[derive(Debug, Clone)]
-pub struct SelfIntersectionCache<'a> {
+pub struct IncrementalChecker<'a> {
     pub(super) faces: &'a [[u32; 3]],
     pub(super) n_vertices: usize,
     pub(super) skin: f64,
@@ -183,10 +183,10 @@ pub struct SelfIntersectionCache<'a> {
     /// The positions of the last call and its pairs: a pair of faces whose six corners are
     /// bitwise the same has the same answer.
     pub(super) last: Option<(Vec<DVec3>, Vec<[u32; 2]>)>,
-    pub(super) stats: CacheStats,
+    pub(super) stats: CheckerStats,
 }
 
-impl<'a> SelfIntersectionCache<'a> {
+impl<'a> IncrementalChecker<'a> {
     /// The default margin, in mean edge lengths.
     pub const DEFAULT_SKIN: f64 = 0.25;
 
@@ -196,7 +196,7 @@ impl<'a> SelfIntersectionCache<'a> {
         Self::with_skin(faces, n_vertices, Self::DEFAULT_SKIN)
     }
 
-    /// [`SelfIntersectionCache::new`] with the margin `skin` in mean edge lengths (finite, ≥ 0;
+    /// [`IncrementalChecker::new`] with the margin `skin` in mean edge lengths (finite, ≥ 0;
     /// 0 updates whenever a vertex moves). The margin changes only the speed, never the result.
     pub fn with_skin(faces: &'a [[u32; 3]], n_vertices: usize, skin: f64) -> Result<Self> {
         if !(skin.is_finite() && skin >= 0.0) {
@@ -227,18 +227,18 @@ impl<'a> SelfIntersectionCache<'a> {
                 ),
             ));
         }
-        Ok(SelfIntersectionCache {
+        Ok(IncrementalChecker {
             faces,
             n_vertices,
             skin,
             list: None,
             last: None,
-            stats: CacheStats::default(),
+            stats: CheckerStats::default(),
         })
     }
 
     /// The counters so far.
-    pub fn stats(&self) -> CacheStats {
+    pub fn stats(&self) -> CheckerStats {
         self.stats
     }
 

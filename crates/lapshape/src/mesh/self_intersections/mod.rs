@@ -27,7 +27,7 @@ mod tri_tri;
 use glam::DVec3;
 use rayon::prelude::*;
 
-pub use incremental::{CacheStats, SelfIntersectionCache};
+pub use incremental::{CheckerStats, IncrementalChecker};
 pub use predicates::is_degenerate_triangle;
 pub use tri_tri::triangles_intersect;
 
@@ -299,7 +299,7 @@ mod tests {
         assert_eq!(self_intersecting_pairs_brute_force(&mesh), vec![[0, 1]]);
         assert_eq!(pairs_of(&faces, &positions), vec![[0, 1]]);
         for skin in [0.0, 0.25] {
-            let mut cache = SelfIntersectionCache::with_skin(&faces, 6, skin).unwrap();
+            let mut cache = IncrementalChecker::with_skin(&faces, 6, skin).unwrap();
             assert_eq!(cache.pairs(&positions).unwrap(), vec![[0, 1]]);
             // Moving face 1 away by one f64 step separates them.
             let mut q = positions.clone();
@@ -442,7 +442,7 @@ mod tests {
         let e = mean_edge_length(faces, positions);
         // Local moves: every k-th vertex by 0.6 edges.
         for k in [20usize, 200] {
-            let mut cache = SelfIntersectionCache::new(faces, positions.len()).unwrap();
+            let mut cache = IncrementalChecker::new(faces, positions.len()).unwrap();
             let t = Instant::now();
             cache.pairs(positions).unwrap();
             let t_build = t.elapsed().as_secs_f64();
@@ -474,7 +474,7 @@ mod tests {
         }
         // A smooth motion: every vertex moves along a fixed random-ish field, step by step.
         for skin in [0.25, 0.5, 1.0] {
-            let mut cache = SelfIntersectionCache::with_skin(faces, positions.len(), skin).unwrap();
+            let mut cache = IncrementalChecker::with_skin(faces, positions.len(), skin).unwrap();
             let (mut t_cache, mut t_full, mut t_rebuild) = (0.0, 0.0, 0.0);
             for step in 0..20 {
                 let amp = e * 0.05 * step as f64;
