@@ -16,9 +16,12 @@
 //! The sparsity pattern — that of LᵀL, which contains the diagonal — never changes, so the
 //! symbolic analysis (fill-reducing ordering, elimination tree) runs once per fit. The numeric
 //! matrix changes with α and, within an α level, only on the diagonal (the constrained set).
-//! [`SolveStrategy::LowRank`] (default) factors at the first iteration of a level and answers the
-//! following iterations exactly by a Woodbury correction for the flipped diagonal entries
-//! (module `lowrank`), refactoring when the correction would cost more than a factorization;
+//! The default, [`SolveStrategy::Auto`], runs [`SolveStrategy::LowRank`] where its memory fits
+//! the image's budget and [`SolveStrategy::MatrixFree`] elsewhere. `LowRank` factors at the first
+//! iteration of a level and answers the following iterations exactly by a Woodbury correction for
+//! the flipped diagonal entries (module `lowrank`), refactoring when the correction would cost
+//! more than a factorization; `MatrixFree` assembles nothing and runs conjugate gradients
+//! preconditioned by IC(0). The other strategies are kept for comparison (docs/fit.md):
 //! [`SolveStrategy::PerLevel`] and [`SolveStrategy::Adaptive`] use conjugate gradients
 //! preconditioned with the level's factor instead (exact up to a tight residual);
 //! [`SolveStrategy::Refactor`] factors every iteration. Measurements: docs/fit.md.
