@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use lapshape::align::InitMode;
-use lapshape::fixtures::phantom;
+use lapshape::shapes::phantom;
 use lapshape::voxelize::{grid_around, voxelize};
 use lapshape_experiments::paper::{run_paper_with, PaperConfig};
 use lapshape_experiments::rigidity::{run_rigidity, RigidityConfig};

@@ -873,7 +873,7 @@ mod tests {
 
     #[test]
     fn landmarks_are_distinct_extreme_vertices() {
-        let m = lapshape::fixtures::icosphere(3, 5.0, DVec3::ZERO);
+        let m = lapshape::shapes::icosphere(3, 5.0, DVec3::ZERO);
         let l = template_landmarks(&m).unwrap();
         assert!(l.len() >= 6);
         let top = l.iter().find(|l| l.name == "+z").unwrap();

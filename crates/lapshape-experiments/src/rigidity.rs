@@ -23,10 +23,10 @@ use super::{csv_table, ensure_dir, markdown_table, num, population_sd, write_tex
 use crate::plot::{histogram_outline, write_figure, Panel, Series, SeriesStyle};
 use lapshape::error::{Error, Result};
 use lapshape::fit::solver::{NormalSystem, SolveStrategy};
-use lapshape::fixtures::icosphere;
 use lapshape::io::mesh::{write_mesh, PointData};
 use lapshape::laplacian::Laplacian;
 use lapshape::mesh::Mesh;
+use lapshape::shapes::icosphere;
 
 /// Parameters of the rigidity experiment.
 #[derive(Debug, Clone, PartialEq)]

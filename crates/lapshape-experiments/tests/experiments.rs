@@ -1,7 +1,7 @@
 //! Acceptance tests of the experiment runners (Figs. 1, 2, 4 and Table 2) on small inputs. The
 //! full-size run with variants is the example `paper_run`.
 
-use lapshape::fixtures::phantom;
+use lapshape::shapes::phantom;
 use lapshape::voxelize::{grid_around, voxelize};
 use lapshape_experiments::paper::{run_paper_with, PaperConfig};
 use lapshape_experiments::rigidity::{run_rigidity, RigidityConfig};

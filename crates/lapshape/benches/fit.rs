@@ -28,8 +28,8 @@ mod results;
 use criterion::{criterion_group, criterion_main, Criterion};
 use glam::{DMat3, DVec3};
 use lapshape::fit::{fit, FitConfig, NoObserver, SolveStrategy};
-use lapshape::fixtures::phantom::c2;
 use lapshape::mesh::moments::volume_moments;
+use lapshape::shapes::phantom::c2;
 use lapshape::voxelize::{grid_around, voxelize};
 use lapshape::{Mesh, Volume};
 

@@ -16,7 +16,7 @@ mod variants {
     use glam::DVec3;
     use lapshape::align::InitMode;
     use lapshape::fit::{fit, FitConfig, LaplacianReference, NoObserver};
-    use lapshape::fixtures::icosphere;
+    use lapshape::shapes::icosphere;
 
     pub fn ellipsoid_without_scaling() {
         let center = DVec3::new(12.0, -30.0, 5.0);
@@ -109,9 +109,9 @@ mod variants {
     pub fn table1_variants() {
         use glam::DMat3;
         use lapshape::fit::{GuardMode, SolveStrategy};
-        use lapshape::fixtures::phantom::c2;
         use lapshape::mesh::moments::volume_moments;
         use lapshape::mesh::quality::{edge_stats, relative_sd};
+        use lapshape::shapes::phantom::c2;
         use lapshape::voxelize::{grid_around, voxelize};
         use lapshape::Mesh;
         let verts: usize = std::env::var("FIT_EXP_VERTS")
@@ -641,7 +641,7 @@ mod variants {
 mod fold {
     use glam::DVec3;
     use lapshape::fit::{fit, FitConfig, NoObserver};
-    use lapshape::fixtures::phantom::c2;
+    use lapshape::shapes::phantom::c2;
     use lapshape::synth::{synthesize, SynthSpec};
     use lapshape::{Mesh, Volume};
 

@@ -207,7 +207,7 @@ fn main() -> ExitCode {
     let t0 = std::time::Instant::now();
     match cohort.as_str() {
         "c2" => {
-            let template = lapshape::fixtures::phantom::c2(3000);
+            let template = lapshape::shapes::phantom::c2(3000);
             let rows: Vec<Row> = (0..n.unwrap_or(20) as u64)
                 .map(|i| run_known(&template, &c2_subject(&template, i, 0.3), &cfg))
                 .collect();

@@ -13,7 +13,7 @@
 //! | read images and meshes | [`io`] |
 //! | images, labels, orientation | [`image`] |
 //! | meshes, topology, checks, moments | [`mesh`] |
-//! | generated shapes (sphere, torus, genus-3 phantom) | [`fixtures`] |
+//! | generated shapes (sphere, torus, genus-3 phantom) | [`shapes`] |
 //! | label → surface (marching cubes) | [`extract`] |
 //! | mesh → label (voxelisation) | [`voxelize`] |
 //! | placement by moments (II.A) | [`align`] |
@@ -33,7 +33,6 @@ pub mod error;
 pub mod eval;
 pub mod extract;
 pub mod fit;
-pub mod fixtures;
 pub mod image;
 pub mod intersect;
 pub mod io;
@@ -41,6 +40,7 @@ pub mod laplacian;
 pub mod mesh;
 pub mod params;
 pub mod schedule;
+pub mod shapes;
 pub mod synth;
 pub mod template;
 pub mod voxelize;

@@ -7,7 +7,7 @@
 //! |---|---|
 //! | fit configuration keys | [`crate::fit::config::FIT_PARAMS`] (one [`Param`] per key) |
 //! | template construction (`--smooth`, `--vertices`, `--genus`, group `--rounds`, `--tolerance`) | [`crate::template::SMOOTH_RANGE`], [`crate::template::VERTICES_RANGE`], [`crate::template::GENUS_RANGE`], [`crate::template::ROUNDS_RANGE`], [`crate::template::TOLERANCE_RANGE`] |
-//! | generated phantoms (`--vertices`) | [`crate::fixtures::phantom::VERTEX_RANGE`], [`crate::fixtures::phantom::SPHERE_VERTEX_RANGE`] |
+//! | generated phantoms (`--vertices`) | [`crate::shapes::phantom::VERTEX_RANGE`], [`crate::shapes::phantom::SPHERE_VERTEX_RANGE`] |
 //! | synthetic targets and experiments (`--spacing`, `--scale`, `--rotate`, `--warp`) | [`crate::synth::SPACING_RANGE`], [`crate::synth::SCALE_RANGE`], [`crate::synth::ROTATE_RANGE`], [`crate::synth::WARP_AMPLITUDE_RANGE`] |
 //! | batches (`--jobs`, `--dice-threshold`) | [`crate::batch::JOBS_RANGE`], [`crate::batch::DICE_THRESHOLD_RANGE`] |
 //!

@@ -345,7 +345,7 @@ pub fn synthesize(template: &Mesh, spec: &SynthSpec) -> Result<Synth> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::icosphere;
+    use crate::shapes::icosphere;
 
     #[test]
     fn target_grid_is_the_grid_of_the_synthesised_image() {

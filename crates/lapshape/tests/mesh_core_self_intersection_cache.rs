@@ -5,10 +5,10 @@
 //! and then discarded.
 
 use glam::DVec3;
-use lapshape::fixtures::{icosphere, torus};
 use lapshape::mesh::self_intersections::{
     pairs_of, self_intersecting_pairs_brute_force, IncrementalChecker,
 };
+use lapshape::shapes::{icosphere, torus};
 use lapshape::{ErrorKind, Mesh};
 use proptest::prelude::*;
 
@@ -366,7 +366,7 @@ static ALLOC: Counting = Counting;
 fn checker_memory_probe() {
     use std::sync::atomic::Ordering::Relaxed;
     use std::time::Instant;
-    let mesh = lapshape::fixtures::phantom::c2(20000);
+    let mesh = lapshape::shapes::phantom::c2(20000);
     let (faces, positions) = (mesh.faces().to_vec(), mesh.positions().to_vec());
     let e = mean_edge(&mesh);
     // Warm up the thread pool (its allocations are not the checker's).

@@ -25,8 +25,8 @@ pub struct Args {
         long,
         default_value_t = 8000,
         allow_hyphen_values = true,
-        value_parser = crate::ranges::count::<usize>(lapshape::fixtures::phantom::VERTEX_RANGE, "--vertices"),
-        help = crate::ranges::help("Vertices of the phantom template.", &lapshape::fixtures::phantom::VERTEX_RANGE)
+        value_parser = crate::ranges::count::<usize>(lapshape::shapes::phantom::VERTEX_RANGE, "--vertices"),
+        help = crate::ranges::help("Vertices of the phantom template.", &lapshape::shapes::phantom::VERTEX_RANGE)
     )]
     pub vertices: usize,
     #[arg(

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use lapshape::fixtures::phantom;
+use lapshape::shapes::phantom;
 use lapshape::synth::SPACING_RANGE;
 use lapshape_experiments::{paper, rigidity, snowman};
 

@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use lapshape::fixtures::phantom;
 use lapshape::io::mesh as mesh_io;
+use lapshape::shapes::phantom;
 
 use crate::outputs::{Kind, OutputPlan};
 

@@ -144,7 +144,7 @@ fn bad_input_gives_clear_errors_and_exit_codes() {
 /// A scaled phantom voxelised into a NIfTI label image (label 7), and its template.
 fn fit_fixture(dir: &Path) -> (PathBuf, PathBuf) {
     use lapshape::glam::DVec3;
-    let template = lapshape::fixtures::phantom::c2(1500);
+    let template = lapshape::shapes::phantom::c2(1500);
     let c = lapshape::mesh::moments::volume_moments(&template)
         .unwrap()
         .centroid;
@@ -257,7 +257,7 @@ fn fit_print_config_round_trips_and_bad_inputs_fail_cleanly() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("target.nii.gz"), "{}", stderr(&o));
     // An open template.
-    let sphere = lapshape::fixtures::icosphere(2, 5.0, Default::default());
+    let sphere = lapshape::shapes::icosphere(2, 5.0, Default::default());
     let open =
         lapshape::Mesh::new(sphere.positions().to_vec(), sphere.faces()[1..].to_vec()).unwrap();
     let open_path = dir.path().join("open.ply");
@@ -355,7 +355,7 @@ fn template_from_a_verse_label_is_a_closed_genus_one_surface() {
 fn synth_warns_about_a_large_image_and_states_its_size() {
     let dir = tempfile::tempdir().unwrap();
     let mesh = dir.path().join("s.vtk");
-    let m = lapshape::fixtures::icosphere(3, 20.0, lapshape::glam::DVec3::ZERO);
+    let m = lapshape::shapes::icosphere(3, 20.0, lapshape::glam::DVec3::ZERO);
     lapshape::io::mesh::write_mesh(&mesh, &m, &Default::default()).unwrap();
     // 40 mm + 2 × (3 voxels + 1 mm) margins: 532³ = 150.6 M voxels at 0.08 mm; 49³ at 1 mm.
     for (spacing, n, warned) in [("0.08", 532usize, true), ("1", 49, false)] {

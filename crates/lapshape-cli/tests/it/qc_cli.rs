@@ -26,7 +26,7 @@ fn s(p: &Path) -> &str {
 /// A C2 phantom template (1200 vertices) and its scaled copy voxelised at 0.4 mm with label
 /// `label`, plus a two-label image: the same object as label 3 and a box beside it as label 5.
 fn fixture(dir: &Path, label: u8) -> (PathBuf, PathBuf, PathBuf) {
-    let template = lapshape::fixtures::phantom::c2(1200);
+    let template = lapshape::shapes::phantom::c2(1200);
     let c = lapshape::mesh::moments::volume_moments(&template)
         .unwrap()
         .centroid;

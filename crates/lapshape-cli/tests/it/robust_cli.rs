@@ -90,12 +90,12 @@ fn s(p: &Path) -> &str {
 
 /// A 642-vertex sphere of radius 5 mm at the origin.
 fn template() -> Mesh {
-    lapshape::fixtures::icosphere(3, 5.0, DVec3::ZERO)
+    lapshape::shapes::icosphere(3, 5.0, DVec3::ZERO)
 }
 
 /// An ellipsoid (semi-axes 6, 5, 4.5 mm) centred at `c`, voxelised at 1 mm, label 1.
 fn target_mask(c: DVec3) -> Volume<u8> {
-    let sph = lapshape::fixtures::icosphere(4, 1.0, DVec3::ZERO);
+    let sph = lapshape::shapes::icosphere(4, 1.0, DVec3::ZERO);
     let ell = Mesh::new(
         sph.positions()
             .iter()
@@ -498,7 +498,7 @@ fn fit_bad_label_syntax() {
 #[test]
 fn fit_template_outside_image_with_init_none() {
     let c = Case::new();
-    let far = lapshape::fixtures::icosphere(3, 5.0, DVec3::new(500.0, 0.0, 0.0));
+    let far = lapshape::shapes::icosphere(3, 5.0, DVec3::new(500.0, 0.0, 0.0));
     let t = c.mesh("far.vtk", &far);
     let img = c.image("target.nii.gz", &target_mask(DVec3::ZERO));
     let cfg = c.file("none.toml", b"init = { mode = \"none\" }\n");
@@ -548,7 +548,7 @@ fn fit_overflowing_alpha_is_refused_before_work() {
 #[test]
 fn fit_failed_writes_no_report_or_landmarks() {
     let c = Case::new();
-    let far = lapshape::fixtures::icosphere(3, 5.0, DVec3::new(500.0, 0.0, 0.0));
+    let far = lapshape::shapes::icosphere(3, 5.0, DVec3::new(500.0, 0.0, 0.0));
     let t = c.mesh("far.vtk", &far);
     let img = c.image("target.nii.gz", &target_mask(DVec3::ZERO));
     let cfg = c.file("none.toml", b"init = { mode = \"none\" }\n");

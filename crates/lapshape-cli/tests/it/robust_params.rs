@@ -81,7 +81,7 @@ struct Inputs {
 
 /// An ellipsoid (semi-axes 6, 5, 4.5 mm) at `c`, voxelised at 1 mm.
 fn ellipsoid_mask(c: DVec3, scale: f64) -> lapshape::Volume<u8> {
-    let sph = lapshape::fixtures::icosphere(3, 1.0, DVec3::ZERO);
+    let sph = lapshape::shapes::icosphere(3, 1.0, DVec3::ZERO);
     let ell = Mesh::new(
         sph.positions()
             .iter()
@@ -103,7 +103,7 @@ impl Inputs {
         let template = inp.join("template.vtk");
         write_mesh(
             &template,
-            &lapshape::fixtures::icosphere(3, 5.0, DVec3::ZERO),
+            &lapshape::shapes::icosphere(3, 5.0, DVec3::ZERO),
             &PointData::default(),
         )
         .unwrap();

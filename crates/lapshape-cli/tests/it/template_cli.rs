@@ -6,8 +6,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use lapshape::fixtures::torus;
 use lapshape::glam::{DMat3, DVec3};
+use lapshape::shapes::torus;
 use lapshape::Mesh;
 
 fn lapshape(args: &[&str]) -> Output {

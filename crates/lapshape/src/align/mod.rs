@@ -665,7 +665,7 @@ mod tests {
     fn mat_max_abs(m: DMat3) -> f64 {
         m.to_cols_array().iter().fold(0.0, |a, &b| a.max(b.abs()))
     }
-    use crate::fixtures::icosphere;
+    use crate::shapes::icosphere;
     use glam::{DMat4, DVec4};
 
     #[test]
@@ -886,7 +886,7 @@ mod tests {
 
     #[test]
     fn a_c2_phantom_rotated_by_180_degrees_is_found_in_both_frames() {
-        let template = crate::fixtures::phantom::c2(1500);
+        let template = crate::shapes::phantom::c2(1500);
         let c = volume_moments(&template).unwrap().centroid;
         let r = DMat3::from_rotation_z(std::f64::consts::PI) * DMat3::from_rotation_x(0.1);
         let mask = mask_of(&template, r, c - r * c, 0.5);

@@ -109,7 +109,7 @@ fn solve12(mut a: [[f64; 12]; 12], mut b: [f64; 12]) -> Option<[f64; 12]> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::icosphere;
+    use crate::shapes::icosphere;
 
     #[test]
     fn recovers_an_affine_map_of_an_ellipsoid_from_exact_plane_distances() {

@@ -1,5 +1,5 @@
 //! A synthetic cohort on disk, for demonstrations, tests, the throughput benchmark and the
-//! workflow test: the genus-3 C2 phantom ([`crate::fixtures::phantom::c2`]) as template and,
+//! workflow test: the genus-3 C2 phantom ([`crate::shapes::phantom::c2`]) as template and,
 //! per subject, the phantom under a known affine map (anisotropic scale and a small rotation
 //! about its centroid) voxelised ([`crate::voxelize`]) and written as gzipped NIfTI.
 
@@ -8,10 +8,10 @@ use std::path::{Path, PathBuf};
 use glam::{DMat3, DVec3};
 
 use crate::error::{Error, Result};
-use crate::fixtures::phantom::c2;
 use crate::io::{image as image_io, mesh as mesh_io};
 use crate::mesh::moments::volume_moments;
 use crate::mesh::Mesh;
+use crate::shapes::phantom::c2;
 use crate::voxelize::{grid_around, voxelize};
 
 /// The files of a synthetic cohort.

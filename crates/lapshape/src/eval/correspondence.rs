@@ -93,7 +93,7 @@ pub fn correspondence_error(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::icosphere;
+    use crate::shapes::icosphere;
     use glam::DVec3;
 
     #[test]

@@ -248,12 +248,12 @@ mod tests {
             }
         }
         let m = Volume::new([5, 5, 5], data, DMat4::IDENTITY).unwrap();
-        let mesh = crate::fixtures::cuboid(3.0, 3.0, 3.0, DVec3::splat(0.5));
+        let mesh = crate::shapes::cuboid(3.0, 3.0, 3.0, DVec3::splat(0.5));
         let d = surface_distance(&mesh, &m).unwrap();
         assert_eq!(d.boundary_faces, 54);
         assert!(d.max < 1e-12, "{d:?}");
         // Shift the mesh by 0.25 along x: the +x/−x walls are 0.25 away; the max is 0.25.
-        let shifted = crate::fixtures::cuboid(3.0, 3.0, 3.0, DVec3::new(0.75, 0.5, 0.5));
+        let shifted = crate::shapes::cuboid(3.0, 3.0, 3.0, DVec3::new(0.75, 0.5, 0.5));
         let d = surface_distance(&shifted, &m).unwrap();
         assert!((d.max - 0.25).abs() < 1e-12, "{d:?}");
     }

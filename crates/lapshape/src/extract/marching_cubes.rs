@@ -31,7 +31,7 @@
 //! body diagonal); one or two triangles per crossed tetrahedron. For a closed component of genus
 //! g, #F = 2·#V − 4 + 4g. A binary mask gives every vertex at an edge midpoint (t = ½). Typical
 //! counts are ≈ 3–4 vertices per boundary voxel — more than classic marching cubes, with many
-//! thin triangles; remesh (e.g. [`crate::fixtures::phantom`] simplifies and relaxes) where
+//! thin triangles; remesh (e.g. [`crate::shapes::phantom`] simplifies and relaxes) where
 //! triangle quality matters.
 //!
 //! # Orientation and order

@@ -98,7 +98,7 @@ mod tests {
 
     #[test]
     fn distortion_ignores_a_uniform_scale_and_counts_stretched_faces() {
-        let a = crate::fixtures::icosphere(2, 1.0, glam::DVec3::ZERO);
+        let a = crate::shapes::icosphere(2, 1.0, glam::DVec3::ZERO);
         let mut b = a.clone();
         for p in b.positions_mut() {
             *p *= 3.0;

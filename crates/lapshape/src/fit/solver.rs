@@ -312,7 +312,7 @@ impl NormalSystem {
 mod tests {
     use super::*;
 
-    use crate::fixtures::{icosphere, torus};
+    use crate::shapes::{icosphere, torus};
 
     /// The largest distance between corresponding vectors.
     fn max_dist(a: &[DVec3], b: &[DVec3]) -> f64 {

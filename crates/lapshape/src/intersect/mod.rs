@@ -110,8 +110,8 @@ fn segment_triangle(a: DVec3, d: DVec3, p: DVec3, q: DVec3, r: DVec3) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::{icosphere, torus};
     use crate::mesh::Mesh;
+    use crate::shapes::{icosphere, torus};
 
     /// Brute force over all faces.
     fn brute(mesh: &Mesh, a: DVec3, b: DVec3, skip: u32) -> bool {

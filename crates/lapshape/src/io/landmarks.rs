@@ -167,7 +167,7 @@ pub fn write_landmarks(path: &Path, landmarks: &[Landmark], mesh: &Mesh) -> Resu
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::icosphere;
+    use crate::shapes::icosphere;
 
     #[test]
     fn reads_indices_and_snapped_points_and_round_trips() {

@@ -168,7 +168,7 @@ pub fn ltl_diagonal<R: UniformRows + ?Sized>(lap: &R) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::{icosphere, torus};
+    use crate::shapes::{icosphere, torus};
     use glam::DVec3;
 
     /// LᵀL by dense products of the Laplacian's rows.

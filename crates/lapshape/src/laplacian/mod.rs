@@ -127,7 +127,7 @@ impl Laplacian {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::{icosphere, torus};
+    use crate::shapes::{icosphere, torus};
 
     /// A planar (nx+1)×(ny+1) grid of unit squares split into triangles along alternating
     /// diagonals ("union jack") so interior vertices have a symmetric 1-ring.

@@ -82,7 +82,7 @@ fn reference(mesh: &Mesh) -> DVec3 {
 mod tests {
     use super::*;
 
-    use crate::fixtures::cuboid;
+    use crate::shapes::cuboid;
 
     #[test]
     fn cuboid_moments_are_analytic() {

@@ -221,7 +221,7 @@ mod tests {
 
     #[test]
     fn unique_edges_are_the_topology_edges() {
-        let torus = crate::fixtures::torus(5.0, 2.0, 9, 7, glam::DVec3::ZERO);
+        let torus = crate::shapes::torus(5.0, 2.0, 9, 7, glam::DVec3::ZERO);
         let mut with_degenerate = diamond();
         with_degenerate.push([1, 1, 4]);
         with_degenerate.push([2, 3, 2]);

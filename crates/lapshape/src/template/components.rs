@@ -73,7 +73,7 @@ pub fn split_components(mesh: &Mesh) -> Result<Vec<Mesh>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::icosphere;
+    use crate::shapes::icosphere;
     use glam::DVec3;
 
     #[test]

@@ -619,7 +619,7 @@ mod tests {
 
     #[test]
     fn landmarks_snap_to_the_nearest_vertex() {
-        let m = crate::fixtures::icosphere(2, 10.0, DVec3::ZERO);
+        let m = crate::shapes::icosphere(2, 10.0, DVec3::ZERO);
         let target = m.positions()[17];
         let lm = snap_landmarks(&m, &[("a".into(), target * 1.05)]).unwrap();
         assert_eq!(lm[0].vertex, 17);

@@ -671,8 +671,8 @@ pub fn remesh_with(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::{icosphere, torus};
     use crate::mesh::quality::edge_stats;
+    use crate::shapes::{icosphere, torus};
 
     #[test]
     fn target_length_matches_an_icosphere() {

@@ -3,7 +3,7 @@
 
 use glam::{DMat4, DVec3};
 use lapshape::eval::{correspondence_error, dice, evaluate, surface_distance};
-use lapshape::fixtures::icosphere;
+use lapshape::shapes::icosphere;
 use lapshape::voxelize::{grid_around, voxelize};
 use lapshape::{ErrorKind, Mesh, Volume};
 

@@ -4,8 +4,8 @@
 
 use glam::{DMat3, DVec3};
 use lapshape::eval::dice;
-use lapshape::fixtures::icosphere;
 use lapshape::mesh::moments::signed_volume;
+use lapshape::shapes::icosphere;
 use lapshape::synth::{synthesize, SynthSpec, WARP_CENTRES};
 
 #[test]

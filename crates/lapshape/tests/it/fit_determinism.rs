@@ -6,7 +6,7 @@ use crate::support;
 
 use glam::DVec3;
 use lapshape::fit::{fit, FitConfig, FitReport, FitResult, NoObserver, SolveStrategy};
-use lapshape::fixtures::torus;
+use lapshape::shapes::torus;
 use support::implicit_mask;
 
 fn strip_timings(mut r: FitReport) -> FitReport {

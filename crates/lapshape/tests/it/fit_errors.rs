@@ -4,9 +4,9 @@ use crate::support;
 
 use glam::{DMat4, DVec3};
 use lapshape::fit::{fit, FitConfig, NoObserver};
-use lapshape::fixtures::icosphere;
 use lapshape::image::label::{select, LabelSelector};
 use lapshape::io::image::read_image;
+use lapshape::shapes::icosphere;
 use lapshape::{ErrorKind, Mesh, Volume};
 use support::implicit_mask;
 

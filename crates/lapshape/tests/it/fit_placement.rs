@@ -60,7 +60,7 @@ fn fit_known(template: &Mesh, s: &Subject) -> Outcome {
 
 #[test]
 fn c2_phantom_subjects_with_swapped_principal_axes_are_placed_right() {
-    let template = lapshape::fixtures::phantom::c2(3000);
+    let template = lapshape::shapes::phantom::c2(3000);
     let bad: Vec<Outcome> = (0..20)
         .map(|i| fit_known(&template, &c2_subject(&template, i, 0.3)))
         .filter(|o| !(o.1 >= 0.99 && o.2 <= 0.5))

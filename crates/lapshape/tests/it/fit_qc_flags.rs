@@ -19,9 +19,9 @@ use glam::{DMat3, DVec3};
 use lapshape::eval::evaluate;
 use lapshape::fit::flags::check_landmarks;
 use lapshape::fit::{fit, FitConfig, FitReport, NoObserver, QcFlags, SnapPolicy, StopReason};
-use lapshape::fixtures::phantom::c2;
 use lapshape::io::landmarks::parse_landmarks;
 use lapshape::mesh::moments::volume_moments;
+use lapshape::shapes::phantom::c2;
 use lapshape::voxelize::{grid_around, voxelize};
 use lapshape::{ErrorKind, Mesh, Volume};
 use results::{record, table, Mode};
@@ -321,7 +321,7 @@ fn misframed_landmarks_are_refused_or_flagged() {
 /// A closed manifold template with slivers: every edge of an icosphere split at 1/1000 of its
 /// length, so each original triangle becomes four with two needle triangles along each edge.
 fn sliver_template() -> Mesh {
-    let base = lapshape::fixtures::icosphere(3, 8.0, DVec3::ZERO);
+    let base = lapshape::shapes::icosphere(3, 8.0, DVec3::ZERO);
     let mut pos = base.positions().to_vec();
     let mut split: std::collections::BTreeMap<(u32, u32), u32> = Default::default();
     let mut mid = |a: u32, b: u32, pos: &mut Vec<DVec3>| -> u32 {
@@ -431,7 +431,7 @@ fn a_fold_check_stopped_fit_is_not_converged() {
     assert!(forced >= r.report.stages_ended_by_rejection, "{forced}");
 
     // The clean icosphere on the same target converges, with no forced stage end.
-    let clean = lapshape::fixtures::icosphere(3, 8.0, DVec3::ZERO);
+    let clean = lapshape::shapes::icosphere(3, 8.0, DVec3::ZERO);
     let mask = mask_of(&bump(&clean), 0.5);
     let r = fit(&clean, &mask, &cfg, None, &mut NoObserver).unwrap();
     rows.push(row(

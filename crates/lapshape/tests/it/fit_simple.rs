@@ -5,7 +5,7 @@ use crate::support;
 
 use glam::DVec3;
 use lapshape::fit::{fit, FitConfig, NoObserver};
-use lapshape::fixtures::{icosphere, torus};
+use lapshape::shapes::{icosphere, torus};
 use support::{coord_sd, implicit_mask, mean_edge};
 
 #[test]

@@ -9,9 +9,9 @@ use crate::support;
 
 use glam::{DMat3, DVec3};
 use lapshape::fit::{fit, FitConfig, NoObserver};
-use lapshape::fixtures::phantom::c2;
 use lapshape::mesh::moments::volume_moments;
 use lapshape::mesh::quality::{edge_stats, relative_sd};
+use lapshape::shapes::phantom::c2;
 use lapshape::voxelize::{grid_around, voxelize};
 use lapshape::Mesh;
 use support::results::{record, table, Mode};

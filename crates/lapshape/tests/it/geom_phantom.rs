@@ -1,12 +1,12 @@
-//! The C2 phantom, snowman and sphere fixtures: topology, size, moments, quality, embedding.
+//! The C2 phantom, snowman and sphere generators: topology, size, moments, quality, embedding.
 
 use crate::support::geom;
 
 use geom::{check_closed_oriented_manifold, genus};
 use glam::{DMat3, DVec3};
 use lapshape::extract::marching_cubes::extract_mask;
-use lapshape::fixtures::phantom::{c2, c2_implicit, snowman, snowman_implicit, sphere};
 use lapshape::mesh::moments::{signed_volume, volume_moments};
+use lapshape::shapes::phantom::{c2, c2_implicit, snowman, snowman_implicit, sphere};
 use lapshape::voxelize::{grid_around, voxelize};
 use lapshape::Mesh;
 
@@ -248,8 +248,8 @@ fn regression_snowman_phantom_at_20000_and_50000_vertices_is_manifold() {
 #[test]
 fn regression_phantoms_are_valid_over_their_whole_vertex_range() {
     let (lo, hi) = (
-        lapshape::fixtures::phantom::VERTEX_RANGE.lo as usize,
-        lapshape::fixtures::phantom::VERTEX_RANGE.hi as usize,
+        lapshape::shapes::phantom::VERTEX_RANGE.lo as usize,
+        lapshape::shapes::phantom::VERTEX_RANGE.hi as usize,
     );
     assert_eq!((lo, hi), (500, 200_000));
     let mut total = 0.0;

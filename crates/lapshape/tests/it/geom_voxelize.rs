@@ -1,8 +1,8 @@
 //! Voxelisation against exact volumes, oblique grids, a genus-1 hole and degenerate ray hits.
 
 use glam::{DMat3, DMat4, DVec3};
-use lapshape::fixtures::{icosphere, torus};
 use lapshape::mesh::moments::signed_volume;
+use lapshape::shapes::{icosphere, torus};
 use lapshape::voxelize::{grid_around, voxelize};
 use lapshape::Mesh;
 

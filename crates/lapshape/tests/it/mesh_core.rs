@@ -3,8 +3,8 @@
 use crate::support::mesh as mesh_support;
 
 use glam::DVec3;
-use lapshape::fixtures::{icosphere, torus};
 use lapshape::mesh::checks::{analyze, drop_degenerate_faces, require_closed_manifold};
+use lapshape::shapes::{icosphere, torus};
 use lapshape::{ErrorKind, Mesh};
 use mesh_support::{concat, cuboid, reversed, slab_with_holes, voxel_surface};
 

@@ -4,10 +4,10 @@
 use crate::support::mesh as mesh_support;
 
 use glam::DVec3;
-use lapshape::fixtures::{icosphere, torus};
 use lapshape::mesh::quality::{
     coordinate_sd, edge_stats, flipped_faces, min_angle_deg, relative_sd,
 };
+use lapshape::shapes::{icosphere, torus};
 use lapshape::{ErrorKind, Mesh};
 use mesh_support::{cuboid, reversed, slab_with_holes};
 

@@ -4,10 +4,10 @@
 use crate::support::mesh as mesh_support;
 
 use glam::{DVec3, I64Vec3};
-use lapshape::fixtures::{icosphere, torus};
 use lapshape::mesh::self_intersections::{
     count_self_intersections, self_intersecting_pairs, self_intersecting_pairs_brute_force,
 };
+use lapshape::shapes::{icosphere, torus};
 use lapshape::Mesh;
 use mesh_support::{concat, cuboid};
 use proptest::prelude::*;

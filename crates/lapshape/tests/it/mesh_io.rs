@@ -4,13 +4,13 @@
 use std::path::{Path, PathBuf};
 
 use glam::DVec3;
-use lapshape::fixtures::{icosphere, torus};
 use lapshape::io::mesh::{
     read_mesh, read_mesh_with, write_mesh, write_mesh_with, MeshWriteOptions, PointData,
 };
 use lapshape::io::ply::PlyEncoding;
 use lapshape::io::vtk::VtkEncoding;
 use lapshape::io::ReadLimits;
+use lapshape::shapes::{icosphere, torus};
 use lapshape::{ErrorKind, Mesh};
 
 fn data(name: &str) -> PathBuf {

@@ -4,11 +4,11 @@
 use std::sync::OnceLock;
 
 use glam::DVec3;
-use lapshape::fixtures::icosphere;
 use lapshape::io::mesh::{read_mesh_bytes, write_mesh_with, MeshWriteOptions, PointData};
 use lapshape::io::ply::PlyEncoding;
 use lapshape::io::vtk::VtkEncoding;
 use lapshape::io::{MeshFormat, ReadLimits};
+use lapshape::shapes::icosphere;
 use proptest::prelude::*;
 
 /// Small valid files: (format, bytes), written by the library's writers (with point data for

@@ -5,7 +5,7 @@
 
 use glam::DVec3;
 use lapshape::fit::{fit, FitConfig, NoObserver};
-use lapshape::fixtures::icosphere;
+use lapshape::shapes::icosphere;
 use lapshape::{ErrorKind, Mesh, Volume};
 
 /// An ellipsoid (semi-axes 6, 5, 4.5 mm) at `c`, voxelised at 1 mm with a 3 mm margin.

@@ -4,8 +4,8 @@
 
 use glam::DVec3;
 use lapshape::fit::FitConfig;
-use lapshape::fixtures::icosphere;
 use lapshape::io::landmarks::{parse_landmarks, read_landmarks};
+use lapshape::shapes::icosphere;
 use lapshape::ErrorKind;
 use proptest::prelude::*;
 

@@ -1,10 +1,10 @@
 //! The genus-3 C2 phantom voxelised at 0.2 mm (the paper's synthetic-image spacing) and rebuilt
 //! with `build_template`: genus 3, regular, close to the phantom (Dice on the grid, volume).
 
-use lapshape::fixtures::phantom::c2;
 use lapshape::mesh::checks::analyze;
 use lapshape::mesh::moments::signed_volume;
 use lapshape::mesh::self_intersections::count_self_intersections;
+use lapshape::shapes::phantom::c2;
 use lapshape::template::{build_template_from_mask, snap_landmarks, TemplateOptions};
 use lapshape::voxelize::{grid_around, voxelize};
 

@@ -2,10 +2,10 @@
 //! genus-0 sphere on its surface with regular edges; a torus stays genus 1; no self-intersections.
 
 use glam::DVec3;
-use lapshape::fixtures::{icosphere, torus};
 use lapshape::mesh::checks::analyze;
 use lapshape::mesh::quality::{edge_stats, min_angle_deg};
 use lapshape::mesh::self_intersections::count_self_intersections;
+use lapshape::shapes::{icosphere, torus};
 use lapshape::template::{remesh, target_edge_length, RemeshOptions};
 use lapshape::Mesh;
 

@@ -171,8 +171,8 @@ impl Ic0 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::torus;
     use crate::laplacian::Laplacian;
+    use crate::shapes::torus;
 
     /// IC(0)'s defining property: LₙLₙᵀ equals M on every entry of the pattern (without a
     /// shift), and the pattern is exactly that of LᵀL (entries two rings apart at most).

@@ -389,7 +389,7 @@ mod tests {
     #[ignore = "timing probe"]
     fn profile_pairs_of() {
         use std::time::Instant;
-        let mesh = crate::fixtures::phantom::c2(20000);
+        let mesh = crate::shapes::phantom::c2(20000);
         let (faces, positions) = (mesh.faces(), mesh.positions());
         let nf = faces.len();
         for _ in 0..3 {

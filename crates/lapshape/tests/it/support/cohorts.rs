@@ -148,7 +148,7 @@ pub fn verse_subject(template: &Mesh, seed: u64, spacing: f64) -> Subject {
 
 /// An ellipsoid (icosphere of level 4, 2562 vertices) with semi-axes `axes`, centred at 0.
 pub fn ellipsoid(axes: DVec3) -> Mesh {
-    let s = lapshape::fixtures::icosphere(4, 1.0, DVec3::ZERO);
+    let s = lapshape::shapes::icosphere(4, 1.0, DVec3::ZERO);
     Mesh::new(
         s.positions().iter().map(|&p| p * axes).collect(),
         s.faces().to_vec(),

@@ -66,7 +66,7 @@ pub fn slab_with_holes(nx: i32, holes: &[i32]) -> Mesh {
     voxel_surface(&cells)
 }
 
-pub use lapshape::fixtures::cuboid;
+pub use lapshape::shapes::cuboid;
 
 /// All meshes in one, indices offset.
 pub fn concat(meshes: &[&Mesh]) -> Mesh {
