@@ -56,7 +56,8 @@ pub use config::{FitConfig, GuardMode, LaplacianReference, Length, ResolvedConfi
 pub use flags::{QcFlags, QcThresholds, SnapPolicy};
 pub use fold_check::FORCED_HOLD_FRACTION;
 pub use report::{
-    ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord, LandmarkSnap, StopReason,
+    ConstraintCounts, ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord,
+    LandmarkSnap, StopReason,
 };
 pub use solver::{NormalSystem, SolveStrategy, SolverStats};
 pub use stages::{FitObserver, NoObserver};

@@ -188,8 +188,9 @@ pub struct FitReport {
     pub numeric_factorizations: usize,
     /// Solver work counters.
     pub solver: SolverStats,
-    /// Vertices constrained / dropped by the guard / without boundary at the last iteration.
-    pub final_constraints: [usize; 3],
+    /// Vertices per constraint state at the last iteration (every state, the fold check's
+    /// included; they sum to the vertex count).
+    pub final_constraints: ConstraintCounts,
     /// Per-iteration trace.
     pub trace: Vec<IterationRecord>,
     /// Quality control of the result.
@@ -248,15 +249,31 @@ pub const FLAG_NAMES: [&str; 9] = [
     "landmark_snap",
 ];
 
-/// Vertices per final constraint state: `[constrained, dropped by the guard, no boundary]`
-/// ([`FitReport::final_constraints`]).
-pub(super) fn constraint_counts(constraints: &[ConstraintState]) -> [usize; 3] {
+/// Vertices per constraint state ([`FitReport::final_constraints`]; the codes of the
+/// `constraint_state` point array: 0, 1, 2, 3).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ConstraintCounts {
+    /// Pulled to a boundary point (0).
+    pub constrained: usize,
+    /// Boundary dropped by the self-intersection guard (1).
+    pub dropped_by_guard: usize,
+    /// No boundary within the search distance (2).
+    pub no_boundary: usize,
+    /// Boundary dropped by the fold check (3). Reports written before this count existed
+    /// read as 0.
+    #[serde(default)]
+    pub dropped_by_fold_check: usize,
+}
+
+/// Vertices per final constraint state ([`FitReport::final_constraints`]).
+pub(super) fn constraint_counts(constraints: &[ConstraintState]) -> ConstraintCounts {
     let count = |state| constraints.iter().filter(|c| **c == state).count();
-    [
-        count(ConstraintState::Constrained),
-        count(ConstraintState::DroppedByGuard),
-        count(ConstraintState::NoBoundary),
-    ]
+    ConstraintCounts {
+        constrained: count(ConstraintState::Constrained),
+        dropped_by_guard: count(ConstraintState::DroppedByGuard),
+        no_boundary: count(ConstraintState::NoBoundary),
+        dropped_by_fold_check: count(ConstraintState::DroppedByFoldCheck),
+    }
 }
 
 /// Every landmark's name, template vertex and position on `fitted` ([`FitReport::landmarks`]).
@@ -274,4 +291,34 @@ pub(super) fn fitted_landmarks(
             )
         })
         .collect()
+}
+
+#[cfg(test)]
+mod constraint_count_tests {
+    use super::*;
+
+    #[test]
+    fn every_state_is_counted_and_old_reports_still_read() {
+        use ConstraintState::*;
+        let c = constraint_counts(&[Constrained, DroppedByFoldCheck, NoBoundary, Constrained]);
+        assert_eq!(
+            c,
+            ConstraintCounts {
+                constrained: 2,
+                dropped_by_guard: 0,
+                no_boundary: 1,
+                dropped_by_fold_check: 1
+            }
+        );
+        // A report written with three counts (no fold-check count) reads with 0 for it.
+        let old: ConstraintCounts = serde_json::from_str("[5, 1, 2]").unwrap();
+        assert_eq!(
+            (old.constrained, old.dropped_by_guard, old.no_boundary),
+            (5, 1, 2)
+        );
+        assert_eq!(old.dropped_by_fold_check, 0);
+        let new: ConstraintCounts =
+            serde_json::from_str(&serde_json::to_string(&c).unwrap()).unwrap();
+        assert_eq!(new, c);
+    }
 }
