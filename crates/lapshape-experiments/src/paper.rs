@@ -11,6 +11,10 @@
 //!
 //! Fig. 4 repeats case 6 with fixed α = 1, fixed α = 20 and progressive α = 20 → 1, all other
 //! parameters equal, and reports the template landmarks' fitted positions and their errors.
+//!
+//! Longer than the project's ~800-line guide on purpose: the cases, the per-case measurements,
+//! Fig. 4's three schemes and the writing of their tables and figures are one experiment whose
+//! parts share its result types; the plotting itself is in `plot.rs`.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -40,24 +44,16 @@ pub struct PaperCase {
     pub rotate_deg: DVec3,
 }
 
-/// Table 1: uniform scales (cases 1–2), non-uniform scales (3–4), and cases 3–4 rotated by 10°
-/// about x and then 10° about y (5–6).
+/// Table 1 ([`lapshape::synth::TABLE1_CASES`]): uniform scales (cases 1–2), non-uniform scales
+/// (3–4), and cases 3–4 rotated by 10° about x and then 10° about y (5–6).
 pub fn table1_cases() -> Vec<PaperCase> {
-    let rot = DVec3::new(10.0, 10.0, 0.0);
-    let s = [
-        (DVec3::splat(1.3), DVec3::ZERO),
-        (DVec3::splat(0.7), DVec3::ZERO),
-        (DVec3::new(1.5, 1.3, 1.1), DVec3::ZERO),
-        (DVec3::new(0.5, 0.7, 0.9), DVec3::ZERO),
-        (DVec3::new(1.5, 1.3, 1.1), rot),
-        (DVec3::new(0.5, 0.7, 0.9), rot),
-    ];
-    s.iter()
+    lapshape::synth::TABLE1_CASES
+        .iter()
         .enumerate()
         .map(|(i, &(scale, rotate_deg))| PaperCase {
             name: format!("Case {}", i + 1),
-            scale,
-            rotate_deg,
+            scale: DVec3::from_array(scale),
+            rotate_deg: DVec3::from_array(rotate_deg),
         })
         .collect()
 }

@@ -26,11 +26,9 @@ use std::time::Instant;
 mod results;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use glam::{DMat3, DVec3};
 use lapshape::fit::{fit, FitConfig, NoObserver, SolveStrategy};
-use lapshape::mesh::moments::volume_moments;
 use lapshape::shapes::phantom::c2;
-use lapshape::voxelize::{grid_around, voxelize};
+use lapshape::synth::{synthesize, table1_case};
 use lapshape::{Mesh, Volume};
 
 /// Counts live heap bytes and their peak.
@@ -70,23 +68,11 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// Case 6 of Table 1 applied to `template` about its centroid, voxelised at 0.2 mm.
+/// Case 6 of Table 1 (`synth::table1_case`) of `template`, voxelised at 0.2 mm.
 fn case6(template: &Mesh) -> Volume<u8> {
-    let c = volume_moments(template).expect("closed phantom").centroid;
-    let a = DMat3::from_rotation_y(10f64.to_radians())
-        * DMat3::from_rotation_x(10f64.to_radians())
-        * DMat3::from_diagonal(DVec3::new(0.5, 0.7, 0.9));
-    let target = Mesh::new(
-        template
-            .positions()
-            .iter()
-            .map(|&p| c + a * (p - c))
-            .collect(),
-        template.faces().to_vec(),
-    )
-    .expect("transformed phantom");
-    let grid = grid_around(&target, 0.2, 2.0).expect("grid");
-    voxelize(&target, grid.dims, grid.affine).expect("voxelise")
+    synthesize(template, &table1_case(6, 0.2))
+        .expect("case 6")
+        .mask
 }
 
 struct Run {
@@ -126,7 +112,7 @@ fn run(template: &Mesh, mask: &Volume<u8>, solver: SolveStrategy, affine: bool) 
     Run {
         wall,
         iterations: r.report.iterations,
-        factorizations: r.report.numeric_factorizations,
+        factorizations: r.report.solver.numeric_factorizations,
         levels,
         converged: r.report.converged,
         peak,

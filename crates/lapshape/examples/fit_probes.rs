@@ -60,7 +60,7 @@ mod variants {
                 );
                 eprintln!(
                     "{init:?} {reference:?}: it {} conv {} fact {} wall {:.3}s mean {mean:.3} worst {worst:.3} relSD {rel:.3?}",
-                    rep.iterations, rep.converged, rep.numeric_factorizations, rep.wall_seconds
+                    rep.iterations, rep.converged, rep.solver.numeric_factorizations, rep.wall_seconds
                 );
             }
         }
@@ -121,26 +121,13 @@ mod variants {
         let wanted: Option<Vec<String>> = std::env::var("FIT_EXP_VARIANTS")
             .ok()
             .map(|v| v.split(',').map(str::to_string).collect());
-        let cases: [([f64; 3], bool); 6] = [
-            ([1.3, 1.3, 1.3], false),
-            ([0.7, 0.7, 0.7], false),
-            ([1.5, 1.3, 1.1], false),
-            ([0.5, 0.7, 0.9], false),
-            ([1.5, 1.3, 1.1], true),
-            ([0.5, 0.7, 0.9], true),
-        ];
         let template = c2(verts);
         let c = volume_moments(&template).unwrap().centroid;
-        let targets: Vec<(Mesh, lapshape::Volume<u8>)> = cases
-            .iter()
-            .map(|&(s, rot)| {
-                let r = if rot {
-                    DMat3::from_rotation_y(10f64.to_radians())
-                        * DMat3::from_rotation_x(10f64.to_radians())
-                } else {
-                    DMat3::IDENTITY
-                };
-                let a = r * DMat3::from_diagonal(DVec3::from_array(s));
+        let targets: Vec<(Mesh, lapshape::Volume<u8>)> = (1..=6)
+            .map(|case| {
+                let spec = lapshape::synth::table1_case(case, 0.2);
+                let a = lapshape::synth::rotation_xyz_deg(spec.rotate_deg)
+                    * DMat3::from_diagonal(spec.scale);
                 let truth = Mesh::new(
                     template
                         .positions()
@@ -343,15 +330,15 @@ mod variants {
                     "\n   case{} it {:3} f {:2} dice {:.4} corr {:.2}/{:.2} relSD {:.3} si {} flip {} msd {:.3} p95 {:.3} {:.2}s",
                     k + 1,
                     r.report.iterations,
-                    r.report.numeric_factorizations,
+                    r.report.solver.numeric_factorizations,
                     q.dice,
                     corr(&r.placed),
                     corr(&r.fitted),
                     rel,
                     q.self_intersecting_pairs,
                     q.flipped_faces,
-                    q.mean_surface_distance,
-                    q.p95_surface_distance,
+                    q.surface_distance.mean,
+                    q.surface_distance.p95,
                     t.elapsed().as_secs_f64()
                 );
             }
@@ -539,7 +526,7 @@ mod variants {
                 line += &format!(
                     "\n    L{label}: it {} conv {} dice {:.4} si {} flip {} msd {:.3} score {:.3} placed dice {:.3} angle {:.1}",
                     r.report.iterations, r.report.converged, q.dice, q.self_intersecting_pairs, q.flipped_faces,
-                    q.mean_surface_distance, r.report.placement.score,
+                    q.surface_distance.mean, r.report.placement.score,
                     lapshape::eval::dice_masks(&lapshape::voxelize::voxelize_like(&r.placed, &mask).unwrap(), &mask),
                     r.report.placement.rotation_angle_deg,
                 );
@@ -639,21 +626,16 @@ mod variants {
 }
 
 mod fold {
-    use glam::DVec3;
     use lapshape::fit::{fit, FitConfig, NoObserver};
     use lapshape::shapes::phantom::c2;
-    use lapshape::synth::{synthesize, SynthSpec};
+    use lapshape::synth::{synthesize, table1_case};
     use lapshape::{Mesh, Volume};
 
     /// Table 1 case 6 of `template` at 0.2 mm (the library's synthetic-target construction).
     fn case6(template: &Mesh) -> Volume<u8> {
-        let spec = SynthSpec {
-            scale: DVec3::new(0.5, 0.7, 0.9),
-            rotate_deg: DVec3::new(10.0, 10.0, 0.0),
-            warp: None,
-            spacing_mm: 0.2,
-        };
-        synthesize(template, &spec).expect("case 6").mask
+        synthesize(template, &table1_case(6, 0.2))
+            .expect("case 6")
+            .mask
     }
 
     pub fn fold_share_no_affine() {

@@ -70,6 +70,35 @@ pub struct SynthSpec {
     pub spacing_mm: f64,
 }
 
+/// Table 1 of the paper: the six synthetic cases as (scale along x, y, z; rotation about x, y, z
+/// in degrees, x first): uniform scales (cases 1–2), non-uniform scales (3–4), and cases 3–4
+/// rotated by 10° about x and then 10° about y (5–6). The one definition the experiments, tests,
+/// examples and benches use ([`table1_case`]).
+pub const TABLE1_CASES: [([f64; 3], [f64; 3]); 6] = [
+    ([1.3, 1.3, 1.3], [0.0; 3]),
+    ([0.7, 0.7, 0.7], [0.0; 3]),
+    ([1.5, 1.3, 1.1], [0.0; 3]),
+    ([0.5, 0.7, 0.9], [0.0; 3]),
+    ([1.5, 1.3, 1.1], [10.0, 10.0, 0.0]),
+    ([0.5, 0.7, 0.9], [10.0, 10.0, 0.0]),
+];
+
+/// Case `case` (1–6) of Table 1 ([`TABLE1_CASES`]) as a synthetic target at `spacing_mm`
+/// (no warp). Panics on a case outside 1–6.
+pub fn table1_case(case: usize, spacing_mm: f64) -> SynthSpec {
+    assert!(
+        (1..=6).contains(&case),
+        "Table 1 has cases 1 to 6, not {case}"
+    );
+    let (scale, rotate) = TABLE1_CASES[case - 1];
+    SynthSpec {
+        scale: DVec3::from_array(scale),
+        rotate_deg: DVec3::from_array(rotate),
+        warp: None,
+        spacing_mm,
+    }
+}
+
 impl SynthSpec {
     /// A pure scale about the centroid.
     pub fn scale(scale: DVec3, spacing_mm: f64) -> Self {

@@ -50,6 +50,10 @@
 //!
 //! Run time: the full-size demo (≈ 20 s of CPU) runs in parallel with the other commands
 //! (≈ 15 s of CPU together); 41–46 s wall on two cores shared with other builds (load ≈ 6).
+//!
+//! Longer than the project's ~800-line guide on purpose: one table of every command the docs show
+//! (with how it is run or checked) and the checkers it needs; splitting them would split the
+//! table from the code that reads it.
 
 use std::collections::{BTreeSet, HashMap};
 use std::io::{BufRead, BufReader};

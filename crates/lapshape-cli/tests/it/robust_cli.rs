@@ -3,6 +3,10 @@
 //! and that the output folder holds nothing afterwards (no output, no temporary file). Also
 //! determinism of `lapshape fit` across thread counts and repeated runs, and a fast rejection of
 //! files that declare absurd sizes.
+//!
+//! Longer than the project's ~800-line guide on purpose: one case per bad input of every
+//! subcommand, each a few lines, in one place so that a new subcommand's cases sit next to the
+//! others'.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

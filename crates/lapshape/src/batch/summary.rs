@@ -141,9 +141,9 @@ impl SubjectSummary {
         let q = &report.qc;
         s.qc = Some(SubjectQc {
             dice: q.dice,
-            mean_surface_distance: q.mean_surface_distance,
-            p95_surface_distance: q.p95_surface_distance,
-            max_surface_distance: q.max_surface_distance,
+            mean_surface_distance: q.surface_distance.mean,
+            p95_surface_distance: q.surface_distance.p95,
+            max_surface_distance: q.surface_distance.max,
             mesh_to_mask_mean: q.surface_distance.mesh_to_mask_mean,
             mask_to_mesh_mean: q.surface_distance.mask_to_mesh_mean,
             self_intersecting_pairs: q.self_intersecting_pairs,

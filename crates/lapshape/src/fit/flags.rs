@@ -79,8 +79,8 @@ impl QcFlags {
             q.flipped_faces as f64 / faces > t.max_flipped_fraction,
             report.placement.rotation_angle_deg > t.max_rotation_deg,
             q.self_intersecting_pairs > t.max_self_intersecting_pairs,
-            q.p95_surface_distance.is_nan()
-                || q.p95_surface_distance > t.max_p95_distance_voxels * h,
+            q.surface_distance.p95.is_nan()
+                || q.surface_distance.p95 > t.max_p95_distance_voxels * h,
             q.distorted_faces as f64 / faces > t.max_distorted_fraction,
             q.dice.is_nan() || q.dice < t.min_dice,
             report.stop_reason != StopReason::Converged,

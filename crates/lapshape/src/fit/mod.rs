@@ -131,7 +131,6 @@ pub fn fit(
         converged: stop_reason == StopReason::Converged,
         stop_reason,
         stages_ended_by_rejection: run.ended_by_rejection,
-        numeric_factorizations: end.stats.numeric_factorizations,
         solver: end.stats,
         final_constraints: constraint_counts(&end.constraints),
         trace: run.trace,

@@ -77,9 +77,6 @@ pub fn quality(
     let edges = unique_edges(fitted.faces());
     Ok(FitQc {
         dice,
-        mean_surface_distance: sd.mean,
-        p95_surface_distance: sd.p95,
-        max_surface_distance: sd.max,
         surface_distance: sd,
         self_intersecting_pairs: self_intersecting_pairs
             .unwrap_or_else(|| count_self_intersections(fitted)),

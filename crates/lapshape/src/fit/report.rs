@@ -92,14 +92,7 @@ pub struct EdgeSummary {
 pub struct FitQc {
     /// Dice / similarity index (Eq. 6) between the voxelised fitted mesh and the mask.
     pub dice: f64,
-    /// Symmetric surface distance between the fitted mesh and the mask boundary (mean over both
-    /// directions' pooled samples), mm: `surface_distance.mean`.
-    pub mean_surface_distance: f64,
-    /// 95th percentile of the pooled symmetric distances, mm: `surface_distance.p95`.
-    pub p95_surface_distance: f64,
-    /// Largest pooled distance (symmetric Hausdorff), mm: `surface_distance.max`.
-    pub max_surface_distance: f64,
-    /// The full surface distance ([`crate::eval::surface_distance()`], the same numbers as
+    /// The surface distance ([`crate::eval::surface_distance()`], the same numbers as
     /// `lapshape eval`): symmetric headline and each direction (mesh → mask boundary, mask
     /// boundary → mesh).
     pub surface_distance: SurfaceDistance,
@@ -184,8 +177,6 @@ pub struct FitReport {
     /// E_deform was at least ε ([`StopReason::StepsRejected`]).
     #[serde(default)]
     pub stages_ended_by_rejection: usize,
-    /// Numeric Cholesky factorizations.
-    pub numeric_factorizations: usize,
     /// Solver work counters.
     pub solver: SolverStats,
     /// Vertices per constraint state at the last iteration (every state, the fold check's

@@ -95,7 +95,7 @@ fn matrix_free_fits_are_identical_on_one_and_two_threads_and_agree_with_low_rank
     let b = p2.install(mf);
     same(&a, &b);
     assert!(a.report.converged);
-    assert_eq!(a.report.numeric_factorizations, 0);
+    assert_eq!(a.report.solver.numeric_factorizations, 0);
     assert_eq!(a.report.solver.cg_unconverged, 0);
     // The exact solver on the same problem.
     let exact = run_with(120, 40, SolveStrategy::LowRank);

@@ -54,7 +54,7 @@ fn describe(r: &FitReport) -> String {
          {:.1}°, flags {:?}",
         r.stop_reason,
         r.qc.dice,
-        r.qc.p95_surface_distance,
+        r.qc.surface_distance.p95,
         r.qc.flipped_faces,
         r.qc.n_faces,
         r.qc.distorted_faces,
@@ -82,7 +82,7 @@ fn row(name: &str, r: &FitReport, flags: &[String]) -> Vec<String> {
         name.to_string(),
         r.stop_reason.as_str().to_string(),
         format!("{:.4}", r.qc.dice),
-        format!("{:.2}", r.qc.p95_surface_distance),
+        format!("{:.2}", r.qc.surface_distance.p95),
         format!("{} / {}", r.qc.flipped_faces, r.qc.n_faces),
         r.qc.distorted_faces.to_string(),
         r.qc.self_intersecting_pairs.to_string(),
@@ -182,9 +182,9 @@ fn a_clean_fit_raises_no_flag_and_its_qc_is_evals() {
     // One implementation of each measure: eval gives the same numbers on the same mesh.
     let e = evaluate(&r.fitted, &mask, Some(&template), None).unwrap();
     assert_eq!(e.surface_distance, rep.qc.surface_distance);
-    assert_eq!(e.surface_distance.mean, rep.qc.mean_surface_distance);
-    assert_eq!(e.surface_distance.p95, rep.qc.p95_surface_distance);
-    assert_eq!(e.surface_distance.max, rep.qc.max_surface_distance);
+    assert_eq!(e.surface_distance.mean, rep.qc.surface_distance.mean);
+    assert_eq!(e.surface_distance.p95, rep.qc.surface_distance.p95);
+    assert_eq!(e.surface_distance.max, rep.qc.surface_distance.max);
     assert_eq!(e.flipped_faces, Some(rep.qc.flipped_faces));
     assert_eq!(e.self_intersections, rep.qc.self_intersecting_pairs);
     assert_eq!(e.dice, rep.qc.dice);

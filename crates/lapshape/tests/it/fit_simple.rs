@@ -27,7 +27,11 @@ fn icosphere_fits_an_ellipsoid() {
     let rep = &r.report;
     eprintln!(
         "iterations {} converged {} factorizations {} pcg {:?} wall {:.3}s",
-        rep.iterations, rep.converged, rep.numeric_factorizations, rep.solver, rep.wall_seconds
+        rep.iterations,
+        rep.converged,
+        rep.solver.numeric_factorizations,
+        rep.solver,
+        rep.wall_seconds
     );
     for t in rep.trace.iter().step_by(5) {
         eprintln!("{t:?}");
@@ -80,7 +84,11 @@ fn torus_fits_a_scaled_torus() {
     let rep = &r.report;
     eprintln!(
         "iterations {} converged {} factorizations {} wall {:.3}s placement {:?}",
-        rep.iterations, rep.converged, rep.numeric_factorizations, rep.wall_seconds, rep.placement
+        rep.iterations,
+        rep.converged,
+        rep.solver.numeric_factorizations,
+        rep.wall_seconds,
+        rep.placement
     );
     assert!(rep.converged);
     let mut worst = 0.0f64;

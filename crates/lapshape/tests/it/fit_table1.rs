@@ -7,34 +7,21 @@
 
 use crate::support;
 
-use glam::{DMat3, DVec3};
+use glam::DMat3;
 use lapshape::fit::{fit, FitConfig, NoObserver};
 use lapshape::mesh::moments::volume_moments;
 use lapshape::mesh::quality::{edge_stats, relative_sd};
 use lapshape::shapes::phantom::c2;
+use lapshape::synth::{rotation_xyz_deg, table1_case, TABLE1_CASES};
 use lapshape::voxelize::{grid_around, voxelize};
 use lapshape::Mesh;
 use support::results::{record, table, Mode};
 
-/// (scale, rotated) of Table 1's six cases.
-const CASES: [([f64; 3], bool); 6] = [
-    ([1.3, 1.3, 1.3], false),
-    ([0.7, 0.7, 0.7], false),
-    ([1.5, 1.3, 1.1], false),
-    ([0.5, 0.7, 0.9], false),
-    ([1.5, 1.3, 1.1], true),
-    ([0.5, 0.7, 0.9], true),
-];
-
-/// The linear part of case `k`: scale, then rotate about x by 10°, then about y by 10°.
+/// The linear part of case `k` (0-based) of `synth::TABLE1_CASES`: scale, then rotate about x,
+/// then about y.
 fn case_linear(k: usize) -> DMat3 {
-    let (s, rot) = CASES[k];
-    let r = if rot {
-        DMat3::from_rotation_y(10f64.to_radians()) * DMat3::from_rotation_x(10f64.to_radians())
-    } else {
-        DMat3::IDENTITY
-    };
-    r * DMat3::from_diagonal(DVec3::from_array(s))
+    let spec = table1_case(k + 1, 0.2);
+    rotation_xyz_deg(spec.rotate_deg) * DMat3::from_diagonal(spec.scale)
 }
 
 fn transformed(template: &Mesh, a: DMat3) -> Mesh {
@@ -55,7 +42,7 @@ fn table1_cases_on_the_c2_phantom() {
     let template = c2(3000);
     let mut failures = Vec::new();
     let mut rows = Vec::new();
-    for k in 0..CASES.len() {
+    for k in 0..TABLE1_CASES.len() {
         let truth = transformed(&template, case_linear(k));
         let grid = grid_around(&truth, 0.2, 2.0).unwrap();
         let mask = voxelize(&truth, grid.dims, grid.affine).unwrap();
@@ -105,7 +92,7 @@ fn table1_cases_on_the_c2_phantom() {
             k + 1,
             rep.iterations,
             rep.converged,
-            rep.numeric_factorizations,
+            rep.solver.numeric_factorizations,
             rep.wall_seconds,
             qc.dice,
             qc.self_intersecting_pairs,
@@ -113,8 +100,8 @@ fn table1_cases_on_the_c2_phantom() {
             rel_truth,
             corr,
             corr / edge,
-            qc.mean_surface_distance,
-            qc.p95_surface_distance,
+            qc.surface_distance.mean,
+            qc.surface_distance.p95,
             rep.placement.score,
             rep.placement.ambiguous
         );

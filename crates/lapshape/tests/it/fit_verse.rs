@@ -34,8 +34,8 @@ fn verse_vertebra_template_fits_the_other_eight_labels() {
             q.dice,
             q.self_intersecting_pairs,
             q.flipped_faces,
-            q.mean_surface_distance,
-            q.p95_surface_distance,
+            q.surface_distance.mean,
+            q.surface_distance.p95,
             r.report.placement.score,
             r.report.placement.rotation_angle_deg,
             r.report.wall_seconds
@@ -47,7 +47,7 @@ fn verse_vertebra_template_fits_the_other_eight_labels() {
             q.flipped_faces.to_string(),
             format!(
                 "{:.2} / {:.2}",
-                q.mean_surface_distance, q.p95_surface_distance
+                q.surface_distance.mean, q.surface_distance.p95
             ),
             format!("{:.1}", r.report.placement.rotation_angle_deg),
             r.report.iterations.to_string(),

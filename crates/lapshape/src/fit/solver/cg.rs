@@ -13,7 +13,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::TIKHONOV_MU;
+use super::strategy::TIKHONOV_MU;
 
 /// Vertices per chunk of the parallel passes and of the chunked reductions.
 pub(super) const CHUNK: usize = 2048;

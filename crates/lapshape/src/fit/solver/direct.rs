@@ -17,7 +17,8 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 use glam::DVec3;
 
-use super::{cg, lowrank, SolveStrategy, SolverStats, TIKHONOV_MU};
+use super::strategy::{SolveStrategy, SolverStats, TIKHONOV_MU};
+use super::{cg, lowrank};
 use crate::error::{Error, ErrorKind, Result};
 use crate::laplacian::{Laplacian, LtlColumns};
 

@@ -21,7 +21,7 @@
 
 use glam::DVec3;
 
-use super::TIKHONOV_MU;
+use super::strategy::TIKHONOV_MU;
 use crate::laplacian::{LtlColumns, UniformRows};
 
 /// The largest diagonal shift tried before giving up on IC(0).

@@ -36,7 +36,7 @@ use crate::laplacian::{ltl_diagonal, Laplacian, UniformRows};
 
 use super::cg::{self, each_chunk, Jacobi, Outcome, Stop, Sums, CHUNK};
 use super::ic0::Ic0;
-use super::{SolverStats, TIKHONOV_MU};
+use super::strategy::{SolverStats, TIKHONOV_MU};
 
 /// Below this many vertices every pass runs on the calling thread: a CG iteration of a small
 /// mesh is tens of microseconds, and handing its six passes to the thread pool cost more than
