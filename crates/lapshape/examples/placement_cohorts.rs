@@ -111,22 +111,14 @@ fn summary(title: &str, rows: &[Row]) {
     if rows.is_empty() {
         return;
     }
-    let max = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
-    let min = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).fold(f64::INFINITY, f64::min);
-    let mean = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).sum::<f64>() / rows.len() as f64;
     println!(
-        "SUMMARY {title}: n {} | placement rot. max {:.1}° | Dice min {:.4} | corr. mean: mean \
-         {:.3} max {:.3} mm | p95 max {:.3} mm | mean/R max {:.3} | flipped-vs-truth max {:.1} % | \
-         subjects with mean corr. > 0.5 mm: {}",
-        rows.len(),
-        max(&|r| r.placed_angle),
-        min(&|r| r.dice),
-        mean(&|r| r.mean),
-        max(&|r| r.mean),
-        max(&|r| r.p95),
-        max(&|r| r.mean / r.rms),
-        max(&|r| 100.0 * r.flipped as f64 / r.faces as f64),
-        rows.iter().filter(|r| r.mean > 0.5).count()
+        "SUMMARY {}",
+        SUMMARY_HEAD
+            .iter()
+            .zip(summary_row(title, rows))
+            .map(|(h, v)| format!("{h}: {v}"))
+            .collect::<Vec<_>>()
+            .join(" | ")
     );
 }
 

@@ -426,14 +426,14 @@ const TABLE: &[Entry] = &[
 // ---------------------------------------------------------------------------------------------
 // Inputs
 
-fn repo() -> PathBuf {
+pub(crate) fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../..")
         .canonicalize()
         .expect("the repository root")
 }
 
-fn read(rel: &str) -> String {
+pub(crate) fn read(rel: &str) -> String {
     std::fs::read_to_string(repo().join(rel)).unwrap_or_else(|e| panic!("read {rel}: {e}"))
 }
 
@@ -481,7 +481,7 @@ struct DocCommand {
     text: String,
 }
 
-fn doc_files() -> Vec<String> {
+pub(crate) fn doc_files() -> Vec<String> {
     let mut v = vec!["README.md".to_string()];
     let mut docs: Vec<String> = std::fs::read_dir(repo().join("docs"))
         .unwrap()

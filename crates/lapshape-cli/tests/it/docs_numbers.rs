@@ -16,15 +16,8 @@
 //! quote with its file's current content (after re-recording the files).
 
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn read(rel: &str) -> String {
-    std::fs::read_to_string(repo().join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"))
-}
+use crate::docs_commands::{doc_files, read, repo};
 
 /// Tables with decimal numbers that are not measurements of this tool, by the doc and the start
 /// of their header row, with the reason.
@@ -55,19 +48,6 @@ const NOT_MEASURED: &[(&str, &str, &str)] = &[
         "the demo's own demo.md, compared with a fresh run by docs_commands.rs",
     ),
 ];
-
-fn doc_files() -> Vec<String> {
-    let mut v = vec!["README.md".to_string()];
-    let mut docs: Vec<String> = std::fs::read_dir(repo().join("docs"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| n.ends_with(".md"))
-        .map(|n| format!("docs/{n}"))
-        .collect();
-    docs.sort();
-    v.extend(docs);
-    v
-}
 
 const OPEN: &str = "<!-- results/";
 const CLOSE: &str = "<!-- end results -->";
@@ -201,9 +181,19 @@ fn check_writer(name: &str, header: &str) -> Result<(), String> {
     };
     let text = std::fs::read_to_string(&source)
         .map_err(|e| format!("`{cmd}`: {}: {e}", source.display()))?;
-    // The probe names the file it writes (literally, or as a prefix it formats).
-    let stem = name.split('_').next().unwrap_or(name);
-    if !(text.contains(&format!("\"{name}\"")) || text.contains(&format!("\"{stem}_"))) {
+    // The probe names the file it writes: literally, or as the literal start of a name it
+    // formats (`"placement_{cohort}{stem}"` writes placement_c2.md, placement_sym.md, …).
+    let literal = text.contains(&format!("\"{name}\""));
+    let formatted = text.match_indices('"').any(|(i, _)| {
+        let rest = &text[i + 1..];
+        rest.find('{').map(|j| &rest[..j]).is_some_and(|prefix| {
+            !prefix.is_empty()
+                && !prefix.contains('"')
+                && !prefix.contains(char::is_whitespace)
+                && name.starts_with(prefix)
+        })
+    });
+    if !(literal || formatted) {
         return Err(format!(
             "`{cmd}`: {} does not write results/{name}.md",
             source.display()

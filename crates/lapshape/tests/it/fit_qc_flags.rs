@@ -14,6 +14,7 @@
 //!   naming the landmark, its distance and the frame; `qc.landmark_snap = "flag"` fits and flags.
 
 use crate::support::results;
+use crate::support::transformed;
 
 use glam::{DMat3, DVec3};
 use lapshape::eval::evaluate;
@@ -25,19 +26,6 @@ use lapshape::shapes::phantom::c2;
 use lapshape::voxelize::{grid_around, voxelize};
 use lapshape::{ErrorKind, Mesh, Volume};
 use results::{record, table, Mode};
-
-fn transformed(template: &Mesh, a: DMat3) -> Mesh {
-    let c = volume_moments(template).unwrap().centroid;
-    Mesh::new(
-        template
-            .positions()
-            .iter()
-            .map(|&p| c + a * (p - c))
-            .collect(),
-        template.faces().to_vec(),
-    )
-    .unwrap()
-}
 
 fn mask_of(truth: &Mesh, h: f64) -> Volume<u8> {
     let grid = grid_around(truth, h, 2.0).unwrap();

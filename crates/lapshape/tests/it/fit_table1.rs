@@ -9,32 +9,18 @@ use crate::support;
 
 use glam::DMat3;
 use lapshape::fit::{fit, FitConfig, NoObserver};
-use lapshape::mesh::moments::volume_moments;
 use lapshape::mesh::quality::{edge_stats, relative_sd};
 use lapshape::shapes::phantom::c2;
 use lapshape::synth::{rotation_xyz_deg, table1_case, TABLE1_CASES};
 use lapshape::voxelize::{grid_around, voxelize};
-use lapshape::Mesh;
 use support::results::{record, table, Mode};
+use support::{mean_vertex_distance, transformed};
 
 /// The linear part of case `k` (0-based) of `synth::TABLE1_CASES`: scale, then rotate about x,
 /// then about y.
 fn case_linear(k: usize) -> DMat3 {
     let spec = table1_case(k + 1, 0.2);
     rotation_xyz_deg(spec.rotate_deg) * DMat3::from_diagonal(spec.scale)
-}
-
-fn transformed(template: &Mesh, a: DMat3) -> Mesh {
-    let c = volume_moments(template).unwrap().centroid;
-    Mesh::new(
-        template
-            .positions()
-            .iter()
-            .map(|&p| c + a * (p - c))
-            .collect(),
-        template.faces().to_vec(),
-    )
-    .unwrap()
 }
 
 #[test]
@@ -58,23 +44,9 @@ fn table1_cases_on_the_c2_phantom() {
         let qc = &rep.qc;
         let rel = relative_sd(&r.fitted, &template);
         let rel_truth = relative_sd(&truth, &template);
-        let corr = r
-            .fitted
-            .positions()
-            .iter()
-            .zip(truth.positions())
-            .map(|(a, b)| (*a - *b).length())
-            .sum::<f64>()
-            / template.n_vertices() as f64;
+        let corr = mean_vertex_distance(&r.fitted, &truth);
         let edge = edge_stats(&truth).mean;
-        let placed = r
-            .placed
-            .positions()
-            .iter()
-            .zip(truth.positions())
-            .map(|(a, b)| (*a - *b).length())
-            .sum::<f64>()
-            / template.n_vertices() as f64;
+        let placed = mean_vertex_distance(&r.placed, &truth);
         rows.push(vec![
             (k + 1).to_string(),
             format!("{:.4}", qc.dice),

@@ -82,3 +82,29 @@ pub fn verse_template(image: &Volume<f32>) -> Mesh {
     assert_eq!(t.report.genus, 1);
     t.mesh
 }
+
+/// `template` under the linear map `a` about its volume centroid (Table 1's construction).
+pub fn transformed(template: &Mesh, a: glam::DMat3) -> Mesh {
+    let c = lapshape::mesh::moments::volume_moments(template)
+        .unwrap()
+        .centroid;
+    Mesh::new(
+        template
+            .positions()
+            .iter()
+            .map(|&p| c + a * (p - c))
+            .collect(),
+        template.faces().to_vec(),
+    )
+    .unwrap()
+}
+
+/// Mean distance between corresponding vertices of two meshes with the same vertex order, mm.
+pub fn mean_vertex_distance(a: &Mesh, b: &Mesh) -> f64 {
+    a.positions()
+        .iter()
+        .zip(b.positions())
+        .map(|(p, q)| (*p - *q).length())
+        .sum::<f64>()
+        / a.n_vertices() as f64
+}
