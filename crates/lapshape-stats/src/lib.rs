@@ -1,0 +1,15 @@
+//! lapshape-stats: shape statistics on meshes in point correspondence (every subject's mesh in
+//! the template's vertex order, as `lapshape batch` writes them).
+//!
+//! The study pipeline, one module per step:
+//! - [`cohort`]: the meshes and the per-subject variables of a study, read and checked.
+//! - [`gpa`]: generalized Procrustes analysis (rigid or similarity), centroid sizes.
+//! - [`pca`]: the statistical shape model (modes, variances, scores) and
+//!   [`model_measures`]: compactness, generalization and specificity.
+//! - [`design`]: the model formula, the design matrix and the contrasts.
+//! - [`glm`]: the per-vertex general linear model and its statistics (t, F, Hotelling T²).
+//! - [`permutation`]: the permutation and sign-flip sets (random, seeded; or exact enumeration).
+//! - [`surface`]: vertex adjacency and areas of the mean shape; [`tfce`] and [`cluster`] on them.
+//! - [`fdr`]: Benjamini–Hochberg q-values.
+//! - [`inference`]: permutation inference (Freedman–Lane, max-statistic family-wise error).
+//! - [`run`]: `lapshape stats` end to end, writing tables, meshes and figures.

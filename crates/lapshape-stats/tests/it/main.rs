@@ -1,0 +1,1 @@
+//! Integration tests of lapshape-stats, one module per step (one test binary for the crate).
