@@ -13,3 +13,13 @@
 //! - [`fdr`]: Benjamini–Hochberg q-values.
 //! - [`inference`]: permutation inference (Freedman–Lane, max-statistic family-wise error).
 //! - [`run`]: `lapshape stats` end to end, writing tables, meshes and figures.
+
+pub mod cluster;
+pub mod fdr;
+pub mod surface;
+pub mod tfce;
+pub mod design;
+pub mod glm;
+pub mod permutation;
+pub mod inference;
+pub mod synthetic;
