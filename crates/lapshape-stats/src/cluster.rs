@@ -75,7 +75,11 @@ impl Clusterer {
                 peak,
             });
         });
-        out.sort_by(|a, b| b.mass.total_cmp(&a.mass).then(a.vertices[0].cmp(&b.vertices[0])));
+        out.sort_by(|a, b| {
+            b.mass
+                .total_cmp(&a.mass)
+                .then(a.vertices[0].cmp(&b.vertices[0]))
+        });
         out
     }
 

@@ -103,9 +103,8 @@ impl Variables {
         let mut columns: Vec<(String, Vec<String>)> =
             names.into_iter().map(|n| (n, Vec::new())).collect();
         for (row, rec) in reader.records().enumerate() {
-            let rec = rec.map_err(|e| {
-                Error::format(format!("the variables table, row {}: {e}", row + 2))
-            })?;
+            let rec = rec
+                .map_err(|e| Error::format(format!("the variables table, row {}: {e}", row + 2)))?;
             let id = rec.get(id_col).unwrap_or("").to_string();
             if id.is_empty() {
                 return Err(Error::format(format!(

@@ -83,7 +83,9 @@ impl Partition {
             .rows
             .iter()
             .map(|c| {
-                let dc: Vec<f64> = (0..p).map(|a| (0..p).map(|b| d[a * p + b] * c[b]).sum()).collect();
+                let dc: Vec<f64> = (0..p)
+                    .map(|a| (0..p).map(|b| d[a * p + b] * c[b]).sum())
+                    .collect();
                 (0..n)
                     .map(|i| (0..p).map(|j| design.x[i * p + j] * dc[j]).sum())
                     .collect()
@@ -311,7 +313,14 @@ impl Statistic {
 /// squares (`dim` = 1) or the SSCP matrix (`dim` = 3, row-major) of the residuals. Returns the
 /// statistic and, for the vector response, 0 when the residual SSCP is singular.
 #[inline]
-pub fn vertex_statistic(stat: Statistic, bz: &[f64], bx: &[f64], yty: &[f64], q: usize, nu: usize) -> f64 {
+pub fn vertex_statistic(
+    stat: Statistic,
+    bz: &[f64],
+    bx: &[f64],
+    yty: &[f64],
+    q: usize,
+    nu: usize,
+) -> f64 {
     let nu_f = nu as f64;
     match stat {
         Statistic::T | Statistic::F => {
@@ -343,7 +352,7 @@ pub fn vertex_statistic(stat: Statistic, bz: &[f64], bx: &[f64], yty: &[f64], q:
             }
             let tr = e.x_axis.x + e.y_axis.y + e.z_axis.z;
             let det = e.determinant();
-            if !(det > 1e-12 * tr * tr * tr) {
+            if det.is_nan() || det <= 1e-12 * tr * tr * tr {
                 return 0.0;
             }
             if stat == Statistic::T2 {

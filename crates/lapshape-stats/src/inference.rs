@@ -204,7 +204,14 @@ pub fn infer(
     if k > 0 {
         let qz = basis.subcols(0, k);
         let mut a = Mat::<f64>::zeros(k, m);
-        matmul(&mut a, Accum::Replace, qz.transpose(), &responses.data, 1.0, Par::Seq);
+        matmul(
+            &mut a,
+            Accum::Replace,
+            qz.transpose(),
+            &responses.data,
+            1.0,
+            Par::Seq,
+        );
         matmul(&mut rz, Accum::Add, qz, &a, -1.0, Par::Seq);
     }
     // Per-vertex sums of squares / SSCP of R_z (invariant under rearrangement).
@@ -222,9 +229,7 @@ pub fn infer(
         .collect();
 
     let two_sided = statistic.signed();
-    let cluster_threshold = options
-        .cluster_p
-        .map(|p| statistic.threshold(p, q, nu));
+    let cluster_threshold = options.cluster_p.map(|p| statistic.threshold(p, q, nu));
     let ctx = Context {
         rz: &rz,
         basis: &basis,
@@ -253,7 +258,13 @@ pub fn infer(
     let merged = (0..n_perm)
         .into_par_iter()
         .fold(
-            || (State::new(&ctx), vec![0u32; nv], Vec::<(usize, [f64; 3])>::new()),
+            || {
+                (
+                    State::new(&ctx),
+                    vec![0u32; nv],
+                    Vec::<(usize, [f64; 3])>::new(),
+                )
+            },
             |(mut st, mut counts, mut maxima), j| {
                 ctx.run(j, &mut st);
                 for v in 0..nv {
@@ -316,7 +327,10 @@ pub fn infer(
             for &v in &c.vertices {
                 per_vertex[v as usize] = p;
             }
-            clusters.push(ClusterResult { cluster: c, p_fwe: p });
+            clusters.push(ClusterResult {
+                cluster: c,
+                p_fwe: p,
+            });
         }
         p_cluster_fwe = Some(per_vertex);
     }
@@ -383,7 +397,10 @@ fn exceeds(a: f64, b: f64) -> bool {
 fn fwe(null: &[f64], observed: &[f64]) -> Vec<f64> {
     let mut sorted = null.to_vec();
     sorted.sort_by(f64::total_cmp);
-    observed.iter().map(|&x| tail_fraction(&sorted, x)).collect()
+    observed
+        .iter()
+        .map(|&x| tail_fraction(&sorted, x))
+        .collect()
 }
 
 fn tail_fraction(sorted: &[f64], x: f64) -> f64 {
@@ -458,7 +475,14 @@ impl Context<'_> {
                 st.p[(dst, c)] = s * self.basis[(i, c)];
             }
         }
-        matmul(&mut st.b, Accum::Replace, st.p.transpose(), self.rz, 1.0, Par::Seq);
+        matmul(
+            &mut st.b,
+            Accum::Replace,
+            st.p.transpose(),
+            self.rz,
+            1.0,
+            Par::Seq,
+        );
         let dim = self.dim;
         let nv = st.stat.len();
         let mut max_stat = 0.0f64;

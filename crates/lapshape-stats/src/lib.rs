@@ -15,11 +15,11 @@
 //! - [`run`]: `lapshape stats` end to end, writing tables, meshes and figures.
 
 pub mod cluster;
-pub mod fdr;
-pub mod surface;
-pub mod tfce;
 pub mod design;
+pub mod fdr;
 pub mod glm;
-pub mod permutation;
 pub mod inference;
+pub mod permutation;
+pub mod surface;
 pub mod synthetic;
+pub mod tfce;

@@ -57,7 +57,7 @@ impl PermutationSet {
     /// `rows.len() / n` values per subject).
     pub fn new(scheme: Scheme, rows: &[f64], n: usize, requested: usize, seed: u64) -> Self {
         let requested = requested.max(1);
-        let p = if n == 0 { 0 } else { rows.len() / n };
+        let p = rows.len().checked_div(n).unwrap_or(0);
         // Classes of identical design rows, numbered in order of first appearance.
         let mut distinct: Vec<&[f64]> = Vec::new();
         let classes: Vec<usize> = (0..n)

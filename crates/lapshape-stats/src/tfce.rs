@@ -56,9 +56,8 @@ impl Tfce {
         let n = values.len();
         debug_assert_eq!(n, surface.n_vertices());
         let hp1 = params.h + 1.0;
-        let integral = |area: f64, hi: f64, lo: f64| {
-            area.powf(params.e) * (hi.powf(hp1) - lo.powf(hp1)) / hp1
-        };
+        let integral =
+            |area: f64, hi: f64, lo: f64| area.powf(params.e) * (hi.powf(hp1) - lo.powf(hp1)) / hp1;
         self.order.clear();
         self.order
             .extend((0..n as u32).filter(|&v| sign * values[v as usize] > 0.0));

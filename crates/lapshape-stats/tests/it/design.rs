@@ -57,7 +57,10 @@ fn contrasts_name_terms_columns_and_reference_levels() {
     assert_eq!(c.name, "pvc");
     assert_eq!(c.rows, vec![vec![0.0, 0.0, 1.0, 0.0]]);
     let c = d.contrast("group[patient] - group[other]; 2*age").unwrap();
-    assert_eq!(c.rows, vec![vec![0.0, -1.0, 1.0, 0.0], vec![0.0, 0.0, 0.0, 2.0]]);
+    assert_eq!(
+        c.rows,
+        vec![vec![0.0, -1.0, 1.0, 0.0], vec![0.0, 0.0, 0.0, 2.0]]
+    );
     assert_eq!(c.name, "group_patient_-_group_other_2_age");
     let defaults: Vec<String> = d.default_contrasts().into_iter().map(|c| c.name).collect();
     assert_eq!(defaults, ["group", "age"]);
@@ -76,7 +79,11 @@ fn bad_tables_and_models_are_refused_with_the_reason() {
     assert!(e.message().contains("twice"), "{}", e.message());
     let v = Variables::parse(b"id,age,site\ns1,3,a\ns2,,a\ns3,5,a\ns4,6,a\n").unwrap();
     let e = Design::new("age", &v).unwrap_err();
-    assert!(e.message().contains("s2") && e.message().contains("age"), "{}", e.message());
+    assert!(
+        e.message().contains("s2") && e.message().contains("age"),
+        "{}",
+        e.message()
+    );
     let e = Design::new("site", &v).unwrap_err();
     assert!(e.message().contains("single level"), "{}", e.message());
     let e = Design::new("weight", &v).unwrap_err();

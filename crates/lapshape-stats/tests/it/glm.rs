@@ -36,7 +36,15 @@ fn t_is_the_pooled_two_sample_t_and_the_regression_slope_t() {
             data2[(i, v)] += 0.8 + 0.1 * v as f64;
         }
     }
-    let r = infer(&responses(Response::Normal, data2.clone()), &d, &d.contrast("group").unwrap(), &surface, &observed_only(), &|_| {}).unwrap();
+    let r = infer(
+        &responses(Response::Normal, data2.clone()),
+        &d,
+        &d.contrast("group").unwrap(),
+        &surface,
+        &observed_only(),
+        &|_| {},
+    )
+    .unwrap();
     assert_eq!(r.statistic, Statistic::T);
     for v in 0..12 {
         let a: Vec<f64> = (0..n1).map(|i| data2[(i, v)]).collect();
@@ -45,17 +53,37 @@ fn t_is_the_pooled_two_sample_t_and_the_regression_slope_t() {
         let ss = |x: &[f64]| x.iter().map(|y| (y - mean(x)).powi(2)).sum::<f64>();
         let sp = ((ss(&a) + ss(&b)) / (n1 + n2 - 2) as f64).sqrt();
         let t = (mean(&b) - mean(&a)) / (sp * (1.0 / n1 as f64 + 1.0 / n2 as f64).sqrt());
-        assert!((r.stat[v] - t).abs() < 1e-10 * t.abs().max(1.0), "{} vs {t}", r.stat[v]);
+        assert!(
+            (r.stat[v] - t).abs() < 1e-10 * t.abs().max(1.0),
+            "{} vs {t}",
+            r.stat[v]
+        );
         assert!((r.effect[v] - (mean(&b) - mean(&a))).abs() < 1e-12);
     }
     // Simple regression: t = r √(ν / (1 − r²)).
     let n = 16;
-    let age: Vec<f64> = (0..n).map(|i| 50.0 + 1.7 * i as f64 + (i % 3) as f64).collect();
-    let d = design("age", &[("age", age.iter().map(|a| a.to_string()).collect())]);
-    let r = infer(&responses(Response::Normal, data.clone()), &d, &d.contrast("age").unwrap(), &surface, &observed_only(), &|_| {}).unwrap();
+    let age: Vec<f64> = (0..n)
+        .map(|i| 50.0 + 1.7 * i as f64 + (i % 3) as f64)
+        .collect();
+    let d = design(
+        "age",
+        &[("age", age.iter().map(|a| a.to_string()).collect())],
+    );
+    let r = infer(
+        &responses(Response::Normal, data.clone()),
+        &d,
+        &d.contrast("age").unwrap(),
+        &surface,
+        &observed_only(),
+        &|_| {},
+    )
+    .unwrap();
     for v in 0..12 {
         let y: Vec<f64> = (0..n).map(|i| data[(i, v)]).collect();
-        let (ma, my) = (age.iter().sum::<f64>() / n as f64, y.iter().sum::<f64>() / n as f64);
+        let (ma, my) = (
+            age.iter().sum::<f64>() / n as f64,
+            y.iter().sum::<f64>() / n as f64,
+        );
         let sxy: f64 = age.iter().zip(&y).map(|(a, y)| (a - ma) * (y - my)).sum();
         let sxx: f64 = age.iter().map(|a| (a - ma).powi(2)).sum();
         let syy: f64 = y.iter().map(|y| (y - my).powi(2)).sum();
@@ -72,10 +100,20 @@ fn t_is_the_pooled_two_sample_t_and_the_regression_slope_t() {
 #[test]
 fn f_is_the_one_way_anova_f() {
     let (_, _, surface) = sphere(0);
-    let groups: Vec<String> = (0..18).map(|i| ["x", "y", "z"][i % 3].to_string()).collect();
+    let groups: Vec<String> = (0..18)
+        .map(|i| ["x", "y", "z"][i % 3].to_string())
+        .collect();
     let d = design("group", &[("group", groups)]);
     let data = gaussian(18, 12, 2);
-    let r = infer(&responses(Response::Normal, data.clone()), &d, &d.contrast("group").unwrap(), &surface, &observed_only(), &|_| {}).unwrap();
+    let r = infer(
+        &responses(Response::Normal, data.clone()),
+        &d,
+        &d.contrast("group").unwrap(),
+        &surface,
+        &observed_only(),
+        &|_| {},
+    )
+    .unwrap();
     assert_eq!((r.statistic, r.q, r.nu), (Statistic::F, 2, 15));
     for v in 0..12 {
         let y: Vec<f64> = (0..18).map(|i| data[(i, v)]).collect();
@@ -101,9 +139,19 @@ fn hotelling_and_pillai_match_the_sscp_formulas() {
     let n = n1 + n2;
     let d = design("group", &[("group", two_groups(n1, n2))]);
     let data = gaussian(n, 36, 3);
-    let r = infer(&responses(Response::Vector, data.clone()), &d, &d.contrast("group").unwrap(), &surface, &observed_only(), &|_| {}).unwrap();
+    let r = infer(
+        &responses(Response::Vector, data.clone()),
+        &d,
+        &d.contrast("group").unwrap(),
+        &surface,
+        &observed_only(),
+        &|_| {},
+    )
+    .unwrap();
     assert_eq!(r.statistic, Statistic::T2);
-    let at = |i: usize, v: usize| DVec3::new(data[(i, 3 * v)], data[(i, 3 * v + 1)], data[(i, 3 * v + 2)]);
+    let at = |i: usize, v: usize| {
+        DVec3::new(data[(i, 3 * v)], data[(i, 3 * v + 1)], data[(i, 3 * v + 2)])
+    };
     let outer = |a: DVec3, b: DVec3| DMat3::from_cols(a * b.x, a * b.y, a * b.z);
     for v in 0..12 {
         let ma = (0..n1).map(|i| at(i, v)).sum::<DVec3>() / n1 as f64;
@@ -116,7 +164,11 @@ fn hotelling_and_pillai_match_the_sscp_formulas() {
         let s = w * (1.0 / (n - 2) as f64);
         let dlt = mb - ma;
         let t2 = (n1 * n2) as f64 / n as f64 * dlt.dot(s.inverse() * dlt);
-        assert!((r.stat[v] - t2).abs() < 1e-9 * t2.max(1.0), "{} vs {t2}", r.stat[v]);
+        assert!(
+            (r.stat[v] - t2).abs() < 1e-9 * t2.max(1.0),
+            "{} vs {t2}",
+            r.stat[v]
+        );
         for c in 0..3 {
             assert!((r.effect[3 * v + c] - dlt[c]).abs() < 1e-12);
         }
@@ -124,7 +176,15 @@ fn hotelling_and_pillai_match_the_sscp_formulas() {
     // Three groups: Pillai's trace V = tr(H (H + E)⁻¹) from the between and within SSCP.
     let groups: Vec<String> = (0..n).map(|i| ["x", "y", "z"][i % 3].to_string()).collect();
     let d = design("group", &[("group", groups)]);
-    let r = infer(&responses(Response::Vector, data.clone()), &d, &d.contrast("group").unwrap(), &surface, &observed_only(), &|_| {}).unwrap();
+    let r = infer(
+        &responses(Response::Vector, data.clone()),
+        &d,
+        &d.contrast("group").unwrap(),
+        &surface,
+        &observed_only(),
+        &|_| {},
+    )
+    .unwrap();
     assert_eq!(r.statistic, Statistic::PillaiF);
     for v in 0..12 {
         let grand = (0..n).map(|i| at(i, v)).sum::<DVec3>() / n as f64;
@@ -142,7 +202,11 @@ fn hotelling_and_pillai_match_the_sscp_formulas() {
         // s = 2, m = 0, k = (15 − 4)/2: F = (2k + 3)/3 · V/(2 − V).
         let k = (15.0 - 4.0) / 2.0;
         let f = (2.0 * k + 3.0) / 3.0 * pillai / (2.0 - pillai);
-        assert!((r.stat[v] - f).abs() < 1e-9 * f.max(1.0), "{} vs {f}", r.stat[v]);
+        assert!(
+            (r.stat[v] - f).abs() < 1e-9 * f.max(1.0),
+            "{} vs {f}",
+            r.stat[v]
+        );
         assert!((r.partial_r2[v] - pillai / 2.0).abs() < 1e-9);
     }
 }

@@ -1,7 +1,8 @@
 //! Integration tests of lapshape-stats, one module per step (one test binary for the crate).
 
-mod fdr;
-mod tfce;
 mod design;
+mod fdr;
 mod glm;
+mod inference;
 mod support;
+mod tfce;

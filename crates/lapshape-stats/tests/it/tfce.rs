@@ -66,9 +66,7 @@ fn plateau_equals_its_analytic_value() {
     for params in [TfceParams { e: 1.0, h: 2.0 }, TfceParams { e: 0.5, h: 2.0 }] {
         let t = tfce(&values, &s, params, false);
         for cap in [1.0f64, -1.0] {
-            let members: Vec<usize> = (0..pos.len())
-                .filter(|&v| pos[v].z * cap > 6.0)
-                .collect();
+            let members: Vec<usize> = (0..pos.len()).filter(|&v| pos[v].z * cap > 6.0).collect();
             let area: f64 = members.iter().map(|&v| s.areas()[v]).sum();
             let expect = area.powf(params.e) * h.powf(params.h + 1.0) / (params.h + 1.0);
             for &v in &members {
@@ -130,8 +128,12 @@ fn two_sided_map_enhances_each_tail_separately() {
         assert!((two[v] - (pos_tail[v] - neg_tail[v])).abs() < 1e-12 * pos_tail[v].abs().max(1.0));
     }
     // The field is antisymmetric in x, so is its TFCE.
-    let far = (0..pos.len()).max_by(|&a, &b| pos[a].x.total_cmp(&pos[b].x)).unwrap();
-    let near = (0..pos.len()).min_by(|&a, &b| pos[a].x.total_cmp(&pos[b].x)).unwrap();
+    let far = (0..pos.len())
+        .max_by(|&a, &b| pos[a].x.total_cmp(&pos[b].x))
+        .unwrap();
+    let near = (0..pos.len())
+        .min_by(|&a, &b| pos[a].x.total_cmp(&pos[b].x))
+        .unwrap();
     assert!((two[far] + two[near]).abs() < 1e-9 * two[far]);
     assert!(two[far] > 0.0);
 }
@@ -140,7 +142,10 @@ fn two_sided_map_enhances_each_tail_separately() {
 fn renumbering_the_vertices_changes_nothing() {
     let (pos, faces) = sphere(3);
     let n = pos.len();
-    let values: Vec<f64> = pos.iter().map(|p| (p.x * 0.3).sin() + (p.y * 0.2).cos()).collect();
+    let values: Vec<f64> = pos
+        .iter()
+        .map(|p| (p.x * 0.3).sin() + (p.y * 0.2).cos())
+        .collect();
     // A fixed scrambling permutation.
     let new_of_old: Vec<usize> = (0..n).map(|i| (i * 389 + 17) % n).collect();
     let mut pos2 = vec![DVec3::ZERO; n];
@@ -153,7 +158,10 @@ fn renumbering_the_vertices_changes_nothing() {
         .iter()
         .map(|f| f.map(|i| new_of_old[i as usize] as u32))
         .collect();
-    let (s1, s2) = (Surface::new(&pos, &faces).unwrap(), Surface::new(&pos2, &faces2).unwrap());
+    let (s1, s2) = (
+        Surface::new(&pos, &faces).unwrap(),
+        Surface::new(&pos2, &faces2).unwrap(),
+    );
     let t1 = tfce(&values, &s1, TfceParams::default(), true);
     let t2 = tfce(&val2, &s2, TfceParams::default(), true);
     let m1 = Clusterer::default().clusters(&values, &s1, 0.8, true);
@@ -208,13 +216,23 @@ fn clusters_follow_the_mesh_adjacency() {
     let cl = Clusterer::default().clusters(&values, &s, 2.0, true);
     assert_eq!(cl.len(), 3);
     for c in &cl {
-        let expect: f64 = c.vertices.iter().map(|&v| s.areas()[v as usize] * values[v as usize].abs()).sum();
+        let expect: f64 = c
+            .vertices
+            .iter()
+            .map(|&v| s.areas()[v as usize] * values[v as usize].abs())
+            .sum();
         assert!((c.mass - expect).abs() < 1e-9 * expect);
-        assert!(c.vertices.iter().all(|&v| values[v as usize].signum() == f64::from(c.sign)));
+        assert!(c
+            .vertices
+            .iter()
+            .all(|&v| values[v as usize].signum() == f64::from(c.sign)));
     }
     assert_eq!(cl[0].sign, -1, "the largest mass is the negative cap");
     // One-sided: the negative cap is not a cluster.
-    assert_eq!(Clusterer::default().clusters(&values, &s, 2.0, false).len(), 2);
+    assert_eq!(
+        Clusterer::default().clusters(&values, &s, 2.0, false).len(),
+        2
+    );
     let max = Clusterer::default().max_mass(&values, &s, 2.0, true);
     assert_eq!(max, cl[0].mass);
 }
