@@ -23,3 +23,4 @@ pub mod permutation;
 pub mod surface;
 pub mod synthetic;
 pub mod tfce;
+pub mod cohort;
