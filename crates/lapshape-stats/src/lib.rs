@@ -13,3 +13,7 @@
 //! - [`fdr`]: Benjamini–Hochberg q-values.
 //! - [`inference`]: permutation inference (Freedman–Lane, max-statistic family-wise error).
 //! - [`run`]: `lapshape stats` end to end, writing tables, meshes and figures.
+
+pub mod gpa;
+pub mod model_measures;
+pub mod pca;
