@@ -14,7 +14,7 @@
 //! Two constructions are offered: [`pca`] works on the N × N Gram matrix `G = X Xᵀ = U S² Uᵀ`
 //! when the coordinates outnumber the subjects (3V > N; then `w_k = Xᵀ u_k / s_k`), else on the
 //! direct SVD; [`pca_direct`] always takes the thin SVD of `X`. Both keep the modes with
-//! `λ_k > 10⁻¹² λ_1`, at most N − 1 (centring removes one dimension), and sign each mode so that
+//! `λ_k > 10⁻¹² λ_1` and `s_k² > 10⁻²⁰ Σ_i |x_i|²` (above the round-off of centring), at most N − 1 (centring removes one dimension), and sign each mode so that
 //! its largest-magnitude coordinate is positive. All linear algebra runs sequentially (faer,
 //! `Par::Seq`), so results do not depend on the thread count.
 //!
@@ -33,6 +33,9 @@ use crate::gpa::check_shapes;
 
 /// Modes below this fraction of the first variance are dropped (numerically zero).
 const RELATIVE_RANK_TOLERANCE: f64 = 1e-12;
+/// Modes whose squared singular value is below this fraction of the shapes' squared norm
+/// `Σ_i |x_i|²` are dropped: the round-off of centring (identical shapes give no mode).
+const ABSOLUTE_RANK_TOLERANCE: f64 = 1e-20;
 
 /// A statistical shape model (see the [module documentation](self)).
 #[derive(Debug, Clone, PartialEq)]
@@ -158,7 +161,7 @@ pub fn pca(shapes: &[Vec<DVec3>]) -> Result<Pca> {
         .rev()
         .map(|k| (0..n).map(|i| u[(i, k)]).collect())
         .collect();
-    let keep = rank(&s2, n);
+    let keep = rank(&s2, n, shapes);
     let dim = 3 * nv;
     let mut modes = Vec::with_capacity(keep);
     let mut scores = vec![Vec::with_capacity(keep); n];
@@ -217,7 +220,7 @@ pub fn pca_direct(shapes: &[Vec<DVec3>]) -> Result<Pca> {
     )
     .map_err(|e| numerical("SVD of the data matrix", e))?;
     let s2: Vec<f64> = (0..size).map(|k| s[k] * s[k]).collect();
-    let keep = rank(&s2, n);
+    let keep = rank(&s2, n, shapes);
     let mut modes = Vec::with_capacity(keep);
     let mut scores = vec![Vec::with_capacity(keep); n];
     for k in 0..keep {
@@ -251,13 +254,15 @@ fn numerical(what: &str, e: impl std::fmt::Debug) -> Error {
     )
 }
 
-/// Number of modes kept: `s_k² > 10⁻¹² s_1²`, at most N − 1.
-fn rank(s2: &[f64], n: usize) -> usize {
+/// Number of modes kept: `s_k² > 10⁻¹² s_1²` and `s_k² > 10⁻²⁰ Σ_i |x_i|²`, at most N − 1.
+fn rank(s2: &[f64], n: usize, shapes: &[Vec<DVec3>]) -> usize {
     let first = s2.first().copied().unwrap_or(0.0);
-    s2.iter()
-        .take(n - 1)
-        .take_while(|&&v| first > 0.0 && v > RELATIVE_RANK_TOLERANCE * first)
-        .count()
+    let scale: f64 = shapes
+        .iter()
+        .flat_map(|s| s.iter().map(|x| x.length_squared()))
+        .sum();
+    let floor = (RELATIVE_RANK_TOLERANCE * first).max(ABSOLUTE_RANK_TOLERANCE * scale);
+    s2.iter().take(n - 1).take_while(|&&v| v > floor).count()
 }
 
 /// Sign convention: the largest-magnitude coordinate (first of equals) positive.
