@@ -15,12 +15,15 @@
 //! - [`run`]: `lapshape stats` end to end, writing tables, meshes and figures.
 
 pub mod cluster;
+pub mod cohort;
 pub mod design;
 pub mod fdr;
 pub mod glm;
+pub mod gpa;
 pub mod inference;
+pub mod model_measures;
+pub mod pca;
 pub mod permutation;
 pub mod surface;
 pub mod synthetic;
 pub mod tfce;
-pub mod cohort;

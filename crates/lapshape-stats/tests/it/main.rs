@@ -3,6 +3,10 @@
 mod design;
 mod fdr;
 mod glm;
+mod gpa;
 mod inference;
+mod model_measures;
+mod pca;
+mod ssm_support;
 mod support;
 mod tfce;
