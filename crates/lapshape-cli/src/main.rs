@@ -42,6 +42,10 @@ enum Command {
     Template(cmd::template::Args),
     /// Write a generated shape (C2-like genus-3 phantom, sphere, snowman).
     Phantom(cmd::phantom::Args),
+    /// Write a generated two-group study of the C2 phantom with a known group difference.
+    PhantomStudy(cmd::phantom_study::Args),
+    /// Shape statistics on corresponded meshes: alignment, shape model, per-vertex tests.
+    Stats(cmd::stats::Args),
     /// Run the built-in demonstration on generated data.
     Demo(cmd::demo::Args),
 }
@@ -57,6 +61,8 @@ fn main() {
         Command::Batch(a) => cmd::batch::run(a),
         Command::Template(a) => cmd::template::run(a),
         Command::Phantom(a) => cmd::phantom::run(a),
+        Command::PhantomStudy(a) => cmd::phantom_study::run(a),
+        Command::Stats(a) => cmd::stats::run(a),
         Command::Demo(a) => cmd::demo::run(a),
     };
     if let Err(err) = result {

@@ -100,16 +100,14 @@ impl Cohort {
         let (ic, mc) = (col("id")?, col("mesh")?);
         let (mut ids, mut files) = (Vec::new(), Vec::new());
         for (row, rec) in reader.records().enumerate() {
-            let rec = rec.map_err(|e| {
-                Error::format(format!("row {}: {e}", row + 2)).with_path(path)
-            })?;
+            let rec =
+                rec.map_err(|e| Error::format(format!("row {}: {e}", row + 2)).with_path(path))?;
             let (id, mesh) = (rec.get(ic).unwrap_or(""), rec.get(mc).unwrap_or(""));
             if id.is_empty() || mesh.is_empty() {
-                return Err(Error::format(format!(
-                    "row {}: empty id or mesh path",
-                    row + 2
-                ))
-                .with_path(path));
+                return Err(
+                    Error::format(format!("row {}: empty id or mesh path", row + 2))
+                        .with_path(path),
+                );
             }
             ids.push(id.to_string());
             files.push(base.join(mesh));
@@ -169,7 +167,9 @@ impl Cohort {
     ) -> Result<Self> {
         for (i, id) in ids.iter().enumerate() {
             if ids[..i].contains(id) {
-                return Err(Error::invalid_input(format!("subject `{id}` is listed twice")));
+                return Err(Error::invalid_input(format!(
+                    "subject `{id}` is listed twice"
+                )));
             }
         }
         if ids.len() < 3 {

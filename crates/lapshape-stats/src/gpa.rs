@@ -41,10 +41,10 @@
 //! parameters between two point patterns, IEEE TPAMI 13(4):376–380. Kabsch W. (1976), Acta Cryst.
 //! A32:922–923.
 
+use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
 use faer::linalg::svd::{svd, svd_scratch, ComputeSvdVectors};
-use faer::diag::Diag;
 use faer::{Mat, Par};
 use glam::{DMat3, DVec3};
 use lapshape::error::{Error, ErrorKind, Result};

@@ -24,6 +24,8 @@ pub mod inference;
 pub mod model_measures;
 pub mod pca;
 pub mod permutation;
+pub mod responses;
+pub mod run;
 pub mod surface;
 pub mod synthetic;
 pub mod tfce;

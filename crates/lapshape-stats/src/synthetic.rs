@@ -94,3 +94,163 @@ pub fn responses(
     }
     data
 }
+
+/// A generated two-group study on disk (see [`write_phantom_study`]).
+#[derive(Debug, Clone)]
+pub struct PhantomStudy {
+    /// The template mesh (`template.vtk`).
+    pub template: std::path::PathBuf,
+    /// The batch manifest (`manifest.csv`: `id,image,label,group,age`).
+    pub manifest: std::path::PathBuf,
+    /// The truth (`truth.vtk`): the template with point data `planted_normal_mm` (the group
+    /// difference along the outward normal) and `patch` (1 where it is non-zero).
+    pub truth: std::path::PathBuf,
+    /// Template vertices inside the planted patch.
+    pub patch: Vec<bool>,
+}
+
+/// Options of [`write_phantom_study`].
+#[derive(Debug, Clone)]
+pub struct PhantomStudyOptions {
+    /// Subjects per group.
+    pub per_group: usize,
+    /// Approximate template vertex count.
+    pub template_vertices: usize,
+    /// Voxel spacing of the images (mm).
+    pub spacing: f64,
+    /// Height of the planted bump of group `b` along the outward normal (mm).
+    pub bump_mm: f64,
+    /// Radius of the planted patch (mm).
+    pub patch_radius_mm: f64,
+    /// SD of each subject's own smooth normal variation (mm).
+    pub variation_mm: f64,
+    /// FWHM of that variation (mm).
+    pub variation_fwhm_mm: f64,
+    /// Largest rotation of a subject's pose (degrees) and translation (mm).
+    pub pose: (f64, f64),
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for PhantomStudyOptions {
+    fn default() -> Self {
+        PhantomStudyOptions {
+            per_group: 10,
+            template_vertices: 1500,
+            spacing: 0.5,
+            bump_mm: 1.0,
+            patch_radius_mm: 7.0,
+            variation_mm: 0.3,
+            variation_fwhm_mm: 10.0,
+            pose: (8.0, 2.0),
+            seed: 0,
+        }
+    }
+}
+
+/// Write a two-group study of the genus-3 C2 phantom into `dir`: the template, one label image
+/// per subject and a batch manifest. Every subject is the template displaced along its outward
+/// normals by its own smooth random field (SD `variation_mm`); group `b` adds a smooth bump
+/// (height `bump_mm`, cos² profile of radius `patch_radius_mm`) around the template's most
+/// anterior vertex (largest y); then a random rigid pose. `age` is a covariate with no effect.
+/// Deterministic for a seed.
+pub fn write_phantom_study(
+    dir: &std::path::Path,
+    o: &PhantomStudyOptions,
+) -> lapshape::error::Result<PhantomStudy> {
+    use lapshape::error::Error;
+    use lapshape::io::mesh::{self as mesh_io, PointData};
+    use lapshape::mesh::Mesh;
+    use rand::RngExt;
+
+    if o.per_group < 2 {
+        return Err(Error::invalid_input(
+            "a study needs at least 2 subjects per group",
+        ));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let template = lapshape::shapes::phantom::c2(o.template_vertices);
+    let pos = template.positions().to_vec();
+    let normals = template.vertex_normals();
+    let centre_v = (0..pos.len())
+        .max_by(|&a, &b| pos[a].y.total_cmp(&pos[b].y))
+        .expect("the phantom has vertices");
+    let planted: Vec<f64> = pos
+        .iter()
+        .map(|p| {
+            let d = p.distance(pos[centre_v]);
+            if d < o.patch_radius_mm {
+                o.bump_mm
+                    * (std::f64::consts::FRAC_PI_2 * d / o.patch_radius_mm)
+                        .cos()
+                        .powi(2)
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let patch: Vec<bool> = planted.iter().map(|&x| x > 0.0).collect();
+    let template_path = dir.join("template.vtk");
+    mesh_io::write_mesh(&template_path, &template, &PointData::default())?;
+    let truth_path = dir.join("truth.vtk");
+    mesh_io::write_mesh(
+        &truth_path,
+        &template,
+        &PointData::default()
+            .with_scalars("planted_normal_mm", planted.clone())
+            .with_scalars(
+                "patch",
+                patch.iter().map(|&b| f64::from(u8::from(b))).collect(),
+            ),
+    )?;
+    let kernel = SmoothKernel::new(&pos, o.variation_fwhm_mm);
+    let centroid = pos.iter().sum::<DVec3>() / pos.len() as f64;
+    let mut manifest = String::from("id,image,label,group,age\n");
+    for i in 0..2 * o.per_group {
+        let group_b = i % 2 == 1;
+        let mut rng = subject_rng(o.seed, i);
+        let field = kernel.field(&mut rng);
+        let axis = DVec3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        )
+        .normalize_or(DVec3::Z);
+        let angle = rng.random_range(-o.pose.0..=o.pose.0).to_radians();
+        let shift = DVec3::new(
+            rng.random_range(-o.pose.1..=o.pose.1),
+            rng.random_range(-o.pose.1..=o.pose.1),
+            rng.random_range(-o.pose.1..=o.pose.1),
+        );
+        let age: f64 = rng.random_range(40.0..80.0);
+        let rot = glam::DMat3::from_axis_angle(axis, angle);
+        let moved: Vec<DVec3> = (0..pos.len())
+            .map(|v| {
+                let d = o.variation_mm * field[v] + if group_b { planted[v] } else { 0.0 };
+                let p = pos[v] + d * normals[v];
+                centroid + rot * (p - centroid) + shift
+            })
+            .collect();
+        let mesh = Mesh::new(moved, template.faces().to_vec())?;
+        let grid = lapshape::voxelize::grid_around(&mesh, o.spacing, 3.0)?;
+        let mask = lapshape::voxelize::voxelize(&mesh, grid.dims, grid.affine)?;
+        let id = format!("sub-{:02}", i + 1);
+        let name = format!("{id}.nii.gz");
+        lapshape::io::image::write_image(&dir.join(&name), &mask)?;
+        manifest.push_str(&format!(
+            "{id},{name},1,{},{age:.1}\n",
+            if group_b { "b" } else { "a" }
+        ));
+    }
+    let manifest_path = dir.join("manifest.csv");
+    lapshape::io::write_atomic(&manifest_path, |w| {
+        w.write_all(manifest.as_bytes())
+            .map_err(|e| Error::io(&manifest_path, e))
+    })?;
+    Ok(PhantomStudy {
+        template: template_path,
+        manifest: manifest_path,
+        truth: truth_path,
+        patch,
+    })
+}

@@ -8,5 +8,7 @@ pub mod experiment;
 pub mod fit;
 pub mod info;
 pub mod phantom;
+pub mod phantom_study;
+pub mod stats;
 pub mod synth;
 pub mod template;
