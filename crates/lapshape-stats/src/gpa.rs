@@ -41,10 +41,10 @@
 //! parameters between two point patterns, IEEE TPAMI 13(4):376–380. Kabsch W. (1976), Acta Cryst.
 //! A32:922–923.
 
+use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
 use faer::linalg::svd::{svd, svd_scratch, ComputeSvdVectors};
-use faer::diag::Diag;
 use faer::{Mat, Par};
 use glam::{DMat3, DVec3};
 use lapshape::error::{Error, ErrorKind, Result};
@@ -154,7 +154,8 @@ pub fn gpa(shapes: &[Vec<DVec3>], options: &GpaOptions) -> Result<Gpa> {
         .collect();
     let sizes: Vec<f64> = centred.iter().map(|s| norm(s)).collect();
     for (i, &s) in sizes.iter().enumerate() {
-        if !(s > f64::MIN_POSITIVE * nv as f64) {
+        // Below the round-off of centring its coordinates, the shape is one point.
+        if s <= 1e-12 * norm(&shapes[i]) {
             return Err(Error::invalid_input(format!(
                 "shape {i} is degenerate: all its {nv} vertices are at one point (centroid size {s})"
             )));
@@ -386,7 +387,7 @@ fn ten_berge_scales(a: &[Vec<DVec3>]) -> Result<Vec<f64>> {
     }
     let mut beta = Vec::with_capacity(n);
     for (i, (&f, &ni)) in lead.iter().zip(&norms).enumerate() {
-        if !(f > 0.0) {
+        if f.is_nan() || f <= 0.0 {
             return Err(Error::new(
                 ErrorKind::Numerical,
                 format!(

@@ -87,7 +87,10 @@ impl Default for MeasureOptions {
 /// Errors (`InvalidInput`): fewer than 3 shapes (leave-one-out needs models of at least 2),
 /// shapes that do not vary, `max_modes` 0, fewer than 2 specificity samples, and the input errors
 /// of [`pca`].
-pub fn model_measures(shapes: &[Vec<DVec3>], options: &MeasureOptions) -> Result<Vec<ModelMeasure>> {
+pub fn model_measures(
+    shapes: &[Vec<DVec3>],
+    options: &MeasureOptions,
+) -> Result<Vec<ModelMeasure>> {
     if shapes.len() < 3 {
         return Err(Error::invalid_input(format!(
             "model measures need at least 3 shapes (leave-one-out models of 2 or more); the \
@@ -144,12 +147,8 @@ pub fn model_measures(shapes: &[Vec<DVec3>], options: &MeasureOptions) -> Result
     let loo: Vec<Vec<f64>> = loo.into_iter().collect::<Result<_>>()?;
 
     // Specificity: distances[j][M-1].
-    let coefficients = specificity_coefficients(
-        &model,
-        m_max,
-        options.specificity_samples,
-        options.seed,
-    );
+    let coefficients =
+        specificity_coefficients(&model, m_max, options.specificity_samples, options.seed);
     let spec: Vec<Vec<f64>> = coefficients
         .par_iter()
         .map(|b| {

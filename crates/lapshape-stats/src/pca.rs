@@ -21,10 +21,10 @@
 //! Reference: Cootes T.F., Taylor C.J., Cooper D.H., Graham J. (1995), Active shape models —
 //! their training and application, Computer Vision and Image Understanding 61(1):38–59.
 
+use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
 use faer::linalg::svd::{svd, svd_scratch, ComputeSvdVectors};
-use faer::diag::Diag;
 use faer::{Mat, Par};
 use glam::DVec3;
 use lapshape::error::{Error, ErrorKind, Result};
@@ -79,7 +79,11 @@ impl Pca {
     /// # Panics
     /// If `shape` does not have the model's vertex count.
     pub fn project(&self, shape: &[DVec3]) -> Vec<f64> {
-        assert_eq!(shape.len(), self.mean.len(), "shape and model vertex counts differ");
+        assert_eq!(
+            shape.len(),
+            self.mean.len(),
+            "shape and model vertex counts differ"
+        );
         self.modes
             .iter()
             .map(|w| {

@@ -15,7 +15,10 @@ fn options(scale: bool) -> GpaOptions {
 }
 
 fn residual(p: &[DVec3], q: &[DVec3], r: DMat3) -> f64 {
-    p.iter().zip(q).map(|(a, b)| (r * *a - *b).length_squared()).sum()
+    p.iter()
+        .zip(q)
+        .map(|(a, b)| (r * *a - *b).length_squared())
+        .sum()
 }
 
 fn centred(s: &[DVec3]) -> Vec<DVec3> {
@@ -39,7 +42,11 @@ fn noisy_cohort(n: usize, scale: bool, seed: u64) -> Vec<Vec<DVec3>> {
 fn check_proper(g: &Gpa) {
     for (i, t) in g.transforms.iter().enumerate() {
         let r = t.rotation;
-        assert!((r.determinant() - 1.0).abs() < 1e-12, "det R_{i} = {}", r.determinant());
+        assert!(
+            (r.determinant() - 1.0).abs() < 1e-12,
+            "det R_{i} = {}",
+            r.determinant()
+        );
         let e = r.transpose() * r - DMat3::IDENTITY;
         let worst = e.to_cols_array().iter().fold(0.0f64, |m, x| m.max(x.abs()));
         assert!(worst < 1e-12, "R_{i} not orthogonal: {worst}");
@@ -51,7 +58,10 @@ fn check_transforms_reproduce(shapes: &[Vec<DVec3>], g: &Gpa) {
     for (i, (s, t)) in shapes.iter().zip(&g.transforms).enumerate() {
         let mapped: Vec<DVec3> = s.iter().map(|&x| t.apply(x)).collect();
         let d = max_diff1(&mapped, &g.aligned[i]);
-        assert!(d < 1e-12 * size, "transform {i} does not give its aligned shape: {d}");
+        assert!(
+            d < 1e-12 * size,
+            "transform {i} does not give its aligned shape: {d}"
+        );
     }
 }
 
@@ -63,7 +73,10 @@ fn kabsch_recovers_known_rotations() {
         let r0 = random_rotation(&mut rng);
         let q: Vec<DVec3> = p.iter().map(|&x| r0 * x).collect();
         let r = optimal_rotation(&p, &q).unwrap();
-        let worst = (r - r0).to_cols_array().iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let worst = (r - r0)
+            .to_cols_array()
+            .iter()
+            .fold(0.0f64, |m, x| m.max(x.abs()));
         assert!(worst < 1e-12, "recovered rotation off by {worst}");
     }
 }
@@ -80,7 +93,10 @@ fn kabsch_returns_a_proper_rotation_for_a_mirror_image() {
     let r = optimal_rotation(&p, &q).unwrap();
     assert!((r.determinant() - 1.0).abs() < 1e-12);
     let best = residual(&p, &q, r);
-    assert!(best > 1.0, "a proper rotation cannot fit a mirror image: {best}");
+    assert!(
+        best > 1.0,
+        "a proper rotation cannot fit a mirror image: {best}"
+    );
     // Optimal among proper rotations: no small rotation of it does better.
     for k in 0..200 {
         let axis = DVec3::new(normal(&mut rng), normal(&mut rng), normal(&mut rng)).normalize();
@@ -95,7 +111,9 @@ fn identical_shapes_under_random_transforms_align_exactly() {
     let base = base_shape(2);
     for scale in [false, true] {
         let mut rng = rng(3);
-        let applied: Vec<_> = (0..12).map(|_| random_similarity(&mut rng, scale)).collect();
+        let applied: Vec<_> = (0..12)
+            .map(|_| random_similarity(&mut rng, scale))
+            .collect();
         let shapes: Vec<Vec<DVec3>> = applied.iter().map(|&t| transform(&base, t)).collect();
         let g = gpa(&shapes, &options(scale)).unwrap();
         assert!(g.converged && g.iterations >= 1);
@@ -105,13 +123,27 @@ fn identical_shapes_under_random_transforms_align_exactly() {
             .iter()
             .map(|a| max_diff1(a, &g.mean))
             .fold(0.0, f64::max);
-        assert!(worst < 1e-9 * size, "scale={scale}: residual {worst} (size {size})");
+        eprintln!(
+            "identical, scale={scale}: residual {:.1e} × size, {} iterations",
+            worst / size,
+            g.iterations
+        );
+        assert!(
+            worst < 1e-9 * size,
+            "scale={scale}: residual {worst} (size {size})"
+        );
         check_proper(&g);
         check_transforms_reproduce(&shapes, &g);
         // The composition (GPA transform ∘ applied transform) is one common similarity.
-        let (r0, s0) = (g.transforms[0].rotation * applied[0].0, g.transforms[0].scale * applied[0].1);
+        let (r0, s0) = (
+            g.transforms[0].rotation * applied[0].0,
+            g.transforms[0].scale * applied[0].1,
+        );
         for (t, a) in g.transforms.iter().zip(&applied) {
-            let d = (t.rotation * a.0 - r0).to_cols_array().iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            let d = (t.rotation * a.0 - r0)
+                .to_cols_array()
+                .iter()
+                .fold(0.0f64, |m, x| m.max(x.abs()));
             assert!(d < 1e-9 && (t.scale * a.1 - s0).abs() < 1e-9 * s0);
         }
         // Centroid sizes of the inputs, and the size of the result.
@@ -121,7 +153,10 @@ fn identical_shapes_under_random_transforms_align_exactly() {
         }
         let mean_input = g.centroid_sizes.iter().sum::<f64>() / 12.0;
         let expected = if scale { mean_input } else { base_size };
-        assert!((size - expected).abs() < 1e-9 * expected, "mean size {size} vs {expected}");
+        assert!(
+            (size - expected).abs() < 1e-9 * expected,
+            "mean size {size} vs {expected}"
+        );
     }
 }
 
@@ -137,7 +172,14 @@ fn result_is_independent_of_input_order() {
         let size = centroid_size(&g.mean);
         let back: Vec<Vec<DVec3>> = perm.iter().map(|&i| g.aligned[i].clone()).collect();
         let d = max_diff(&back, &h.aligned);
-        assert!(d < 1e-9 * size, "scale={scale}: aligned shapes differ by {d}");
+        eprintln!(
+            "order, scale={scale}: aligned shapes differ by {:.1e} × size",
+            d / size
+        );
+        assert!(
+            d < 1e-9 * size,
+            "scale={scale}: aligned shapes differ by {d}"
+        );
         assert!(max_diff1(&g.mean, &h.mean) < 1e-9 * size);
         for (k, &i) in perm.iter().enumerate() {
             assert_eq!(g.centroid_sizes[i], h.centroid_sizes[k]);
@@ -161,7 +203,15 @@ fn result_is_independent_of_the_initial_reference() {
             let h = gpa(&shapes, &o).unwrap();
             assert!(h.converged);
             let d = max_diff(&g.aligned, &h.aligned);
-            assert!(d < 1e-9 * size, "scale={scale}, reference {reference}: differ by {d}");
+            eprintln!(
+                "reference {reference}, scale={scale}: differ by {:.1e} × size ({} iterations)",
+                d / size,
+                h.iterations
+            );
+            assert!(
+                d < 1e-9 * size,
+                "scale={scale}, reference {reference}: differ by {d}"
+            );
         }
     }
 }
@@ -186,13 +236,19 @@ fn rotations_stay_proper_with_a_mirrored_shape() {
         // The mirror image stays one: far from the others (a reflection would bring it within the
         // noise of 0.5 mm).
         let rms = |a: &[DVec3], b: &[DVec3]| {
-            (a.iter().zip(b).map(|(p, q)| (*p - *q).length_squared()).sum::<f64>()
+            (a.iter()
+                .zip(b)
+                .map(|(p, q)| (*p - *q).length_squared())
+                .sum::<f64>()
                 / a.len() as f64)
                 .sqrt()
         };
         let other = rms(&g.aligned[1], &g.aligned[0]);
         let mirrored = rms(&g.aligned[8], &g.aligned[0]);
-        assert!(mirrored > 10.0 * other, "mirror {mirrored} vs others {other}");
+        assert!(
+            mirrored > 10.0 * other,
+            "mirror {mirrored} vs others {other}"
+        );
     }
 }
 
@@ -203,22 +259,42 @@ fn objective_never_increases_and_matches_the_result() {
         let g = gpa(&shapes, &options(scale)).unwrap();
         assert!(g.converged);
         assert_eq!(g.iterations, g.objective.len());
-        assert!(g.iterations >= 3, "too few iterations to test: {}", g.iterations);
+        assert!(
+            g.iterations >= 3,
+            "too few iterations to test: {}",
+            g.iterations
+        );
         for w in g.objective.windows(2) {
-            assert!(w[1] <= w[0] * (1.0 + 1e-12), "objective rose: {} -> {}", w[0], w[1]);
+            assert!(
+                w[1] <= w[0] * (1.0 + 1e-12),
+                "objective rose: {} -> {}",
+                w[0],
+                w[1]
+            );
         }
         let direct: f64 = g
             .aligned
             .iter()
-            .map(|a| a.iter().zip(&g.mean).map(|(p, q)| (*p - *q).length_squared()).sum::<f64>())
+            .map(|a| {
+                a.iter()
+                    .zip(&g.mean)
+                    .map(|(p, q)| (*p - *q).length_squared())
+                    .sum::<f64>()
+            })
             .sum();
         let last = *g.objective.last().unwrap();
-        assert!((last - direct).abs() < 1e-9 * direct, "objective {last} vs {direct}");
+        assert!(
+            (last - direct).abs() < 1e-9 * direct,
+            "objective {last} vs {direct}"
+        );
         // Noise of 2 mm per coordinate on V vertices: Σ|a − ā|² ≈ (n − 1)·3V·4 minus the
         // degrees of freedom taken by the transforms (same order), so well above zero.
         let nv = shapes[0].len() as f64;
         let expected = 24.0 * 3.0 * nv * 4.0;
-        eprintln!("scale={scale}: objective {last:.1}, (n-1)·3V·σ² = {expected:.1}, {} iterations", g.iterations);
+        eprintln!(
+            "scale={scale}: objective {last:.1}, (n-1)·3V·σ² = {expected:.1}, {} iterations",
+            g.iterations
+        );
         assert!(last > 0.5 * expected && last < 1.5 * expected);
     }
 }
@@ -251,7 +327,10 @@ fn rigid_gpa_keeps_sizes_similarity_equalises_them() {
     let mean_size = sizes.iter().sum::<f64>() / sizes.len() as f64;
     for s in &sizes {
         // Equal up to the noise (0.3 mm on a ~30 mm shape).
-        assert!((s - mean_size).abs() < 0.01 * mean_size, "size {s} vs {mean_size}");
+        assert!(
+            (s - mean_size).abs() < 0.01 * mean_size,
+            "size {s} vs {mean_size}"
+        );
     }
     let input_mean = sim.centroid_sizes.iter().sum::<f64>() / 6.0;
     assert!((centroid_size(&sim.mean) - input_mean).abs() < 1e-9 * input_mean);
@@ -266,7 +345,10 @@ fn two_shapes_rigid_is_ordinary_procrustes() {
     // Σ_i |a_i − ā|² = ½ |a_0 − a_1|² = ½ min_R |R p − q|².
     let expected = 0.5 * residual(&p, &q, r);
     let last = *g.objective.last().unwrap();
-    assert!((last - expected).abs() < 1e-9 * expected, "{last} vs {expected}");
+    assert!(
+        (last - expected).abs() < 1e-9 * expected,
+        "{last} vs {expected}"
+    );
 }
 
 #[test]
@@ -287,13 +369,18 @@ fn a_cohort_in_one_frame_stays_in_it() {
     for scale in [false, true] {
         let g = gpa(&shapes, &options(scale)).unwrap();
         for t in &g.transforms {
-            let angle = ((t.rotation.to_cols_array()[0] + t.rotation.to_cols_array()[4]
+            let angle = ((t.rotation.to_cols_array()[0]
+                + t.rotation.to_cols_array()[4]
                 + t.rotation.to_cols_array()[8]
                 - 1.0)
                 / 2.0)
                 .clamp(-1.0, 1.0)
                 .acos();
-            assert!(angle.to_degrees() < 0.5, "rotation of {} degrees", angle.to_degrees());
+            assert!(
+                angle.to_degrees() < 0.5,
+                "rotation of {} degrees",
+                angle.to_degrees()
+            );
             assert!((t.scale - 1.0).abs() < 0.01);
         }
         let input_mean = lapshape_stats_mean(&shapes);
@@ -317,22 +404,39 @@ fn bad_input_is_an_error() {
     let kind = |r: lapshape::error::Result<Gpa>| r.unwrap_err().kind();
     assert_eq!(kind(gpa(&[], &o)), ErrorKind::InvalidInput);
     let short = base[..10].to_vec();
-    assert_eq!(kind(gpa(&[base.clone(), short], &o)), ErrorKind::InvalidInput);
+    assert_eq!(
+        kind(gpa(&[base.clone(), short], &o)),
+        ErrorKind::InvalidInput
+    );
     let mut nan = base.clone();
     nan[3].y = f64::NAN;
     assert_eq!(kind(gpa(&[base.clone(), nan], &o)), ErrorKind::InvalidInput);
     let point = vec![DVec3::ONE; base.len()];
-    assert_eq!(kind(gpa(&[base.clone(), point], &o)), ErrorKind::InvalidInput);
+    assert_eq!(
+        kind(gpa(&[base.clone(), point], &o)),
+        ErrorKind::InvalidInput
+    );
     let bad_ref = GpaOptions {
         reference: Some(2),
         ..GpaOptions::default()
     };
-    assert_eq!(kind(gpa(&[base.clone(), base.clone()], &bad_ref)), ErrorKind::InvalidInput);
+    assert_eq!(
+        kind(gpa(&[base.clone(), base.clone()], &bad_ref)),
+        ErrorKind::InvalidInput
+    );
     let bad_tol = GpaOptions {
         tolerance: 0.0,
         ..GpaOptions::default()
     };
-    assert_eq!(kind(gpa(&[base.clone(), base.clone()], &bad_tol)), ErrorKind::InvalidInput);
-    let message = gpa(&[base.clone(), base[..10].to_vec()], &o).unwrap_err().to_string();
-    assert!(message.contains("shape 1") && message.contains("vertex order"), "{message}");
+    assert_eq!(
+        kind(gpa(&[base.clone(), base.clone()], &bad_tol)),
+        ErrorKind::InvalidInput
+    );
+    let message = gpa(&[base.clone(), base[..10].to_vec()], &o)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        message.contains("shape 1") && message.contains("vertex order"),
+        "{message}"
+    );
 }

@@ -27,7 +27,11 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 fn subspace_angle(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
     let m = Mat::from_fn(a.len(), b.len(), |i, j| dot(&a[i], &b[j]));
     let s = m.singular_values().unwrap();
-    s.iter().fold(1.0f64, |x, &y| x.min(y)).clamp(-1.0, 1.0).acos().to_degrees()
+    s.iter()
+        .fold(1.0f64, |x, &y| x.min(y))
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
 }
 
 #[test]
@@ -39,8 +43,14 @@ fn planted_modes_are_recovered() {
     for k in 0..3 {
         let (got, want) = (p.variances[k], c.variances[k]);
         let se = want * (2.0 / (n - 1.0)).sqrt();
-        eprintln!("mode {k}: λ = {got:.1}, planted {want:.1}, SE {se:.1}, z = {:.2}", (got - want) / se);
-        assert!((got - want).abs() < 3.0 * se, "mode {k}: {got} vs {want} ± {se}");
+        eprintln!(
+            "mode {k}: λ = {got:.1}, planted {want:.1}, SE {se:.1}, z = {:.2}",
+            (got - want) / se
+        );
+        assert!(
+            (got - want).abs() < 3.0 * se,
+            "mode {k}: {got} vs {want} ± {se}"
+        );
     }
     let recovered: Vec<Vec<f64>> = (0..3).map(|k| mode_flat(&p, k)).collect();
     let angle = subspace_angle(&c.fields, &recovered);
@@ -74,7 +84,11 @@ fn gram_matrix_and_direct_svd_agree() {
         worst[0] = worst[0].max((g.variances[k] - d.variances[k]).abs() / l1);
         let (wg, wd) = (mode_flat(&g, k), mode_flat(&d, k));
         let sign = dot(&wg, &wd).signum();
-        let dm = wg.iter().zip(&wd).map(|(a, b)| (a - sign * b).abs()).fold(0.0, f64::max);
+        let dm = wg
+            .iter()
+            .zip(&wd)
+            .map(|(a, b)| (a - sign * b).abs())
+            .fold(0.0, f64::max);
         worst[1] = worst[1].max(dm);
         for (sg, sd) in g.scores.iter().zip(&d.scores) {
             worst[2] = worst[2].max((sg[k] - sign * sd[k]).abs() / s1);
@@ -94,7 +108,11 @@ fn two_shapes_have_one_mode_of_half_the_squared_distance() {
     let b = with_noise(&a, 1.0, &mut rng);
     let p = pca(&[a.clone(), b.clone()]).unwrap();
     assert_eq!(p.n_modes(), 1);
-    let diff: Vec<f64> = flatten(&a).iter().zip(flatten(&b)).map(|(x, y)| x - y).collect();
+    let diff: Vec<f64> = flatten(&a)
+        .iter()
+        .zip(flatten(&b))
+        .map(|(x, y)| x - y)
+        .collect();
     let dist2 = dot(&diff, &diff);
     // x̄ = (a + b)/2, rows ±(a − b)/2: s² = |a − b|²/2, λ = s²/(N − 1).
     assert!((p.variances[0] - dist2 / 2.0).abs() < 1e-10 * dist2);
@@ -114,8 +132,15 @@ fn mode_shapes_and_reconstruction() {
     for (mode, k) in [(0, 2.0), (1, -3.0), (2, 1.0)] {
         let b = p.project(&p.shape_at(mode, k));
         for (j, bj) in b.iter().enumerate() {
-            let want = if j == mode { k * p.variances[mode].sqrt() } else { 0.0 };
-            assert!((bj - want).abs() < 1e-9, "mode {mode}, score {j}: {bj} vs {want}");
+            let want = if j == mode {
+                k * p.variances[mode].sqrt()
+            } else {
+                0.0
+            };
+            assert!(
+                (bj - want).abs() < 1e-9,
+                "mode {mode}, score {j}: {bj} vs {want}"
+            );
         }
     }
     // All modes reconstruct a training shape exactly; 3 modes leave the noise (0.15 mm per
@@ -124,7 +149,11 @@ fn mode_shapes_and_reconstruction() {
     let full = p.reconstruct(shape, 1000);
     assert!(max_diff1(&full, shape) < 1e-9);
     let three = p.reconstruct(shape, 3);
-    let rms = (three.iter().zip(shape).map(|(a, b)| (*a - *b).length_squared()).sum::<f64>()
+    let rms = (three
+        .iter()
+        .zip(shape)
+        .map(|(a, b)| (*a - *b).length_squared())
+        .sum::<f64>()
         / shape.len() as f64)
         .sqrt();
     assert!(rms > 0.2 && rms < 0.3, "3-mode RMS error {rms}");
@@ -151,10 +180,16 @@ fn fewer_coordinates_than_subjects_uses_the_direct_svd() {
 #[test]
 fn bad_input_is_an_error() {
     let a = base_shape(1);
-    assert_eq!(pca(&[a.clone()]).unwrap_err().kind(), ErrorKind::InvalidInput);
+    assert_eq!(
+        pca(std::slice::from_ref(&a)).unwrap_err().kind(),
+        ErrorKind::InvalidInput
+    );
     assert_eq!(pca(&[]).unwrap_err().kind(), ErrorKind::InvalidInput);
     let short = a[..5].to_vec();
-    assert_eq!(pca_direct(&[a.clone(), short]).unwrap_err().kind(), ErrorKind::InvalidInput);
+    assert_eq!(
+        pca_direct(&[a.clone(), short]).unwrap_err().kind(),
+        ErrorKind::InvalidInput
+    );
     // Identical shapes: a model without modes, not an error.
     let p = pca(&[a.clone(), a.clone(), a]).unwrap();
     assert_eq!(p.n_modes(), 0);

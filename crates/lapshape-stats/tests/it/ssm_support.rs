@@ -82,7 +82,10 @@ pub fn max_diff(a: &[Vec<DVec3>], b: &[Vec<DVec3>]) -> f64 {
 }
 
 pub fn max_diff1(a: &[DVec3], b: &[DVec3]) -> f64 {
-    a.iter().zip(b).map(|(p, q)| p.distance(*q)).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| p.distance(*q))
+        .fold(0.0, f64::max)
 }
 
 pub fn centroid_size(s: &[DVec3]) -> f64 {
