@@ -36,7 +36,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
-use crate::pca::{pca, Pca};
+use faer::Mat;
+
+use crate::pca::{centred_rows, dot, eigen_descending, gram, pca, rank, squared_norm, Pca};
 
 /// The model measures at one number of modes.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -120,48 +122,23 @@ pub fn model_measures(
     let m_max = options.max_modes.min(model.n_modes());
 
     // Leave one out: errors[i][M-1].
-    let loo: Vec<Result<Vec<f64>>> = (0..n)
-        .into_par_iter()
-        .map(|i| {
-            let others: Vec<Vec<DVec3>> = shapes
-                .iter()
-                .enumerate()
-                .filter(|&(j, _)| j != i)
-                .map(|(_, s)| s.clone())
-                .collect();
-            let sub = pca(&others)?;
-            let b = sub.project(&shapes[i]);
-            let mut y = sub.mean.clone();
-            let mut errors = Vec::with_capacity(m_max);
-            for m in 0..m_max {
-                if let (Some(bm), Some(w)) = (b.get(m), sub.modes.get(m)) {
-                    for (yv, &wv) in y.iter_mut().zip(w) {
-                        *yv += *bm * wv;
-                    }
-                }
-                errors.push(mean_vertex_distance(&y, &shapes[i]));
-            }
-            Ok(errors)
-        })
-        .collect();
-    let loo: Vec<Vec<f64>> = loo.into_iter().collect::<Result<_>>()?;
+    let loo = leave_one_out_errors(shapes, m_max)?;
 
     // Specificity: distances[j][M-1].
     let coefficients =
         specificity_coefficients(&model, m_max, options.specificity_samples, options.seed);
+    let training: Vec<Planar> = shapes.iter().map(|s| Planar::new(s)).collect();
+    let modes: Vec<Planar> = model.modes.iter().map(|w| Planar::new(w)).collect();
     let spec: Vec<Vec<f64>> = coefficients
         .par_iter()
         .map(|b| {
-            let mut y = model.mean.clone();
+            let mut y = Planar::new(&model.mean);
             let mut d = Vec::with_capacity(m_max);
-            for (bm, w) in b.iter().zip(&model.modes) {
-                for (yv, &wv) in y.iter_mut().zip(w) {
-                    *yv += *bm * wv;
-                }
-                let nearest = shapes
-                    .iter()
-                    .map(|x| mean_vertex_distance(&y, x))
-                    .fold(f64::INFINITY, f64::min);
+            let mut first = 0;
+            for (&bm, w) in b.iter().zip(&modes) {
+                y.add_scaled(bm, w);
+                let (nearest, which) = y.nearest(&training, first);
+                first = which;
                 d.push(nearest);
             }
             d
@@ -189,6 +166,80 @@ pub fn model_measures(
     Ok(out)
 }
 
+/// Leave-one-out reconstruction errors `[i][M − 1]`, M = 1 ..= `m_max`: the model of the shapes
+/// other than `i` reconstructs shape `i` with M modes (all of its modes when it has fewer).
+///
+/// Each of the N − 1 models is the one [`pca`] builds from the other shapes, obtained without
+/// recomputing inner products: with `z_j = x_j − x̄` and `K_jl = z_j · z_l` (once, N × N), the
+/// others' mean is `μ = (1/m) Σ_{j≠i} z_j` (m = N − 1) and their centred Gram matrix is
+/// `G_jl = K_jl − a_j − a_l + c` with `a_j = (1/m) Σ_{l≠i} K_jl`, `c = (1/m) Σ_{j≠i} a_j`.
+/// With `G = U Λ Uᵀ` and `q_j = (z_i − μ) · (z_j − μ)` (from K as well), the projection of
+/// `z_i − μ` on the first M modes is `Σ_j γ_j (z_j − μ)`, `γ_j = Σ_{k≤M} U_jk (U_k · q) / Λ_k`, so the
+/// residual is `z_i − Σ_{j≠i} (γ_j + (1 − Σγ)/m) z_j`: one pass over the data per M.
+fn leave_one_out_errors(shapes: &[Vec<DVec3>], m_max: usize) -> Result<Vec<Vec<f64>>> {
+    let n = shapes.len();
+    let (_, z) = centred_rows(shapes);
+    let k = gram(&z);
+    let norms: Vec<f64> = shapes
+        .iter()
+        .map(|s| squared_norm(std::slice::from_ref(s)))
+        .collect();
+    let dim = z[0].len();
+    (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let others: Vec<usize> = (0..n).filter(|&j| j != i).collect();
+            let m = others.len();
+            let mf = m as f64;
+            let a: Vec<f64> = (0..n)
+                .map(|j| others.iter().map(|&l| k[(j, l)]).sum::<f64>() / mf)
+                .collect();
+            let c = others.iter().map(|&j| a[j]).sum::<f64>() / mf;
+            let g = Mat::from_fn(m, m, |p, q| {
+                let (j, l) = (others[p], others[q]);
+                k[(j, l)] - a[j] - a[l] + c
+            });
+            let (lambda, u) =
+                eigen_descending(&g, "eigen-decomposition of a leave-one-out Gram matrix")?;
+            let keep = rank(&lambda, m, others.iter().map(|&j| norms[j]).sum()).min(m_max);
+            let q: Vec<f64> = others
+                .iter()
+                .map(|&j| k[(i, j)] - a[i] - a[j] + c)
+                .collect();
+            let mut gamma = vec![0.0; m];
+            let mut residual = vec![0.0; dim];
+            let mut errors = Vec::with_capacity(m_max);
+            for mode in 0..m_max {
+                if mode < keep {
+                    let t = dot(&u[mode], &q) / lambda[mode];
+                    for (gj, &ujk) in gamma.iter_mut().zip(&u[mode]) {
+                        *gj += ujk * t;
+                    }
+                } else if mode > 0 {
+                    // No further mode: the reconstruction stays that of all the model's modes.
+                    errors.push(errors[mode - 1]);
+                    continue;
+                }
+                let rest = (1.0 - gamma.iter().sum::<f64>()) / mf;
+                residual.copy_from_slice(&z[i]);
+                for (&j, &gj) in others.iter().zip(&gamma) {
+                    let alpha = gj + rest;
+                    for (r, &x) in residual.iter_mut().zip(&z[j]) {
+                        *r -= alpha * x;
+                    }
+                }
+                let d = residual
+                    .chunks_exact(3)
+                    .map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt())
+                    .sum::<f64>()
+                    / (dim / 3) as f64;
+                errors.push(d);
+            }
+            Ok(errors)
+        })
+        .collect()
+}
+
 /// The specificity sampler: `samples` coefficient vectors of the first `n_modes` modes (clamped
 /// to the model's), `b_jm = √λ_m z_jm` with `z_jm` standard normal from ChaCha8 seeded with `seed`,
 /// stream `j` (so each row is independent of the thread count and of the number of samples).
@@ -214,6 +265,72 @@ pub fn specificity_coefficients(
                 .collect()
         })
         .collect()
+}
+
+/// A shape as three coordinate arrays, for fast (vectorisable) distance sums.
+struct Planar([Vec<f64>; 3]);
+
+/// Vertices summed per block before the early exit of [`Planar::nearest`] is checked.
+const BLOCK: usize = 256;
+
+impl Planar {
+    fn new(s: &[DVec3]) -> Self {
+        Planar([
+            s.iter().map(|p| p.x).collect(),
+            s.iter().map(|p| p.y).collect(),
+            s.iter().map(|p| p.z).collect(),
+        ])
+    }
+
+    fn add_scaled(&mut self, c: f64, w: &Planar) {
+        for (a, b) in self.0.iter_mut().zip(&w.0) {
+            for (x, &y) in a.iter_mut().zip(b) {
+                *x += c * y;
+            }
+        }
+    }
+
+    /// `Σ_v |a_v − b_v|` in blocks of [`BLOCK`] vertices, or `None` as soon as a partial sum
+    /// reaches `bound`.
+    fn distance_sum(&self, other: &Planar, bound: f64) -> Option<f64> {
+        let [ax, ay, az] = &self.0;
+        let [bx, by, bz] = &other.0;
+        let mut total = 0.0;
+        let nv = ax.len();
+        let mut start = 0;
+        while start < nv {
+            let end = (start + BLOCK).min(nv);
+            let mut block = 0.0;
+            for v in start..end {
+                let (dx, dy, dz) = (ax[v] - bx[v], ay[v] - by[v], az[v] - bz[v]);
+                block += (dx * dx + dy * dy + dz * dz).sqrt();
+            }
+            total += block;
+            if total >= bound {
+                return None;
+            }
+            start = end;
+        }
+        Some(total)
+    }
+
+    /// The smallest mean vertex distance to `shapes` and its index, trying `first` first (the
+    /// nearest of the previous number of modes, a good bound for the early exit). Every sum is
+    /// computed in the same order whatever is skipped, so the result is the exact minimum.
+    fn nearest(&self, shapes: &[Planar], first: usize) -> (f64, usize) {
+        let mut best = f64::INFINITY;
+        let mut which = first;
+        let order = std::iter::once(first).chain((0..shapes.len()).filter(|&i| i != first));
+        for i in order {
+            if let Some(d) = self.distance_sum(&shapes[i], best) {
+                if d < best {
+                    best = d;
+                    which = i;
+                }
+            }
+        }
+        (best / self.0[0].len() as f64, which)
+    }
 }
 
 /// Mean vertex distance `(1/V) Σ_v |a_v − b_v|` between corresponded shapes.

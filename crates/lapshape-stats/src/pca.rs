@@ -28,6 +28,7 @@ use faer::linalg::svd::{svd, svd_scratch, ComputeSvdVectors};
 use faer::{Mat, Par};
 use glam::DVec3;
 use lapshape::error::{Error, ErrorKind, Result};
+use rayon::prelude::*;
 
 use crate::gpa::check_shapes;
 
@@ -134,57 +135,29 @@ pub fn pca(shapes: &[Vec<DVec3>]) -> Result<Pca> {
     }
     let (mean, x) = centred_rows(shapes);
     let total_ss: f64 = x.iter().map(|r| dot(r, r)).sum();
-    let mut g = Mat::<f64>::zeros(n, n);
-    for i in 0..n {
-        for j in 0..=i {
-            let d = dot(&x[i], &x[j]);
-            g[(i, j)] = d;
-            g[(j, i)] = d;
-        }
-    }
-    let mut s = Diag::<f64>::zeros(n);
-    let mut u = Mat::<f64>::zeros(n, n);
-    let mut buf = MemBuffer::new(self_adjoint_evd_scratch::<f64>(
-        n,
-        ComputeEigenvectors::Yes,
-        Par::Seq,
-        Default::default(),
-    ));
-    self_adjoint_evd(
-        g.as_ref(),
-        s.as_mut(),
-        Some(u.as_mut()),
-        Par::Seq,
-        MemStack::new(&mut buf),
-        Default::default(),
-    )
-    .map_err(|e| numerical("eigen-decomposition of the Gram matrix", e))?;
-    // Ascending eigenvalues: walk from the last.
-    let s2: Vec<f64> = (0..n).rev().map(|k| s[k].max(0.0)).collect();
-    let ucols: Vec<Vec<f64>> = (0..n)
-        .rev()
-        .map(|k| (0..n).map(|i| u[(i, k)]).collect())
-        .collect();
-    let keep = rank(&s2, n, shapes);
+    let g = gram(&x);
+    let (s2, ucols) = eigen_descending(&g, "eigen-decomposition of the Gram matrix")?;
+    let keep = rank(&s2, n, squared_norm(shapes));
     let dim = 3 * nv;
+    // Each mode is one sequential sum (the same for any thread count).
+    let flipped: Vec<(Vec<f64>, f64)> = (0..keep)
+        .into_par_iter()
+        .map(|k| {
+            let sk = s2[k].sqrt();
+            let mut w = combine(&x, &ucols[k], 1.0 / sk, dim);
+            let sign = if flip(&w) { -1.0 } else { 1.0 };
+            if sign < 0.0 {
+                w.iter_mut().for_each(|v| *v = -*v);
+            }
+            (w, sign)
+        })
+        .collect();
     let mut modes = Vec::with_capacity(keep);
     let mut scores = vec![Vec::with_capacity(keep); n];
-    for k in 0..keep {
+    for (k, (w, sign)) in flipped.into_iter().enumerate() {
         let sk = s2[k].sqrt();
-        let mut w = vec![0.0; dim];
-        for (i, xi) in x.iter().enumerate() {
-            let c = ucols[k][i] / sk;
-            for (wd, &xd) in w.iter_mut().zip(xi) {
-                *wd += c * xd;
-            }
-        }
-        let mut uk = ucols[k].clone();
-        if flip(&w) {
-            w.iter_mut().for_each(|v| *v = -*v);
-            uk.iter_mut().for_each(|v| *v = -*v);
-        }
         for (i, si) in scores.iter_mut().enumerate() {
-            si.push(uk[i] * sk);
+            si.push(sign * ucols[k][i] * sk);
         }
         modes.push(w);
     }
@@ -224,7 +197,7 @@ pub fn pca_direct(shapes: &[Vec<DVec3>]) -> Result<Pca> {
     )
     .map_err(|e| numerical("SVD of the data matrix", e))?;
     let s2: Vec<f64> = (0..size).map(|k| s[k] * s[k]).collect();
-    let keep = rank(&s2, n, shapes);
+    let keep = rank(&s2, n, squared_norm(shapes));
     let mut modes = Vec::with_capacity(keep);
     let mut scores = vec![Vec::with_capacity(keep); n];
     for k in 0..keep {
@@ -258,13 +231,18 @@ fn numerical(what: &str, e: impl std::fmt::Debug) -> Error {
     )
 }
 
-/// Number of modes kept: `s_k² > 10⁻¹² s_1²` and `s_k² > 10⁻²⁰ Σ_i |x_i|²`, at most N − 1.
-fn rank(s2: &[f64], n: usize, shapes: &[Vec<DVec3>]) -> usize {
-    let first = s2.first().copied().unwrap_or(0.0);
-    let scale: f64 = shapes
+/// `Σ_i |x_i|²` over the shapes' (uncentred) coordinates.
+pub(crate) fn squared_norm(shapes: &[Vec<DVec3>]) -> f64 {
+    shapes
         .iter()
         .flat_map(|s| s.iter().map(|x| x.length_squared()))
-        .sum();
+        .sum()
+}
+
+/// Number of modes kept: `s_k² > 10⁻¹² s_1²` and `s_k² > 10⁻²⁰ Σ_i |x_i|²` (`scale`), at most
+/// N − 1.
+pub(crate) fn rank(s2: &[f64], n: usize, scale: f64) -> usize {
+    let first = s2.first().copied().unwrap_or(0.0);
     let floor = (RELATIVE_RANK_TOLERANCE * first).max(ABSOLUTE_RANK_TOLERANCE * scale);
     s2.iter().take(n - 1).take_while(|&&v| v > floor).count()
 }
@@ -308,8 +286,67 @@ fn assemble(
     }
 }
 
+/// The Gram matrix `G_ij = x_i · x_j` of rows (entries computed in parallel, each sequentially).
+pub(crate) fn gram(x: &[Vec<f64>]) -> Mat<f64> {
+    let n = x.len();
+    let rows: Vec<Vec<f64>> = (0..n)
+        .into_par_iter()
+        .map(|i| (0..=i).map(|j| dot(&x[i], &x[j])).collect())
+        .collect();
+    let mut g = Mat::<f64>::zeros(n, n);
+    for (i, row) in rows.iter().enumerate() {
+        for (j, &d) in row.iter().enumerate() {
+            g[(i, j)] = d;
+            g[(j, i)] = d;
+        }
+    }
+    g
+}
+
+/// Eigenvalues (descending, clamped at 0) and eigenvectors of a symmetric matrix (faer,
+/// sequential).
+pub(crate) fn eigen_descending(g: &Mat<f64>, what: &str) -> Result<(Vec<f64>, Vec<Vec<f64>>)> {
+    let n = g.nrows();
+    let mut s = Diag::<f64>::zeros(n);
+    let mut u = Mat::<f64>::zeros(n, n);
+    let mut buf = MemBuffer::new(self_adjoint_evd_scratch::<f64>(
+        n,
+        ComputeEigenvectors::Yes,
+        Par::Seq,
+        Default::default(),
+    ));
+    self_adjoint_evd(
+        g.as_ref(),
+        s.as_mut(),
+        Some(u.as_mut()),
+        Par::Seq,
+        MemStack::new(&mut buf),
+        Default::default(),
+    )
+    .map_err(|e| numerical(what, e))?;
+    // Ascending eigenvalues: walk from the last.
+    let values = (0..n).rev().map(|k| s[k].max(0.0)).collect();
+    let vectors = (0..n)
+        .rev()
+        .map(|k| (0..n).map(|i| u[(i, k)]).collect())
+        .collect();
+    Ok((values, vectors))
+}
+
+/// `c Σ_i a_i x_i` over rows `x_i` of length `dim`.
+pub(crate) fn combine(x: &[Vec<f64>], a: &[f64], c: f64, dim: usize) -> Vec<f64> {
+    let mut w = vec![0.0; dim];
+    for (xi, &ai) in x.iter().zip(a) {
+        let f = c * ai;
+        for (wd, &xd) in w.iter_mut().zip(xi) {
+            *wd += f * xd;
+        }
+    }
+    w
+}
+
 /// The mean shape and the centred rows `x_i − x̄` flattened to R^{3V}.
-fn centred_rows(shapes: &[Vec<DVec3>]) -> (Vec<DVec3>, Vec<Vec<f64>>) {
+pub(crate) fn centred_rows(shapes: &[Vec<DVec3>]) -> (Vec<DVec3>, Vec<Vec<f64>>) {
     let mean = crate::gpa::mean_shape(shapes);
     let rows = shapes
         .iter()
@@ -323,6 +360,6 @@ fn centred_rows(shapes: &[Vec<DVec3>]) -> (Vec<DVec3>, Vec<Vec<f64>>) {
     (mean, rows)
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
