@@ -398,7 +398,7 @@ fn summarize(
                 .zip(surface.areas())
                 .filter(|(p, _)| **p < 0.05)
                 .map(|(_, a)| a)
-                .sum()
+                .fold(0.0, |s, a| s + a)
         }),
         significant_clusters: r.clusters.iter().filter(|c| c.p_fwe < 0.05).count(),
         fdr_significant_vertices: r.q_fdr.iter().filter(|q| **q < 0.05).count(),

@@ -138,7 +138,7 @@ impl Default for PhantomStudyOptions {
             per_group: 10,
             template_vertices: 1500,
             spacing: 0.5,
-            bump_mm: 1.0,
+            bump_mm: 1.5,
             patch_radius_mm: 7.0,
             variation_mm: 0.3,
             variation_fwhm_mm: 10.0,

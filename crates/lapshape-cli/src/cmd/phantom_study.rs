@@ -23,7 +23,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0.5)]
     pub spacing: f64,
     /// Height of group b's planted bump along the outward normal, mm.
-    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 1.5, allow_hyphen_values = true)]
     pub bump: f64,
     /// Seed of the subjects' variation and poses.
     #[arg(long, default_value_t = 0)]

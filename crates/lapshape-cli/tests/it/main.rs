@@ -17,4 +17,5 @@ mod outputs_cli;
 mod qc_cli;
 mod robust_cli;
 mod robust_params;
+mod stats_cli;
 mod template_cli;

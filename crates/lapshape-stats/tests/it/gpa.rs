@@ -123,6 +123,11 @@ fn identical_shapes_under_random_transforms_align_exactly() {
             .iter()
             .map(|a| max_diff1(a, &g.mean))
             .fold(0.0, f64::max);
+        eprintln!(
+            "identical, scale={scale}: residual {:.1e} × size, {} iterations",
+            worst / size,
+            g.iterations
+        );
         assert!(
             worst < 1e-9 * size,
             "scale={scale}: residual {worst} (size {size})"
@@ -167,6 +172,10 @@ fn result_is_independent_of_input_order() {
         let size = centroid_size(&g.mean);
         let back: Vec<Vec<DVec3>> = perm.iter().map(|&i| g.aligned[i].clone()).collect();
         let d = max_diff(&back, &h.aligned);
+        eprintln!(
+            "order, scale={scale}: aligned shapes differ by {:.1e} × size",
+            d / size
+        );
         assert!(
             d < 1e-9 * size,
             "scale={scale}: aligned shapes differ by {d}"
@@ -194,6 +203,11 @@ fn result_is_independent_of_the_initial_reference() {
             let h = gpa(&shapes, &o).unwrap();
             assert!(h.converged);
             let d = max_diff(&g.aligned, &h.aligned);
+            eprintln!(
+                "reference {reference}, scale={scale}: differ by {:.1e} × size ({} iterations)",
+                d / size,
+                h.iterations
+            );
             assert!(
                 d < 1e-9 * size,
                 "scale={scale}, reference {reference}: differ by {d}"

@@ -181,7 +181,7 @@ fn fewer_coordinates_than_subjects_uses_the_direct_svd() {
 fn bad_input_is_an_error() {
     let a = base_shape(1);
     assert_eq!(
-        pca(&[a.clone()]).unwrap_err().kind(),
+        pca(std::slice::from_ref(&a)).unwrap_err().kind(),
         ErrorKind::InvalidInput
     );
     assert_eq!(pca(&[]).unwrap_err().kind(), ErrorKind::InvalidInput);

@@ -1,0 +1,196 @@
+//! `lapshape stats` end to end: a generated two-group study of the C2 phantom with a planted
+//! bump (`lapshape phantom-study`), fitted by `lapshape batch`, analysed by `lapshape stats`,
+//! finds the planted difference where it is, with the right sign, and nowhere else; the
+//! outputs read back; bad input fails with exit code 2 and leaves no output.
+
+use std::path::Path;
+use std::process::Command;
+
+const BIN: &str = env!("CARGO_BIN_EXE_lapshape");
+
+fn run(args: &[&str]) -> std::process::Output {
+    let out = Command::new(BIN).args(args).output().unwrap();
+    out
+}
+
+fn ok(args: &[&str]) {
+    let out = run(args);
+    assert!(
+        out.status.success(),
+        "lapshape {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn column(csv: &Path, name: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let c = header
+        .iter()
+        .position(|h| *h == name)
+        .unwrap_or_else(|| panic!("{name} in {header:?}"));
+    lines
+        .map(|l| {
+            l.split(',')
+                .nth(c)
+                .unwrap()
+                .parse::<f64>()
+                .unwrap_or(f64::NAN)
+        })
+        .collect()
+}
+
+#[test]
+fn batch_then_stats_finds_the_planted_difference() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).to_string_lossy().into_owned();
+    ok(&[
+        "phantom-study",
+        "-o",
+        &d("study"),
+        "--per-group",
+        "10",
+        "--seed",
+        "3",
+    ]);
+    ok(&[
+        "batch",
+        "--manifest",
+        &d("study/manifest.csv"),
+        "--template",
+        &d("study/template.vtk"),
+        "-o",
+        &d("fits"),
+        "--quiet",
+    ]);
+    ok(&[
+        "stats",
+        "--meshes",
+        &d("fits"),
+        "-o",
+        &d("stats"),
+        "--permutations",
+        "1000",
+        "--quiet",
+    ]);
+
+    let truth = lapshape::io::mesh::read_mesh_with(
+        &dir.path().join("study/truth.vtk"),
+        &Default::default(),
+    )
+    .unwrap();
+    let patch = truth.point_data.scalar("patch").unwrap().to_vec();
+    let pos = truth.mesh.positions().to_vec();
+    let centre = pos[(0..pos.len())
+        .max_by(|&a, &b| pos[a].y.total_cmp(&pos[b].y))
+        .unwrap()];
+    let vertices = dir.path().join("stats/group/normal_vertices.csv");
+    let p = column(&vertices, "p_tfce_fwe");
+    let t = column(&vertices, "t");
+    let detected: Vec<usize> = (0..p.len()).filter(|&v| p[v] < 0.05).collect();
+    let in_patch = detected.iter().filter(|&&v| patch[v] > 0.0).count();
+    let patch_size = patch.iter().filter(|&&x| x > 0.0).count();
+    assert!(
+        in_patch as f64 >= 0.3 * patch_size as f64,
+        "{in_patch} of {patch_size} patch vertices detected"
+    );
+    for &v in &detected {
+        assert!(t[v] > 0.0, "group b bulges outward: t > 0 at vertex {v}");
+        let d = pos[v].distance(centre);
+        assert!(
+            d < 7.0 + 5.0,
+            "vertex {v} detected {d:.1} mm from the patch centre"
+        );
+    }
+    // The strongest cluster is on the patch; the effect there is about the planted height.
+    let peak = column(
+        &dir.path().join("stats/group/normal_clusters.csv"),
+        "peak_vertex",
+    )[0] as usize;
+    assert!(patch[peak] > 0.0);
+    let effect = column(&vertices, "effect_mm");
+    let planted = truth.point_data.scalar("planted_normal_mm").unwrap();
+    assert!(
+        (effect[peak] - planted[peak]).abs() < 0.5,
+        "effect {} vs planted {}",
+        effect[peak],
+        planted[peak]
+    );
+
+    // Every output reads back: meshes with their arrays, JSON, the figures.
+    let stats = lapshape::io::mesh::read_mesh_with(
+        &dir.path().join("stats/group/normal.vtk"),
+        &Default::default(),
+    )
+    .unwrap();
+    for name in ["t", "mlog10p_tfce_fwe", "mlog10p_fwe", "q_fdr", "effect_mm"] {
+        assert!(stats.point_data.scalar(name).is_some(), "{name}");
+    }
+    let vector = lapshape::io::mesh::read_mesh_with(
+        &dir.path().join("stats/group/vector.vtk"),
+        &Default::default(),
+    )
+    .unwrap();
+    assert!(
+        vector.point_data.vector("effect_mm").is_some() && vector.point_data.scalar("T2").is_some()
+    );
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("stats/stats.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(json["subjects"].as_array().unwrap().len(), 20);
+    assert_eq!(json["model"], "group");
+    assert_eq!(
+        column(&dir.path().join("stats/subjects.csv"), "pc1").len(),
+        20
+    );
+
+    // The same run again gives the same bytes.
+    ok(&[
+        "stats",
+        "--meshes",
+        &d("fits"),
+        "-o",
+        &d("stats2"),
+        "--permutations",
+        "1000",
+        "--quiet",
+        "--response",
+        "normal",
+    ]);
+    assert_eq!(
+        std::fs::read(dir.path().join("stats/group/normal_vertices.csv")).unwrap(),
+        std::fs::read(dir.path().join("stats2/group/normal_vertices.csv")).unwrap()
+    );
+
+    // Bad input: a model naming a missing variable; an existing output folder without --force.
+    let out = run(&[
+        "stats",
+        "--meshes",
+        &d("fits"),
+        "-o",
+        &d("bad"),
+        "--model",
+        "weight",
+        "--quiet",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("weight"));
+    assert!(!dir.path().join("bad").exists(), "no output left behind");
+    let out = run(&[
+        "stats",
+        "--meshes",
+        &d("fits"),
+        "-o",
+        &d("stats"),
+        "--quiet",
+    ]);
+    assert_ne!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--force"));
+}
