@@ -88,13 +88,14 @@ fn batch_then_stats_finds_the_planted_difference() {
     let vertices = dir.path().join("stats/group/normal_vertices.csv");
     let p = column(&vertices, "p_tfce_fwe");
     let t = column(&vertices, "t");
+    let planted = truth.point_data.scalar("planted_normal_mm").unwrap().to_vec();
+    let height = planted.iter().cloned().fold(0.0, f64::max);
+    // The patch's core: where the planted bump is at least half its height.
+    let core: Vec<usize> = (0..pos.len()).filter(|&v| planted[v] >= 0.5 * height).collect();
     let detected: Vec<usize> = (0..p.len()).filter(|&v| p[v] < 0.05).collect();
-    let in_patch = detected.iter().filter(|&&v| patch[v] > 0.0).count();
-    let patch_size = patch.iter().filter(|&&x| x > 0.0).count();
-    assert!(
-        in_patch as f64 >= 0.3 * patch_size as f64,
-        "{in_patch} of {patch_size} patch vertices detected"
-    );
+    let hit = core.iter().filter(|&&v| p[v] < 0.05).count();
+    eprintln!("{hit} of {} core vertices detected, {} detected in all", core.len(), detected.len());
+    assert!(hit as f64 >= 0.5 * core.len() as f64, "{hit} of {} core vertices detected", core.len());
     for &v in &detected {
         assert!(t[v] > 0.0, "group b bulges outward: t > 0 at vertex {v}");
         let d = pos[v].distance(centre);
@@ -110,7 +111,6 @@ fn batch_then_stats_finds_the_planted_difference() {
     )[0] as usize;
     assert!(patch[peak] > 0.0);
     let effect = column(&vertices, "effect_mm");
-    let planted = truth.point_data.scalar("planted_normal_mm").unwrap();
     assert!(
         (effect[peak] - planted[peak]).abs() < 0.5,
         "effect {} vs planted {}",
