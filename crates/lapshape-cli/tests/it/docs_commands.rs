@@ -375,6 +375,49 @@ const TABLE: &[Entry] = &[
         cmd: "cargo run --release -p lapshape --example fit_probes -- fold_share_no_affine",
         check: Check::Cargo,
     },
+    // docs/stats.md and the README's shape statistics
+    Entry {
+        cmd: "lapshape phantom-study -o study",
+        check: Check::Run(Run {
+            stderr: &["wrote a study of 20 subjects in study"],
+            files: &["study/manifest.csv", "study/template.vtk", "study/truth.vtk", "study/sub-20.nii.gz"],
+            ..RUN
+        }),
+    },
+    Entry {
+        cmd: "lapshape batch --manifest study/manifest.csv --template study/template.vtk -o fits",
+        check: Check::Run(Run {
+            setup: small_study,
+            stderr: &["batch: 6 ok (0 reused), 0 failed"],
+            files: &["fits/summary.csv", "fits/sub-06/fit.vtk"],
+            ..RUN
+        }),
+    },
+    Entry {
+        cmd: "lapshape stats --meshes fits -o stats",
+        check: Check::Run(Run {
+            setup: small_study_fitted,
+            stderr: &["stats: 6 subjects, 1500 vertices", "group [normal t]", "exact rearrangements"],
+            files: &[
+                "stats/stats.json",
+                "stats/subjects.csv",
+                "stats/mean.vtk",
+                "stats/ssm/modes.vtk",
+                "stats/group/normal.vtk",
+                "stats/group/vector.vtk",
+                "stats/group/normal_clusters.csv",
+            ],
+            ..RUN
+        }),
+    },
+    Entry {
+        cmd: "cargo test --release -p lapshape-stats --test it calibration -- --ignored",
+        check: Check::Cargo,
+    },
+    Entry {
+        cmd: "cargo bench -p lapshape-stats --bench stats",
+        check: Check::Cargo,
+    },
     // docs/template.md
     Entry {
         cmd: "lapshape template --image seg.nii.gz --label 20 --vertices 3000 --genus 1 -o t20.vtk",
@@ -440,6 +483,30 @@ pub(crate) fn read(rel: &str) -> String {
 const VERSE: &str = "data/verse004-thoracolumbar/sub-verse004_seg-vert_msk.nii.gz";
 
 fn no_setup(_: &Path) {}
+
+/// The docs' `study/`: a generated two-group study with 3 + 3 subjects (the documented 10 + 10
+/// take longer to fit).
+fn small_study(dir: &Path) {
+    lapshape_stats::synthetic::write_phantom_study(
+        &dir.join("study"),
+        &lapshape_stats::synthetic::PhantomStudyOptions {
+            per_group: 3,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+}
+
+/// The docs' `fits/`: that study fitted by `lapshape batch`.
+fn small_study_fitted(dir: &Path) {
+    small_study(dir);
+    let out = Command::new(env!("CARGO_BIN_EXE_lapshape"))
+        .current_dir(dir)
+        .args(["batch", "--manifest", "study/manifest.csv", "--template", "study/template.vtk", "-o", "fits", "--quiet"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
 
 fn copy_verse(to: &Path) {
     if let Some(d) = to.parent() {

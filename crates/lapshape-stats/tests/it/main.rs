@@ -1,5 +1,6 @@
 //! Integration tests of lapshape-stats, one module per step (one test binary for the crate).
 
+mod calibration;
 mod design;
 mod fdr;
 mod glm;

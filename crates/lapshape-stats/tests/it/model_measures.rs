@@ -229,3 +229,54 @@ fn bad_input_is_an_error() {
     assert_eq!(kind(&same, &o), ErrorKind::InvalidInput);
     assert!(model_measures(&c.shapes, &o).is_ok());
 }
+
+#[path = "../../../lapshape/tests/it/support/results.rs"]
+mod results;
+
+/// The shape model of the planted cohort, as docs/stats.md quotes it
+/// (`docs/results/stats_ssm.md`; re-record with `LAPSHAPE_RECORD_RESULTS=1`).
+#[test]
+fn planted_cohort_model_is_recorded() {
+    let c = planted();
+    let p = pca(&c.shapes).unwrap();
+    let n = c.shapes.len() as f64;
+    let modes: Vec<Vec<String>> = (0..3)
+        .map(|k| {
+            let (got, want) = (p.variances[k], c.variances[k]);
+            let se = want * (2.0 / (n - 1.0)).sqrt();
+            vec![
+                (k + 1).to_string(),
+                format!("{want:.0}"),
+                format!("{got:.0}"),
+                format!("{:+.2}", (got - want) / se),
+            ]
+        })
+        .collect();
+    let recovered: Vec<Vec<f64>> = (0..3).map(|k| crate::pca::mode_flat(&p, k)).collect();
+    let angle = crate::pca::subspace_angle(&c.fields, &recovered);
+    let m = model_measures(&c.shapes, &opts(6, 200, 1)).unwrap();
+    let rows: Vec<Vec<String>> = m
+        .iter()
+        .map(|x| {
+            vec![
+                x.modes.to_string(),
+                format!("{:.0} ({:.3}) ± {:.0}", x.compactness, x.compactness_fraction, x.compactness_se),
+                format!("{:.4} ± {:.4}", x.generalization, x.generalization_se),
+                format!("{:.3} ± {:.3}", x.specificity, x.specificity_se),
+            ]
+        })
+        .collect();
+    let body = format!(
+        "40 subjects, icosphere of 642 vertices, three planted modes (RMS displacement 3, 2, 1 mm) \
+         plus 0.15 mm noise per coordinate.\n\n{}\n\nLargest principal angle between the planted \
+         and recovered 3-mode subspaces: {angle:.2}°.\n\n{}",
+        results::table(&["mode", "planted λ (mm²)", "recovered λ", "z (SE = λ√(2/(N−1)))"], &modes).trim_end(),
+        results::table(&["modes M", "compactness C(M) mm² (fraction) ± SE", "generalization G(M) mm", "specificity S(M) mm (200 samples)"], &rows).trim_end()
+    );
+    results::record(
+        "stats_ssm",
+        "cargo test --release -p lapshape-stats --test it model_measures",
+        &body,
+        results::Mode::Check,
+    );
+}

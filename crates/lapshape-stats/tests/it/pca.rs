@@ -15,7 +15,7 @@ pub fn planted() -> Planted {
     planted_cohort(3, 40, &[3.0, 2.0, 1.0], 0.15, 11)
 }
 
-fn mode_flat(p: &Pca, k: usize) -> Vec<f64> {
+pub fn mode_flat(p: &Pca, k: usize) -> Vec<f64> {
     flatten(&p.modes[k])
 }
 
@@ -24,7 +24,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Largest principal angle (degrees) between span(a) and span(b), both orthonormal sets.
-fn subspace_angle(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
+pub fn subspace_angle(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
     let m = Mat::from_fn(a.len(), b.len(), |i, j| dot(&a[i], &b[j]));
     let s = m.singular_values().unwrap();
     s.iter()
