@@ -13,9 +13,11 @@
 //! numbers as a struct. A `progress` callback receives one human-readable line per step.
 
 pub mod paper;
-pub mod plot;
 pub mod rigidity;
 pub mod snowman;
+
+/// The figure helpers (moved to `lapshape-figures`, re-exported under their old path).
+pub use lapshape_figures::plot;
 
 use std::path::{Path, PathBuf};
 

@@ -14,7 +14,7 @@
 //!
 //! Longer than the project's ~800-line guide on purpose: the cases, the per-case measurements,
 //! Fig. 4's three schemes and the writing of their tables and figures are one experiment whose
-//! parts share its result types; the plotting itself is in `plot.rs`.
+//! parts share its result types; the plotting itself is in `lapshape_figures::plot`.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

@@ -1,0 +1,2 @@
+//! lapshape-figures: figures written as PNG and SVG with no system fonts or image libraries.
+pub mod plot;
