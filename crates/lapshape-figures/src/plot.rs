@@ -1,5 +1,5 @@
-//! Small figure helpers on [plotters]: line plots with markers and dashed vertical lines, and
-//! histograms drawn as density outlines, written as SVG and PNG.
+//! Small figure helpers on [plotters]: line plots with markers and dashed vertical lines, bars,
+//! error bars, and histograms drawn as density outlines, written as SVG and PNG.
 //!
 //! Text is rendered with an embedded DejaVu Sans (assets/DejaVuSans.ttf, Bitstream Vera licence,
 //! see assets/DejaVuSans.LICENSE.txt) through plotters' pure-Rust `ab_glyph` font backend, so PNG
@@ -22,10 +22,10 @@ use lapshape::error::{Error, ErrorKind, Result};
 use lapshape::io::write_atomic;
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-const FAMILY: &str = "sans-serif";
+pub(crate) const FAMILY: &str = "sans-serif";
 
 /// Register the embedded font once; every drawing function calls this first.
-fn ensure_font() -> Result<()> {
+pub(crate) fn ensure_font() -> Result<()> {
     static DONE: OnceLock<bool> = OnceLock::new();
     let ok = *DONE.get_or_init(|| {
         plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok()
@@ -50,6 +50,8 @@ pub enum SeriesStyle {
     LineMarkers,
     /// Markers only.
     Markers,
+    /// Filled bars from 0 to y, 0.8 of the smallest spacing of the x values wide.
+    Bars,
 }
 
 /// One named data series of a panel.
@@ -93,6 +95,39 @@ pub struct Panel {
     pub y_range: Option<(f64, f64)>,
     /// The y values are counts: tick labels are whole numbers ("25", not "25.0").
     pub integer_y: bool,
+    /// The x values are whole numbers (e.g. a number of modes): only whole ticks are labelled.
+    pub integer_x: bool,
+    /// Vertical error bars on the points of some series.
+    pub error_bars: Vec<ErrorBars>,
+}
+
+/// Error bars y ± e on the points of one series, in its colour, with caps.
+#[derive(Debug, Clone, Default)]
+pub struct ErrorBars {
+    /// Index of the series in [`Panel::series`].
+    pub series: usize,
+    /// Half-length e of the bar at each point of the series (non-finite: no bar).
+    pub half_widths: Vec<f64>,
+}
+
+/// Half the smallest spacing between distinct x values of `points` (0.5 for fewer than two).
+fn half_spacing(points: &[(f64, f64)]) -> f64 {
+    let mut xs: Vec<f64> = points
+        .iter()
+        .map(|p| p.0)
+        .filter(|x| x.is_finite())
+        .collect();
+    xs.sort_by(f64::total_cmp);
+    let d = xs
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|&d| d > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    if d.is_finite() {
+        0.5 * d
+    } else {
+        0.5
+    }
 }
 
 /// The outline of a histogram as a step polyline, normalised to a density (area 1) when `density`
@@ -167,6 +202,25 @@ fn data_range(panel: &Panel) -> ((f64, f64), (f64, f64)) {
             xr = (xr.0.min(x), xr.1.max(x));
         }
     }
+    for s in panel.series.iter().filter(|s| s.style == SeriesStyle::Bars) {
+        let hw = 0.8 * half_spacing(&s.points);
+        for &(x, y) in &s.points {
+            if x.is_finite() && y.is_finite() {
+                xr = (xr.0.min(x - hw), xr.1.max(x + hw));
+                yr = (yr.0.min(0.0), yr.1.max(0.0));
+            }
+        }
+    }
+    for eb in &panel.error_bars {
+        let Some(s) = panel.series.get(eb.series) else {
+            continue;
+        };
+        for (&(x, y), &e) in s.points.iter().zip(&eb.half_widths) {
+            if x.is_finite() && y.is_finite() && e.is_finite() {
+                yr = (yr.0.min(y - e.abs()), yr.1.max(y + e.abs()));
+            }
+        }
+    }
     let fix = |r: (f64, f64), pad: f64| {
         if !r.0.is_finite() {
             return (0.0, 1.0);
@@ -185,7 +239,7 @@ fn data_range(panel: &Panel) -> ((f64, f64), (f64, f64)) {
     (xr, yr)
 }
 
-fn plot_err<E: std::fmt::Debug>(e: E) -> Error {
+pub(crate) fn plot_err<E: std::fmt::Debug>(e: E) -> Error {
     Error::new(ErrorKind::Io, format!("drawing the figure failed: {e:?}"))
 }
 
@@ -207,6 +261,17 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
         .light_line_style(RGBColor(235, 235, 235));
     if panel.integer_y {
         mesh.y_label_formatter(&whole);
+    }
+    let whole_only = |v: &f64| {
+        if (v - v.round()).abs() < 1e-9 {
+            format!("{v:.0}")
+        } else {
+            String::new()
+        }
+    };
+    if panel.integer_x {
+        mesh.x_labels(((x1 - x0).floor() as usize + 1).clamp(2, 12))
+            .x_label_formatter(&whole_only);
     }
     mesh.draw().map_err(plot_err)?;
     let mut any_legend = false;
@@ -248,6 +313,21 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
             }
             any_legend |= label;
         }
+        if s.style == SeriesStyle::Bars {
+            let hw = 0.8 * half_spacing(&s.points);
+            let fill = color.mix(0.8).filled();
+            let a = chart
+                .draw_series(
+                    pts.iter()
+                        .map(|&(x, y)| Rectangle::new([(x - hw, 0.0), (x + hw, y)], fill)),
+                )
+                .map_err(plot_err)?;
+            if !s.label.is_empty() {
+                a.label(s.label.as_str())
+                    .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], fill));
+                any_legend = true;
+            }
+        }
         if matches!(s.style, SeriesStyle::LineMarkers | SeriesStyle::Markers) {
             let a = chart
                 .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
@@ -258,6 +338,24 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
                 any_legend = true;
             }
         }
+    }
+    for eb in &panel.error_bars {
+        let Some(s) = panel.series.get(eb.series) else {
+            continue;
+        };
+        let style = palette(eb.series).stroke_width(1);
+        let cap = 0.3 * half_spacing(&s.points);
+        let mut segs = Vec::new();
+        for (&(x, y), &e) in s.points.iter().zip(&eb.half_widths) {
+            if !(x.is_finite() && y.is_finite() && e.is_finite()) {
+                continue;
+            }
+            let (lo, hi) = (y - e.abs(), y + e.abs());
+            segs.push(PathElement::new(vec![(x, lo), (x, hi)], style));
+            segs.push(PathElement::new(vec![(x - cap, lo), (x + cap, lo)], style));
+            segs.push(PathElement::new(vec![(x - cap, hi), (x + cap, hi)], style));
+        }
+        chart.draw_series(segs).map_err(plot_err)?;
     }
     let grey = RGBColor(90, 90, 90);
     for (n, &x) in panel.vlines.iter().enumerate() {
@@ -428,6 +526,7 @@ mod tests {
             vline_label: "α changes".into(),
             y_range: None,
             integer_y: false,
+            ..Panel::default()
         };
         let files = write_figure(&[panel.clone(), panel], &stem, 800, 1000).unwrap();
         let svg = std::fs::read_to_string(&files[0]).unwrap();
