@@ -243,6 +243,7 @@ pub fn run_snowman(
             vline_label: "α changes".into(),
             y_range: Some((0.0, base.alpha_max * 1.05)),
             integer_y: false,
+            ..Panel::default()
         },
         Panel {
             title: "Average vertex displacement per iteration (E_deform, Eq. 4)".into(),
@@ -259,6 +260,7 @@ pub fn run_snowman(
             vline_label: "α changes".into(),
             y_range: None,
             integer_y: false,
+            ..Panel::default()
         },
     ];
     files.extend(write_figure(
