@@ -95,7 +95,8 @@ pub struct Panel {
     pub y_range: Option<(f64, f64)>,
     /// The y values are counts: tick labels are whole numbers ("25", not "25.0").
     pub integer_y: bool,
-    /// The x values are whole numbers (e.g. a number of modes): only whole ticks are labelled.
+    /// The x values are whole numbers (e.g. a number of modes): only whole ticks are labelled,
+    /// and the x range reaches half a step beyond the end points.
     pub integer_x: bool,
     /// Vertical error bars on the points of some series.
     pub error_bars: Vec<ErrorBars>,
@@ -200,6 +201,17 @@ fn data_range(panel: &Panel) -> ((f64, f64), (f64, f64)) {
     for &x in &panel.vlines {
         if x.is_finite() {
             xr = (xr.0.min(x), xr.1.max(x));
+        }
+    }
+    if panel.integer_x {
+        // Half a step of room at both ends, so the end points' markers and bars stay clear of
+        // the axes.
+        for s in &panel.series {
+            for &(x, y) in &s.points {
+                if x.is_finite() && y.is_finite() {
+                    xr = (xr.0.min(x - 0.5), xr.1.max(x + 0.5));
+                }
+            }
         }
     }
     for s in panel.series.iter().filter(|s| s.style == SeriesStyle::Bars) {

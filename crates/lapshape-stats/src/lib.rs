@@ -13,3 +13,6 @@
 //! - [`fdr`]: Benjamini–Hochberg q-values.
 //! - [`inference`]: permutation inference (Freedman–Lane, max-statistic family-wise error).
 //! - [`run`]: `lapshape stats` end to end, writing tables, meshes and figures.
+//! - [`figures`]: the scree plot, model measures, mode shapes and statistic maps (PNG, SVG).
+
+pub mod figures;
