@@ -2,7 +2,7 @@
 //! thumbnails: orthographic, fitted to a bounding sphere, Lambert-shaded with a headlight, back
 //! faces culled. Two outputs from the same camera:
 //!
-//! - raster ([`render_raster`]): a z-buffer rasterizer with the colours and normals of the
+//! - raster ([`render_raster`], [`render_png`]): a z-buffer rasterizer with the colours and normals of the
 //!   vertices interpolated barycentrically across each face, supersampled s×s and box-filtered
 //!   down, into an [`RgbImage`] (PNG through [`crate::plot::encode_png_rgb`]);
 //! - vector ([`render_svg`], [`svg_polygons`]): one SVG polygon per front face, painted back to
@@ -211,6 +211,10 @@ impl<'a> Surface<'a> {
     }
 }
 
+/// Most samples (pixels × supersampling²) of one raster image: 4096² (about 330 MB of depth
+/// and colour buffers).
+pub const MAX_SAMPLES: u64 = 4096 * 4096;
+
 /// How an image is drawn.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RenderOptions {
@@ -242,7 +246,8 @@ impl Default for RenderOptions {
 }
 
 impl RenderOptions {
-    fn check(&self) -> Result<()> {
+    /// Check the ranges; `raster`: also the sample count of a raster image.
+    fn check(&self, raster: bool) -> Result<()> {
         if !(1..=8000).contains(&self.width) || !(1..=8000).contains(&self.height) {
             return Err(Error::invalid_input(format!(
                 "image size {}×{} px is out of range (1–8000 px per side)",
@@ -265,6 +270,14 @@ impl RenderOptions {
             return Err(Error::invalid_input(format!(
                 "supersampling {} is out of range (1–4 samples per pixel side)",
                 self.supersample
+            )));
+        }
+        let samples = self.width as u64 * self.height as u64 * (self.supersample as u64).pow(2);
+        if raster && samples > MAX_SAMPLES {
+            return Err(Error::invalid_input(format!(
+                "a {}×{} px image with {}×{} supersampling needs {samples} samples, more than \
+                 {MAX_SAMPLES}: use a smaller image or less supersampling",
+                self.width, self.height, self.supersample, self.supersample
             )));
         }
         Ok(())
@@ -488,7 +501,7 @@ pub fn render_raster(
     framing: &Framing,
     options: &RenderOptions,
 ) -> Result<RgbImage> {
-    options.check()?;
+    options.check(true)?;
     let s = options.supersample as usize;
     let (w, h) = (options.width as usize * s, options.height as usize * s);
     let cam = Camera::new(view, framing, w as f64, h as f64, options.margin)?;
@@ -566,6 +579,17 @@ pub fn render_raster(
     })
 }
 
+/// [`render_raster`] encoded as a PNG file's bytes (e.g. a thumbnail; draw several meshes with one
+/// [`Framing`] to show them at one scale).
+pub fn render_png(
+    surface: &Surface,
+    view: &View,
+    framing: &Framing,
+    options: &RenderOptions,
+) -> Result<Vec<u8>> {
+    render_raster(surface, view, framing, options)?.to_png()
+}
+
 /// SVG `<polygon>` elements of the front faces of `surface` seen from `view`, back to front, in
 /// an image of `options.width`×`options.height` whose top-left corner is at (`x0`, `y0`) of the
 /// document. Each polygon has the flat shaded colour of its face (mean of its vertices'
@@ -579,7 +603,7 @@ pub fn svg_polygons(
     x0: f64,
     y0: f64,
 ) -> Result<String> {
-    options.check()?;
+    options.check(false)?;
     let cam = Camera::new(
         view,
         framing,

@@ -262,10 +262,7 @@ fn same_input_same_bytes() {
     let s = Surface::new(&p, &f, &colours).unwrap();
     let fr = Framing::enclosing(&[&p]);
     let view = View::new(DVec3::new(1.0, 0.4, 0.3), DVec3::Z).unwrap();
-    let a = render_raster(&s, &view, &fr, &opts(120))
-        .unwrap()
-        .to_png()
-        .unwrap();
+    let a = render_png(&s, &view, &fr, &opts(120)).unwrap();
     let b = render_raster(&s, &view, &fr, &opts(120))
         .unwrap()
         .to_png()
@@ -310,6 +307,14 @@ fn bad_inputs_are_refused() {
         assert!(render_raster(&s, &View::RIGHT, &fr, &o).is_err());
         assert!(render_svg(&s, &View::RIGHT, &fr, &o).is_err());
     }
+    // Too many samples for a raster image (not for SVG).
+    let big = RenderOptions {
+        width: 3000,
+        height: 3000,
+        ..opts(10)
+    };
+    assert!(render_raster(&s, &View::RIGHT, &fr, &big).is_err());
+    assert!(render_svg(&s, &View::RIGHT, &fr, &big).is_ok());
     let flat = Framing {
         centre: DVec3::ZERO,
         radius: 0.0,
