@@ -3,9 +3,14 @@
 //! six-view sheet with a colour bar written as PNG and SVG.
 //!
 //! `cargo run --release -p lapshape-figures --example render_bench [OUT_DIR]` prints the times
-//! (best of 5 runs each); with OUT_DIR it also keeps the sheet there (render_bench.png/.svg).
+//! (best of 5 runs each, the sheet best of 3) and writes them to `docs/results/render_bench.md`,
+//! which docs/stats-figures.md quotes; with OUT_DIR it also keeps the sheet there
+//! (render_bench.png/.svg).
 
 use std::time::Instant;
+
+#[path = "../../lapshape/tests/it/support/results.rs"]
+mod results;
 
 use glam::DVec3;
 use lapshape_figures::colormap::ColorScale;
@@ -59,14 +64,24 @@ fn main() -> lapshape::error::Result<()> {
             .map(|(_, v)| render_raster(&surface, v, &framing, &opts).map(|i| i.data.len()))
             .collect::<lapshape::error::Result<Vec<_>>>()
     });
-    println!("raster, 6 views (2×2 supersampled): {:.0} ms", raster * 1e3);
+    let load = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|l| l.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "unknown".into());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    let mut row = |step: &str, secs: f64| {
+        println!("{step}: {:.0} ms", secs * 1e3);
+        rows.push(vec![step.to_string(), format!("{:.0} ms", secs * 1e3)]);
+    };
+    row("raster, 6 views, 2 × 2 supersampled", raster);
     let (png, _) = best_of(5, || {
         View::NAMED
             .iter()
             .map(|(_, v)| render_raster(&surface, v, &framing, &opts)?.to_png())
             .collect::<lapshape::error::Result<Vec<_>>>()
     });
-    println!("raster + PNG encoding, 6 views: {:.0} ms", png * 1e3);
+    row("raster + PNG encoding, 6 views", png);
     let (svg, bytes) = best_of(5, || {
         View::NAMED
             .iter()
@@ -74,10 +89,9 @@ fn main() -> lapshape::error::Result<()> {
             .collect::<lapshape::error::Result<Vec<_>>>()
     });
     let bytes: usize = bytes?.iter().sum();
-    println!(
-        "SVG polygons, 6 views: {:.0} ms ({:.1} MB)",
-        svg * 1e3,
-        bytes as f64 / 1e6
+    row(
+        &format!("SVG polygons, 6 views ({:.1} MB)", bytes as f64 / 1e6),
+        svg,
     );
     let dir = std::env::args().nth(1).map(std::path::PathBuf::from);
     let out = dir.clone().unwrap_or_else(std::env::temp_dir);
@@ -97,9 +111,21 @@ fn main() -> lapshape::error::Result<()> {
     let stem = out.join("render_bench");
     let (whole, files) = best_of(3, || write_sheet(&sheet, &stem));
     let files = files?;
-    println!(
-        "six-view sheet written as PNG and SVG: {:.0} ms",
-        whole * 1e3
+    row(
+        "six-view sheet with a colour bar, PNG and SVG written",
+        whole,
+    );
+    results::record(
+        "render_bench",
+        "cargo run --release -p lapshape-figures --example render_bench",
+        &format!(
+            "{}\n{} vertices, {} faces, 400 × 400 px per view; load average {load} on {cores} cores \
+             at the start.",
+            results::table(&["step", "time (best of 5; the sheet best of 3)"], &rows),
+            positions.len(),
+            mesh.faces().len()
+        ),
+        results::Mode::Write,
     );
     if dir.is_none() {
         for f in files {

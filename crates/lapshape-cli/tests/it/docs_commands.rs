@@ -309,6 +309,19 @@ const TABLE: &[Entry] = &[
         cmd: "cargo run --release --",
         check: Check::Cargo,
     },
+    // docs/stats-figures.md
+    Entry {
+        cmd: "cargo run --release -p lapshape-figures --example render_bench",
+        check: Check::Cargo,
+    },
+    Entry {
+        cmd: "cargo test --release -p lapshape-figures",
+        check: Check::Cargo,
+    },
+    Entry {
+        cmd: "cargo test --release -p lapshape-stats --test it figures",
+        check: Check::Cargo,
+    },
     // docs/fit.md
     Entry {
         cmd: "cargo run --release -p lapshape --example placement_cohorts -- c2|sym",
