@@ -368,10 +368,13 @@ impl RgbImage {
             pos = end + 4;
         }
         let (w, h) = size.ok_or_else(|| bad("no IHDR chunk"))?;
-        let mut raw = Vec::new();
-        std::io::Read::read_to_end(&mut flate2::read::ZlibDecoder::new(&idat[..]), &mut raw)
-            .map_err(|e| bad(&format!("the image data does not decompress ({e})")))?;
         let row = 3 * w as usize;
+        // At most one byte more than the image needs is decompressed (a longer stream is refused).
+        let need = ((row + 1) * h as usize) as u64;
+        let mut raw = Vec::new();
+        let decoder = flate2::read::ZlibDecoder::new(&idat[..]);
+        std::io::Read::read_to_end(&mut std::io::Read::take(decoder, need + 1), &mut raw)
+            .map_err(|e| bad(&format!("the image data does not decompress ({e})")))?;
         if raw.len() != (row + 1) * h as usize {
             return Err(bad("the image data has the wrong length"));
         }
