@@ -80,7 +80,11 @@ fn main() {
     let kernel = SmoothKernel::new(&pos, 6.0);
     let mut csv = String::from("id,group,age\n");
     for i in 0..n {
-        csv.push_str(&format!("s{i},{},{}\n", if i % 2 == 0 { "a" } else { "b" }, 40 + (i * 7) % 40));
+        csv.push_str(&format!(
+            "s{i},{},{}\n",
+            if i % 2 == 0 { "a" } else { "b" },
+            40 + (i * 7) % 40
+        ));
     }
     let vars = Variables::parse(csv.as_bytes()).unwrap();
     let design = Design::new("group + age", &vars).unwrap();
@@ -99,13 +103,22 @@ fn main() {
     let threads = rayon::current_num_threads();
     // Warm-up: the first call allocates the thread pool's and the matrix kernels' buffers once.
     {
-        let r = Responses { response: Response::Normal, data: normal.clone() };
-        let opts = InferenceOptions { permutations: 8, ..Default::default() };
+        let r = Responses {
+            response: Response::Normal,
+            data: normal.clone(),
+        };
+        let opts = InferenceOptions {
+            permutations: 8,
+            ..Default::default()
+        };
         infer(&r, &design, &contrast, &surface, &opts, &|_| {}).unwrap();
     }
     let mut rows = Vec::new();
     let mut peaks = Vec::new();
-    for (response, data) in [(Response::Normal, normal), (Response::Vector, vector.clone())] {
+    for (response, data) in [
+        (Response::Normal, normal),
+        (Response::Vector, vector.clone()),
+    ] {
         let r = Responses { response, data };
         for perms in [1000, 5000] {
             let opts = InferenceOptions {
@@ -142,7 +155,15 @@ fn main() {
         .map(|i| {
             let rot = glam::DMat3::from_rotation_z(0.1 * i as f64);
             (0..nv)
-                .map(|v| rot * (pos[v] + DVec3::new(vector[(i, 3 * v)], vector[(i, 3 * v + 1)], vector[(i, 3 * v + 2)])) + DVec3::splat(i as f64))
+                .map(|v| {
+                    rot * (pos[v]
+                        + DVec3::new(
+                            vector[(i, 3 * v)],
+                            vector[(i, 3 * v + 1)],
+                            vector[(i, 3 * v + 2)],
+                        ))
+                        + DVec3::splat(i as f64)
+                })
                 .collect()
         })
         .collect();
@@ -155,12 +176,26 @@ fn main() {
     let t = Instant::now();
     let _ = model_measures(&g.aligned, &MeasureOptions::default()).unwrap();
     let t_mm = t.elapsed().as_secs_f64();
-    rows.push(vec!["GPA (rigid)".into(), format!("{t_gpa:.1} s"), "—".into()]);
+    rows.push(vec![
+        "GPA (rigid)".into(),
+        format!("{t_gpa:.1} s"),
+        "—".into(),
+    ]);
     rows.push(vec!["PCA".into(), format!("{t_pca:.1} s"), "—".into()]);
-    rows.push(vec!["model measures (10 modes, 1,000 specificity samples)".into(), format!("{t_mm:.1} s"), "—".into()]);
+    rows.push(vec![
+        "model measures (10 modes, 1,000 specificity samples)".into(),
+        format!("{t_mm:.1} s"),
+        "—".into(),
+    ]);
     let mem: Vec<Vec<String>> = peaks
         .iter()
-        .map(|(r, p, b)| vec![r.as_str().to_string(), p.to_string(), format!("{:.1} MB", *b as f64 / 1e6)])
+        .map(|(r, p, b)| {
+            vec![
+                r.as_str().to_string(),
+                p.to_string(),
+                format!("{:.1} MB", *b as f64 / 1e6),
+            ]
+        })
         .collect();
     results::record(
         "bench_stats",

@@ -12,12 +12,16 @@
 //! - [`surface`]: vertex adjacency and areas of the mean shape; [`tfce`] and [`cluster`] on them.
 //! - [`fdr`]: Benjamini–Hochberg q-values.
 //! - [`inference`]: permutation inference (Freedman–Lane, max-statistic family-wise error).
+//! - [`responses`]: the normal and 3-D displacements from the mean shape.
+//! - [`synthetic`]: cohorts with known truth (smooth random fields, a generated phantom study).
 //! - [`run`]: `lapshape stats` end to end, writing tables, meshes and figures.
+//! - [`figures`]: the scree plot, model measures, mode shapes and statistic maps (PNG, SVG).
 
 pub mod cluster;
 pub mod cohort;
 pub mod design;
 pub mod fdr;
+pub mod figures;
 pub mod glm;
 pub mod gpa;
 pub mod inference;

@@ -688,7 +688,29 @@ fn write_ssm(
         }
         pairs.push((minus, plus));
     }
-    let _ = pairs; // FIGURES-PENDING
+    if spec.figures {
+        crate::figures::scree(&sdir.join("scree"), &model.variances)?;
+        let rows: Vec<crate::figures::MeasureRow> = measures
+            .iter()
+            .map(|m| crate::figures::MeasureRow {
+                modes: m.modes,
+                compactness: m.compactness,
+                compactness_se: m.compactness_se,
+                generalization: m.generalization,
+                generalization_se: m.generalization_se,
+                specificity: m.specificity,
+                specificity_se: m.specificity_se,
+            })
+            .collect();
+        crate::figures::model_measures(&sdir.join("measures"), &rows)?;
+        crate::figures::mode_shapes(
+            &sdir.join("modes"),
+            mean.faces(),
+            mean.positions(),
+            &pairs,
+            spec.k_sigma,
+        )?;
+    }
     Ok(())
 }
 
@@ -870,7 +892,23 @@ fn write_test(
         rows.into_iter(),
     )?;
 
-    // FIGURES-PENDING statistic map
+    if spec.figures {
+        let (values, what) = match &r.p_tfce_fwe {
+            Some(p) => (ml(p), "−log10 p (TFCE, FWE)"),
+            None => (ml(&r.p_fwe), "−log10 p (FWE)"),
+        };
+        let contrast = cdir.file_name().unwrap_or_default().to_string_lossy();
+        let label = format!("{contrast}, {name}: {what}");
+        crate::figures::statistic_map(
+            &cdir.join(format!("{name}_map")),
+            mean.faces(),
+            mean.positions(),
+            &values,
+            &label,
+            signed,
+            Some(-(0.05f64.log10())),
+        )?;
+    }
     Ok(())
 }
 

@@ -309,6 +309,19 @@ const TABLE: &[Entry] = &[
         cmd: "cargo run --release --",
         check: Check::Cargo,
     },
+    // docs/stats-figures.md
+    Entry {
+        cmd: "cargo run --release -p lapshape-figures --example render_bench",
+        check: Check::Cargo,
+    },
+    Entry {
+        cmd: "cargo test --release -p lapshape-figures",
+        check: Check::Cargo,
+    },
+    Entry {
+        cmd: "cargo test --release -p lapshape-stats --test it figures",
+        check: Check::Cargo,
+    },
     // docs/fit.md
     Entry {
         cmd: "cargo run --release -p lapshape --example placement_cohorts -- c2|sym",
@@ -502,10 +515,23 @@ fn small_study_fitted(dir: &Path) {
     small_study(dir);
     let out = Command::new(env!("CARGO_BIN_EXE_lapshape"))
         .current_dir(dir)
-        .args(["batch", "--manifest", "study/manifest.csv", "--template", "study/template.vtk", "-o", "fits", "--quiet"])
+        .args([
+            "batch",
+            "--manifest",
+            "study/manifest.csv",
+            "--template",
+            "study/template.vtk",
+            "-o",
+            "fits",
+            "--quiet",
+        ])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 fn copy_verse(to: &Path) {

@@ -49,8 +49,24 @@ fn calibration() {
     for k in 0..cohorts {
         let vec = synth(&kernel, 40, 3, 1.0, 10_000 + k as u64, |_, _, _| 0.0);
         let normal = project(&vec);
-        let rn = infer(&responses(Response::Normal, normal), &d, &c, &surface, &opts(k as u64), &|_| {}).unwrap();
-        let rv = infer(&responses(Response::Vector, vec), &d, &c, &surface, &opts(k as u64), &|_| {}).unwrap();
+        let rn = infer(
+            &responses(Response::Normal, normal),
+            &d,
+            &c,
+            &surface,
+            &opts(k as u64),
+            &|_| {},
+        )
+        .unwrap();
+        let rv = infer(
+            &responses(Response::Vector, vec),
+            &d,
+            &c,
+            &surface,
+            &opts(k as u64),
+            &|_| {},
+        )
+        .unwrap();
         let any = |p: &[f64]| p.iter().any(|&p| p < 0.05);
         let flags = [
             any(&rn.p_fwe),
@@ -79,8 +95,16 @@ fn calibration() {
         .zip(hits)
         .map(|(n, h)| {
             let r = h as f64 / cohorts as f64;
-            let within = if n.starts_with("BH") { r <= 0.069 } else { (0.031..=0.069).contains(&r) };
-            vec![n.to_string(), rate(h, cohorts), if within { "yes".into() } else { "NO".into() }]
+            let within = if n.starts_with("BH") {
+                r <= 0.069
+            } else {
+                (0.031..=0.069).contains(&r)
+            };
+            vec![
+                n.to_string(),
+                rate(h, cohorts),
+                if within { "yes".into() } else { "NO".into() },
+            ]
         })
         .collect();
 
@@ -90,9 +114,29 @@ fn calibration() {
     let runs = 100;
     let (mut recall, mut dsum, mut clean, mut sign_ok) = (0.0, 0.0, 0, 0);
     for run in 0..runs {
-        let data = synth(&kernel, 40, 1, 1.0, 50_000 + run, |i, v, _| if i >= 20 && patch[v] { 1.5 } else { 0.0 });
-        let r = infer(&responses(Response::Normal, data), &d, &c, &surface, &opts(run), &|_| {}).unwrap();
-        let det: Vec<bool> = r.p_tfce_fwe.as_ref().unwrap().iter().map(|&p| p < 0.05).collect();
+        let data = synth(&kernel, 40, 1, 1.0, 50_000 + run, |i, v, _| {
+            if i >= 20 && patch[v] {
+                1.5
+            } else {
+                0.0
+            }
+        });
+        let r = infer(
+            &responses(Response::Normal, data),
+            &d,
+            &c,
+            &surface,
+            &opts(run),
+            &|_| {},
+        )
+        .unwrap();
+        let det: Vec<bool> = r
+            .p_tfce_fwe
+            .as_ref()
+            .unwrap()
+            .iter()
+            .map(|&p| p < 0.05)
+            .collect();
         let hit = (0..pos.len()).filter(|&v| patch[v] && det[v]).count() as f64;
         recall += hit / patch.iter().filter(|x| **x).count() as f64;
         dsum += dice(&det, &patch);
@@ -100,7 +144,12 @@ fn calibration() {
             sign_ok += 1;
         }
         let far = (0..pos.len()).any(|v| {
-            det[v] && pos.iter().zip(&patch).filter(|(_, p)| **p).all(|(q, _)| geodesic(pos[v], *q) > fwhm)
+            det[v]
+                && pos
+                    .iter()
+                    .zip(&patch)
+                    .filter(|(_, p)| **p)
+                    .all(|(q, _)| geodesic(pos[v], *q) > fwhm)
         });
         if !far {
             clean += 1;
@@ -120,8 +169,24 @@ fn calibration() {
             }
         });
         let normal = project(&vec);
-        let rv = infer(&responses(Response::Vector, vec), &d, &c, &surface, &opts(run), &|_| {}).unwrap();
-        let rn = infer(&responses(Response::Normal, normal), &d, &c, &surface, &opts(run), &|_| {}).unwrap();
+        let rv = infer(
+            &responses(Response::Vector, vec),
+            &d,
+            &c,
+            &surface,
+            &opts(run),
+            &|_| {},
+        )
+        .unwrap();
+        let rn = infer(
+            &responses(Response::Normal, normal),
+            &d,
+            &c,
+            &surface,
+            &opts(run),
+            &|_| {},
+        )
+        .unwrap();
         if rv.p_fwe.iter().zip(&tpatch).any(|(p, t)| *t && *p < 0.05) {
             t2_hits += 1;
         }

@@ -3,6 +3,7 @@
 mod calibration;
 mod design;
 mod fdr;
+mod figures_plots;
 mod glm;
 mod gpa;
 mod inference;

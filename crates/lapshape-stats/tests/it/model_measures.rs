@@ -260,7 +260,10 @@ fn planted_cohort_model_is_recorded() {
         .map(|x| {
             vec![
                 x.modes.to_string(),
-                format!("{:.0} ({:.3}) ± {:.0}", x.compactness, x.compactness_fraction, x.compactness_se),
+                format!(
+                    "{:.0} ({:.3}) ± {:.0}",
+                    x.compactness, x.compactness_fraction, x.compactness_se
+                ),
                 format!("{:.4} ± {:.4}", x.generalization, x.generalization_se),
                 format!("{:.3} ± {:.3}", x.specificity, x.specificity_se),
             ]
