@@ -47,7 +47,7 @@ pub fn run(args: Args) -> Result<()> {
     if !(args.spacing >= 0.1 && args.spacing <= 2.0) {
         bail!("--spacing {}: use 0.1 to 2 mm", args.spacing);
     }
-    if !(args.bump.abs() <= 3.0) {
+    if args.bump.is_nan() || args.bump.abs() > 3.0 {
         bail!("--bump {}: use at most 3 mm in size", args.bump);
     }
     let manifest = args.output.join("manifest.csv");

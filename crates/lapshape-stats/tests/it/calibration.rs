@@ -3,8 +3,7 @@
 //! specificity on a planted bump, and the tangential shift, each over many seeded cohorts. It
 //! writes `docs/results/stats_calibration.md`, which docs/stats.md quotes.
 
-#[path = "../../../lapshape/tests/it/support/results.rs"]
-mod results;
+use crate::results;
 
 use faer::Mat;
 use glam::DVec3;
@@ -108,52 +107,62 @@ fn calibration() {
         })
         .collect();
 
-    // Planted bump: power and spatial specificity.
+    // Planted bump: power and spatial specificity, at two heights.
     let centre = DVec3::new(0.0, 0.0, 20.0);
     let patch: Vec<bool> = pos.iter().map(|p| geodesic(*p, centre) <= 4.0).collect();
     let runs = 100;
-    let (mut recall, mut dsum, mut clean, mut sign_ok) = (0.0, 0.0, 0, 0);
-    for run in 0..runs {
-        let data = synth(&kernel, 40, 1, 1.0, 50_000 + run, |i, v, _| {
-            if i >= 20 && patch[v] {
-                1.5
-            } else {
-                0.0
+    let mut power_rows = Vec::new();
+    for height in [1.5, 2.0] {
+        let (mut recall, mut dsum, mut clean, mut sign_ok) = (0.0, 0.0, 0, 0);
+        for run in 0..runs {
+            let data = synth(&kernel, 40, 1, 1.0, 50_000 + run, |i, v, _| {
+                if i >= 20 && patch[v] {
+                    height
+                } else {
+                    0.0
+                }
+            });
+            let r = infer(
+                &responses(Response::Normal, data),
+                &d,
+                &c,
+                &surface,
+                &opts(run),
+                &|_| {},
+            )
+            .unwrap();
+            let det: Vec<bool> = r
+                .p_tfce_fwe
+                .as_ref()
+                .unwrap()
+                .iter()
+                .map(|&p| p < 0.05)
+                .collect();
+            let hit = (0..pos.len()).filter(|&v| patch[v] && det[v]).count() as f64;
+            recall += hit / patch.iter().filter(|x| **x).count() as f64;
+            dsum += dice(&det, &patch);
+            if (0..pos.len()).filter(|&v| det[v]).all(|v| r.stat[v] > 0.0) {
+                sign_ok += 1;
             }
-        });
-        let r = infer(
-            &responses(Response::Normal, data),
-            &d,
-            &c,
-            &surface,
-            &opts(run),
-            &|_| {},
-        )
-        .unwrap();
-        let det: Vec<bool> = r
-            .p_tfce_fwe
-            .as_ref()
-            .unwrap()
-            .iter()
-            .map(|&p| p < 0.05)
-            .collect();
-        let hit = (0..pos.len()).filter(|&v| patch[v] && det[v]).count() as f64;
-        recall += hit / patch.iter().filter(|x| **x).count() as f64;
-        dsum += dice(&det, &patch);
-        if (0..pos.len()).filter(|&v| det[v]).all(|v| r.stat[v] > 0.0) {
-            sign_ok += 1;
+            let far = (0..pos.len()).any(|v| {
+                det[v]
+                    && pos
+                        .iter()
+                        .zip(&patch)
+                        .filter(|(_, p)| **p)
+                        .all(|(q, _)| geodesic(pos[v], *q) > fwhm)
+            });
+            if !far {
+                clean += 1;
+            }
         }
-        let far = (0..pos.len()).any(|v| {
-            det[v]
-                && pos
-                    .iter()
-                    .zip(&patch)
-                    .filter(|(_, p)| **p)
-                    .all(|(q, _)| geodesic(pos[v], *q) > fwhm)
-        });
-        if !far {
-            clean += 1;
-        }
+        power_rows.push(vec![
+            format!("{height} SD"),
+            format!("{:.3}", recall / runs as f64),
+            format!("{:.3}", dsum / runs as f64),
+            rate(sign_ok, runs as usize),
+            rate(clean, runs as usize),
+        ]);
     }
     // Tangential shift.
     let tcentre = DVec3::new(20.0, 0.0, 0.0);
@@ -198,17 +207,12 @@ fn calibration() {
         "Null cohorts: {cohorts} × (20 + 20 subjects, icosphere of 642 vertices, radius 20 mm, smooth \
          noise FWHM 6 mm), 1,000 permutations each; the rate of cohorts with any family-wise \
          p < 0.05 (± binomial SE), target [0.031, 0.069] (BH: at most 0.069).\n\n{}\n\n\
-         Planted bump (+1.5 SD on a cap of geodesic radius 4 mm, {runs} cohorts, TFCE-FWE p < 0.05):\n\n{}\n\n\
+         Planted bump (a plateau on a cap of geodesic radius 4 mm, 10 % of the diameter, in units of the noise SD; {runs} cohorts each, TFCE-FWE p < 0.05):\n\n{}\n\n\
          Tangential shift (2 SD along the surface on a cap of radius 5 mm, {runs} cohorts, max-statistic FWE p < 0.05):\n\n{}",
         results::table(&["test", "family-wise rejection rate", "within target"], &null_rows).trim_end(),
         results::table(
-            &["measure", "value", "target"],
-            &[
-                vec!["mean recall of the patch".into(), format!("{:.3}", recall / runs as f64), "≥ 0.8".into()],
-                vec!["mean Dice with the patch".into(), format!("{:.3}", dsum / runs as f64), "≥ 0.7".into()],
-                vec!["runs with every detection positive".into(), rate(sign_ok, runs as usize), "1".into()],
-                vec!["runs with nothing detected > 1 FWHM from the patch".into(), rate(clean, runs as usize), "≥ 0.95".into()],
-            ]
+            &["bump height", "mean recall of the patch (≥ 0.8)", "mean Dice with the patch (≥ 0.7)", "runs with every detection positive", "runs with nothing detected > 1 FWHM away (≥ 0.95)"],
+            &power_rows
         )
         .trim_end(),
         results::table(

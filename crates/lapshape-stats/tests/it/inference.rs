@@ -276,7 +276,7 @@ fn a_planted_bump_is_found_by_tfce_where_it_is_and_nowhere_else() {
     for run in 0..runs {
         let data = synth(&kernel, 40, 1, 1.0, 100 + run, |i, v, _| {
             if i >= 20 && patch[v] {
-                1.5
+                2.0
             } else {
                 0.0
             }

@@ -9,6 +9,9 @@ mod gpa;
 mod inference;
 mod model_measures;
 mod pca;
+/// The writer of docs/results/ files, shared with the core library's tests.
+#[path = "../../../lapshape/tests/it/support/results.rs"]
+mod results;
 mod ssm_support;
 mod support;
 mod tfce;

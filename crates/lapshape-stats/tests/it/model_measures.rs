@@ -230,8 +230,7 @@ fn bad_input_is_an_error() {
     assert!(model_measures(&c.shapes, &o).is_ok());
 }
 
-#[path = "../../../lapshape/tests/it/support/results.rs"]
-mod results;
+use crate::results;
 
 /// The shape model of the planted cohort, as docs/stats.md quotes it
 /// (`docs/results/stats_ssm.md`; re-record with `LAPSHAPE_RECORD_RESULTS=1`).
