@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release -p lapshape-figures --example render_bench [OUT_DIR]` prints the times
 //! (best of 5 runs each, the sheet best of 3) and writes them to `docs/results/render_bench.md`,
-//! which docs/stats-figures.md quotes; with OUT_DIR it also keeps the sheet there
+//! which docs/figures.md quotes; with OUT_DIR it also keeps the sheet there
 //! (render_bench.png/.svg).
 
 use std::time::Instant;

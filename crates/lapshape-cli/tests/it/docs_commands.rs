@@ -309,7 +309,7 @@ const TABLE: &[Entry] = &[
         cmd: "cargo run --release --",
         check: Check::Cargo,
     },
-    // docs/stats-figures.md
+    // docs/figures.md
     Entry {
         cmd: "cargo run --release -p lapshape-figures --example render_bench",
         check: Check::Cargo,
