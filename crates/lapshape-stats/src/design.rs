@@ -164,7 +164,7 @@ impl Variables {
     pub fn variable(&self, name: &str) -> Result<Variable> {
         let (_, raw) = self.columns.iter().find(|(n, _)| n == name).ok_or_else(|| {
             Error::invalid_input(format!(
-                "the model names `{name}`, which is not a column of the variables table (its columns: {})",
+                "the model names `{name}`, which is not a variable (the variables: {}; give a table with --variables V.csv)",
                 self.columns.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", ")
             ))
         })?;
@@ -415,7 +415,7 @@ impl Design {
 
     fn check_rank(&self) -> Result<()> {
         let cols: Vec<Vec<f64>> = (0..self.p()).map(|j| self.column(j)).collect();
-        let rank = crate::glm::orthonormal_basis(&cols, &[]).len();
+        let rank = crate::linalg::orthonormal_basis(&cols, &[]).len();
         if rank < self.p() {
             return Err(Error::invalid_input(format!(
                 "the design of \"{}\" is rank deficient ({} of {} columns independent: {}): a variable is constant or a combination of others among these subjects",
@@ -485,7 +485,7 @@ impl Design {
             }
             rows.push(row);
         }
-        if crate::glm::orthonormal_basis(&rows, &[]).len() < rows.len() {
+        if crate::linalg::orthonormal_basis(&rows, &[]).len() < rows.len() {
             return Err(bad("its rows are linearly dependent".into()));
         }
         Ok(Contrast {

@@ -21,38 +21,7 @@ use lapshape::error::{Error, ErrorKind, Result};
 use statrs::distribution::{ContinuousCDF, FisherSnedecor, StudentsT};
 
 use crate::design::{Contrast, Design};
-
-/// An orthonormal basis of span(`vectors`) orthogonal to the (orthonormal) `against`, by
-/// modified Gram–Schmidt with one re-orthogonalization; vectors whose remaining norm is below
-/// 1e-10 of their original norm are dependent and dropped.
-pub fn orthonormal_basis(vectors: &[Vec<f64>], against: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let mut basis: Vec<Vec<f64>> = Vec::new();
-    for v in vectors {
-        let norm0 = dot(v, v).sqrt();
-        if norm0 == 0.0 {
-            continue;
-        }
-        let mut w = v.clone();
-        for _ in 0..2 {
-            for b in against.iter().chain(basis.iter()) {
-                let c = dot(&w, b);
-                for (wi, bi) in w.iter_mut().zip(b) {
-                    *wi -= c * bi;
-                }
-            }
-        }
-        let norm = dot(&w, &w).sqrt();
-        if norm > 1e-10 * norm0 {
-            w.iter_mut().for_each(|x| *x /= norm);
-            basis.push(w);
-        }
-    }
-    basis
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
+use crate::linalg::{dot, orthonormal_basis};
 
 /// A contrast's partition of the design.
 #[derive(Debug, Clone)]

@@ -10,7 +10,7 @@
 //! - [`glm`]: the per-vertex general linear model and its statistics (t, F, Hotelling T²).
 //! - [`permutation`]: the permutation and sign-flip sets (random, seeded; or exact enumeration).
 //! - [`surface`]: vertex adjacency and areas of the mean shape; [`tfce`] and [`cluster`] on them.
-//! - [`fdr`]: Benjamini–Hochberg q-values.
+//! - [`fdr`]: Benjamini–Hochberg q-values; [`linalg`]: Gram–Schmidt bases.
 //! - [`inference`]: permutation inference (Freedman–Lane, max-statistic family-wise error).
 //! - [`responses`]: the normal and 3-D displacements from the mean shape.
 //! - [`synthetic`]: cohorts with known truth (smooth random fields, a generated phantom study).
@@ -25,6 +25,7 @@ pub mod figures;
 pub mod glm;
 pub mod gpa;
 pub mod inference;
+pub mod linalg;
 pub mod model_measures;
 pub mod pca;
 pub mod permutation;

@@ -129,6 +129,9 @@ pub struct StudyOutcome {
     pub seconds: f64,
 }
 
+/// The variable holding each subject's centroid size (mm) before alignment.
+pub const CENTROID_SIZE: &str = "centroid_size";
+
 /// Valid numbers of permutations.
 pub const PERMUTATIONS_RANGE: lapshape::params::Range =
     lapshape::params::Range::count(1, 10_000_000);
@@ -178,31 +181,35 @@ pub fn run(spec: &StudySpec, events: &(dyn Fn(Event) + Sync)) -> Result<StudyOut
     )?;
 
     // 3. Design.
-    let variables = match (&spec.variables, &cohort.variables) {
+    let mut variables = match (&spec.variables, &cohort.variables) {
         (Some(v), _) => Some(v.select(&cohort.ids)?),
         (None, Some(v)) => Some(v.select(&cohort.ids)?),
         (None, None) => None,
     };
+    // The centroid size of every subject (before alignment) is a variable the model can use
+    // (`--model "group + centroid_size"`), unless the table has its own column of that name.
+    let sizes: Vec<String> = g.centroid_sizes.iter().map(|s| format!("{s}")).collect();
+    match &mut variables {
+        Some(v) if !v.columns.iter().any(|(n, _)| n == CENTROID_SIZE) => {
+            v.columns.push((CENTROID_SIZE.to_string(), sizes))
+        }
+        Some(_) => {}
+        None => {
+            variables = Some(Variables {
+                ids: cohort.ids.clone(),
+                columns: vec![(CENTROID_SIZE.to_string(), sizes)],
+            })
+        }
+    }
     let formula = match (&spec.model, &variables) {
         (Some(m), _) => Some(m.clone()),
         (None, Some(v)) if v.columns.iter().any(|(n, _)| n == "group") => Some("group".into()),
         _ => None,
     };
-    let design = match (&formula, &variables) {
-        (Some(f), Some(v)) => Some(Design::new(f, v)?),
-        (Some(f), None) if f.trim() == "1" => {
-            let v = Variables {
-                ids: cohort.ids.clone(),
-                columns: Vec::new(),
-            };
-            Some(Design::new(f, &v)?)
-        }
-        (Some(f), None) => {
-            return Err(Error::invalid_input(format!(
-                "--model \"{f}\" needs a variables table (--variables V.csv with an id column)"
-            )))
-        }
-        _ => None,
+    let variables = variables.expect("the centroid sizes are always a variable");
+    let design = match &formula {
+        Some(f) => Some(Design::new(f, &variables)?),
+        None => None,
     };
     let contrasts = match &design {
         Some(d) if spec.contrasts.is_empty() => d.default_contrasts(),
@@ -237,14 +244,7 @@ pub fn run(spec: &StudySpec, events: &(dyn Fn(Event) + Sync)) -> Result<StudyOut
     let (normal, vector, normals) = displacements(&g.aligned, &g.mean, &cohort.faces);
 
     // 4. Write alignment, model and mean outputs.
-    write_subjects(
-        &dir,
-        cohort,
-        &g,
-        &model,
-        variables.as_ref(),
-        design.as_ref(),
-    )?;
+    write_subjects(&dir, cohort, &g, &model, Some(&variables), design.as_ref())?;
     write_csv(
         &dir.join("alignment.csv"),
         &["iteration", "objective"],
@@ -262,7 +262,7 @@ pub fn run(spec: &StudySpec, events: &(dyn Fn(Event) + Sync)) -> Result<StudyOut
         &normals,
         &normal,
         &vector,
-        variables.as_ref(),
+        Some(&variables),
         design.as_ref(),
     )?;
     write_ssm(&dir, &mean_mesh, &model, &measures, spec)?;
@@ -476,6 +476,7 @@ fn write_subjects(
         (Some(v), Some(d)) => v
             .columns
             .iter()
+            .filter(|(n, _)| n != CENTROID_SIZE)
             .filter(|(n, _)| d.terms.iter().any(|(t, _)| t.split(':').any(|f| f == n)))
             .collect(),
         _ => Vec::new(),

@@ -87,7 +87,7 @@ fn bad_tables_and_models_are_refused_with_the_reason() {
     let e = Design::new("site", &v).unwrap_err();
     assert!(e.message().contains("single level"), "{}", e.message());
     let e = Design::new("weight", &v).unwrap_err();
-    assert!(e.message().contains("not a column"), "{}", e.message());
+    assert!(e.message().contains("not a variable"), "{}", e.message());
     let v = Variables::parse(b"id,a,b\ns1,1,2\ns2,2,4\ns3,3,6\ns4,4,8\n").unwrap();
     let e = Design::new("a + b", &v).unwrap_err();
     assert!(e.message().contains("rank deficient"), "{}", e.message());
