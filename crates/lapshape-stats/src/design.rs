@@ -439,7 +439,7 @@ impl Design {
             {
                 (n.trim().to_string(), b.trim())
             }
-            _ => (sanitize(spec.trim()), spec.trim()),
+            _ => (safe_name(spec.trim()), spec.trim()),
         };
         let p = self.p();
         let bad = |why: String| {
@@ -597,7 +597,9 @@ impl Contrast {
     }
 }
 
-fn sanitize(s: &str) -> String {
+/// `s` as a file or array name: letters, digits, `-` and `_`, every other run of characters one
+/// `_`, none at either end (`contrast` when nothing is left).
+pub fn safe_name(s: &str) -> String {
     let out: String = s
         .chars()
         .map(|c| {

@@ -43,7 +43,6 @@
 
 use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
 use faer::linalg::svd::{svd, svd_scratch, ComputeSvdVectors};
 use faer::{Mat, Par};
 use glam::{DMat3, DVec3};
@@ -358,30 +357,9 @@ fn ten_berge_scales(a: &[Vec<DVec3>]) -> Result<Vec<f64>> {
             phi[(j, i)] = c;
         }
     }
-    let mut s = Diag::<f64>::zeros(n);
-    let mut u = Mat::<f64>::zeros(n, n);
-    let mut buf = MemBuffer::new(self_adjoint_evd_scratch::<f64>(
-        n,
-        ComputeEigenvectors::Yes,
-        Par::Seq,
-        Default::default(),
-    ));
-    self_adjoint_evd(
-        phi.as_ref(),
-        s.as_mut(),
-        Some(u.as_mut()),
-        Par::Seq,
-        MemStack::new(&mut buf),
-        Default::default(),
-    )
-    .map_err(|e| {
-        Error::new(
-            ErrorKind::Numerical,
-            format!("eigen-decomposition of the GPA scaling matrix failed ({e:?})"),
-        )
-    })?;
-    // Eigenvalues ascending: the leading eigenvector is the last column.
-    let mut lead: Vec<f64> = (0..n).map(|i| u[(i, n - 1)]).collect();
+    let (_, vectors) =
+        crate::linalg::eigen_descending(&phi, "eigen-decomposition of the GPA scaling matrix")?;
+    let mut lead = vectors[0].clone();
     if lead.iter().sum::<f64>() < 0.0 {
         lead.iter_mut().for_each(|x| *x = -*x);
     }

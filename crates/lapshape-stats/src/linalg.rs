@@ -1,4 +1,11 @@
-//! Small dense linear algebra on plain vectors: Gram–Schmidt bases and dot products.
+//! Small dense linear algebra: Gram–Schmidt bases, dot products, and the symmetric eigen
+//! decomposition (faer, sequential) the shape model and GPA's scaling step share.
+
+use faer::diag::Diag;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
+use faer::{Mat, Par};
+use lapshape::error::{Error, ErrorKind, Result};
 
 /// An orthonormal basis of span(`vectors`) orthogonal to the (orthonormal) `against`, by
 /// modified Gram–Schmidt with one re-orthogonalization; vectors whose remaining norm is below
@@ -31,4 +38,39 @@ pub fn orthonormal_basis(vectors: &[Vec<f64>], against: &[Vec<f64>]) -> Vec<Vec<
 /// The dot product of two equally long vectors.
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Eigenvalues (descending, clamped at 0) and eigenvectors of a symmetric matrix (faer,
+/// sequential).
+pub fn eigen_descending(g: &Mat<f64>, what: &str) -> Result<(Vec<f64>, Vec<Vec<f64>>)> {
+    let n = g.nrows();
+    let mut s = Diag::<f64>::zeros(n);
+    let mut u = Mat::<f64>::zeros(n, n);
+    let mut buf = MemBuffer::new(self_adjoint_evd_scratch::<f64>(
+        n,
+        ComputeEigenvectors::Yes,
+        Par::Seq,
+        Default::default(),
+    ));
+    self_adjoint_evd(
+        g.as_ref(),
+        s.as_mut(),
+        Some(u.as_mut()),
+        Par::Seq,
+        MemStack::new(&mut buf),
+        Default::default(),
+    )
+    .map_err(|e| {
+        Error::new(
+            ErrorKind::Numerical,
+            format!("{what} failed ({e:?}); check the shapes for extreme coordinates"),
+        )
+    })?;
+    // Ascending eigenvalues: walk from the last.
+    let values = (0..n).rev().map(|k| s[k].max(0.0)).collect();
+    let vectors = (0..n)
+        .rev()
+        .map(|k| (0..n).map(|i| u[(i, k)]).collect())
+        .collect();
+    Ok((values, vectors))
 }

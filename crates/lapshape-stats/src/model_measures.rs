@@ -38,7 +38,8 @@ use rayon::prelude::*;
 
 use faer::Mat;
 
-use crate::pca::{centred_rows, dot, eigen_descending, gram, pca, rank, squared_norm, Pca};
+use crate::linalg::{dot, eigen_descending};
+use crate::pca::{centred_rows, gram, pca, rank, squared_norm, Pca};
 
 /// The model measures at one number of modes.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -23,7 +23,6 @@
 
 use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
 use faer::linalg::svd::{svd, svd_scratch, ComputeSvdVectors};
 use faer::{Mat, Par};
 use glam::DVec3;
@@ -31,6 +30,7 @@ use lapshape::error::{Error, ErrorKind, Result};
 use rayon::prelude::*;
 
 use crate::gpa::check_shapes;
+use crate::linalg::dot;
 
 /// Modes below this fraction of the first variance are dropped (numerically zero).
 const RELATIVE_RANK_TOLERANCE: f64 = 1e-12;
@@ -136,7 +136,8 @@ pub fn pca(shapes: &[Vec<DVec3>]) -> Result<Pca> {
     let (mean, x) = centred_rows(shapes);
     let total_ss: f64 = x.iter().map(|r| dot(r, r)).sum();
     let g = gram(&x);
-    let (s2, ucols) = eigen_descending(&g, "eigen-decomposition of the Gram matrix")?;
+    let (s2, ucols) =
+        crate::linalg::eigen_descending(&g, "eigen-decomposition of the Gram matrix")?;
     let keep = rank(&s2, n, squared_norm(shapes));
     let dim = 3 * nv;
     // Each mode is one sequential sum (the same for any thread count).
@@ -303,36 +304,6 @@ pub(crate) fn gram(x: &[Vec<f64>]) -> Mat<f64> {
     g
 }
 
-/// Eigenvalues (descending, clamped at 0) and eigenvectors of a symmetric matrix (faer,
-/// sequential).
-pub(crate) fn eigen_descending(g: &Mat<f64>, what: &str) -> Result<(Vec<f64>, Vec<Vec<f64>>)> {
-    let n = g.nrows();
-    let mut s = Diag::<f64>::zeros(n);
-    let mut u = Mat::<f64>::zeros(n, n);
-    let mut buf = MemBuffer::new(self_adjoint_evd_scratch::<f64>(
-        n,
-        ComputeEigenvectors::Yes,
-        Par::Seq,
-        Default::default(),
-    ));
-    self_adjoint_evd(
-        g.as_ref(),
-        s.as_mut(),
-        Some(u.as_mut()),
-        Par::Seq,
-        MemStack::new(&mut buf),
-        Default::default(),
-    )
-    .map_err(|e| numerical(what, e))?;
-    // Ascending eigenvalues: walk from the last.
-    let values = (0..n).rev().map(|k| s[k].max(0.0)).collect();
-    let vectors = (0..n)
-        .rev()
-        .map(|k| (0..n).map(|i| u[(i, k)]).collect())
-        .collect();
-    Ok((values, vectors))
-}
-
 /// `c Σ_i a_i x_i` over rows `x_i` of length `dim`.
 pub(crate) fn combine(x: &[Vec<f64>], a: &[f64], c: f64, dim: usize) -> Vec<f64> {
     let mut w = vec![0.0; dim];
@@ -358,8 +329,4 @@ pub(crate) fn centred_rows(shapes: &[Vec<DVec3>]) -> (Vec<DVec3>, Vec<Vec<f64>>)
         })
         .collect();
     (mean, rows)
-}
-
-pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }

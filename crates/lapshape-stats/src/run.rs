@@ -571,16 +571,7 @@ fn write_mean(
                 for (l, level) in levels.iter().enumerate() {
                     let members: Vec<usize> = (0..codes.len()).filter(|&i| codes[i] == l).collect();
                     let k = members.len() as f64;
-                    let safe: String = level
-                        .chars()
-                        .map(|c| {
-                            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                                c
-                            } else {
-                                '_'
-                            }
-                        })
-                        .collect();
+                    let safe = crate::design::safe_name(level);
                     let nm: Vec<f64> = (0..nv)
                         .map(|v| members.iter().map(|&i| normal.data[(i, v)]).sum::<f64>() / k)
                         .collect();
