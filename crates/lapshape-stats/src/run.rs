@@ -357,25 +357,31 @@ fn check_spec(spec: &StudySpec) -> Result<()> {
             )));
         }
     }
-    for p in &spec.cohort.paths {
-        if same_path(p.parent().unwrap_or(p), &spec.out_dir) && spec.cohort.variables.is_none() {
-            return Err(Error::new(
-                ErrorKind::OutputExists,
-                format!(
-                    "-o {} is the folder of the input meshes: choose another output folder",
-                    spec.out_dir.display()
-                ),
-            ));
+    let inputs: Vec<&Path> = spec.cohort.paths.iter().map(PathBuf::as_path).collect();
+    check_output(&spec.out_dir, &inputs)
+}
+
+/// Refuse an output folder that holds an input (it is replaced as a whole when the run
+/// completes): the folder of the meshes, a batch folder, the variables table's folder.
+pub fn check_output(out: &Path, inputs: &[&Path]) -> Result<()> {
+    let Ok(out_c) = out.canonicalize() else {
+        return Ok(()); // does not exist yet: holds nothing
+    };
+    for p in inputs {
+        if let Ok(pc) = p.canonicalize() {
+            if pc.starts_with(&out_c) {
+                return Err(Error::new(
+                    ErrorKind::OutputExists,
+                    format!(
+                        "-o {} holds the input {}: the output folder is replaced as a whole, choose another one",
+                        out.display(),
+                        p.display()
+                    ),
+                ));
+            }
         }
     }
     Ok(())
-}
-
-fn same_path(a: &Path, b: &Path) -> bool {
-    match (a.canonicalize(), b.canonicalize()) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => false,
-    }
 }
 
 fn summarize(
