@@ -82,7 +82,7 @@ fn main() {
             permutations: 8,
             ..Default::default()
         };
-        infer(&r, &design, &contrast, &surface, &opts, &|_| {}).unwrap();
+        infer(&r, &design, &contrast, &surface, &opts, &|_, _| {}).unwrap();
     }
     let mut rows = Vec::new();
     let mut peaks = Vec::new();
@@ -101,7 +101,7 @@ fn main() {
             PEAK.store(before, Ordering::Relaxed);
             let load0 = load_average();
             let t = Instant::now();
-            let res = infer(&r, &design, &contrast, &surface, &opts, &|_| {}).unwrap();
+            let res = infer(&r, &design, &contrast, &surface, &opts, &|_, _| {}).unwrap();
             let secs = t.elapsed().as_secs_f64();
             let peak = PEAK.load(Ordering::Relaxed) - before;
             eprintln!(

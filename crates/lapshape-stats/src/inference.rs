@@ -138,14 +138,14 @@ pub struct ContrastResult {
 }
 
 /// Test `contrast` of `design` on `responses` at every vertex of `surface`. `progress` is called
-/// with the number of rearrangements finished so far (from any thread).
+/// with the number of rearrangements finished so far and their total (from any thread).
 pub fn infer(
     responses: &Responses,
     design: &Design,
     contrast: &Contrast,
     surface: &Surface,
     options: &InferenceOptions,
-    progress: &(dyn Fn(usize) + Sync),
+    progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<ContrastResult> {
     let n = design.n;
     let dim = responses.response.dim();
@@ -274,7 +274,7 @@ pub fn infer(
                 }
                 maxima.push((j, [st.max_stat, st.max_tfce, st.max_mass]));
                 let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                progress(d);
+                progress(d, n_perm);
                 (st, counts, maxima)
             },
         )

@@ -81,10 +81,10 @@ pub struct StudySpec {
 pub enum Event {
     /// A step starts.
     Step(String),
-    /// A permutation test starts: its label and number of rearrangements.
-    Permutations(String, usize),
-    /// Rearrangements finished so far in the current test.
-    PermutationsDone(usize),
+    /// A permutation test starts: its label.
+    Permutations(String),
+    /// Rearrangements finished so far in the current test, and their total.
+    PermutationsDone(usize, usize),
     /// A test finished: one summary line.
     Tested(String),
 }
@@ -280,19 +280,9 @@ pub fn run(spec: &StudySpec, events: &(dyn Fn(Event) + Sync)) -> Result<StudyOut
                 Response::Vector => &vector,
             };
             let label = format!("{} ({})", c.name, response.as_str());
-            let probe = crate::permutation::PermutationSet::new(
-                crate::permutation::Scheme::Permute,
-                &d.x,
-                d.n,
-                spec.inference.permutations,
-                spec.inference.seed,
-            );
-            events(Event::Permutations(
-                label.clone(),
-                probe.len().min(spec.inference.permutations),
-            ));
-            let r = infer(data, d, c, &surface, &spec.inference, &|k| {
-                events(Event::PermutationsDone(k))
+            events(Event::Permutations(label.clone()));
+            let r = infer(data, d, c, &surface, &spec.inference, &|k, total| {
+                events(Event::PermutationsDone(k, total))
             })?;
             let summary = summarize(c.name.clone(), response, &r, &surface);
             events(Event::Tested(describe(&summary)));

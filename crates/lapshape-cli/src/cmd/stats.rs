@@ -170,8 +170,8 @@ pub fn run(args: Args) -> Result<()> {
         let mut guard = bar.lock().expect("progress lock");
         match e {
             Event::Step(s) => eprintln!("stats: {s}"),
-            Event::Permutations(label, total) => {
-                let b = ProgressBar::new(total as u64);
+            Event::Permutations(label) => {
+                let b = ProgressBar::new(0);
                 b.set_style(
                     ProgressStyle::with_template(&format!(
                         "{label} [{{elapsed_precise}}] {{bar:30}} {{pos}}/{{len}} permutations, ETA {{eta}}"
@@ -180,8 +180,9 @@ pub fn run(args: Args) -> Result<()> {
                 );
                 *guard = Some(b);
             }
-            Event::PermutationsDone(k) => {
+            Event::PermutationsDone(k, total) => {
                 if let Some(b) = guard.as_ref() {
+                    b.set_length(total as u64);
                     b.set_position(k as u64);
                 }
             }

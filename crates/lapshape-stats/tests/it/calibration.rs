@@ -54,7 +54,7 @@ fn calibration() {
             &c,
             &surface,
             &opts(k as u64),
-            &|_| {},
+            &|_, _| {},
         )
         .unwrap();
         let rv = infer(
@@ -63,7 +63,7 @@ fn calibration() {
             &c,
             &surface,
             &opts(k as u64),
-            &|_| {},
+            &|_, _| {},
         )
         .unwrap();
         let any = |p: &[f64]| p.iter().any(|&p| p < 0.05);
@@ -128,7 +128,7 @@ fn calibration() {
                 &c,
                 &surface,
                 &opts(run),
-                &|_| {},
+                &|_, _| {},
             )
             .unwrap();
             let det: Vec<bool> = r
@@ -184,7 +184,7 @@ fn calibration() {
             &c,
             &surface,
             &opts(run),
-            &|_| {},
+            &|_, _| {},
         )
         .unwrap();
         let rn = infer(
@@ -193,7 +193,7 @@ fn calibration() {
             &c,
             &surface,
             &opts(run),
-            &|_| {},
+            &|_, _| {},
         )
         .unwrap();
         if rv.p_fwe.iter().zip(&tpatch).any(|(p, t)| *t && *p < 0.05) {

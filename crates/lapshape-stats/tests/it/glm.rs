@@ -42,7 +42,7 @@ fn t_is_the_pooled_two_sample_t_and_the_regression_slope_t() {
         &d.contrast("group").unwrap(),
         &surface,
         &observed_only(),
-        &|_| {},
+        &|_, _| {},
     )
     .unwrap();
     assert_eq!(r.statistic, Statistic::T);
@@ -75,7 +75,7 @@ fn t_is_the_pooled_two_sample_t_and_the_regression_slope_t() {
         &d.contrast("age").unwrap(),
         &surface,
         &observed_only(),
-        &|_| {},
+        &|_, _| {},
     )
     .unwrap();
     for v in 0..12 {
@@ -111,7 +111,7 @@ fn f_is_the_one_way_anova_f() {
         &d.contrast("group").unwrap(),
         &surface,
         &observed_only(),
-        &|_| {},
+        &|_, _| {},
     )
     .unwrap();
     assert_eq!((r.statistic, r.q, r.nu), (Statistic::F, 2, 15));
@@ -145,7 +145,7 @@ fn hotelling_and_pillai_match_the_sscp_formulas() {
         &d.contrast("group").unwrap(),
         &surface,
         &observed_only(),
-        &|_| {},
+        &|_, _| {},
     )
     .unwrap();
     assert_eq!(r.statistic, Statistic::T2);
@@ -182,7 +182,7 @@ fn hotelling_and_pillai_match_the_sscp_formulas() {
         &d.contrast("group").unwrap(),
         &surface,
         &observed_only(),
-        &|_| {},
+        &|_, _| {},
     )
     .unwrap();
     assert_eq!(r.statistic, Statistic::PillaiF);

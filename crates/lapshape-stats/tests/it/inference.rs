@@ -39,7 +39,7 @@ fn four_plus_four_enumerates_the_seventy_relabelings() {
         &d.contrast("group").unwrap(),
         &surface,
         &options(5000, 1),
-        &|_| {},
+        &|_, _| {},
     )
     .unwrap();
     assert!(r.exact);
@@ -69,7 +69,7 @@ fn four_plus_four_enumerates_the_seventy_relabelings() {
         &d2.contrast("group").unwrap(),
         &surface,
         &options(50, 1),
-        &|_| {},
+        &|_, _| {},
     )
     .unwrap();
     assert!(!r.exact);
@@ -95,7 +95,7 @@ fn one_sample_designs_flip_signs() {
         &d.contrast("1").unwrap(),
         &surface,
         &options(1000, 3),
-        &|_| {},
+        &|_, _| {},
     )
     .unwrap();
     assert_eq!(r.scheme, Scheme::SignFlip);
@@ -137,7 +137,7 @@ fn results_do_not_depend_on_the_thread_count_and_follow_the_seed() {
                 &d.contrast("group").unwrap(),
                 &surface,
                 &options(300, seed),
-                &|_| {},
+                &|_, _| {},
             )
             .unwrap()
         })
@@ -207,7 +207,7 @@ fn permutation_p_values_agree_with_the_parametric_ones_on_gaussian_data() {
             &d.contrast("group").unwrap(),
             &surface,
             &opts,
-            &|_| {},
+            &|_, _| {},
         )
         .unwrap(),
         "t",
@@ -230,7 +230,7 @@ fn permutation_p_values_agree_with_the_parametric_ones_on_gaussian_data() {
             &d.contrast("group").unwrap(),
             &surface,
             &opts,
-            &|_| {},
+            &|_, _| {},
         )
         .unwrap(),
         "F",
@@ -250,7 +250,7 @@ fn permutation_p_values_agree_with_the_parametric_ones_on_gaussian_data() {
             &d.contrast("group").unwrap(),
             &surface,
             &opts,
-            &|_| {},
+            &|_, _| {},
         )
         .unwrap(),
         "T²",
@@ -287,7 +287,7 @@ fn a_planted_bump_is_found_by_tfce_where_it_is_and_nowhere_else() {
             &d.contrast("group").unwrap(),
             &surface,
             &options(500, run),
-            &|_| {},
+            &|_, _| {},
         )
         .unwrap();
         let detected: Vec<bool> = r
@@ -363,7 +363,7 @@ fn a_tangential_shift_is_seen_by_t2_and_not_by_the_normal_t() {
             &c,
             &surface,
             &options(400, run),
-            &|_| {},
+            &|_, _| {},
         )
         .unwrap();
         let rn = infer(
@@ -372,7 +372,7 @@ fn a_tangential_shift_is_seen_by_t2_and_not_by_the_normal_t() {
             &c,
             &surface,
             &options(400, run),
-            &|_| {},
+            &|_, _| {},
         )
         .unwrap();
         if rv
@@ -451,7 +451,7 @@ fn freedman_lane_removes_a_confounded_age_effect() {
             &d.contrast("group").unwrap(),
             &surface,
             &options(1000, 5),
-            &|_| {},
+            &|_, _| {},
         )
         .unwrap();
         let det: Vec<bool> = r.p_tfce_fwe.unwrap().iter().map(|&p| p < 0.05).collect();
