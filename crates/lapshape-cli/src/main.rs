@@ -51,6 +51,7 @@ enum Command {
 }
 
 fn main() {
+    restore_sigpipe();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Info(a) => cmd::info::run(a),
@@ -70,3 +71,18 @@ fn main() {
         std::process::exit(exit::code_for(&err));
     }
 }
+
+/// Rust ignores SIGPIPE, so printing into a closed pipe (`lapshape info M.vtk | head -1`) would
+/// fail inside `println!` and panic. With the signal's default action restored, the process ends
+/// quietly when its reader is gone, as command-line tools do.
+#[cfg(unix)]
+fn restore_sigpipe() {
+    // SAFETY: called once at the start of main, before any thread exists; SIG_DFL is a valid
+    // disposition for SIGPIPE.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+#[cfg(not(unix))]
+fn restore_sigpipe() {}

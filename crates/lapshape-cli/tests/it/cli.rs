@@ -390,3 +390,32 @@ fn synth_warns_about_a_large_image_and_states_its_size() {
         );
     }
 }
+
+/// A closed pipe on stdout (`lapshape info … | head -1`) ends the command quietly: no panic.
+#[test]
+fn a_closed_stdout_pipe_is_no_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("c2.vtk");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_lapshape"))
+        .args([
+            "phantom",
+            "c2",
+            "-o",
+            mesh.to_str().unwrap(),
+            "--vertices",
+            "600",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_lapshape"))
+        .args(["info", mesh.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader goes away before the command writes
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
