@@ -149,7 +149,7 @@ fn messages_name_only_existing_options_and_keys() {
     );
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
     let mut files = Vec::new();
-    for dir in ["lapshape/src", "lapshape-cli/src"] {
+    for dir in ["lapshape/src", "lapshape-stats/src", "lapshape-cli/src"] {
         rust_files(&root.join(dir), &mut files);
     }
     let mut unknown = Vec::new();
