@@ -46,6 +46,8 @@ enum Command {
     PhantomStudy(cmd::phantom_study::Args),
     /// Shape statistics on corresponded meshes: alignment, shape model, per-vertex tests.
     Stats(cmd::stats::Args),
+    /// Write an HTML report (WebGL viewer, tables, plots) of a fit, a batch or a stats output.
+    Report(cmd::report::Args),
     /// Run the built-in demonstration on generated data.
     Demo(cmd::demo::Args),
 }
@@ -63,6 +65,7 @@ fn main() {
         Command::Phantom(a) => cmd::phantom::run(a),
         Command::PhantomStudy(a) => cmd::phantom_study::run(a),
         Command::Stats(a) => cmd::stats::run(a),
+        Command::Report(a) => cmd::report::run(a),
         Command::Demo(a) => cmd::demo::run(a),
     };
     if let Err(err) = result {

@@ -9,6 +9,7 @@ pub mod fit;
 pub mod info;
 pub mod phantom;
 pub mod phantom_study;
+pub mod report;
 pub mod stats;
 pub mod synth;
 pub mod template;
