@@ -42,6 +42,13 @@ fn col<'a>(cols: &'a [(String, Vec<f64>)], name: &str) -> &'a [f64] {
     cols.iter().find(|c| c.0 == name).map(|c| c.1.as_slice()).unwrap_or(&[])
 }
 
+/// Whether array `name` of `response` is signed by construction (t, the −log10 p maps of the
+/// normal response signed by t, and the normal effect), so it is shown on the diverging map
+/// even when a small cohort's values happen to share one sign.
+fn signed_map(name: &str, response: &str) -> bool {
+    name == "t" || (response == "normal" && (name.starts_with("mlog10p_") || name == "effect_mm" || name == "tfce"))
+}
+
 /// Write the statistics report of `dir` into `out/index.html` (self-contained).
 pub fn write(dir: &Path, out: &Path) -> Result<Written> {
     let mean_path = dir.join("mean.vtk");
@@ -67,7 +74,7 @@ pub fn write(dir: &Path, out: &Path) -> Result<Written> {
                 contrasts.push(name.clone());
             }
             for (a, v) in &f.point_data.scalars {
-                let signed = v.iter().any(|x| *x < 0.0);
+                let signed = signed_map(a, response) || v.iter().any(|x| *x < 0.0);
                 let kind = if signed { "diverging" } else { "sequential" };
                 maps.push(scalar_map(&format!("{name}/{response}/{a}"), &format!("{name} · {response} · {a}"), "mean", v, kind, ""));
                 if first_signed.is_none() && a == "mlog10p_tfce_fwe" {

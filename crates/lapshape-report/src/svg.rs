@@ -18,7 +18,9 @@ fn tick(v: f64) -> String {
         return "0".into();
     }
     let a = v.abs();
-    if !(1e-3..1e4).contains(&a) {
+    if (1e4..1e7).contains(&a) {
+        format!("{v:.0}")
+    } else if !(1e-3..1e4).contains(&a) {
         format!("{v:.1e}")
     } else {
         let d = (2 - a.log10().floor() as i32).max(0) as usize;
