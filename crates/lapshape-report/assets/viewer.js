@@ -323,21 +323,31 @@
     if (!SELFTEST) return;
     res.webgl = p.webgl;
     if (!p.webgl) {
-      var img = document.querySelector("img.fallback");
-      check(c, "fallback image shown", img && img.naturalWidth > 0 || (img && img.complete), img ? img.naturalWidth : 0);
-      return report(res);
+      // Checked once the page (and its data-URI image) has loaded.
+      window.addEventListener("load", function () {
+        var img = document.querySelector("img.fallback"), cv = document.getElementById("view");
+        check(c, "fallback image decoded and shown", img && img.naturalWidth > 0 && img.offsetWidth > 0, img ? img.naturalWidth : 0);
+        check(c, "canvas hidden", getComputedStyle(cv).display === "none", getComputedStyle(cv).display);
+        check(c, "tables still there", document.querySelectorAll("table tr").length > 3, document.querySelectorAll("table tr").length);
+        report(res);
+      });
+      return;
     }
     res.firstFrameMs = Math.round(p.firstFrameMs);
     res.scriptToFrameMs = Math.round(p.sinceScriptMs);
     var v = p.viewer, S = 40;
     var a = v.pixels(S);
     check(c, "mesh in the centre", foreground(a) > 0.9, foreground(a));
-    var keys = D.maps.map(function (m) { return m.key; });
-    var other = keys.filter(function (k) { return k !== p.select.value; });
-    var second = D.kind === "fit" ? (keys.indexOf("constraint") >= 0 ? "constraint" : other[0]) : other.filter(function (k) { return /\/t$/.test(k); })[0] || other[0];
-    p.select.value = second; p.apply(second, 0);
-    var b = v.pixels(S);
-    check(c, "colour maps differ (" + D.defaultMap + " vs " + second + ")", differ(a, b) > 0.2, differ(a, b));
+    // The map that differs most from the default one among (up to) six others: some map must
+    // change the picture (on a small cohort two statistic maps may both be near zero).
+    var other = D.maps.map(function (m) { return m.key; }).filter(function (k) { return k !== p.select.value; });
+    var second = null, best = -1;
+    other.slice(0, 6).forEach(function (k) {
+      p.select.value = k; p.apply(k, 0);
+      var dd = differ(a, v.pixels(S));
+      if (dd > best) { best = dd; second = k; }
+    });
+    check(c, "colour maps differ (" + D.defaultMap + " vs " + second + ")", best > 0.2, best);
     p.select.value = D.defaultMap; p.apply(D.defaultMap, 0);
     var a2 = v.pixels(S);
     check(c, "colour map restored", differ(a, a2) < 0.02, differ(a, a2));
