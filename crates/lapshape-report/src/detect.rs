@@ -6,7 +6,7 @@
 //! | a folder with `stats.json` | statistics (`lapshape stats` output) |
 //! | a folder with `report.json` and `fit.vtk` | fit (a subject folder of a batch) |
 //! | a file `NAME_report.json` (or `NAME.json`) next to `NAME.vtk` | fit (`lapshape fit -o NAME.vtk`) |
-//! | a fitted mesh `NAME.vtk` next to `NAME_report.json` | fit |
+//! | a fitted mesh `NAME.vtk` next to `NAME_report.json` (or `fit.vtk` next to `report.json`) | fit |
 
 use std::path::{Path, PathBuf};
 
@@ -40,7 +40,10 @@ fn mesh_of_report(report: &Path) -> PathBuf {
     if name == "report.json" {
         return dir.join("fit.vtk");
     }
-    let stem = name.strip_suffix("_report.json").or_else(|| name.strip_suffix(".json")).unwrap_or(name);
+    let stem = name
+        .strip_suffix("_report.json")
+        .or_else(|| name.strip_suffix(".json"))
+        .unwrap_or(name);
     dir.join(format!("{stem}.vtk"))
 }
 
@@ -54,7 +57,10 @@ pub fn detect(path: &Path) -> Result<Input> {
             return Ok(Input::Stats(path.to_path_buf()));
         }
         if path.join("report.json").is_file() && path.join("fit.vtk").is_file() {
-            return Ok(Input::Fit(FitFiles { mesh: path.join("fit.vtk"), report: path.join("report.json") }));
+            return Ok(Input::Fit(FitFiles {
+                mesh: path.join("fit.vtk"),
+                report: path.join("report.json"),
+            }));
         }
         return Err(Error::invalid_input(
             "this folder holds no lapshape output: expected summary.json (lapshape batch), \
@@ -63,7 +69,10 @@ pub fn detect(path: &Path) -> Result<Input> {
         .with_path(path));
     }
     if !path.is_file() {
-        return Err(Error::invalid_input("no such file or folder; give a fit report, a batch or a stats output folder").with_path(path));
+        return Err(Error::invalid_input(
+            "no such file or folder; give a fit report, a batch or a stats output folder",
+        )
+        .with_path(path));
     }
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
     let (mesh, report) = if name.ends_with(".json") {
@@ -71,7 +80,12 @@ pub fn detect(path: &Path) -> Result<Input> {
     } else {
         let stem = path.file_stem().and_then(|n| n.to_str()).unwrap_or("");
         let dir = path.parent().unwrap_or(Path::new(""));
-        let report = if name == "fit.vtk" { dir.join("report.json") } else { dir.join(format!("{stem}_report.json")) };
+        let own = dir.join(format!("{stem}_report.json"));
+        let report = if !own.is_file() && name == "fit.vtk" {
+            dir.join("report.json")
+        } else {
+            own
+        };
         (path.to_path_buf(), report)
     };
     if !report.is_file() {
@@ -115,7 +129,10 @@ mod tests {
         assert!(detect(root).is_err());
         std::fs::write(root.join("a.vtk"), "x").unwrap();
         std::fs::write(root.join("a_report.json"), "{}").unwrap();
-        let want = Input::Fit(FitFiles { mesh: root.join("a.vtk"), report: root.join("a_report.json") });
+        let want = Input::Fit(FitFiles {
+            mesh: root.join("a.vtk"),
+            report: root.join("a_report.json"),
+        });
         assert_eq!(detect(&root.join("a_report.json")).unwrap(), want);
         assert_eq!(detect(&root.join("a.vtk")).unwrap(), want);
         std::fs::create_dir(root.join("s")).unwrap();
@@ -123,6 +140,19 @@ mod tests {
         assert!(detect(&root.join("s")).is_err());
         std::fs::write(root.join("s/fit.vtk"), "x").unwrap();
         assert!(matches!(detect(&root.join("s")).unwrap(), Input::Fit(_)));
+        let batch_like = Input::Fit(FitFiles {
+            mesh: root.join("s/fit.vtk"),
+            report: root.join("s/report.json"),
+        });
+        assert_eq!(detect(&root.join("s/fit.vtk")).unwrap(), batch_like);
+        std::fs::write(root.join("s/fit_report.json"), "{}").unwrap();
+        assert_eq!(
+            detect(&root.join("s/fit.vtk")).unwrap().clone(),
+            Input::Fit(FitFiles {
+                mesh: root.join("s/fit.vtk"),
+                report: root.join("s/fit_report.json")
+            })
+        );
         std::fs::write(root.join("stats.json"), "{}").unwrap();
         assert_eq!(detect(root).unwrap(), Input::Stats(root.to_path_buf()));
         std::fs::write(root.join("summary.json"), "{}").unwrap();

@@ -11,7 +11,11 @@ const ALPHABET: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwx
 pub fn base64(bytes: &[u8]) -> String {
     let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
     for chunk in bytes.chunks(3) {
-        let b = [chunk[0], *chunk.get(1).unwrap_or(&0), *chunk.get(2).unwrap_or(&0)];
+        let b = [
+            chunk[0],
+            *chunk.get(1).unwrap_or(&0),
+            *chunk.get(2).unwrap_or(&0),
+        ];
         let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
         let chars = [(n >> 18) & 63, (n >> 12) & 63, (n >> 6) & 63, n & 63];
         for (i, c) in chars.iter().enumerate() {
@@ -87,7 +91,11 @@ pub fn decode_f32(text: &str) -> Option<Vec<f32>> {
     if b.len() % 4 != 0 {
         return None;
     }
-    Some(b.chunks(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+    Some(
+        b.chunks(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect(),
+    )
 }
 
 /// Decode a Uint32 buffer written by [`faces_u32`].
@@ -96,7 +104,11 @@ pub fn decode_u32(text: &str) -> Option<Vec<u32>> {
     if b.len() % 4 != 0 {
         return None;
     }
-    Some(b.chunks(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+    Some(
+        b.chunks(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect(),
+    )
 }
 
 #[cfg(test)]
@@ -127,14 +139,23 @@ mod tests {
     #[test]
     fn buffers_are_little_endian_and_decode_back() {
         // 1.0f32 is 0x3F800000: bytes 00 00 80 3F little-endian.
-        assert_eq!(base64_decode(&values_f32(&[1.0])).unwrap(), [0, 0, 0x80, 0x3f]);
-        assert_eq!(base64_decode(&faces_u32(&[[1, 256, 65536]])).unwrap()[..8], [1, 0, 0, 0, 0, 1, 0, 0]);
+        assert_eq!(
+            base64_decode(&values_f32(&[1.0])).unwrap(),
+            [0, 0, 0x80, 0x3f]
+        );
+        assert_eq!(
+            base64_decode(&faces_u32(&[[1, 256, 65536]])).unwrap()[..8],
+            [1, 0, 0, 0, 0, 1, 0, 0]
+        );
         let p = [DVec3::new(1.5, -2.25, 1e3), DVec3::new(0.1, 0.2, 0.3)];
         let back = decode_f32(&positions_f32(&p)).unwrap();
         assert_eq!(back.len(), 6);
         for (i, q) in p.iter().flat_map(|v| v.to_array()).enumerate() {
             assert_eq!(back[i], q as f32);
         }
-        assert_eq!(decode_u32(&faces_u32(&[[0, 1, 2], [7, 8, u32::MAX]])).unwrap(), [0, 1, 2, 7, 8, u32::MAX]);
+        assert_eq!(
+            decode_u32(&faces_u32(&[[0, 1, 2], [7, 8, u32::MAX]])).unwrap(),
+            [0, 1, 2, 7, 8, u32::MAX]
+        );
     }
 }

@@ -73,8 +73,14 @@ fn area_change(fitted: &Mesh, placed: &[DVec3]) -> Vec<f64> {
     for f in fitted.faces() {
         let [a, b, c] = f.map(|i| i as usize);
         let af = (p[b] - p[a]).cross(p[c] - p[a]).length();
-        let a0 = (placed[b] - placed[a]).cross(placed[c] - placed[a]).length();
-        let r = if a0 > 0.0 && af > 0.0 { (af / a0).log2() } else { f64::NAN };
+        let a0 = (placed[b] - placed[a])
+            .cross(placed[c] - placed[a])
+            .length();
+        let r = if a0 > 0.0 && af > 0.0 {
+            (af / a0).log2()
+        } else {
+            f64::NAN
+        };
         for v in [a, b, c] {
             if r.is_finite() {
                 sum[v] += r;
@@ -82,7 +88,10 @@ fn area_change(fitted: &Mesh, placed: &[DVec3]) -> Vec<f64> {
             }
         }
     }
-    sum.iter().zip(&cnt).map(|(s, c)| if *c > 0 { s / *c as f64 } else { f64::NAN }).collect()
+    sum.iter()
+        .zip(&cnt)
+        .map(|(s, c)| if *c > 0 { s / *c as f64 } else { f64::NAN })
+        .collect()
 }
 
 /// Read a fit: the fitted mesh with its point data, the report, and (unless turned off or not
@@ -91,7 +100,8 @@ fn area_change(fitted: &Mesh, placed: &[DVec3]) -> Vec<f64> {
 pub fn load(files: &FitFiles, options: &Options, bases: &[&Path]) -> Result<FitData> {
     let text = std::fs::read_to_string(&files.report).map_err(|e| Error::io(&files.report, e))?;
     let value: Value = serde_json::from_str(&text).map_err(|e| bad_report(&files.report, e))?;
-    let report: FitReport = serde_json::from_value(value.clone()).map_err(|e| bad_report(&files.report, e))?;
+    let report: FitReport =
+        serde_json::from_value(value.clone()).map_err(|e| bad_report(&files.report, e))?;
     let inputs = value.get("inputs").cloned().unwrap_or(Value::Null);
     let mesh_path = options.mesh.clone().unwrap_or_else(|| files.mesh.clone());
     let file = read_mesh_with(&mesh_path, &ReadLimits::default())?;
@@ -101,11 +111,23 @@ pub fn load(files: &FitFiles, options: &Options, bases: &[&Path]) -> Result<FitD
         Error::invalid_input("this mesh has no `displacement` point array: give the fitted mesh that `lapshape fit` wrote").with_path(&mesh_path)
     })?;
     if disp.len() != n {
-        return Err(Error::invalid_input("the displacement array does not have one vector per vertex").with_path(&mesh_path));
+        return Err(Error::invalid_input(
+            "the displacement array does not have one vector per vertex",
+        )
+        .with_path(&mesh_path));
     }
-    let placed: Vec<DVec3> = fitted.positions().iter().zip(disp).map(|(f, d)| *f - *d).collect();
+    let placed: Vec<DVec3> = fitted
+        .positions()
+        .iter()
+        .zip(disp)
+        .map(|(f, d)| *f - *d)
+        .collect();
     let displacement_mm = disp.iter().map(|d| d.length()).collect();
-    let constraint_state = file.point_data.scalar("constraint_state").map(|s| s.to_vec()).unwrap_or_else(|| vec![f64::NAN; n]);
+    let constraint_state = file
+        .point_data
+        .scalar("constraint_state")
+        .map(|s| s.to_vec())
+        .unwrap_or_else(|| vec![f64::NAN; n]);
     let area_log2 = area_change(&fitted, &placed);
     let mut notes = Vec::new();
     let report_dir = files.report.parent().unwrap_or(Path::new("."));
@@ -115,13 +137,19 @@ pub fn load(files: &FitFiles, options: &Options, bases: &[&Path]) -> Result<FitD
         if let Some(p) = over {
             return Some(p.clone());
         }
-        inputs.get(key).and_then(|v| v.as_str()).and_then(|p| resolve(p, &all_bases))
+        inputs
+            .get(key)
+            .and_then(|v| v.as_str())
+            .and_then(|p| resolve(p, &all_bases))
     };
     let template = match find(&options.template, "template") {
         Some(p) => match read_mesh_with(&p, &ReadLimits::default()) {
             Ok(f) if f.mesh.n_vertices() == n => Some(f.mesh),
             Ok(_) => {
-                notes.push(format!("template {} has another vertex count than the fit; left out", p.display()));
+                notes.push(format!(
+                    "template {} has another vertex count than the fit; left out",
+                    p.display()
+                ));
                 None
             }
             Err(e) => {
@@ -151,17 +179,37 @@ pub fn load(files: &FitFiles, options: &Options, bases: &[&Path]) -> Result<FitD
                     Err(e) => notes.push(format!("target surface not shown: {e}")),
                 }
             }
-            None => notes.push("label image not found (pass --image); target surface left out".into()),
+            None => {
+                notes.push("label image not found (pass --image); target surface left out".into())
+            }
         }
     }
-    Ok(FitData { fitted, placed, template, target, displacement_mm, constraint_state, distance_mm, area_log2, report, inputs, notes })
+    Ok(FitData {
+        fitted,
+        placed,
+        template,
+        target,
+        displacement_mm,
+        constraint_state,
+        distance_mm,
+        area_log2,
+        report,
+        inputs,
+        notes,
+    })
 }
 
 /// The target's surface (marching cubes of the selected mask, decimated to about `budget`
 /// vertices) and the signed distance of each fitted vertex to it.
-pub fn target_surface(image: &Path, label: &LabelSelector, fitted: &Mesh, budget: usize) -> Result<(Mesh, Vec<f64>)> {
+pub fn target_surface(
+    image: &Path,
+    label: &LabelSelector,
+    fitted: &Mesh,
+    budget: usize,
+) -> Result<(Mesh, Vec<f64>)> {
     let mask = lapshape::io::image::read_mask(image, label, &ReadLimits::default())?;
-    let surface = lapshape::extract::marching_cubes::extract_mask(&mask).map_err(|e| e.with_path(image))?;
+    let surface =
+        lapshape::extract::marching_cubes::extract_mask(&mask).map_err(|e| e.with_path(image))?;
     let v = surface.n_vertices() as i64;
     let f = surface.n_faces() as i64;
     let chi = v - f / 2; // V − E + F with E = 3F/2 (closed surface)
@@ -172,7 +220,11 @@ pub fn target_surface(image: &Path, label: &LabelSelector, fitted: &Mesh, budget
         surface
     };
     let sdf = lapshape::image::distance::signed_edt(&mask);
-    let d = fitted.positions().iter().map(|p| sample_trilinear(&sdf, *p)).collect();
+    let d = fitted
+        .positions()
+        .iter()
+        .map(|p| sample_trilinear(&sdf, *p))
+        .collect();
     Ok((surface, d))
 }
 
@@ -183,9 +235,19 @@ fn rotation_deg(r: &[[f64; 3]; 3]) -> f64 {
 }
 
 /// Colours of the constraint states (index = state).
-pub const STATE_COLOURS: [[u8; 3]; 4] = [[170, 178, 189], [230, 140, 30], [200, 30, 40], [130, 60, 170]];
+pub const STATE_COLOURS: [[u8; 3]; 4] = [
+    [170, 178, 189],
+    [230, 140, 30],
+    [200, 30, 40],
+    [130, 60, 170],
+];
 /// Names of the constraint states.
-pub const STATE_NAMES: [&str; 4] = ["constrained", "dropped by guard", "no boundary", "dropped by fold check"];
+pub const STATE_NAMES: [&str; 4] = [
+    "constrained",
+    "dropped by guard",
+    "no boundary",
+    "dropped by fold check",
+];
 
 /// The page's data block.
 pub fn data_block(d: &FitData, title: &str) -> Value {
@@ -201,16 +263,52 @@ pub fn data_block(d: &FitData, title: &str) -> Value {
         buffers["target"] = json!(faces_u32(t.faces()));
         layers.push(json!({"key": "target", "label": "target surface", "positions": positions_f32(t.positions()), "faces": "target", "colour": [240, 120, 120], "visible": false, "opacity": 0.4}));
     }
-    let mut maps = vec![scalar_map("displacement", "displacement from placement", "fitted", &d.displacement_mm, "sequential", "mm")];
+    let mut maps = vec![scalar_map(
+        "displacement",
+        "displacement from placement",
+        "fitted",
+        &d.displacement_mm,
+        "sequential",
+        "mm",
+    )];
     if let Some(dist) = &d.distance_mm {
-        maps.push(scalar_map("distance", "signed distance to the target (− inside)", "fitted", dist, "diverging", "mm"));
+        maps.push(scalar_map(
+            "distance",
+            "signed distance to the target (− inside)",
+            "fitted",
+            dist,
+            "diverging",
+            "mm",
+        ));
     }
-    let state_bytes: Vec<u8> = d.constraint_state.iter().map(|s| if s.is_finite() && (0.0..4.0).contains(s) { *s as u8 } else { 255 }).collect();
+    let state_bytes: Vec<u8> = d
+        .constraint_state
+        .iter()
+        .map(|s| {
+            if s.is_finite() && (0.0..4.0).contains(s) {
+                *s as u8
+            } else {
+                255
+            }
+        })
+        .collect();
     maps.push(json!({"key": "constraint", "label": "constraint state", "layer": "fitted", "kind": "categorical",
         "codes": base64(&state_bytes),
         "categories": STATE_NAMES.iter().zip(STATE_COLOURS).map(|(n, c)| json!({"label": n, "colour": c})).collect::<Vec<_>>()}));
-    maps.push(scalar_map("area", "area change log2(fitted / placed)", "fitted", &d.area_log2, "diverging", "log2"));
-    let landmarks: Vec<Value> = d.report.landmarks.iter().map(|(n, v, p)| json!({"name": n, "vertex": v, "position": p})).collect();
+    maps.push(scalar_map(
+        "area",
+        "area change log2(fitted / placed)",
+        "fitted",
+        &d.area_log2,
+        "diverging",
+        "log2",
+    ));
+    let landmarks: Vec<Value> = d
+        .report
+        .landmarks
+        .iter()
+        .map(|(n, v, p)| json!({"name": n, "vertex": v, "position": p}))
+        .collect();
     json!({
         "kind": "fit", "title": title, "luts": luts(), "buffers": buffers, "layers": layers,
         "maps": maps, "landmarks": landmarks, "defaultMap": "displacement",
@@ -223,24 +321,73 @@ fn qc_table(r: &FitReport) -> String {
     let q = &r.qc;
     let rows: Vec<(&str, String, &str)> = vec![
         ("Dice", num(q.dice, 4), "low_dice"),
-        ("surface distance mean, mm", num(q.surface_distance.mean, 3), "high_surface_distance"),
-        ("surface distance p95, mm", num(q.surface_distance.p95, 3), "high_surface_distance"),
-        ("surface distance max, mm", num(q.surface_distance.max, 3), "high_surface_distance"),
-        ("self-intersecting pairs", q.self_intersecting_pairs.to_string(), "self_intersections"),
-        ("flipped faces", format!("{} of {}", q.flipped_faces, q.n_faces), "flipped_faces"),
-        ("distorted faces", q.distorted_faces.to_string(), "distortion"),
-        ("placement rotation, °", num(rotation_deg(&r.placement.rotation), 1), "large_rotation"),
-        ("iterations", format!("{} ({})", r.iterations, r.stop_reason.as_str()), "not_converged"),
+        (
+            "surface distance mean, mm",
+            num(q.surface_distance.mean, 3),
+            "high_surface_distance",
+        ),
+        (
+            "surface distance p95, mm",
+            num(q.surface_distance.p95, 3),
+            "high_surface_distance",
+        ),
+        (
+            "surface distance max, mm",
+            num(q.surface_distance.max, 3),
+            "high_surface_distance",
+        ),
+        (
+            "self-intersecting pairs",
+            q.self_intersecting_pairs.to_string(),
+            "self_intersections",
+        ),
+        (
+            "flipped faces",
+            format!("{} of {}", q.flipped_faces, q.n_faces),
+            "flipped_faces",
+        ),
+        (
+            "distorted faces",
+            q.distorted_faces.to_string(),
+            "distortion",
+        ),
+        (
+            "placement rotation, °",
+            num(rotation_deg(&r.placement.rotation), 1),
+            "large_rotation",
+        ),
+        (
+            "iterations",
+            format!("{} ({})", r.iterations, r.stop_reason.as_str()),
+            "not_converged",
+        ),
         ("wall time, s", num(r.wall_seconds, 2), ""),
     ];
     let mut s = String::from("<table class=\"qc\"><thead><tr><th>quantity</th><th>value</th><th>flag</th></tr></thead><tbody>\n");
     for (name, value, flag) in rows {
-        let cls = if !flag.is_empty() && raised(flag) { "raised" } else { "" };
-        let _ = writeln!(s, "<tr class=\"{cls}\"><td>{}</td><td>{}</td><td>{}</td></tr>", escape(name), escape(&value), if cls.is_empty() { String::new() } else { escape(flag) });
+        let cls = if !flag.is_empty() && raised(flag) {
+            "raised"
+        } else {
+            ""
+        };
+        let _ = writeln!(
+            s,
+            "<tr class=\"{cls}\"><td>{}</td><td>{}</td><td>{}</td></tr>",
+            escape(name),
+            escape(&value),
+            if cls.is_empty() {
+                String::new()
+            } else {
+                escape(flag)
+            }
+        );
     }
     for f in ["placement_ambiguous", "landmark_snap"] {
         if raised(f) {
-            let _ = writeln!(s, "<tr class=\"raised\"><td>{f}</td><td>raised</td><td>{f}</td></tr>");
+            let _ = writeln!(
+                s,
+                "<tr class=\"raised\"><td>{f}</td><td>raised</td><td>{f}</td></tr>"
+            );
         }
     }
     s.push_str("</tbody></table>");
@@ -253,13 +400,22 @@ pub fn body(d: &FitData, title: &str, fallback_png: &[u8], back: Option<&str>) -
     let r = &d.report;
     let mut s = String::new();
     if let Some(b) = back {
-        let _ = writeln!(s, "<p class=\"back\"><a href=\"{}\">← cohort</a></p>", escape(b));
+        let _ = writeln!(
+            s,
+            "<p class=\"back\"><a href=\"{}\">← cohort</a></p>",
+            escape(b)
+        );
     }
     let _ = writeln!(s, "<h1>{}</h1>", escape(title));
     let flags = if r.flags.raised.is_empty() {
         "<span class=\"ok\">no QC flag raised</span>".to_string()
     } else {
-        r.flags.raised.iter().map(|f| format!("<span class=\"flag\">{}</span>", escape(f))).collect::<Vec<_>>().join(" ")
+        r.flags
+            .raised
+            .iter()
+            .map(|f| format!("<span class=\"flag\">{}</span>", escape(f)))
+            .collect::<Vec<_>>()
+            .join(" ")
     };
     let _ = writeln!(
         s,
@@ -272,15 +428,37 @@ pub fn body(d: &FitData, title: &str, fallback_png: &[u8], back: Option<&str>) -
     s.push_str("<p id=\"nowebgl\" class=\"note hidden\">WebGL is not available in this browser: the static rendering above shows the fitted mesh coloured by displacement (viridis, 0 to the largest displacement).</p>\n");
     s.push_str("<h2>Trace</h2><div class=\"plots\">");
     let it: Vec<f64> = r.trace.iter().map(|t| t.iteration as f64).collect();
-    s.push_str(&line_plot("α (data weight)", "iteration", &it, &r.trace.iter().map(|t| t.alpha).collect::<Vec<_>>()));
-    s.push_str(&line_plot("E_deform", "iteration", &it, &r.trace.iter().map(|t| t.e_deform).collect::<Vec<_>>()));
-    s.push_str(&line_plot("constrained vertices m", "iteration", &it, &r.trace.iter().map(|t| t.m as f64).collect::<Vec<_>>()));
+    s.push_str(&line_plot(
+        "α (data weight)",
+        "iteration",
+        &it,
+        &r.trace.iter().map(|t| t.alpha).collect::<Vec<_>>(),
+    ));
+    s.push_str(&line_plot(
+        "E_deform",
+        "iteration",
+        &it,
+        &r.trace.iter().map(|t| t.e_deform).collect::<Vec<_>>(),
+    ));
+    s.push_str(&line_plot(
+        "constrained vertices m",
+        "iteration",
+        &it,
+        &r.trace.iter().map(|t| t.m as f64).collect::<Vec<_>>(),
+    ));
     s.push_str("</div>\n<h2>Quality control</h2>\n");
     s.push_str(&qc_table(r));
     if !r.landmarks.is_empty() {
         s.push_str("\n<h2>Landmarks</h2><table><thead><tr><th>name</th><th>vertex</th><th>x</th><th>y</th><th>z</th></tr></thead><tbody>");
         for (n, v, p) in &r.landmarks {
-            let _ = write!(s, "<tr><td>{}</td><td>{v}</td><td>{}</td><td>{}</td><td>{}</td></tr>", escape(n), num(p[0], 2), num(p[1], 2), num(p[2], 2));
+            let _ = write!(
+                s,
+                "<tr><td>{}</td><td>{v}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                escape(n),
+                num(p[0], 2),
+                num(p[1], 2),
+                num(p[2], 2)
+            );
         }
         s.push_str("</tbody></table>");
     }
@@ -294,7 +472,12 @@ pub fn body(d: &FitData, title: &str, fallback_png: &[u8], back: Option<&str>) -
     s.push_str("\n<h2>Inputs</h2><table>");
     if let Some(obj) = d.inputs.as_object() {
         for (k, v) in obj {
-            let _ = write!(s, "<tr><td>{}</td><td>{}</td></tr>", escape(k), escape(v.as_str().unwrap_or(&v.to_string())));
+            let _ = write!(
+                s,
+                "<tr><td>{}</td><td>{}</td></tr>",
+                escape(k),
+                escape(v.as_str().unwrap_or(&v.to_string()))
+            );
         }
     }
     s.push_str("</table>\n<pre id=\"selftest\" class=\"hidden\"></pre>\n");
@@ -303,7 +486,13 @@ pub fn body(d: &FitData, title: &str, fallback_png: &[u8], back: Option<&str>) -
 
 /// The fitted mesh coloured by displacement (viridis over [0, max]) from the anterior view.
 pub fn render_thumbnail(d: &FitData, px: u32) -> Result<Vec<u8>> {
-    let max = d.displacement_mm.iter().copied().filter(|v| v.is_finite()).fold(0.0, f64::max).max(1e-9);
+    let max = d
+        .displacement_mm
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max)
+        .max(1e-9);
     let scale = ColorScale::new(ColorMap::Viridis, 0.0, max)?;
     thumbnail(&d.fitted, &d.displacement_mm, &scale, &View::ANTERIOR, px)
 }
@@ -311,7 +500,12 @@ pub fn render_thumbnail(d: &FitData, px: u32) -> Result<Vec<u8>> {
 /// A complete fit page.
 pub fn fit_page(d: &FitData, title: &str, scripts: &Scripts, back: Option<&str>) -> Result<String> {
     let png = render_thumbnail(d, 360)?;
-    Ok(page(title, &body(d, title, &png, back), &data_block(d, title), scripts))
+    Ok(page(
+        title,
+        &body(d, title, &png, back),
+        &data_block(d, title),
+        scripts,
+    ))
 }
 
 /// `OUT/index.html` for one fit.
@@ -321,11 +515,19 @@ pub fn write(files: &FitFiles, out: &Path, options: &Options) -> Result<Written>
     let html = fit_page(&data, &title, &Scripts::Inline, None)?;
     let index = out.join("index.html");
     write_file(&index, html.as_bytes())?;
-    Ok(Written { kind: "fit", index: index.clone(), files: vec![index], notes: data.notes })
+    Ok(Written {
+        kind: "fit",
+        index: index.clone(),
+        files: vec![index],
+        notes: data.notes,
+    })
 }
 
 /// A fit page's values as decoded by its script, for tests: the Float32 buffer of a layer.
 pub fn layer_positions(block: &Value, key: &str) -> Option<Vec<f32>> {
-    let l = block["layers"].as_array()?.iter().find(|l| l["key"] == key)?;
+    let l = block["layers"]
+        .as_array()?
+        .iter()
+        .find(|l| l["key"] == key)?;
     crate::encode::decode_f32(l["positions"].as_str()?)
 }

@@ -49,7 +49,13 @@ pub fn url_segment(text: &str) -> String {
 pub fn file_stem(id: &str) -> String {
     let clean: String = id
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || "-_".contains(c) { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect();
     if clean == id && !id.is_empty() {
         return clean;
@@ -95,7 +101,10 @@ pub enum Scripts {
 /// Files [`Scripts::Beside`] pages load, with their contents.
 pub fn shared_scripts() -> [(&'static str, String); 2] {
     [
-        ("three.min.js", format!("/*!\n{THREE_LICENSE}*/\n{THREE_JS}")),
+        (
+            "three.min.js",
+            format!("/*!\n{THREE_LICENSE}*/\n{THREE_JS}"),
+        ),
         ("viewer.js", VIEWER_JS.to_string()),
     ]
 }

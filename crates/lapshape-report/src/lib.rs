@@ -62,7 +62,13 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Self {
-        Options { mesh: None, template: None, image: None, no_target: false, target_vertices: 5000 }
+        Options {
+            mesh: None,
+            template: None,
+            image: None,
+            no_target: false,
+            target_vertices: 5000,
+        }
     }
 }
 

@@ -27,7 +27,14 @@ pub fn luts() -> Value {
 /// A scalar colour map of a layer: values as a Float32 buffer with the range shown by the
 /// legend (`kind` `sequential` → viridis over [min, max], `diverging` → blue–white–red over
 /// [−max|v|, max|v|]).
-pub fn scalar_map(key: &str, label: &str, layer: &str, values: &[f64], kind: &str, unit: &str) -> Value {
+pub fn scalar_map(
+    key: &str,
+    label: &str,
+    layer: &str,
+    values: &[f64],
+    kind: &str,
+    unit: &str,
+) -> Value {
     let finite = values.iter().copied().filter(|v| v.is_finite());
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in finite {
@@ -53,11 +60,22 @@ pub fn framing(sets: &[&[DVec3]]) -> Framing {
 }
 
 /// A PNG of `mesh` coloured by `values` with `scale`, from the anterior view (or `view`).
-pub fn thumbnail(mesh: &Mesh, values: &[f64], scale: &ColorScale, view: &View, px: u32) -> Result<Vec<u8>> {
+pub fn thumbnail(
+    mesh: &Mesh,
+    values: &[f64],
+    scale: &ColorScale,
+    view: &View,
+    px: u32,
+) -> Result<Vec<u8>> {
     let colours = scale.colours(values);
     let surface = Surface::new(mesh.positions(), mesh.faces(), &colours)?;
     let fr = Framing::enclosing(&[mesh.positions()]);
-    let opts = RenderOptions { width: px, height: px, background: [255, 255, 255], ..RenderOptions::default() };
+    let opts = RenderOptions {
+        width: px,
+        height: px,
+        background: [255, 255, 255],
+        ..RenderOptions::default()
+    };
     render_png(&surface, view, &fr, &opts)
 }
 

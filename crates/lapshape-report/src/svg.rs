@@ -86,8 +86,10 @@ pub fn line_plot(title: &str, xlabel: &str, x: &[f64], y: &[f64]) -> String {
         .map(|(a, b)| (*a, *b))
         .filter(|(a, b)| a.is_finite() && b.is_finite())
         .collect();
-    let (Some(xr), Some(yr)) = (range(pts.iter().map(|p| p.0)), range(pts.iter().map(|p| p.1)))
-    else {
+    let (Some(xr), Some(yr)) = (
+        range(pts.iter().map(|p| p.0)),
+        range(pts.iter().map(|p| p.1)),
+    ) else {
         return format!("<p class=\"empty\">{}: no data</p>", escape(title));
     };
     let mut s = String::new();
@@ -99,7 +101,12 @@ pub fn line_plot(title: &str, xlabel: &str, x: &[f64], y: &[f64]) -> String {
     s.push_str("\"/>");
     if pts.len() <= 60 {
         for (a, b) in &pts {
-            let _ = write!(s, "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"2\" class=\"pdot\"/>", px(*a, xr), py(*b, yr));
+            let _ = write!(
+                s,
+                "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"2\" class=\"pdot\"/>",
+                px(*a, xr),
+                py(*b, yr)
+            );
         }
     }
     s.push_str("</svg>");

@@ -22,12 +22,15 @@ fn ellipsoid_mask() -> Volume<u8> {
     let n = 56usize;
     let h = 0.5;
     let o = DVec3::new(1.0, 2.0, 3.0) - DVec3::splat(h * (n - 1) as f64 / 2.0);
-    let aff = DMat4::from_cols_array(&[h, 0.0, 0.0, 0.0, 0.0, h, 0.0, 0.0, 0.0, 0.0, h, 0.0, o.x, o.y, o.z, 1.0]);
+    let aff = DMat4::from_cols_array(&[
+        h, 0.0, 0.0, 0.0, 0.0, h, 0.0, 0.0, 0.0, 0.0, h, 0.0, o.x, o.y, o.z, 1.0,
+    ]);
     let mut data = vec![0u8; n * n * n];
     for k in 0..n {
         for j in 0..n {
             for i in 0..n {
-                let p = o + DVec3::new(i as f64, j as f64, k as f64) * h - DVec3::new(1.0, 2.0, 3.0);
+                let p =
+                    o + DVec3::new(i as f64, j as f64, k as f64) * h - DVec3::new(1.0, 2.0, 3.0);
                 let r = (p.x / AXES[0]).powi(2) + (p.y / AXES[1]).powi(2) + (p.z / AXES[2]).powi(2);
                 data[i + n * (j + n * k)] = (r <= 1.0) as u8;
             }
@@ -41,21 +44,36 @@ fn ellipsoid_mask() -> Volume<u8> {
 fn write_fit(dir: &Path, level: u32) -> (FitFiles, Mesh) {
     let template = lapshape::shapes::icosphere::icosphere(level, 7.0, DVec3::ZERO);
     let mask = ellipsoid_mask();
-    let result = fit(&template, &mask, &FitConfig::default(), None, &mut NoObserver).unwrap();
+    let result = fit(
+        &template,
+        &mask,
+        &FitConfig::default(),
+        None,
+        &mut NoObserver,
+    )
+    .unwrap();
     let tpath = dir.join("template.vtk");
     let ipath = dir.join("label.nii.gz");
     write_mesh(&tpath, &template, &PointData::default()).unwrap();
     lapshape::io::image::write_image(&ipath, &mask).unwrap();
     let mesh = dir.join("fit.vtk");
-    write_mesh(&mesh, &result.fitted, &lapshape::fit::outputs::point_data(&result)).unwrap();
+    write_mesh(
+        &mesh,
+        &result.fitted,
+        &lapshape::fit::outputs::point_data(&result),
+    )
+    .unwrap();
     let report = dir.join("fit_report.json");
-    let v = lapshape::fit::outputs::report_json(&result, &tpath, &ipath, &LabelSelector::Binary).unwrap();
+    let v = lapshape::fit::outputs::report_json(&result, &tpath, &ipath, &LabelSelector::Binary)
+        .unwrap();
     lapshape::io::write_json(&report, &v).unwrap();
     (FitFiles { mesh, report }, result.fitted)
 }
 
 fn data_block(html: &str) -> Value {
-    let start = html.find("<script type=\"application/json\" id=\"lapshape-data\">").unwrap();
+    let start = html
+        .find("<script type=\"application/json\" id=\"lapshape-data\">")
+        .unwrap();
     let rest = &html[start..];
     let a = rest.find('>').unwrap() + 1;
     let b = rest.find("</script>").unwrap();
@@ -72,27 +90,42 @@ fn fit_page_buffers_decode_back_to_the_meshes_and_the_distance_map_is_the_ellips
     // The target surface lies on the ellipsoid boundary (within a voxel).
     for p in target.positions() {
         let q = *p - DVec3::new(1.0, 2.0, 3.0);
-        let r = ((q.x / AXES[0]).powi(2) + (q.y / AXES[1]).powi(2) + (q.z / AXES[2]).powi(2)).sqrt();
-        assert!((r - 1.0).abs() * AXES[2] < 0.6, "target vertex off the ellipsoid: {p}");
+        let r =
+            ((q.x / AXES[0]).powi(2) + (q.y / AXES[1]).powi(2) + (q.z / AXES[2]).powi(2)).sqrt();
+        assert!(
+            (r - 1.0).abs() * AXES[2] < 0.6,
+            "target vertex off the ellipsoid: {p}"
+        );
     }
     // Distances of the fitted vertices: small (a converged fit), and on a second construction
     // (radial distance to the ellipsoid along the axes-scaled radius) within a voxel.
     let dist = data.distance_mm.as_ref().unwrap();
     for (p, dv) in fitted.positions().iter().zip(dist) {
         let q = *p - DVec3::new(1.0, 2.0, 3.0);
-        let r = ((q.x / AXES[0]).powi(2) + (q.y / AXES[1]).powi(2) + (q.z / AXES[2]).powi(2)).sqrt();
+        let r =
+            ((q.x / AXES[0]).powi(2) + (q.y / AXES[1]).powi(2) + (q.z / AXES[2]).powi(2)).sqrt();
         let approx = (r - 1.0) * q.length() / r; // along the ray through the centre
-        assert!((dv - approx).abs() < 0.5, "distance {dv} vs {approx} at {p}");
+        assert!(
+            (dv - approx).abs() < 0.5,
+            "distance {dv} vs {approx} at {p}"
+        );
     }
-    let html = fitpage::fit_page(&data, "t", &lapshape_report::html::Scripts::Inline, None).unwrap();
+    let html =
+        fitpage::fit_page(&data, "t", &lapshape_report::html::Scripts::Inline, None).unwrap();
     let block = data_block(&html);
     let pos = fitpage::layer_positions(&block, "fitted").unwrap();
     assert_eq!(pos.len(), 3 * fitted.n_vertices());
     for (i, p) in fitted.positions().iter().enumerate() {
-        assert_eq!([pos[3 * i], pos[3 * i + 1], pos[3 * i + 2]], p.to_array().map(|c| c as f32));
+        assert_eq!(
+            [pos[3 * i], pos[3 * i + 1], pos[3 * i + 2]],
+            p.to_array().map(|c| c as f32)
+        );
     }
     let faces = decode_u32(block["buffers"]["shared"].as_str().unwrap()).unwrap();
-    assert_eq!(faces, fitted.faces().iter().flatten().copied().collect::<Vec<_>>());
+    assert_eq!(
+        faces,
+        fitted.faces().iter().flatten().copied().collect::<Vec<_>>()
+    );
     // placed = fitted − displacement; the template layer is the template as written.
     let placed = fitpage::layer_positions(&block, "placed").unwrap();
     let disp_mm = decode_f32(block["maps"][0]["values"].as_str().unwrap()).unwrap();
@@ -108,8 +141,17 @@ fn fit_page_buffers_decode_back_to_the_meshes_and_the_distance_map_is_the_ellips
     let ico = lapshape::shapes::icosphere::icosphere(3, 7.0, DVec3::ZERO);
     assert!((tmpl[0] as f64 - ico.positions()[0].x).abs() < 1e-6);
     // Self-contained: no external script, stylesheet or URL fetch.
-    for bad in ["<script src", "<link ", "src=\"http", "href=\"http", "import("] {
-        assert!(!html.contains(bad), "the page refers to an outside resource: {bad}");
+    for bad in [
+        "<script src",
+        "<link ",
+        "src=\"http",
+        "href=\"http",
+        "import(",
+    ] {
+        assert!(
+            !html.contains(bad),
+            "the page refers to an outside resource: {bad}"
+        );
     }
 }
 
@@ -126,7 +168,11 @@ fn a_20k_vertex_fit_page_is_under_3_mb() {
     let placed = template.positions().to_vec();
     let fitted_pos: Vec<DVec3> = placed.iter().map(|p| *p * 1.05).collect();
     let fitted = Mesh::new(fitted_pos.clone(), template.faces().to_vec()).unwrap();
-    let disp: Vec<DVec3> = fitted_pos.iter().zip(&placed).map(|(f, p)| *f - *p).collect();
+    let disp: Vec<DVec3> = fitted_pos
+        .iter()
+        .zip(&placed)
+        .map(|(f, p)| *f - *p)
+        .collect();
     let pd = PointData::default()
         .with_vectors("displacement", disp.clone())
         .with_scalars("displacement_mm", disp.iter().map(|d| d.length()).collect())
@@ -134,10 +180,15 @@ fn a_20k_vertex_fit_page_is_under_3_mb() {
     let (small, _) = write_fit(d.path(), 2);
     write_mesh(&d.path().join("big.vtk"), &fitted, &pd).unwrap();
     write_mesh(&d.path().join("c2.vtk"), &template, &PointData::default()).unwrap();
-    let opts = Options { mesh: Some(d.path().join("big.vtk")), template: Some(d.path().join("c2.vtk")), ..Options::default() };
+    let opts = Options {
+        mesh: Some(d.path().join("big.vtk")),
+        template: Some(d.path().join("c2.vtk")),
+        ..Options::default()
+    };
     let data = fitpage::load(&small, &opts, &[]).unwrap();
     assert_eq!(data.fitted.n_vertices(), n);
-    let html = fitpage::fit_page(&data, "t", &lapshape_report::html::Scripts::Inline, None).unwrap();
+    let html =
+        fitpage::fit_page(&data, "t", &lapshape_report::html::Scripts::Inline, None).unwrap();
     let mb = html.len() as f64 / 1e6;
     assert!(mb < 3.0, "{mb} MB");
     // Dominated by the buffers and the viewer, not by markup: the three position layers and the
@@ -156,7 +207,8 @@ fn cohort_ids_are_escaped_in_markup_links_and_file_names() {
     let (files, fitted) = write_fit(d.path(), 2);
     std::fs::copy(&files.mesh, sub.join("fit.vtk")).unwrap();
     std::fs::copy(&files.report, sub.join("report.json")).unwrap();
-    let report: Value = serde_json::from_str(&std::fs::read_to_string(&files.report).unwrap()).unwrap();
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(&files.report).unwrap()).unwrap();
     let rep: lapshape::fit::FitReport = serde_json::from_value(report).unwrap();
     let row = |id: &str, status: Status| SubjectSummary {
         id: id.into(),
@@ -181,7 +233,11 @@ fn cohort_ids_are_escaped_in_markup_links_and_file_names() {
         counts: Default::default(),
         subjects: vec![row(id, Status::Ok), row("broken", Status::Failed)],
     };
-    std::fs::write(batch.join("summary.json"), serde_json::to_string(&summary).unwrap()).unwrap();
+    std::fs::write(
+        batch.join("summary.json"),
+        serde_json::to_string(&summary).unwrap(),
+    )
+    .unwrap();
     let out = d.path().join("report");
     let w = lapshape_report::write_report(&batch, &out, &Options::default()).unwrap();
     assert_eq!(w.kind, "cohort");
@@ -191,14 +247,28 @@ fn cohort_ids_are_escaped_in_markup_links_and_file_names() {
     let stem = lapshape_report::html::file_stem(id);
     assert!(!stem.contains(['<', '>', '&', '"', ' ', '#']));
     // The link is the percent-encoded file name, and that file exists.
-    assert!(index.contains(&format!("href=\"subjects/{}.html\"", lapshape_report::html::url_segment(&stem))));
+    assert!(index.contains(&format!(
+        "href=\"subjects/{}.html\"",
+        lapshape_report::html::url_segment(&stem)
+    )));
     let page = std::fs::read_to_string(out.join("subjects").join(format!("{stem}.html"))).unwrap();
     assert!(page.contains("<script src=\"../assets/three.min.js\">"));
     assert!(out.join("assets/three.min.js").is_file() && out.join("assets/viewer.js").is_file());
-    assert_eq!(fitpage::layer_positions(&data_block(&page), "fitted").unwrap().len(), 3 * fitted.n_vertices());
+    assert_eq!(
+        fitpage::layer_positions(&data_block(&page), "fitted")
+            .unwrap()
+            .len(),
+        3 * fitted.n_vertices()
+    );
     let png = std::fs::read(out.join("thumbs").join(format!("{stem}.png"))).unwrap();
     let img = lapshape_figures::render::RgbImage::from_png(&png).unwrap();
-    assert_eq!((img.width, img.height), (lapshape_report::cohort::THUMB_PX, lapshape_report::cohort::THUMB_PX));
+    assert_eq!(
+        (img.width, img.height),
+        (
+            lapshape_report::cohort::THUMB_PX,
+            lapshape_report::cohort::THUMB_PX
+        )
+    );
     // The failed subject has a row but no page.
     assert!(index.contains(">broken<") && !out.join("subjects/broken.html").exists());
 }

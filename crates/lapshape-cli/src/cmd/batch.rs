@@ -67,6 +67,9 @@ pub struct Args {
     /// Only write the summary from the outputs already in DIR (fits nothing).
     #[arg(long)]
     pub summary_only: bool,
+    /// Also write the HTML cohort report (`lapshape report`) into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub html: Option<PathBuf>,
     /// No progress bar and no per-subject lines.
     #[arg(long, short)]
     pub quiet: bool,
@@ -256,6 +259,13 @@ pub fn run(args: Args) -> Result<()> {
         args.quiet,
         t0.elapsed().as_secs_f64(),
     );
+    if let Some(dir) = &args.html {
+        let opts = lapshape_report::Options {
+            template: args.template.clone(),
+            ..Default::default()
+        };
+        crate::cmd::report::write(&args.output, dir, &opts, args.quiet)?;
+    }
     if summary.count(Status::Failed) > 0 {
         std::process::exit(exit::PARTIAL);
     }

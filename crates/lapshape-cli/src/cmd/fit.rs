@@ -41,6 +41,9 @@ pub struct Args {
     /// JSON report: parameters, per-iteration trace, QC (default: OUT with `_report.json`).
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Also write the HTML report of this fit (`lapshape report`) into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub html: Option<PathBuf>,
     /// Print the configuration (defaults, or `--config` merged over them) as TOML and exit; each
     /// key is preceded by a comment with its meaning, its default and its valid range.
     #[arg(long)]
@@ -270,6 +273,15 @@ pub fn run(args: Args) -> Result<()> {
             out.display(),
             r.flags.raised.join(", ")
         );
+    }
+    if let Some(dir) = &args.html {
+        let opts = lapshape_report::Options {
+            mesh: Some(out.clone()),
+            template: Some(template_path.clone()),
+            image: Some(image_path.clone()),
+            ..Default::default()
+        };
+        crate::cmd::report::write(&report_path, dir, &opts, args.quiet)?;
     }
     Ok(())
 }

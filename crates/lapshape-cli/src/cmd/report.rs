@@ -45,13 +45,23 @@ pub fn options(args: &Args) -> lapshape_report::Options {
 }
 
 /// Write a report and say where (shared with `fit --html` and `batch --html`).
-pub fn write(input: &std::path::Path, out: &std::path::Path, opts: &lapshape_report::Options, quiet: bool) -> Result<()> {
+pub fn write(
+    input: &std::path::Path,
+    out: &std::path::Path,
+    opts: &lapshape_report::Options,
+    quiet: bool,
+) -> Result<()> {
     let w = lapshape_report::write_report(input, out, opts)?;
     for n in &w.notes {
         eprintln!("lapshape: note: {n}");
     }
     if !quiet {
-        eprintln!("lapshape: {} report: {} ({} files)", w.kind, w.index.display(), w.files.len());
+        eprintln!(
+            "lapshape: {} report: {} ({} files)",
+            w.kind,
+            w.index.display(),
+            w.files.len()
+        );
     }
     Ok(())
 }

@@ -15,6 +15,7 @@ mod docs_commands;
 mod docs_numbers;
 mod outputs_cli;
 mod qc_cli;
+mod report_cli;
 mod robust_cli;
 mod robust_params;
 mod stats_cli;
