@@ -10,6 +10,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use lapshape::batch::summary::SubjectQc;
 use lapshape::batch::{BatchSummary, Status};
 use lapshape::error::{Error, Result};
 use serde_json::json;
@@ -18,6 +19,9 @@ use crate::detect::{resolve, FitFiles};
 use crate::html::{escape, file_stem, num, page, shared_scripts, url_segment, Scripts};
 use crate::svg::histogram;
 use crate::{fit, write_file, Options, Written};
+
+/// A QC number of a subject.
+type QcGetter = fn(&SubjectQc) -> f64;
 
 /// Thumbnail size, pixels.
 pub const THUMB_PX: u32 = 128;
@@ -93,7 +97,7 @@ pub fn write(dir: &Path, out: &Path, options: &Options) -> Result<Written> {
         }
         has_page.push(linked);
         let q = s.qc.as_ref();
-        let f = |g: fn(&lapshape::batch::summary::SubjectQc) -> f64| q.map(g).unwrap_or(f64::NAN);
+        let f = |g: QcGetter| q.map(g).unwrap_or(f64::NAN);
         let cells: Vec<(f64, String)> = vec![
             (f(|q| q.dice), num(f(|q| q.dice), 4)),
             (
@@ -235,7 +239,7 @@ pub fn write(dir: &Path, out: &Path, options: &Options) -> Result<Written> {
         .iter()
         .filter_map(|s| s.qc.as_ref())
         .collect();
-    let plots: [(&str, fn(&lapshape::batch::summary::SubjectQc) -> f64); 7] = [
+    let plots: [(&str, QcGetter); 7] = [
         ("Dice", |q| q.dice),
         ("mean surface distance, mm", |q| q.mean_surface_distance),
         ("p95 surface distance, mm", |q| q.p95_surface_distance),

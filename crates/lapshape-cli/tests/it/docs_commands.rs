@@ -431,6 +431,73 @@ const TABLE: &[Entry] = &[
         cmd: "cargo bench -p lapshape-stats --bench stats",
         check: Check::Cargo,
     },
+    // docs/report.md and the README's visual reports
+    Entry {
+        cmd: "lapshape phantom sphere -o template.vtk --vertices 800",
+        check: Check::Run(Run {
+            stderr: &["wrote template.vtk (642 vertices, 1280 faces)"],
+            files: &["template.vtk"],
+            ..RUN
+        }),
+    },
+    Entry {
+        cmd: "lapshape synth --mesh template.vtk -o target --scale 1.1,1,0.9 --spacing 0.5",
+        check: Check::Run(Run {
+            setup: sphere_template,
+            files: &["target/label.nii.gz", "target/truth.vtk"],
+            ..RUN
+        }),
+    },
+    Entry {
+        cmd: "lapshape fit --template template.vtk --image target/label.nii.gz -o fit.vtk",
+        check: Check::Run(Run {
+            setup: sphere_target,
+            stderr: &["fit.vtk: converged"],
+            files: &["fit.vtk", "fit_report.json"],
+            ..RUN
+        }),
+    },
+    Entry {
+        cmd: "lapshape report fit_report.json -o fit-report",
+        check: Check::Run(Run {
+            setup: sphere_fitted,
+            stderr: &["fit report: fit-report/index.html (1 files)"],
+            files: &["fit-report/index.html"],
+            ..RUN
+        }),
+    },
+    Entry {
+        cmd: "lapshape report fits -o fits-report",
+        check: Check::Run(Run {
+            setup: small_study_fitted,
+            stderr: &["cohort report: fits-report/index.html (15 files)"],
+            files: &[
+                "fits-report/index.html",
+                "fits-report/subjects/sub-06.html",
+                "fits-report/thumbs/sub-06.png",
+                "fits-report/assets/three.min.js",
+                "fits-report/assets/viewer.js",
+            ],
+            ..RUN
+        }),
+    },
+    Entry {
+        cmd: "lapshape report stats -o stats-report",
+        check: Check::Run(Run {
+            setup: small_study_stats,
+            stderr: &["stats report: stats-report/index.html"],
+            files: &["stats-report/index.html"],
+            ..RUN
+        }),
+    },
+    Entry {
+        cmd: "cargo test -p lapshape-report",
+        check: Check::Cargo,
+    },
+    Entry {
+        cmd: "cargo test --release -p lapshape-cli --test it report_cli",
+        check: Check::Cargo,
+    },
     // docs/template.md
     Entry {
         cmd: "lapshape template --image seg.nii.gz --label 20 --vertices 3000 --genus 1 -o t20.vtk",
@@ -531,6 +598,89 @@ fn small_study_fitted(dir: &Path) {
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Runs the binary in `dir` (a setup step); panics with its stderr on failure.
+fn lapshape_in(dir: &Path, args: &[&str]) {
+    let out = Command::new(env!("CARGO_BIN_EXE_lapshape"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// docs/report.md's `template.vtk`: the 642-vertex icosphere.
+fn sphere_template(dir: &Path) {
+    lapshape_in(
+        dir,
+        &[
+            "phantom",
+            "sphere",
+            "-o",
+            "template.vtk",
+            "--vertices",
+            "800",
+        ],
+    );
+}
+
+/// ... and its synthetic target.
+fn sphere_target(dir: &Path) {
+    sphere_template(dir);
+    lapshape_in(
+        dir,
+        &[
+            "synth",
+            "--mesh",
+            "template.vtk",
+            "-o",
+            "target",
+            "--scale",
+            "1.1,1,0.9",
+            "--spacing",
+            "0.5",
+        ],
+    );
+}
+
+/// ... fitted (`fit.vtk`, `fit_report.json`).
+fn sphere_fitted(dir: &Path) {
+    sphere_target(dir);
+    lapshape_in(
+        dir,
+        &[
+            "fit",
+            "--template",
+            "template.vtk",
+            "--image",
+            "target/label.nii.gz",
+            "-o",
+            "fit.vtk",
+            "--quiet",
+        ],
+    );
+}
+
+/// The docs' `stats/`: the small fitted study analysed (without figures).
+fn small_study_stats(dir: &Path) {
+    small_study_fitted(dir);
+    lapshape_in(
+        dir,
+        &[
+            "stats",
+            "--meshes",
+            "fits",
+            "-o",
+            "stats",
+            "--quiet",
+            "--no-figures",
+        ],
     );
 }
 
