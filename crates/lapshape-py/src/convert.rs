@@ -10,8 +10,8 @@ use lapshape::image::label::{empty_selection, LabelSelector, ValueTally};
 use lapshape::{Mesh, Volume};
 use numpy::ndarray::{Array2, Array3, ShapeBuilder};
 use numpy::{
-    IntoPyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArray2,
-    PyReadonlyArray3, PyUntypedArray, PyUntypedArrayMethods,
+    IntoPyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArray,
+    PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
@@ -119,9 +119,7 @@ pub fn mesh_from_tuple(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Mesh> {
     }
     let v = positions(&t.get_item(0)?, &format!("{what} vertices"))?;
     let f = faces(&t.get_item(1)?, &format!("{what} faces"))?;
-    Mesh::new(v, f)
-        .map_err(|e| e.prefixed(what))
-        .py_err()
+    Mesh::new(v, f).map_err(|e| e.prefixed(what)).py_err()
 }
 
 /// A 4×4 affine from a float array (row-major maths: `affine[r, c]`).
@@ -183,7 +181,12 @@ pub fn voxels(obj: &Bound<'_, PyAny>) -> PyResult<([usize; 3], Vec<f32>)> {
 /// The mask an in-memory image's selection picks, with the checks of a file read
 /// (`lapshape::io::image::read_mask` and `require_selected`): a multi-label image refused by
 /// `binary`, an empty selection refused.
-pub fn mask_of(dims: [usize; 3], data: &[f32], m: DMat4, sel: &LabelSelector) -> PyResult<Volume<u8>> {
+pub fn mask_of(
+    dims: [usize; 3],
+    data: &[f32],
+    m: DMat4,
+    sel: &LabelSelector,
+) -> PyResult<Volume<u8>> {
     let mut tally = ValueTally::default();
     let mask: Vec<u8> = data
         .iter()
@@ -242,9 +245,7 @@ pub fn point_data_dict<'py>(
 
 /// Point data from a dict of arrays: 1-D arrays of n values are scalars, (n, 3) arrays
 /// vectors.
-pub fn point_data_from(
-    obj: Option<&Bound<'_, PyAny>>,
-) -> PyResult<lapshape::io::mesh::PointData> {
+pub fn point_data_from(obj: Option<&Bound<'_, PyAny>>) -> PyResult<lapshape::io::mesh::PointData> {
     let mut d = lapshape::io::mesh::PointData::default();
     let Some(obj) = obj else { return Ok(d) };
     if obj.is_none() {
@@ -326,7 +327,10 @@ pub fn py_to_json(obj: &Bound<'_, PyAny>) -> PyResult<serde_json::Value> {
 }
 
 /// A serialisable library value as Python objects.
-pub fn to_py_value<'py, T: serde::Serialize>(py: Python<'py>, v: &T) -> PyResult<Bound<'py, PyAny>> {
+pub fn to_py_value<'py, T: serde::Serialize>(
+    py: Python<'py>,
+    v: &T,
+) -> PyResult<Bound<'py, PyAny>> {
     let j = serde_json::to_value(v)
         .map_err(|e| bad_input(format!("cannot serialise the result: {e}")))?;
     json_to_py(py, &j)

@@ -9,7 +9,9 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use lapshape::batch::{self as lbatch, BatchObserver, BatchSpec, BatchSummary, Manifest, SubjectSummary};
+use lapshape::batch::{
+    self as lbatch, BatchObserver, BatchSpec, BatchSummary, Manifest, SubjectSummary,
+};
 use lapshape::fit::{self as lfit, FitConfig, NoObserver};
 use lapshape::image::label::{require_selected, LabelSelector};
 use lapshape::io::{self, image as image_io, landmarks, mesh as mesh_io};
@@ -141,8 +143,8 @@ fn config_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<FitConfig> {
         ));
     }
     let json = convert::py_to_json(obj)?;
-    let value: toml::Value = serde_json::from_value(json)
-        .map_err(|e| bad_input(format!("config: {e}")))?;
+    let value: toml::Value =
+        serde_json::from_value(json).map_err(|e| bad_input(format!("config: {e}")))?;
     let text =
         toml::to_string(&value).map_err(|e| bad_input(format!("config: not TOML-able: {e}")))?;
     FitConfig::from_toml_str(&text)
@@ -316,9 +318,15 @@ fn fit<'py>(
     .py_err()?;
     warnings.extend(result.report.warnings.iter().cloned());
     let out = PyDict::new(py);
-    out.set_item("vertices", convert::positions_array(py, result.fitted.positions()))?;
+    out.set_item(
+        "vertices",
+        convert::positions_array(py, result.fitted.positions()),
+    )?;
     out.set_item("faces", convert::faces_array(py, result.fitted.faces()))?;
-    out.set_item("placed", convert::positions_array(py, result.placed.positions()))?;
+    out.set_item(
+        "placed",
+        convert::positions_array(py, result.placed.positions()),
+    )?;
     out.set_item(
         "point_data",
         convert::point_data_dict(py, &lfit::outputs::point_data(&result))?,
@@ -366,15 +374,19 @@ fn template<'py>(
     let (mask, path) = mask_arg(py, image, &sel)?;
     let result = py
         .detach(|| {
-            tpl::build_template_from_mask_with(&mask, &opts, &mut tpl::NoTemplateObserver)
-                .map_err(|e| match &path {
+            tpl::build_template_from_mask_with(&mask, &opts, &mut tpl::NoTemplateObserver).map_err(
+                |e| match &path {
                     Some(p) => e.with_path(p),
                     None => e,
-                })
+                },
+            )
         })
         .py_err()?;
     let out = PyDict::new(py);
-    out.set_item("vertices", convert::positions_array(py, result.mesh.positions()))?;
+    out.set_item(
+        "vertices",
+        convert::positions_array(py, result.mesh.positions()),
+    )?;
     out.set_item("faces", convert::faces_array(py, result.mesh.faces()))?;
     out.set_item("report", to_py_value(py, &result.report)?)?;
     Ok(out)
@@ -407,11 +419,9 @@ fn eval<'py>(
     };
     let report = py
         .detach(|| {
-            lapshape::eval::evaluate(&m, &mask, t.as_ref(), g.as_ref()).map_err(|e| {
-                match &mpath {
-                    Some(p) => e.with_path(p),
-                    None => e,
-                }
+            lapshape::eval::evaluate(&m, &mask, t.as_ref(), g.as_ref()).map_err(|e| match &mpath {
+                Some(p) => e.with_path(p),
+                None => e,
             })
         })
         .py_err()?;
@@ -670,4 +680,3 @@ fn stats<'py>(
     out.set_item("seconds", outcome.seconds)?;
     Ok(out)
 }
-

@@ -223,6 +223,28 @@ const TABLE: &[Entry] = &[
             contains: &["WORKFLOW_PROFILE=test .ci/workflow-test.sh"],
         },
     },
+    // docs/python.md
+    Entry {
+        cmd: "pip install maturin numpy pytest",
+        check: Check::Ci {
+            script: ".ci/python-test.sh",
+            contains: &["/bin/pip\" install", "\"maturin==$MATURIN_VERSION\" numpy pytest"],
+        },
+    },
+    Entry {
+        cmd: "maturin build --release -m crates/lapshape-py/Cargo.toml -o dist",
+        check: Check::Ci {
+            script: ".ci/python-test.sh",
+            contains: &["maturin\" build --release", "-m crates/lapshape-py/Cargo.toml -o"],
+        },
+    },
+    Entry {
+        cmd: "pip install dist/lapshape-*-abi3-*.whl",
+        check: Check::Ci {
+            script: ".ci/python-test.sh",
+            contains: &["/bin/pip\" install", "/wheels/lapshape-*-abi3-*.whl"],
+        },
+    },
     Entry {
         cmd: "pip install snakemake",
         check: Check::Ci {
