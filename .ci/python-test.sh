@@ -40,7 +40,7 @@ echo "== python-test: maturin build --release (abi3 wheel)"
 (cd "$ROOT" && CARGO_TARGET_DIR=$TARGET "$VENV/bin/maturin" build --release --locked \
     -m crates/lapshape-py/Cargo.toml -o "$WORK/wheels" --quiet)
 "$VENV/bin/pip" install --quiet --disable-pip-version-check --force-reinstall --no-deps \
-    "$WORK"/wheels/lapshape-*-abi3-*.whl
+    --no-index --find-links "$WORK/wheels" lapshape
 t_build=$(date +%s)
 
 echo "== python-test: pytest"

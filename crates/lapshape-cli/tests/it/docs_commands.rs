@@ -239,10 +239,10 @@ const TABLE: &[Entry] = &[
         },
     },
     Entry {
-        cmd: "pip install dist/lapshape-*-abi3-*.whl",
+        cmd: "pip install --no-index --find-links dist lapshape",
         check: Check::Ci {
             script: ".ci/python-test.sh",
-            contains: &["/bin/pip\" install", "/wheels/lapshape-*-abi3-*.whl"],
+            contains: &["/bin/pip\" install", "--no-index --find-links \"$WORK/wheels\" lapshape"],
         },
     },
     Entry {
