@@ -39,6 +39,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(config_toml, m)?)?;
     m.add_function(wrap_pyfunction!(fit, m)?)?;
     m.add_function(wrap_pyfunction!(template, m)?)?;
+    m.add_function(wrap_pyfunction!(group_template, m)?)?;
     m.add_function(wrap_pyfunction!(eval, m)?)?;
     m.add_function(wrap_pyfunction!(batch, m)?)?;
     m.add_function(wrap_pyfunction!(stats, m)?)?;
@@ -389,6 +390,96 @@ fn template<'py>(
     )?;
     out.set_item("faces", convert::faces_array(py, result.mesh.faces()))?;
     out.set_item("report", to_py_value(py, &result.report)?)?;
+    Ok(out)
+}
+
+/// group_template(manifest, label="binary", smooth=None, vertices=None, genus=None, rounds=0,
+/// tolerance=None, reference="closest", config=None) -> dict
+///
+/// The group template of a manifest's subjects (`lapshape template --manifest`): moment
+/// alignment to a reference, the mean shape image thresholded at ½, its surface; `rounds` of
+/// fit-and-average refinement. Keys `vertices`, `faces`, `report` (the group report),
+/// `template_report`, `mean_image` (data, affine), `subjects`.
+#[pyfunction]
+#[pyo3(signature = (manifest, label="binary", smooth=None, vertices=None, genus=None, rounds=0,
+                    tolerance=None, reference="closest", config=None))]
+#[allow(clippy::too_many_arguments)]
+fn group_template<'py>(
+    py: Python<'py>,
+    manifest: PathBuf,
+    label: &str,
+    smooth: Option<f64>,
+    vertices: Option<usize>,
+    genus: Option<u32>,
+    rounds: usize,
+    tolerance: Option<f64>,
+    reference: &str,
+    config: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let default_label = selector(label)?;
+    let reference = match reference {
+        "closest" => tpl::ReferenceChoice::ClosestToMeanVolume,
+        "first" => tpl::ReferenceChoice::First,
+        other => {
+            return Err(bad_input(format!(
+                "reference must be \"closest\" or \"first\", got {other:?}"
+            )))
+        }
+    };
+    let mut opts = tpl::GroupOptions {
+        reference,
+        refine_rounds: rounds,
+        fit: config_arg(config)?,
+        ..tpl::GroupOptions::default()
+    };
+    if let Some(s) = smooth {
+        opts.template.smoothing_sigma_mm = s;
+    }
+    if let Some(k) = vertices {
+        opts.template.target_vertices = k;
+    }
+    opts.template.expected_genus = genus;
+    if let Some(t) = tolerance {
+        opts.refine_tolerance_mm = t;
+    }
+    opts.template.check().py_err()?;
+    let (m, result) = py
+        .detach(|| -> lapshape::Result<_> {
+            let m = Manifest::read(&manifest)?;
+            m.require_images()?;
+            let mut images: std::collections::BTreeMap<PathBuf, Volume<f32>> = Default::default();
+            let mut masks = Vec::with_capacity(m.subjects.len());
+            for s in &m.subjects {
+                if !images.contains_key(&s.image) {
+                    images.insert(s.image.clone(), image_io::read_image(&s.image)?.volume);
+                }
+                let sel = s.label.unwrap_or(default_label);
+                let mask = lapshape::image::label::select_checked(&images[&s.image], &sel)
+                    .map_err(|e| e.with_path(&s.image))?;
+                require_selected(&mask, &sel, &s.image)?;
+                masks.push(mask);
+            }
+            drop(images);
+            let r = tpl::group_template(&masks, &opts).map_err(|e| e.with_path(&manifest))?;
+            Ok((m, r))
+        })
+        .py_err()?;
+    let mesh = &result.template.mesh;
+    let out = PyDict::new(py);
+    out.set_item("vertices", convert::positions_array(py, mesh.positions()))?;
+    out.set_item("faces", convert::faces_array(py, mesh.faces()))?;
+    out.set_item("report", to_py_value(py, &result.report)?)?;
+    out.set_item("template_report", to_py_value(py, &result.template.report)?)?;
+    let mean = PyTuple::new(
+        py,
+        [
+            convert::volume_array(py, &result.mean_image),
+            convert::affine_array(py, &result.mean_image.affine()),
+        ],
+    )?;
+    out.set_item("mean_image", mean)?;
+    let ids: Vec<String> = m.subjects.iter().map(|s| s.id.clone()).collect();
+    out.set_item("subjects", ids)?;
     Ok(out)
 }
 

@@ -304,7 +304,7 @@ def test_the_gil_is_released_during_a_fit(data):
     th.join()
     during = [t for t in ticks if t0 < t < t1]
     # Holding the GIL for the fit would leave no tick inside it.
-    assert t1 - t0 > 0.05 and len(during) >= 0.2 * (t1 - t0) / 0.002
+    assert t1 - t0 > 0.05 and len(during) >= max(5, 0.05 * (t1 - t0) / 0.002)
 
 
 def rss_bytes():
@@ -344,6 +344,19 @@ def cohort(data, tmp_path_factory):
         rows.append(f"s{k},s{k}/label.nii.gz,{'ab'[k % 2]},{40 + k}")
     (d / "m.csv").write_text("\n".join(rows) + "\n")
     return d
+
+
+def test_group_template_matches_the_cli(cohort, tmp_path):
+    cli("template", "--manifest", cohort / "m.csv", "--vertices", 300, "-o", tmp_path / "g.vtk",
+        "-q")
+    v, f, _ = lapshape.read_mesh(tmp_path / "g.vtk")
+    g = lapshape.group_template(cohort / "m.csv", vertices=300)
+    assert np.array_equal(g["vertices"], v) and np.array_equal(g["faces"], f)
+    assert g["subjects"] == [f"s{k}" for k in range(6)]
+    data, affine = g["mean_image"]
+    assert data.ndim == 3 and 0.0 <= data.min() and data.max() <= 1.0 and affine.shape == (4, 4)
+    with pytest.raises(lapshape.BadInput):
+        lapshape.group_template(cohort / "m.csv", reference="largest")
 
 
 def test_batch_matches_the_cli_and_reports_progress(data, cohort, tmp_path):

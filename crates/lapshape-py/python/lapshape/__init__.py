@@ -50,6 +50,7 @@ __all__ = [
     "FitResult",
     "fit",
     "template",
+    "group_template",
     "eval",
     "batch",
     "stats",
@@ -276,6 +277,28 @@ def template(
     remeshing to about ``vertices`` vertices (default 3000), ``genus`` enforced if given.
     Returns ``{"vertices", "faces", "report"}``."""
     return _lapshape.template(_image_arg(image), str(label), smooth, vertices, genus)
+
+
+def group_template(
+    manifest: "str | os.PathLike[str]",
+    label: str = "binary",
+    smooth: Optional[float] = None,
+    vertices: Optional[int] = None,
+    genus: Optional[int] = None,
+    rounds: int = 0,
+    tolerance: Optional[float] = None,
+    reference: str = "closest",
+    config: Any = None,
+) -> Dict[str, Any]:
+    """The group template of a manifest's subjects (``lapshape template --manifest``): moment
+    alignment to a reference (``"closest"`` to the mean volume, or ``"first"``), the mean shape
+    image thresholded at 1/2, its surface as in :func:`template`; ``rounds`` of fit-and-average
+    refinement (fits by ``config``) until the mean surface moves less than ``tolerance`` mm.
+    Returns ``{"vertices", "faces", "report", "template_report", "mean_image", "subjects"}``
+    (``mean_image`` is ``(data, affine)``, the fraction of subjects inside)."""
+    return _lapshape.group_template(
+        manifest, str(label), smooth, vertices, genus, rounds, tolerance, reference, config
+    )
 
 
 def eval(  # noqa: A001  (the command's name)

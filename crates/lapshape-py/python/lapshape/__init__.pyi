@@ -77,6 +77,19 @@ def template(
 ) -> Dict[str, Any]:
     """A template surface from one segmentation: {"vertices", "faces", "report"}."""
 
+def group_template(
+    manifest: PathLike,
+    label: Union[str, int] = "binary",
+    smooth: Optional[float] = None,
+    vertices: Optional[int] = None,
+    genus: Optional[int] = None,
+    rounds: int = 0,
+    tolerance: Optional[float] = None,
+    reference: str = "closest",
+    config: ConfigInput = None,
+) -> Dict[str, Any]:
+    """The group template of a manifest's subjects (`lapshape template --manifest`)."""
+
 def eval(
     mesh: MeshInput,
     image: ImageInput,
