@@ -223,6 +223,28 @@ const TABLE: &[Entry] = &[
             contains: &["WORKFLOW_PROFILE=test .ci/workflow-test.sh"],
         },
     },
+    // docs/python.md
+    Entry {
+        cmd: "pip install maturin numpy pytest",
+        check: Check::Ci {
+            script: ".ci/python-test.sh",
+            contains: &["/bin/pip\" install", "\"maturin==$MATURIN_VERSION\" numpy pytest"],
+        },
+    },
+    Entry {
+        cmd: "maturin build --release -m crates/lapshape-py/Cargo.toml -o dist",
+        check: Check::Ci {
+            script: ".ci/python-test.sh",
+            contains: &["maturin\" build --release", "-m crates/lapshape-py/Cargo.toml -o"],
+        },
+    },
+    Entry {
+        cmd: "pip install --no-index --find-links dist lapshape",
+        check: Check::Ci {
+            script: ".ci/python-test.sh",
+            contains: &["/bin/pip\" install", "--no-index --find-links \"$WORK/wheels\" lapshape"],
+        },
+    },
     Entry {
         cmd: "pip install snakemake",
         check: Check::Ci {
