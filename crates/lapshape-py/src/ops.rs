@@ -750,8 +750,10 @@ fn stats<'py>(
         Python::attach(|py| {
             let r = match e {
                 Event::Step(s) => cb.call1(py, ("step", s)),
-                Event::Permutations(label, n) => cb.call1(py, ("permutations", (label, n))),
-                Event::PermutationsDone(k) => cb.call1(py, ("permutations_done", k)),
+                Event::Permutations(label) => cb.call1(py, ("permutations", label)),
+                Event::PermutationsDone(k, total) => {
+                    cb.call1(py, ("permutations_done", (k, total)))
+                }
                 Event::Tested(line) => cb.call1(py, ("tested", line)),
             };
             // The run cannot be stopped from an event; a raising callback is reported, not

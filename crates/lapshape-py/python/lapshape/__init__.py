@@ -368,8 +368,8 @@ def stats(
     """``lapshape stats`` (docs/stats.md): generalised Procrustes alignment, the shape model
     and per-vertex permutation inference on corresponded meshes (``meshes`` a batch output or
     mesh folder, or ``manifest`` a CSV ``id,mesh``), written to ``output``. ``progress(event,
-    value)`` receives ``("step", text)``, ``("permutations", (label, n))``,
-    ``("permutations_done", k)`` and ``("tested", line)``. Returns ``{"output", "n_subjects",
+    value)`` receives ``("step", text)``, ``("permutations", label)``,
+    ``("permutations_done", (k, total))`` and ``("tested", line)``. Returns ``{"output", "n_subjects",
     "excluded", "model", "tests", "seconds"}``."""
     return _lapshape.stats(
         output, meshes, manifest, variables, model, list(contrasts), list(responses),
