@@ -8,10 +8,10 @@ use crate::results;
 use faer::Mat;
 use glam::DVec3;
 use lapshape_stats::glm::Response;
-use lapshape_stats::inference::{infer, InferenceOptions};
+use lapshape_stats::inference::InferenceOptions;
 use lapshape_stats::synthetic::{responses as synth, SmoothKernel};
 
-use crate::support::{design, dice, responses, sphere, two_groups};
+use crate::support::{design, dice, sphere, test_group, two_groups};
 
 fn geodesic(a: DVec3, b: DVec3) -> f64 {
     20.0 * a.normalize().dot(b.normalize()).clamp(-1.0, 1.0).acos()
@@ -29,7 +29,6 @@ fn calibration() {
     let fwhm = 6.0;
     let kernel = SmoothKernel::new(&pos, fwhm);
     let d = design("group", &[("group", two_groups(20, 20))]);
-    let c = d.contrast("group").unwrap();
     let opts = |seed: u64| InferenceOptions {
         permutations: 1000,
         seed,
@@ -48,24 +47,8 @@ fn calibration() {
     for k in 0..cohorts {
         let vec = synth(&kernel, 40, 3, 1.0, 10_000 + k as u64, |_, _, _| 0.0);
         let normal = project(&vec);
-        let rn = infer(
-            &responses(Response::Normal, normal),
-            &d,
-            &c,
-            &surface,
-            &opts(k as u64),
-            &|_, _| {},
-        )
-        .unwrap();
-        let rv = infer(
-            &responses(Response::Vector, vec),
-            &d,
-            &c,
-            &surface,
-            &opts(k as u64),
-            &|_, _| {},
-        )
-        .unwrap();
+        let rn = test_group(Response::Normal, normal, &d, &surface, &opts(k as u64));
+        let rv = test_group(Response::Vector, vec, &d, &surface, &opts(k as u64));
         let any = |p: &[f64]| p.iter().any(|&p| p < 0.05);
         let flags = [
             any(&rn.p_fwe),
@@ -122,15 +105,7 @@ fn calibration() {
                     0.0
                 }
             });
-            let r = infer(
-                &responses(Response::Normal, data),
-                &d,
-                &c,
-                &surface,
-                &opts(run),
-                &|_, _| {},
-            )
-            .unwrap();
+            let r = test_group(Response::Normal, data, &d, &surface, &opts(run));
             let det: Vec<bool> = r
                 .p_tfce_fwe
                 .as_ref()
@@ -178,24 +153,8 @@ fn calibration() {
             }
         });
         let normal = project(&vec);
-        let rv = infer(
-            &responses(Response::Vector, vec),
-            &d,
-            &c,
-            &surface,
-            &opts(run),
-            &|_, _| {},
-        )
-        .unwrap();
-        let rn = infer(
-            &responses(Response::Normal, normal),
-            &d,
-            &c,
-            &surface,
-            &opts(run),
-            &|_, _| {},
-        )
-        .unwrap();
+        let rv = test_group(Response::Vector, vec, &d, &surface, &opts(run));
+        let rn = test_group(Response::Normal, normal, &d, &surface, &opts(run));
         if rv.p_fwe.iter().zip(&tpatch).any(|(p, t)| *t && *p < 0.05) {
             t2_hits += 1;
         }

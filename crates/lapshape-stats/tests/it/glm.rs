@@ -7,7 +7,7 @@ use lapshape_stats::inference::{infer, InferenceOptions};
 use lapshape_stats::synthetic::subject_rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::support::{design, responses, sphere, two_groups};
+use crate::support::{design, responses, sphere, test_group, two_groups};
 
 fn observed_only() -> InferenceOptions {
     InferenceOptions {
@@ -36,15 +36,13 @@ fn t_is_the_pooled_two_sample_t_and_the_regression_slope_t() {
             data2[(i, v)] += 0.8 + 0.1 * v as f64;
         }
     }
-    let r = infer(
-        &responses(Response::Normal, data2.clone()),
+    let r = test_group(
+        Response::Normal,
+        data2.clone(),
         &d,
-        &d.contrast("group").unwrap(),
         &surface,
         &observed_only(),
-        &|_, _| {},
-    )
-    .unwrap();
+    );
     assert_eq!(r.statistic, Statistic::T);
     for v in 0..12 {
         let a: Vec<f64> = (0..n1).map(|i| data2[(i, v)]).collect();
@@ -105,15 +103,13 @@ fn f_is_the_one_way_anova_f() {
         .collect();
     let d = design("group", &[("group", groups)]);
     let data = gaussian(18, 12, 2);
-    let r = infer(
-        &responses(Response::Normal, data.clone()),
+    let r = test_group(
+        Response::Normal,
+        data.clone(),
         &d,
-        &d.contrast("group").unwrap(),
         &surface,
         &observed_only(),
-        &|_, _| {},
-    )
-    .unwrap();
+    );
     assert_eq!((r.statistic, r.q, r.nu), (Statistic::F, 2, 15));
     for v in 0..12 {
         let y: Vec<f64> = (0..18).map(|i| data[(i, v)]).collect();
@@ -139,15 +135,13 @@ fn hotelling_and_pillai_match_the_sscp_formulas() {
     let n = n1 + n2;
     let d = design("group", &[("group", two_groups(n1, n2))]);
     let data = gaussian(n, 36, 3);
-    let r = infer(
-        &responses(Response::Vector, data.clone()),
+    let r = test_group(
+        Response::Vector,
+        data.clone(),
         &d,
-        &d.contrast("group").unwrap(),
         &surface,
         &observed_only(),
-        &|_, _| {},
-    )
-    .unwrap();
+    );
     assert_eq!(r.statistic, Statistic::T2);
     let at = |i: usize, v: usize| {
         DVec3::new(data[(i, 3 * v)], data[(i, 3 * v + 1)], data[(i, 3 * v + 2)])
@@ -176,15 +170,13 @@ fn hotelling_and_pillai_match_the_sscp_formulas() {
     // Three groups: Pillai's trace V = tr(H (H + E)⁻¹) from the between and within SSCP.
     let groups: Vec<String> = (0..n).map(|i| ["x", "y", "z"][i % 3].to_string()).collect();
     let d = design("group", &[("group", groups)]);
-    let r = infer(
-        &responses(Response::Vector, data.clone()),
+    let r = test_group(
+        Response::Vector,
+        data.clone(),
         &d,
-        &d.contrast("group").unwrap(),
         &surface,
         &observed_only(),
-        &|_, _| {},
-    )
-    .unwrap();
+    );
     assert_eq!(r.statistic, Statistic::PillaiF);
     for v in 0..12 {
         let grand = (0..n).map(|i| at(i, v)).sum::<DVec3>() / n as f64;

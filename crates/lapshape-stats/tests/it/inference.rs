@@ -10,7 +10,7 @@ use lapshape_stats::permutation::Scheme;
 use lapshape_stats::synthetic::{responses as synth, subject_rng, SmoothKernel};
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::support::{design, dice, responses, sphere, two_groups};
+use crate::support::{design, dice, responses, sphere, test_group, two_groups};
 
 fn options(permutations: usize, seed: u64) -> InferenceOptions {
     InferenceOptions {
@@ -201,15 +201,7 @@ fn permutation_p_values_agree_with_the_parametric_ones_on_gaussian_data() {
         }
     }
     check(
-        &infer(
-            &responses(Response::Normal, data),
-            &d,
-            &d.contrast("group").unwrap(),
-            &surface,
-            &opts,
-            &|_, _| {},
-        )
-        .unwrap(),
+        &test_group(Response::Normal, data, &d, &surface, &opts),
         "t",
     );
     // F: three groups.
@@ -224,15 +216,7 @@ fn permutation_p_values_agree_with_the_parametric_ones_on_gaussian_data() {
         }
     }
     check(
-        &infer(
-            &responses(Response::Normal, data),
-            &d,
-            &d.contrast("group").unwrap(),
-            &surface,
-            &opts,
-            &|_, _| {},
-        )
-        .unwrap(),
+        &test_group(Response::Normal, data, &d, &surface, &opts),
         "F",
     );
     // T²: two groups, 3-vectors.
@@ -244,15 +228,7 @@ fn permutation_p_values_agree_with_the_parametric_ones_on_gaussian_data() {
         }
     }
     check(
-        &infer(
-            &responses(Response::Vector, data),
-            &d,
-            &d.contrast("group").unwrap(),
-            &surface,
-            &opts,
-            &|_, _| {},
-        )
-        .unwrap(),
+        &test_group(Response::Vector, data, &d, &surface, &opts),
         "T²",
     );
 }

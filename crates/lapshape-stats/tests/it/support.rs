@@ -5,7 +5,7 @@ use glam::DVec3;
 use lapshape::shapes::icosphere;
 use lapshape_stats::design::{Design, Variables};
 use lapshape_stats::glm::Response;
-use lapshape_stats::inference::Responses;
+use lapshape_stats::inference::{infer, ContrastResult, InferenceOptions, Responses};
 use lapshape_stats::surface::Surface;
 
 /// An icosphere of radius 20 mm.
@@ -61,4 +61,16 @@ pub fn dice(a: &[bool], b: &[bool]) -> f64 {
     } else {
         2.0 * inter / total
     }
+}
+
+/// The test of the model's `group` term on `data` (no progress output).
+pub fn test_group(
+    response: Response,
+    data: Mat<f64>,
+    d: &Design,
+    surface: &Surface,
+    opts: &InferenceOptions,
+) -> ContrastResult {
+    let c = d.contrast("group").unwrap();
+    infer(&responses(response, data), d, &c, surface, opts, &|_, _| {}).unwrap()
 }
