@@ -46,6 +46,7 @@ const TEXT_OPTIONS: &[&str] = &[
     "--truth",
     "--reference",
     "--mean-image",
+    "--html",
 ];
 
 /// Options whose value is a number inside a text (`--label 16`, `--scale 1,1,1`, `--rotate
