@@ -85,6 +85,10 @@ pub enum LaplacianReference {
     /// (default; measured better correspondence, see docs/fit.md).
     #[default]
     Template,
+    /// L·V of the placed template turned by each neighbourhood's rotation from the template to
+    /// the current mesh (as-rigid-as-possible local rotations, [`crate::laplacian::rotation`]):
+    /// the template's local shape without its local orientation.
+    Rotated,
 }
 
 /// Which segment the self-intersection guard tests.
@@ -354,7 +358,7 @@ pub const FIT_PARAMS: &[Param<FitConfig>] = &[
     Param { key: "max_iterations", meaning: "iteration cap over all stages; reaching it reports the fit as not converged", valid: Valid::Number(Range::count(1, 100_000)), get: |c| c.max_iterations.into() },
     Param { key: "beta", meaning: "fraction of the way to the boundary a constrained vertex is pulled (Eq. 2-3)", valid: Valid::Number(Range::above(0.0, 1.0)), get: |c| c.beta.into() },
     Param { key: "rings", meaning: "neighbourhood of the uniform Laplacian (Eq. 1): 1 = 1-ring, N = N-ring", valid: Valid::Number(Range::count(1, 4)), get: |c| c.rings.into() },
-    Param { key: "laplacian_reference", meaning: "differential coordinates preserved by Eq. (2): of the placed template or of the current mesh", valid: Valid::Choice(&["template", "current"]), get: |c| word(&c.laplacian_reference) },
+    Param { key: "laplacian_reference", meaning: "differential coordinates preserved by Eq. (2): of the placed template, of the current mesh, or the template's turned by each neighbourhood's local rotation", valid: Valid::Choice(&["template", "current", "rotated"]), get: |c| word(&c.laplacian_reference) },
     Param { key: "t_sampling", meaning: "boundary-search step along the normal; auto = 0.5 x smallest voxel spacing", valid: length(100.0), get: |c| len(c.t_sampling) },
     Param { key: "t_boundary_max", meaning: "search distance at alpha_max; auto = max(4 x mean edge, 0.15 x RMS radius, 4 x t_sampling); at most 10000 x t_sampling", valid: length(1000.0), get: |c| len(c.t_boundary_max) },
     Param { key: "t_boundary_min", meaning: "search distance at alpha_min; auto = max(mean edge, 4 x t_sampling), at most t_boundary_max", valid: length(1000.0), get: |c| len(c.t_boundary_min) },

@@ -20,6 +20,7 @@ use super::solver::{NormalSystem, SolverStats};
 use crate::boundary::{search_all, Hit, MaskField, SearchParams};
 use crate::error::{Error, ErrorKind, Result};
 use crate::image::Volume;
+use crate::laplacian::rotation::rotated_coordinates;
 use crate::laplacian::Laplacian;
 use crate::mesh::topology::Csr;
 use crate::mesh::vertex_normals_of;
@@ -30,6 +31,9 @@ use crate::schedule::e_deform;
 pub(super) struct System {
     sys: NormalSystem,
     ring1: Option<Csr>,
+    /// The Laplacian, kept for [`LaplacianReference::Rotated`] (its rows are the neighbourhoods
+    /// whose rotations turn the template's coordinates).
+    lap: Option<Laplacian>,
 }
 
 impl System {
@@ -50,8 +54,8 @@ impl System {
             .then(|| topology.get().neighbor_rows().clone());
         drop(topology);
         let sys = NormalSystem::new(&lap, cfg.solver)?;
-        drop(lap);
-        Ok(System { sys, ring1 })
+        let lap = (cfg.laplacian_reference == LaplacianReference::Rotated).then_some(lap);
+        Ok(System { sys, ring1, lap })
     }
 }
 
@@ -88,6 +92,22 @@ impl Domain {
     }
 }
 
+/// The reference of [`LaplacianReference::Rotated`]: δ⁰ = L·V⁰ of the placed positions V⁰,
+/// turned per vertex by the rotation of its neighbourhood from V⁰ to the current mesh.
+struct RotatedReference {
+    lap: Laplacian,
+    reference: Vec<DVec3>,
+    delta0: Vec<DVec3>,
+}
+
+impl RotatedReference {
+    /// Lᵀ δ' with δ'ᵢ = Rᵢ δ⁰ᵢ, the right-hand side's differential term (Eq. 3) at `current`.
+    fn ltl_vref(&self, current: &[DVec3]) -> Vec<DVec3> {
+        let turned = rotated_coordinates(&self.lap, &self.reference, current, &self.delta0);
+        self.lap.apply_transpose(&turned)
+    }
+}
+
 /// Constraint counts of one iteration's assignment.
 struct Assigned {
     /// Constrained vertices m.
@@ -112,6 +132,9 @@ pub(super) struct FitStep<'a> {
     sys: NormalSystem,
     /// LᵀL times the placed positions, for [`LaplacianReference::Template`].
     template_ltl: Option<Vec<DVec3>>,
+    /// For [`LaplacianReference::Rotated`]: the Laplacian, the placed positions and their
+    /// differential coordinates δ⁰.
+    rotated: Option<RotatedReference>,
     fold: Option<FoldCheck<'a>>,
     /// The current positions.
     positions: Vec<DVec3>,
@@ -148,12 +171,17 @@ impl<'a> FitStep<'a> {
         system: System,
         positions: Vec<DVec3>,
     ) -> Result<FitStep<'a>> {
-        let System { sys, ring1 } = system;
+        let System { sys, ring1, lap } = system;
         let n = positions.len();
         let template_ltl = match cfg.laplacian_reference {
             LaplacianReference::Template => Some(sys.ltl_apply(&positions)),
-            LaplacianReference::Current => None,
+            LaplacianReference::Current | LaplacianReference::Rotated => None,
         };
+        let rotated = lap.map(|lap| RotatedReference {
+            delta0: lap.apply(&positions),
+            reference: positions.clone(),
+            lap,
+        });
         let fold = match ring1 {
             Some(ring1) => Some(FoldCheck::new(
                 faces,
@@ -172,6 +200,7 @@ impl<'a> FitStep<'a> {
             guard,
             sys,
             template_ltl,
+            rotated,
             fold,
             positions,
             constraints: vec![ConstraintState::NoBoundary; n],
@@ -219,9 +248,13 @@ impl<'a> FitStep<'a> {
         // The search's results are in `s` and `targets` now (peak memory during the solve).
         drop((hits, guard_hits, normals));
         let ltl_current;
-        let ltl_vref: &[DVec3] = match &self.template_ltl {
-            Some(t) => t,
-            None => {
+        let ltl_vref: &[DVec3] = match (&self.template_ltl, &self.rotated) {
+            (Some(t), _) => t,
+            (None, Some(r)) => {
+                ltl_current = r.ltl_vref(&self.positions);
+                &ltl_current
+            }
+            (None, None) => {
                 ltl_current = self.sys.ltl_apply(&self.positions);
                 &ltl_current
             }

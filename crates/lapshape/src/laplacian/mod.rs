@@ -12,6 +12,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod ltl;
+pub mod rotation;
 
 use glam::DVec3;
 

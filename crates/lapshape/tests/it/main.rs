@@ -29,6 +29,7 @@ mod fit_determinism;
 mod fit_errors;
 mod fit_placement;
 mod fit_qc_flags;
+mod fit_reference;
 mod fit_simple;
 mod fit_table1;
 mod fit_verse;

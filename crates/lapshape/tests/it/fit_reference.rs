@@ -1,0 +1,59 @@
+//! The reference differential coordinates of Eq. (2) (`laplacian_reference`): the template's
+//! fixed coordinates against the rotation-aware ones (`rotated`, each neighbourhood's local
+//! rotation from the template to the current mesh, `laplacian::rotation`).
+//!
+//! With the paper's placement (moments only, no affine refinement), a stretched, rotated and
+//! smoothly warped C2 phantom leaves the deformation a residual rotation to take up: fixed
+//! coordinates resist it and slide vertices tangentially, rotated ones follow it. Both reach
+//! the surface (Dice ≥ 0.99) without self-intersections; the rotated reference's mean
+//! correspondence error against the known map is at most 0.85 × the fixed one's (measured
+//! 0.22 mm against 0.32 mm).
+
+use glam::DVec3;
+use lapshape::eval::correspondence_error;
+use lapshape::fit::{fit, FitConfig, LaplacianReference, NoObserver};
+use lapshape::shapes::phantom::c2;
+use lapshape::synth::{synthesize, SynthSpec};
+
+#[test]
+fn rotated_coordinates_follow_a_residual_rotation_that_fixed_ones_resist() {
+    let template = c2(3000);
+    let spec = SynthSpec {
+        scale: DVec3::new(1.1, 0.9, 1.0),
+        rotate_deg: DVec3::new(15.0, 10.0, 0.0),
+        warp: Some((3.0, 2)),
+        spacing_mm: 0.3,
+    };
+    let target = synthesize(&template, &spec).unwrap();
+    let mut errors = Vec::new();
+    for reference in [LaplacianReference::Template, LaplacianReference::Rotated] {
+        let cfg = FitConfig {
+            affine_refinement: 0,
+            laplacian_reference: reference,
+            ..FitConfig::default()
+        };
+        let r = fit(&template, &target.mask, &cfg, None, &mut NoObserver).unwrap();
+        let c = correspondence_error(&r.fitted, &target.truth, 1.0).unwrap();
+        eprintln!(
+            "{reference:?}: Dice {:.4}, self-int. {}, corr. mean {:.3} mm p95 {:.3} mm, {} iterations",
+            r.report.qc.dice,
+            r.report.qc.self_intersecting_pairs,
+            c.mean_mm,
+            c.p95_mm,
+            r.report.iterations
+        );
+        assert!(
+            r.report.qc.dice >= 0.99,
+            "{reference:?}: Dice {}",
+            r.report.qc.dice
+        );
+        assert_eq!(r.report.qc.self_intersecting_pairs, 0, "{reference:?}");
+        errors.push(c.mean_mm);
+    }
+    assert!(
+        errors[1] <= 0.85 * errors[0],
+        "rotated {:.3} mm vs template {:.3} mm",
+        errors[1],
+        errors[0]
+    );
+}
