@@ -41,7 +41,7 @@ pub fn nearest_rotation(m: DMat3) -> DMat3 {
     let (vals, vecs) = symmetric_eigen(m.transpose() * m);
     let s1 = vals.x.max(0.0).sqrt();
     let s2 = vals.y.max(0.0).sqrt();
-    if !(s1 > 0.0) || s2 <= RANK_TOLERANCE * s1 || !s1.is_finite() {
+    if !s1.is_finite() || s1 <= 0.0 || s2 <= RANK_TOLERANCE * s1 {
         return DMat3::IDENTITY;
     }
     let v1 = vecs.col(0);
