@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use lapshape::glam::DVec3;
 use lapshape::io::{image as image_io, mesh as mesh_io, write_json};
 use lapshape::synth::{
@@ -123,6 +123,16 @@ fn parse_warp(s: &str) -> Result<(f64, u64)> {
 /// the default 0.2 mm has 648 M).
 const LARGE_IMAGE_VOXELS: usize = 1 << 27;
 
+/// A refused synthesis of `args.mesh`, prefixed with the option it concerns: the warp's
+/// amplitude (too large for the shape's diffeomorphism bound) or the spacing (a grid too large).
+fn option_error(e: lapshape::Error, args: &Args) -> anyhow::Error {
+    let option = match &args.warp {
+        Some(w) if e.to_string().contains("warp") => format!("--warp {w}"),
+        _ => format!("--spacing {}", args.spacing),
+    };
+    anyhow::Error::new(e.with_path(&args.mesh)).context(option)
+}
+
 /// Run `lapshape synth`.
 pub fn run(args: Args) -> Result<()> {
     let spec = SynthSpec {
@@ -140,9 +150,7 @@ pub fn run(args: Args) -> Result<()> {
     plan.file(&truth, Kind::Mesh)?;
     plan.file(&transform, Kind::Json)?;
     let mesh = read_template(&args.mesh)?;
-    let grid = synth::target_grid(&mesh, &spec)
-        .map_err(|e| e.with_path(&args.mesh))
-        .with_context(|| format!("--spacing {}", args.spacing))?;
+    let grid = synth::target_grid(&mesh, &spec).map_err(|e| option_error(e, &args))?;
     let voxels: usize = grid.dims.iter().product();
     if voxels > LARGE_IMAGE_VOXELS {
         eprintln!(
@@ -157,9 +165,7 @@ pub fn run(args: Args) -> Result<()> {
             voxels as f64 / (1u64 << 30) as f64
         );
     }
-    let s = synth::synthesize(&mesh, &spec)
-        .map_err(|e| e.with_path(&args.mesh))
-        .with_context(|| format!("--spacing {}", args.spacing))?;
+    let s = synth::synthesize(&mesh, &spec).map_err(|e| option_error(e, &args))?;
     let mut staging = plan.begin()?;
     staging.write(&label, |p| image_io::write_image(p, &s.mask))?;
     staging.write(&truth, |p| {

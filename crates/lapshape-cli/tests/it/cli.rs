@@ -419,3 +419,33 @@ fn a_closed_stdout_pipe_is_no_panic() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+/// A warp too large for the shape names `--warp` (not `--spacing`), the mesh and the largest
+/// amplitude that keeps the map a diffeomorphism; nothing is written.
+#[test]
+fn synth_refuses_a_too_large_warp_naming_the_option() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("s.vtk");
+    let m = lapshape::shapes::icosphere(2, 10.0, lapshape::glam::DVec3::ZERO);
+    lapshape::io::mesh::write_mesh(&mesh, &m, &Default::default()).unwrap();
+    let out = dir.path().join("t");
+    let o = lapshape(&[
+        "synth",
+        "--mesh",
+        mesh.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--warp",
+        "50,1",
+        "--spacing",
+        "1",
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.starts_with("lapshape: --warp 50,1: "), "{err}");
+    assert!(
+        err.contains("s.vtk") && err.contains("use at most"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written: {err}");
+}
