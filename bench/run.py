@@ -605,6 +605,14 @@ def group_table(group, title, tables, cases, records, methods, placed_key, heade
                     a, b = mean(sums[(key, base)]), mean(sums[(key, m)])
                     row.append(fmt(b / a if a and b is not None else None, "ratio"))
         lines += ["| " + " | ".join(row) + " |", ""]
+    for m in methods:
+        raised = [
+            f"{c['case']}: {', '.join(r['flags'])}"
+            for c in cases
+            if (r := records.get((group, c["case"], m))) and r.get("flags")
+        ]
+        if any("flags" in (records.get((group, c["case"], m)) or {}) for c in cases):
+            lines += [f"QC flags raised by the `{m}` fits: {'; '.join(raised) or 'none'}.", ""]
     return "\n".join(lines)
 
 
