@@ -167,6 +167,20 @@ const TABLE: &[Entry] = &[
             ..RUN
         }),
     },
+    Entry {
+        cmd: "python3 bench/run.py",
+        check: Check::NotRun {
+            reason: "the correspondence benchmark: about 15 minutes, installs trimesh from PyPI into \
+                     bench/.venv; its results are committed in bench/results/ (bench/README.md)",
+        },
+    },
+    Entry {
+        cmd: "python3 bench/run.py --quick",
+        check: Check::NotRun {
+            reason: "the benchmark's subset: a few minutes, installs trimesh from PyPI into \
+                     bench/.venv; its results are committed in bench/results/quick/",
+        },
+    },
     // docs/batch.md
     Entry {
         cmd: "lapshape batch --jobs 2 --landmarks",
