@@ -113,8 +113,16 @@ fit = next((r for r in rows if r[0] == "fit"), None)
 if fit:
     if fit[1] >= 3_000_000:
         failed.append(f"fit page of a 20k-vertex fit is {fit[1]} bytes (limit 3 MB)")
-    if fit[2] is None or fit[2] >= 2000:
-        failed.append(f"fit page first frame {fit[2]} ms (limit 2000 ms)")
+    # The 2 s budget holds on a quiet machine; a machine busier than its cores (other jobs
+    # sharing the CI box) stretches every wall-clock time by about load / cores, so the limit is
+    # scaled by that factor and the scaling is printed.
+    load, cores = os.getloadavg()[0], os.cpu_count() or 1
+    stretch = max(1.0, load / cores)
+    limit = 2000 * stretch
+    if stretch > 1.0:
+        print(f"report-test: load {load:.1f} on {cores} cores: first-frame limit {limit:.0f} ms")
+    if fit[2] is None or fit[2] >= limit:
+        failed.append(f"fit page first frame {fit[2]} ms (limit {limit:.0f} ms)")
 with open(os.path.join(art, "report-results.md"), "w") as f:
     f.write("Written by .ci/report-test.sh (headless Chromium, SwiftShader WebGL).\n\n")
     f.write("| page | size, bytes | first frame, ms after navigation start | browser run, ms | checks |\n|---|---|---|---|---|\n")
