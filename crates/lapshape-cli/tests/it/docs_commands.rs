@@ -181,6 +181,15 @@ const TABLE: &[Entry] = &[
                      bench/.venv; its results are committed in bench/results/quick/",
         },
     },
+    // docs/correspondence.md
+    Entry {
+        cmd: "python3 bench/run.py --no-peer --variant rotated=bench/configs/rotated.toml --out bench/results/rotated --work bench/work/rotated",
+        check: Check::NotRun {
+            reason: "the benchmark without the peer, the default against the rotated reference: \
+                     a few minutes, installs its venv; its results are committed in \
+                     bench/results/rotated/",
+        },
+    },
     // docs/batch.md
     Entry {
         cmd: "lapshape batch --jobs 2 --landmarks",
@@ -1244,9 +1253,18 @@ fn is_syntax(text: &str) -> bool {
 // ---------------------------------------------------------------------------------------------
 // Static checks of cargo, CI and not-run commands
 
-/// Paths of the repository a command names (words with a `/`, no placeholder, not an output).
+/// Paths of the repository a command names (words with a `/`, no placeholder, not an output:
+/// the values of `--out` and `--work` are written by the command; in `NAME=PATH`, the path).
 fn check_paths(text: &str) -> Result<(), String> {
-    for w in program_words(text) {
+    let words = program_words(text);
+    for (k, w) in words.iter().enumerate() {
+        if k > 0 && matches!(words[k - 1].as_str(), "--out" | "--work") {
+            continue;
+        }
+        let w = match w.split_once('=') {
+            Some((_, path)) if !w.starts_with('-') => path.to_string(),
+            _ => w.clone(),
+        };
         if w.starts_with('-') || !w.contains('/') || is_syntax(&format!("x {w}")) {
             continue;
         }
