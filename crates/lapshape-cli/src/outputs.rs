@@ -342,19 +342,30 @@ fn resolved(p: &Path) -> PathBuf {
     }
 }
 
-/// `OUT` with its extension(s) replaced by `suffix`.
+/// `OUT` with its extension replaced by `suffix` (`fit.vtk` → `fit_report.json`).
 pub fn sibling(out: &Path, suffix: &str) -> PathBuf {
-    let name = out
-        .file_name()
+    // Only the extension goes: `sub.01.vtk` and `sub.02.vtk` must not share `sub_report.json`,
+    // and `lapshape report sub.01.vtk` looks for `sub.01_report.json`.
+    let stem = out
+        .file_stem()
         .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let stem = name.split('.').next().unwrap_or("fit").to_string();
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "fit".to_string());
     out.with_file_name(format!("{stem}{suffix}"))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sibling_replaces_only_the_extension() {
+        let s = |p: &str| sibling(Path::new(p), "_report.json");
+        assert_eq!(s("out/fit.vtk"), Path::new("out/fit_report.json"));
+        assert_eq!(s("out/sub.01.vtk"), Path::new("out/sub.01_report.json"));
+        assert_eq!(s("tf_0.5.ply"), Path::new("tf_0.5_report.json"));
+        assert_eq!(s("noext"), Path::new("noext_report.json"));
+    }
 
     #[test]
     fn a_failed_command_leaves_nothing_and_a_committed_one_everything() {
