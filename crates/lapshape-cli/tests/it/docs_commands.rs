@@ -190,6 +190,14 @@ const TABLE: &[Entry] = &[
                      bench/results/rotated/",
         },
     },
+    Entry {
+        cmd: "python3 bench/run.py --no-peer --variant rings2=bench/configs/rings2.toml --variant alpha_min2=bench/configs/alpha_min2.toml --out bench/results/candidates --work bench/work/candidates",
+        check: Check::NotRun {
+            reason: "the benchmark without the peer, the default against two candidate \
+                     settings: a few minutes, installs its venv; its results are committed in \
+                     bench/results/candidates/",
+        },
+    },
     // docs/batch.md
     Entry {
         cmd: "lapshape batch --jobs 2 --landmarks",
