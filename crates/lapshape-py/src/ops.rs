@@ -539,12 +539,14 @@ impl BatchObserver for PyBatchObserver<'_> {
     }
 
     fn finished(&self, summary: &SubjectSummary, seconds: f64) {
-        let done = self.done.fetch_add(1, Ordering::SeqCst) + 1;
         let Some(cb) = self.callback else { return };
         if self.stop.load(Ordering::SeqCst) {
             return;
         }
         Python::attach(|py| {
+            // Counted while the GIL is held, so the callbacks of parallel subjects see 1, 2, …
+            // in the order they are called (counted before, two workers could call 6 before 5).
+            let done = self.done.fetch_add(1, Ordering::SeqCst) + 1;
             let res = to_py_value(py, summary).and_then(|row| {
                 if let Ok(d) = row.cast::<PyDict>() {
                     d.set_item("seconds_wall", seconds)?;
