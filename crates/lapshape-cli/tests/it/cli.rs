@@ -17,6 +17,14 @@ fn data(rel: &str) -> PathBuf {
         .join(rel)
 }
 
+/// An icosphere (`level`, `radius` mm, at the origin) written as `DIR/s.vtk`.
+fn sphere_file(dir: &Path, level: u32, radius: f64) -> PathBuf {
+    let path = dir.join("s.vtk");
+    let m = lapshape::shapes::icosphere(level, radius, lapshape::glam::DVec3::ZERO);
+    lapshape::io::mesh::write_mesh(&path, &m, &Default::default()).unwrap();
+    path
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -354,9 +362,7 @@ fn template_from_a_verse_label_is_a_closed_genus_one_surface() {
 #[test]
 fn synth_warns_about_a_large_image_and_states_its_size() {
     let dir = tempfile::tempdir().unwrap();
-    let mesh = dir.path().join("s.vtk");
-    let m = lapshape::shapes::icosphere(3, 20.0, lapshape::glam::DVec3::ZERO);
-    lapshape::io::mesh::write_mesh(&mesh, &m, &Default::default()).unwrap();
+    let mesh = sphere_file(dir.path(), 3, 20.0);
     // 40 mm + 2 × (3 voxels + 1 mm) margins: 532³ = 150.6 M voxels at 0.08 mm; 49³ at 1 mm.
     for (spacing, n, warned) in [("0.08", 532usize, true), ("1", 49, false)] {
         let out = dir.path().join(format!("t{spacing}"));
@@ -425,9 +431,7 @@ fn a_closed_stdout_pipe_is_no_panic() {
 #[test]
 fn synth_refuses_a_too_large_warp_naming_the_option() {
     let dir = tempfile::tempdir().unwrap();
-    let mesh = dir.path().join("s.vtk");
-    let m = lapshape::shapes::icosphere(2, 10.0, lapshape::glam::DVec3::ZERO);
-    lapshape::io::mesh::write_mesh(&mesh, &m, &Default::default()).unwrap();
+    let mesh = sphere_file(dir.path(), 2, 10.0);
     let out = dir.path().join("t");
     let o = lapshape(&[
         "synth",
