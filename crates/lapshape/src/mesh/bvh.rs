@@ -1,11 +1,12 @@
 //! The bounding-volume tree of the mesh's geometric queries: a median-split tree over items
 //! (faces) with single-precision boxes rounded outward, built once over a set of items and
 //! refitted when the boxes move (same structure, every box recomputed bottom-up). It answers two
-//! queries, each a superset the caller then tests exactly: the items of the leaves whose box
-//! overlaps a query box ([`Bvh::query`], the self-intersection test and its incremental checker)
-//! and those of the leaves whose box a segment meets ([`Bvh::segment_query`], the fit's
-//! segment–mesh guard). Because the boxes contain the items' exact boxes, the queries never miss
-//! an item whose exact box meets the query.
+//! queries: the items whose box overlaps a query box ([`Bvh::query_boxes`], the
+//! self-intersection test and its incremental checker; the tree keeps the items' boxes in leaf
+//! order and compares them exactly) and the items of the leaves whose box a segment meets
+//! ([`Bvh::segment_query`], the fit's segment–mesh guard, a superset it tests exactly). Because
+//! the boxes contain the items' exact boxes, the queries never miss an item whose exact box meets
+//! the query.
 
 // Index loops over parallel arrays (axes, nodes) read clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
@@ -140,14 +141,18 @@ struct Node {
 }
 
 /// A bounding-volume tree over items `u32` (fewer than 2^31) with boxes given by the caller at
-/// build and refit. It holds only its nodes (32 bytes per leaf of up to `leaf_size` items, and
-/// as many inner nodes less one) and the items in leaf order (4 bytes each).
+/// build and refit. It holds its nodes (32 bytes per leaf of up to `leaf_size` items, and as
+/// many inner nodes less one) and the items in leaf order (4 bytes each); a tree made by
+/// [`Bvh::build_boxed`] also keeps the items' boxes in leaf order (24 bytes each), so that
+/// [`Bvh::query_boxes`] tests them in the leaves' scan instead of the caller recomputing them.
 #[derive(Debug, Clone)]
 pub(crate) struct Bvh {
     /// In pre-order: children come after their parent.
     nodes: Vec<Node>,
     /// The items, permuted so each leaf covers a contiguous range.
     order: Vec<u32>,
+    /// [`Bvh::build_boxed`]: the box of `order[k]` at `boxes[k]`; else empty.
+    boxes: Vec<Box32>,
 }
 
 /// The number of nodes of a tree over `n` > 0 items with at most `leaf_size` per leaf (the
@@ -170,6 +175,7 @@ impl Bvh {
         let mut tree = Bvh {
             nodes: Vec::with_capacity(if n == 0 { 0 } else { node_count(n, leaf_size) }),
             order: items,
+            boxes: Vec::new(),
         };
         if n > 0 {
             // The split key of every item, indexed by item.
@@ -181,6 +187,18 @@ impl Bvh {
             tree.build_range(&box_of, &centres, leaf_size, 0, n);
             debug_assert_eq!(tree.nodes.len(), tree.nodes.capacity());
         }
+        tree
+    }
+
+    /// [`Bvh::build`], keeping the items' boxes in leaf order for [`Bvh::query_boxes`] (the same
+    /// tree: same splits, same node boxes).
+    pub(crate) fn build_boxed(
+        box_of: impl Fn(u32) -> Box32,
+        items: Vec<u32>,
+        leaf_size: usize,
+    ) -> Bvh {
+        let mut tree = Bvh::build(&box_of, items, leaf_size);
+        tree.boxes = tree.order.iter().map(|&f| box_of(f)).collect();
         tree
     }
 
@@ -268,14 +286,27 @@ impl Bvh {
     /// Recomputes every node's box from the items' boxes `box_of` (same structure): the tree
     /// stays exact for queries, only looser when the boxes moved a lot.
     pub(crate) fn refit(&mut self, box_of: impl Fn(u32) -> Box32) {
+        let boxed = !self.boxes.is_empty();
         for n in (0..self.nodes.len()).rev() {
             let Node { a, b, .. } = self.nodes[n];
             let bbox = if a & LEAF != 0 {
-                self.order[(a & !LEAF) as usize..b as usize]
-                    .iter()
-                    .map(|&f| box_of(f))
-                    .reduce(Box32::union)
-                    .expect("non-empty leaf")
+                let range = (a & !LEAF) as usize..b as usize;
+                if boxed {
+                    for k in range.clone() {
+                        self.boxes[k] = box_of(self.order[k]);
+                    }
+                    self.boxes[range]
+                        .iter()
+                        .copied()
+                        .reduce(Box32::union)
+                        .expect("non-empty leaf")
+                } else {
+                    self.order[range]
+                        .iter()
+                        .map(|&f| box_of(f))
+                        .reduce(Box32::union)
+                        .expect("non-empty leaf")
+                }
             } else {
                 self.nodes[n + 1].bbox.union(self.nodes[a as usize].bbox)
             };
@@ -283,11 +314,11 @@ impl Bvh {
         }
     }
 
-    /// Calls `visit` for every item of every leaf whose box overlaps `q` (a superset of the
-    /// items whose boxes overlap `q`: the caller tests each). The order of the calls is that
-    /// of the traversal; callers that collect the items sort them.
-    pub(crate) fn query(&self, q: &Box32, mut visit: impl FnMut(u32)) {
-        if self.nodes.is_empty() || !self.nodes[0].bbox.overlaps(q) {
+    /// Calls `visit` for exactly the items whose box (as kept by [`Bvh::build_boxed`] and the
+    /// last refit) overlaps `q`, compared exactly, in the order of the traversal. A tree built
+    /// without boxes visits nothing.
+    pub(crate) fn query_boxes(&self, q: &Box32, mut visit: impl FnMut(u32)) {
+        if self.boxes.is_empty() || !self.nodes[0].bbox.overlaps(q) {
             return;
         }
         // Median splits halve every range, so the depth is at most 33 for u32 items; a node is
@@ -299,8 +330,11 @@ impl Bvh {
             let id = stack[sp] as usize;
             let Node { a, b, .. } = self.nodes[id];
             if a & LEAF != 0 {
-                for &f in &self.order[(a & !LEAF) as usize..b as usize] {
-                    visit(f);
+                let range = (a & !LEAF) as usize..b as usize;
+                for (&f, bx) in self.order[range.clone()].iter().zip(&self.boxes[range]) {
+                    if bx.overlaps(q) {
+                        visit(f);
+                    }
                 }
             } else {
                 for child in [a, id as u32 + 1] {
@@ -405,12 +439,18 @@ mod tests {
     }
 
     #[test]
-    fn queries_find_every_overlapping_item_before_and_after_refit() {
+    fn box_queries_find_exactly_the_overlapping_items_before_and_after_refit() {
         let n = 600u32;
+        let mut any = 0;
         let mut b = cubes(n);
         // A subset of the items, as the self-intersection test builds it.
         let items: Vec<u32> = (0..n).filter(|i| i % 7 != 3).collect();
-        let mut t = Bvh::build(|f| b[f as usize], items.clone(), 16);
+        let mut t = Bvh::build_boxed(|f| b[f as usize], items.clone(), 16);
+        // Without kept boxes the tree answers no box query.
+        let bare = Bvh::build(|f| b[f as usize], items.clone(), 16);
+        let mut none = 0;
+        bare.query_boxes(&b[items[0] as usize], |_| none += 1);
+        assert_eq!(none, 0);
         for round in 0..2 {
             for (qi, q) in cubes(50).iter().enumerate() {
                 let q = Box32::outward(
@@ -418,17 +458,19 @@ mod tests {
                     DVec3::from_array(q.hi.map(f64::from)) * 1.1 + qi as f64 * 0.01,
                 );
                 let mut got = Vec::new();
-                t.query(&q, |f| got.push(f));
+                t.query_boxes(&q, |f| got.push(f));
                 got.sort_unstable();
                 let mut unique = got.clone();
                 unique.dedup();
                 assert_eq!(unique, got, "an item is visited once");
-                for &f in &items {
-                    if b[f as usize].overlaps(&q) {
-                        assert!(got.binary_search(&f).is_ok(), "round {round}: {f} missed");
-                    }
-                }
-                assert!(got.iter().all(|f| items.contains(f)));
+                // Exactly the items whose (refitted) box overlaps the query.
+                let want: Vec<u32> = items
+                    .iter()
+                    .copied()
+                    .filter(|&f| b[f as usize].overlaps(&q))
+                    .collect();
+                assert_eq!(got, want, "round {round}, query {qi}");
+                any += want.len();
             }
             // Move the boxes (a shear) and refit.
             for x in &mut b {
@@ -439,6 +481,7 @@ mod tests {
             }
             t.refit(|f| b[f as usize]);
         }
+        assert!(any > 100, "{any}");
     }
 
     #[test]

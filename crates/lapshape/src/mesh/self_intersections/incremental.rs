@@ -2,7 +2,7 @@
 //! pairs, updated where vertices leave their grown boxes, whose results are exactly those of the
 //! full test ([`super::pairs_of`]).
 
-use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -119,8 +119,8 @@ impl Rows {
 /// The candidate list of an [`IncrementalChecker`].
 ///
 /// Invariant, for the vertex boxes B_v (`boxes`, single-precision bounds, the values compared
-/// exactly) and the face boxes G_f (the union of the boxes of f's vertices, computed when
-/// needed: exact, unions of `f32` bounds are `f32` bounds): every pair of faces sharing no
+/// exactly) and the face boxes G_f (the union of the boxes of f's vertices, kept in the tree's
+/// leaves since its last refit: exact, unions of `f32` bounds are `f32` bounds): every pair of faces sharing no
 /// vertex, both with three distinct indices, whose boxes G overlap is in `rows` (`rows` may hold
 /// more). While every vertex is inside its box, a face's current box (the min/max of its
 /// corners, exact) lies inside G_f, so every pair of faces whose current boxes overlap — every
@@ -130,7 +130,8 @@ pub(super) struct Skin {
     /// Per vertex: its box, its position at the last rebuild or update ± `margin` rounded
     /// outward to `f32` (contains that position: rounding is monotone, `p − m ≤ p ≤ p + m`).
     pub(super) boxes: Vec<Box32>,
-    /// A tree over the boxes G_f of the faces with distinct indices, refitted after updates.
+    /// A tree over the boxes G_f of the faces with distinct indices (kept in its leaves), refitted
+    /// after updates.
     pub(super) tree: Bvh,
     pub(super) rows: Rows,
     pub(super) margin: f64,
@@ -171,9 +172,9 @@ pub(super) const UPDATE_BATCH: usize = 16 * CHUNK;
 /// depends on the state: the result is that of the full search for every call, so position sets
 /// may be tested and discarded in any order.
 ///
-/// Memory: it borrows the faces; the boxes (vertex boxes and the tree's) have single-precision
-/// bounds rounded outward, the candidates are one array with offsets, and a call allocates
-/// O(faces) bytes and flags, no per-face boxes.
+/// Memory: it borrows the faces; the boxes (vertex boxes, and the tree's nodes and grown face
+/// boxes) have single-precision bounds rounded outward, the candidates are one array with
+/// offsets, and a call allocates a rounded box (24 bytes) and a few flags per face.
 #[derive(Debug, Clone)]
 pub struct IncrementalChecker<'a> {
     pub(super) faces: &'a [[u32; 3]],
@@ -302,7 +303,8 @@ impl<'a> IncrementalChecker<'a> {
 
     /// Calls `visit(g)` for the candidates g of face `f` (with distinct indices) in the tree
     /// of `list`: partners with distinct indices sharing no vertex whose grown boxes overlap
-    /// `f`'s, all of them (`all_partners`) or only those with a larger index.
+    /// `f`'s, all of them (`all_partners`) or only those with a larger index. The tree keeps the
+    /// grown boxes of its last refit, which are those of `list.boxes`.
     pub(super) fn candidates_of(
         &self,
         list: &Skin,
@@ -312,13 +314,8 @@ impl<'a> IncrementalChecker<'a> {
     ) {
         let face = self.faces[f as usize];
         let q = grown_box(&list.boxes, face);
-        list.tree.query(&q, |g| {
-            let other = self.faces[g as usize];
-            if g != f
-                && (all_partners || g > f)
-                && grown_box(&list.boxes, other).overlaps(&q)
-                && !share_vertex(&face, &other)
-            {
+        list.tree.query_boxes(&q, |g| {
+            if g != f && (all_partners || g > f) && !share_vertex(&face, &self.faces[g as usize]) {
                 visit(g);
             }
         });
@@ -336,7 +333,7 @@ impl<'a> IncrementalChecker<'a> {
         let items: Vec<u32> = (0..nf as u32)
             .filter(|&f| self.distinct(f as usize))
             .collect();
-        let tree = Bvh::build(
+        let tree = Bvh::build_boxed(
             |f| grown_box(&boxes, self.faces[f as usize]),
             items,
             LEAF_SIZE,
@@ -348,54 +345,47 @@ impl<'a> IncrementalChecker<'a> {
             margin,
             updated_since_build: 0,
         };
-        // Two passes: count the candidates of every face, then write them into one array of
-        // exactly that size (no per-face vectors, no concatenation).
-        let mut start = vec![0u32; nf + 1];
-        start[1..].par_iter_mut().enumerate().for_each(|(f, s)| {
-            if self.distinct(f) {
-                let mut k = 0u32;
-                self.candidates_of(&list, f as u32, false, |_| k += 1);
-                *s = k;
-            }
-        });
-        let mut total = 0u64;
-        for s in &mut start[1..] {
-            total += u64::from(*s);
-            if total > u64::from(u32::MAX) {
-                return;
-            }
-            *s = total as u32;
+        // One pass: the sorted rows of every chunk of faces (row lengths and items), then one
+        // array with offsets. A running total stops every chunk once the list cannot have u32
+        // offsets (then no list is kept, whichever chunk noticed).
+        let total = AtomicU64::new(0);
+        let limit = u64::from(u32::MAX);
+        let parts: Vec<(Vec<u32>, Vec<u32>)> = (0..nf.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(nf));
+                let (mut lens, mut items) = (Vec::with_capacity(hi - lo), Vec::new());
+                for f in lo..hi {
+                    if total.load(Ordering::Relaxed) > limit {
+                        break;
+                    }
+                    let at = items.len();
+                    if self.distinct(f) {
+                        self.candidates_of(&list, f as u32, false, |g| items.push(g));
+                        items[at..].sort_unstable();
+                    }
+                    lens.push((items.len() - at) as u32);
+                    total.fetch_add((items.len() - at) as u64, Ordering::Relaxed);
+                }
+                (lens, items)
+            })
+            .collect();
+        let total = total.into_inner();
+        if total > limit {
+            return;
         }
         // With room for the growth of later updates (a reallocation copies the whole list).
         let total = total as usize;
+        let mut start = Vec::with_capacity(nf + 1);
+        start.push(0u32);
         let mut items = Vec::with_capacity(total + total / 16);
-        items.resize(total, 0u32);
-        // Disjoint slices of `items`, one per chunk of faces.
-        let mut slices: Vec<(usize, &mut [u32])> = Vec::with_capacity(nf.div_ceil(CHUNK));
-        let mut rest = items.as_mut_slice();
-        for c in 0..nf.div_ceil(CHUNK) {
-            let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(nf));
-            let (head, tail) = rest.split_at_mut((start[hi] - start[lo]) as usize);
-            slices.push((lo, head));
-            rest = tail;
-        }
-        slices.into_par_iter().for_each(|(lo, slice)| {
-            let mut at = 0;
-            for f in lo..(lo + CHUNK).min(nf) {
-                let row_len = (start[f + 1] - start[f]) as usize;
-                if row_len == 0 {
-                    continue;
-                }
-                let row = &mut slice[at..at + row_len];
-                let mut k = 0;
-                self.candidates_of(&list, f as u32, false, |g| {
-                    row[k] = g;
-                    k += 1;
-                });
-                row.sort_unstable();
-                at += row_len;
+        for (lens, part) in parts {
+            for l in lens {
+                start.push(start.last().copied().unwrap_or(0) + l);
             }
-        });
+            items.extend_from_slice(&part);
+        }
+        debug_assert_eq!(start.len(), nf + 1);
         self.stats.candidates = items.len();
         list.rows = Rows { start, items };
         self.list = Some(list);
@@ -502,20 +492,19 @@ impl<'a> IncrementalChecker<'a> {
                     .collect()
             }
         };
-        // The positions rounded to nearest `f32` (12 bytes a vertex, not a box a face): rounding
-        // is monotone, so boxes that overlap still do once their bounds are rounded, and the
-        // rounded boxes are a conservative filter before the exact one.
-        let p32: Vec<[f32; 3]> = positions
+        // Every face's box over its corners rounded to nearest `f32` (24 bytes a face, for the
+        // call): rounding is monotone, so boxes that overlap still do once their bounds are
+        // rounded, and the rounded boxes are a conservative filter before the exact one.
+        let rounded: Vec<Box32> = faces
             .par_iter()
-            .map(|p| p.to_array().map(|x| x as f32))
+            .map(|face| {
+                let [a, b, c] = face.map(|v| positions[v as usize].to_array().map(|x| x as f32));
+                Box32 {
+                    lo: [0, 1, 2].map(|k| a[k].min(b[k]).min(c[k])),
+                    hi: [0, 1, 2].map(|k| a[k].max(b[k]).max(c[k])),
+                }
+            })
             .collect();
-        let rounded_box = |f: usize| {
-            let [a, b, c] = faces[f].map(|v| p32[v as usize]);
-            Box32 {
-                lo: [0, 1, 2].map(|k| a[k].min(b[k]).min(c[k])),
-                hi: [0, 1, 2].map(|k| a[k].max(b[k]).max(c[k])),
-            }
-        };
         // Whether a face is tested, as in `pairs_of`; computed when first needed.
         // 0: not known yet, 1: tested, 2: not (racing threads store the same value).
         let ok: Vec<AtomicU8> = (0..nf).map(|_| AtomicU8::new(0)).collect();
@@ -532,16 +521,10 @@ impl<'a> IncrementalChecker<'a> {
             .map(|c| {
                 let (mut hits, mut narrow) = (Vec::new(), 0usize);
                 for fi in c * CHUNK..((c + 1) * CHUNK).min(nf) {
-                    let cf = changed[fi];
-                    // Face fi's rounded box, when first needed.
-                    let mut this: Option<Box32> = None;
+                    let (cf, b1) = (changed[fi], rounded[fi]);
                     for &g in list.rows.row(fi) {
                         let gi = g as usize;
-                        if !(cf || changed[gi]) {
-                            continue;
-                        }
-                        let b1 = *this.get_or_insert_with(|| rounded_box(fi));
-                        if !b1.overlaps(&rounded_box(gi)) {
+                        if !(cf || changed[gi]) || !b1.overlaps(&rounded[gi]) {
                             continue;
                         }
                         let (t1, t2) = (self.tri(positions, fi), self.tri(positions, gi));

@@ -9,8 +9,9 @@
 //! overlapping triangles intersect.
 //!
 //! Broad phase: the mesh's bounding-volume tree (`mesh::bvh`, single-precision boxes rounded
-//! outward, [`LEAF_SIZE`] faces per leaf) over the faces, queried once per face in parallel; the
-//! results are sorted per face and collected in face order, so the output is deterministic.
+//! outward and kept per face in leaf order, [`LEAF_SIZE`] faces per leaf) over the faces, queried
+//! once per face in parallel; the results are sorted per face and collected in face order, so the
+//! output is deterministic.
 //!
 //! Only faces that share no vertex index are tested (faces sharing a vertex always touch there).
 //! Degenerate faces (exactly collinear corners, or a repeated index) are skipped: they have no
@@ -97,13 +98,13 @@ pub fn pairs_of(faces: &[[u32; 3]], positions: &[DVec3]) -> Vec<[u32; 2]> {
         .collect();
     let items: Vec<u32> = (0..nf as u32).filter(|&f| ok[f as usize]).collect();
     let box32 = |f: usize| Box32::outward(boxes[f].lo, boxes[f].hi);
-    let tree = Bvh::build(|f| box32(f as usize), items.clone(), LEAF_SIZE);
+    let tree = Bvh::build_boxed(|f| box32(f as usize), items.clone(), LEAF_SIZE);
     let per_face: Vec<Vec<u32>> = items
         .par_iter()
         .map(|&f| {
             let mut hits = Vec::new();
             let fi = f as usize;
-            tree.query(&box32(fi), |g| {
+            tree.query_boxes(&box32(fi), |g| {
                 let gi = g as usize;
                 if g > f
                     && boxes[gi].overlaps(&boxes[fi])
@@ -401,13 +402,13 @@ mod tests {
             let items: Vec<u32> = (0..nf as u32).filter(|&f| ok[f as usize]).collect();
             let t = Instant::now();
             let box32 = |f: usize| Box32::outward(boxes[f].lo, boxes[f].hi);
-            let tree = Bvh::build(|f| box32(f as usize), items.clone(), LEAF_SIZE);
+            let tree = Bvh::build_boxed(|f| box32(f as usize), items.clone(), LEAF_SIZE);
             let t_build = t.elapsed().as_secs_f64();
             let t = Instant::now();
             let mut cand = Vec::new();
             for &f in &items {
                 let fi = f as usize;
-                tree.query(&box32(fi), |g| {
+                tree.query_boxes(&box32(fi), |g| {
                     let gi = g as usize;
                     if g > f
                         && boxes[gi].overlaps(&boxes[fi])
