@@ -153,6 +153,8 @@ pub(crate) struct Bvh {
     order: Vec<u32>,
     /// [`Bvh::build_boxed`]: the box of `order[k]` at `boxes[k]`; else empty.
     boxes: Vec<Box32>,
+    /// [`Bvh::build_boxed`]: where each item is in `order` (indexed by item); else empty.
+    slot: Vec<u32>,
 }
 
 /// The number of nodes of a tree over `n` > 0 items with at most `leaf_size` per leaf (the
@@ -176,6 +178,7 @@ impl Bvh {
             nodes: Vec::with_capacity(if n == 0 { 0 } else { node_count(n, leaf_size) }),
             order: items,
             boxes: Vec::new(),
+            slot: Vec::new(),
         };
         if n > 0 {
             // The split key of every item, indexed by item.
@@ -199,6 +202,11 @@ impl Bvh {
     ) -> Bvh {
         let mut tree = Bvh::build(&box_of, items, leaf_size);
         tree.boxes = tree.order.iter().map(|&f| box_of(f)).collect();
+        let top = tree.order.iter().max().map_or(0, |&m| m as usize + 1);
+        tree.slot = vec![u32::MAX; top];
+        for (k, &f) in tree.order.iter().enumerate() {
+            tree.slot[f as usize] = k as u32;
+        }
         tree
     }
 
@@ -311,6 +319,30 @@ impl Bvh {
                 self.nodes[n + 1].bbox.union(self.nodes[a as usize].bbox)
             };
             self.nodes[n].bbox = bbox;
+        }
+    }
+
+    /// The refit of a tree made by [`Bvh::build_boxed`] when only the boxes of `items` (any
+    /// order) changed: their kept boxes become `box_of(item)`, then every node's box is
+    /// recomputed from the kept ones. Items not in the tree are ignored.
+    pub(crate) fn refit_items(&mut self, items: &[u32], box_of: impl Fn(u32) -> Box32) {
+        debug_assert!(!self.boxes.is_empty(), "refit_items needs a boxed tree");
+        for &f in items {
+            if let Some(&k) = self.slot.get(f as usize).filter(|&&k| k != u32::MAX) {
+                self.boxes[k as usize] = box_of(f);
+            }
+        }
+        for n in (0..self.nodes.len()).rev() {
+            let Node { a, b, .. } = self.nodes[n];
+            self.nodes[n].bbox = if a & LEAF != 0 {
+                self.boxes[(a & !LEAF) as usize..b as usize]
+                    .iter()
+                    .copied()
+                    .reduce(Box32::union)
+                    .expect("non-empty leaf")
+            } else {
+                self.nodes[n + 1].bbox.union(self.nodes[a as usize].bbox)
+            };
         }
     }
 
@@ -451,7 +483,7 @@ mod tests {
         let mut none = 0;
         bare.query_boxes(&b[items[0] as usize], |_| none += 1);
         assert_eq!(none, 0);
-        for round in 0..2 {
+        for round in 0..3 {
             for (qi, q) in cubes(50).iter().enumerate() {
                 let q = Box32::outward(
                     DVec3::from_array(q.lo.map(f64::from)) * 0.9,
@@ -472,14 +504,35 @@ mod tests {
                 assert_eq!(got, want, "round {round}, query {qi}");
                 any += want.len();
             }
-            // Move the boxes (a shear) and refit.
-            for x in &mut b {
-                let lo = DVec3::from_array(x.lo.map(f64::from));
-                let hi = DVec3::from_array(x.hi.map(f64::from));
-                let s = DVec3::new(0.0, 0.3 * lo.x, 0.0);
-                *x = Box32::outward(lo + s, hi + s + 0.1);
+            if round == 0 {
+                // Move every box (a shear) and refit.
+                for x in &mut b {
+                    let lo = DVec3::from_array(x.lo.map(f64::from));
+                    let hi = DVec3::from_array(x.hi.map(f64::from));
+                    let s = DVec3::new(0.0, 0.3 * lo.x, 0.0);
+                    *x = Box32::outward(lo + s, hi + s + 0.1);
+                }
+                t.refit(|f| b[f as usize]);
+            } else {
+                // Only some boxes move: refitting those equals refitting all.
+                let moved: Vec<u32> = items.iter().copied().filter(|f| f % 3 == round).collect();
+                for &f in &moved {
+                    let x = &mut b[f as usize];
+                    *x = Box32::outward(
+                        DVec3::from_array(x.lo.map(f64::from)) - 0.2,
+                        DVec3::from_array(x.hi.map(f64::from)) + 0.4,
+                    );
+                }
+                let mut all = t.clone();
+                all.refit(|f| b[f as usize]);
+                t.refit_items(&moved, |f| b[f as usize]);
+                assert_eq!(t.boxes, all.boxes);
+                assert!(t
+                    .nodes
+                    .iter()
+                    .zip(&all.nodes)
+                    .all(|(x, y)| x.bbox == y.bbox));
             }
-            t.refit(|f| b[f as usize]);
         }
         assert!(any > 100, "{any}");
     }

@@ -120,9 +120,9 @@ impl Rows {
 ///
 /// Invariant, for the vertex boxes B_v (`boxes`, single-precision bounds, the values compared
 /// exactly) and the face boxes G_f (the union of the boxes of f's vertices, kept in the tree's
-/// leaves since its last refit: exact, unions of `f32` bounds are `f32` bounds): every pair of faces sharing no
-/// vertex, both with three distinct indices, whose boxes G overlap is in `rows` (`rows` may hold
-/// more). While every vertex is inside its box, a face's current box (the min/max of its
+/// leaves since its last refit: exact, unions of `f32` bounds are `f32` bounds): every pair of
+/// faces sharing no vertex, both with three distinct indices, whose boxes G overlap is in `rows`
+/// (`rows` may hold more after updates; right after a rebuild it holds exactly those). While every vertex is inside its box, a face's current box (the min/max of its
 /// corners, exact) lies inside G_f, so every pair of faces whose current boxes overlap — every
 /// pair that can intersect — is in `rows`.
 #[derive(Debug, Clone)]
@@ -413,7 +413,7 @@ impl<'a> IncrementalChecker<'a> {
             .collect();
         drop(is_out);
         list.tree
-            .refit(|f| grown_box(&list.boxes, self.faces[f as usize]));
+            .refit_items(&touched, |f| grown_box(&list.boxes, self.faces[f as usize]));
         list.updated_since_build += touched.len();
         self.stats.updated_faces += touched.len();
         // In batches: the new rows of the touched faces (all partners g > f), and the pairs

@@ -157,7 +157,7 @@ pub fn self_intersecting_pairs_brute_force(mesh: &Mesh) -> Vec<[u32; 2]> {
 
 #[cfg(test)]
 mod tests {
-    use super::incremental::{mean_edge_length, vertex_box, Rows};
+    use super::incremental::{grown_box, mean_edge_length, vertex_box, Rows};
     use super::predicates::{orient2d, orient3d};
     use super::*;
 
@@ -311,6 +311,66 @@ mod tests {
             assert!(cache.pairs(&q).unwrap().is_empty());
             assert_eq!(cache.pairs(&positions).unwrap(), vec![[0, 1]]);
         }
+    }
+
+    /// The candidate list against its definition on a moving mesh: after every call each vertex
+    /// is inside its box, every pair of faces (distinct indices, no shared vertex) whose grown
+    /// boxes overlap is a candidate, and right after a rebuild the candidates are exactly those
+    /// pairs (the tree's kept boxes, refitted for the updated faces only, answer exactly).
+    #[test]
+    fn candidates_are_the_pairs_whose_grown_boxes_overlap() {
+        let mesh = crate::shapes::icosphere(3, 10.0, DVec3::new(0.5, -1.0, 2.0));
+        let (faces, p0) = (mesh.faces(), mesh.positions().to_vec());
+        let nf = faces.len();
+        let e = mean_edge_length(faces, &p0);
+        let mut checker = IncrementalChecker::new(faces, p0.len()).unwrap();
+        let mut base = p0.clone();
+        for step in 0..14 {
+            // Every fourth step a global motion (a rebuild), else local moves (updates).
+            let q: Vec<DVec3> = base
+                .iter()
+                .enumerate()
+                .map(|(i, &p)| {
+                    if step % 4 == 0 {
+                        p + DVec3::new((p.y * 0.3).sin(), (p.z * 0.2).cos(), (p.x * 0.4).sin())
+                            * (0.6 * e)
+                    } else if (i + step) % 37 == 0 {
+                        let k = (i * 7 + step) as f64;
+                        p + DVec3::new(k.sin(), k.cos(), (k * 0.5).sin()) * (0.6 * e)
+                    } else {
+                        p
+                    }
+                })
+                .collect();
+            let before = checker.stats();
+            assert_eq!(
+                checker.pairs(&q).unwrap(),
+                pairs_of(faces, &q),
+                "step {step}"
+            );
+            let rebuilt = checker.stats().rebuilds > before.rebuilds;
+            let list = checker.list.as_ref().expect("a list");
+            assert!(q
+                .iter()
+                .enumerate()
+                .all(|(v, p)| list.boxes[v].contains(*p)));
+            for f in 0..nf {
+                let row = list.rows.row(f);
+                for g in f + 1..nf {
+                    let (a, b) = (faces[f], faces[g]);
+                    let want = distinct(a)
+                        && distinct(b)
+                        && !share_vertex(&a, &b)
+                        && grown_box(&list.boxes, a).overlaps(&grown_box(&list.boxes, b));
+                    let has = row.binary_search(&(g as u32)).is_ok();
+                    assert!(has || !want, "step {step}: pair {f}, {g} missing");
+                    assert!(!rebuilt || has == want, "step {step}: pair {f}, {g} extra");
+                }
+            }
+            base = q;
+        }
+        let st = checker.stats();
+        assert!(st.rebuilds >= 3 && st.updates >= 6, "{st:?}");
     }
 
     #[test]
