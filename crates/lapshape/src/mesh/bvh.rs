@@ -379,6 +379,112 @@ impl Bvh {
         }
     }
 
+    /// The children of inner node `n` (left, right).
+    fn children(&self, n: u32) -> (u32, u32) {
+        (n + 1, self.nodes[n as usize].a)
+    }
+
+    fn is_leaf(&self, n: u32) -> bool {
+        self.nodes[n as usize].a & LEAF != 0
+    }
+
+    /// The kept boxes of leaf `n`'s items, with the items.
+    fn leaf_items(&self, n: u32) -> (&[u32], &[Box32]) {
+        let Node { a, b, .. } = self.nodes[n as usize];
+        let range = (a & !LEAF) as usize..b as usize;
+        (&self.order[range.clone()], &self.boxes[range])
+    }
+
+    /// The subproblems a self-join task (`a`, `b`) splits into (it is not a pair of leaves or
+    /// a leaf with itself): for a = b the pairs within each child and, if their boxes overlap,
+    /// between the two; else the pairs between `b` (or `a`) and each child of the other whose
+    /// box overlaps it (the node with the longer box is split, a leaf never).
+    fn split_task(&self, (a, b): (u32, u32), mut push: impl FnMut((u32, u32))) {
+        let bbox = |n: u32| self.nodes[n as usize].bbox;
+        if a == b {
+            let (l, r) = self.children(a);
+            push((l, l));
+            push((r, r));
+            if bbox(l).overlaps(&bbox(r)) {
+                push((l, r));
+            }
+            return;
+        }
+        let extent = |n: u32| {
+            let bx = bbox(n);
+            (0..3).map(|k| bx.hi[k] - bx.lo[k]).fold(0.0f32, f32::max)
+        };
+        let split_a = !self.is_leaf(a) && (self.is_leaf(b) || extent(a) >= extent(b));
+        let (x, other) = if split_a { (a, b) } else { (b, a) };
+        let (l, r) = self.children(x);
+        for c in [l, r] {
+            if bbox(c).overlaps(&bbox(other)) {
+                push((c, other));
+            }
+        }
+    }
+
+    /// Whether task (`a`, `b`) is answered by testing items (a leaf with itself or two leaves).
+    fn is_leaf_task(&self, (a, b): (u32, u32)) -> bool {
+        self.is_leaf(a) && self.is_leaf(b)
+    }
+
+    /// Tasks of the self-join of a tree made by [`Bvh::build_boxed`]: node pairs (a, b), a = b
+    /// for the pairs within one subtree, split breadth-first until there are at least `min` of
+    /// them (or only pairs of leaves are left). Every unordered pair of items whose boxes overlap
+    /// belongs to exactly one task ([`Bvh::task_pairs`]).
+    pub(crate) fn pair_tasks(&self, min: usize) -> Vec<(u32, u32)> {
+        if self.boxes.is_empty() {
+            return Vec::new();
+        }
+        let mut tasks = vec![(0u32, 0u32)];
+        while tasks.len() < min && tasks.iter().any(|&t| !self.is_leaf_task(t)) {
+            let mut next = Vec::with_capacity(3 * tasks.len());
+            for t in tasks {
+                if self.is_leaf_task(t) {
+                    next.push(t);
+                } else {
+                    self.split_task(t, |u| next.push(u));
+                }
+            }
+            tasks = next;
+        }
+        tasks
+    }
+
+    /// Calls `visit(f, g)` once for every unordered pair of items of task `task`
+    /// ([`Bvh::pair_tasks`]) whose kept boxes overlap, compared exactly: both in the subtree
+    /// for a task (a, a), one in each subtree otherwise. The order of the calls is that of the
+    /// traversal.
+    pub(crate) fn task_pairs(&self, task: (u32, u32), mut visit: impl FnMut(u32, u32)) {
+        let mut stack = vec![task];
+        while let Some(t) = stack.pop() {
+            if !self.is_leaf_task(t) {
+                self.split_task(t, |u| stack.push(u));
+                continue;
+            }
+            let (items_a, boxes_a) = self.leaf_items(t.0);
+            if t.0 == t.1 {
+                for i in 0..items_a.len() {
+                    for j in i + 1..items_a.len() {
+                        if boxes_a[i].overlaps(&boxes_a[j]) {
+                            visit(items_a[i], items_a[j]);
+                        }
+                    }
+                }
+            } else {
+                let (items_b, boxes_b) = self.leaf_items(t.1);
+                for (&f, bf) in items_a.iter().zip(boxes_a) {
+                    for (&g, bg) in items_b.iter().zip(boxes_b) {
+                        if bf.overlaps(bg) {
+                            visit(f, g);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     /// Calls `visit` for the items of the leaves whose box the closed segment `a`–`b` meets,
     /// until a call returns true; returns whether one did (a first-hit test: which item stops
     /// it depends on the traversal, the answer does not).
@@ -535,6 +641,37 @@ mod tests {
             }
         }
         assert!(any > 100, "{any}");
+    }
+
+    #[test]
+    fn the_self_join_finds_every_overlapping_pair_once() {
+        for (n, leaf) in [(1u32, 16usize), (2, 1), (17, 4), (600, 16), (1000, 8)] {
+            let b = cubes(n);
+            let items: Vec<u32> = (0..n).filter(|i| i % 11 != 5).collect();
+            let t = Bvh::build_boxed(|f| b[f as usize], items.clone(), leaf);
+            let mut want = Vec::new();
+            for (k, &f) in items.iter().enumerate() {
+                for &g in &items[k + 1..] {
+                    if b[f as usize].overlaps(&b[g as usize]) {
+                        want.push((f, g));
+                    }
+                }
+            }
+            for min in [1, 7, 64] {
+                let tasks = t.pair_tasks(min);
+                let mut got = Vec::new();
+                for &task in &tasks {
+                    t.task_pairs(task, |f, g| got.push((f.min(g), f.max(g))));
+                }
+                got.sort_unstable();
+                assert_eq!(got, want, "{n} items, leaf {leaf}, {} tasks", tasks.len());
+            }
+        }
+        // Without kept boxes: no tasks.
+        let b = cubes(40);
+        assert!(Bvh::build(|f| b[f as usize], (0..40).collect(), 4)
+            .pair_tasks(8)
+            .is_empty());
     }
 
     #[test]

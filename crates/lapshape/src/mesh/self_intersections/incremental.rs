@@ -54,65 +54,52 @@ impl Rows {
 
     /// Replaces the rows of the faces `touched` (ascending) by `new` (theirs, in that order:
     /// `new.row(k)` is that of `touched[k]`) and merges the partners `inserts` ((g, f), sorted,
-    /// no duplicates, g not touched) into the other rows, in place: one sweep over the rows
-    /// writes each at its new offset, and the old items about to be overwritten before they
-    /// are read wait in a queue (as long as the list grew by then). The new length, at most
-    /// `len + new.len() + inserts.len()`, must fit in u32.
+    /// no duplicates, g not touched) into the other rows. One sweep writes a new array (the old
+    /// one is freed after it): the unchanged rows between two changed ones are copied as one
+    /// slice and their offsets shifted. The new length, at most `len + new.len() +
+    /// inserts.len()`, must fit in u32.
     pub(super) fn splice(&mut self, touched: &[u32], new: &Rows, inserts: &[(u32, u32)]) {
         let nf = self.start.len() - 1;
-        let old_len = self.items.len();
-        let upper = old_len + new.len() + inserts.len();
-        if upper > self.items.capacity() {
-            // Room for later growth too, so that the (copying) reallocation is rare.
-            self.items
-                .reserve_exact(upper - old_len + self.items.capacity() / 16);
-        }
-        self.items.resize(upper, 0);
-        let mut queue: std::collections::VecDeque<u32> = std::collections::VecDeque::new();
-        let (mut row, mut merged) = (Vec::new(), Vec::new());
-        // Old items before `read` were read (those of rows not swept yet wait in `queue`).
-        let (mut read, mut write, mut old_lo) = (0usize, 0usize, 0usize);
+        let mut out: Vec<u32> = Vec::with_capacity(self.items.len() + new.len() + inserts.len());
+        let mut merged = Vec::new();
         let (mut ti, mut ii) = (0usize, 0usize);
-        for f in 0..nf {
+        // Row f's old items start at `old_lo` (`start[f]` already holds its new offset).
+        let (mut f, mut old_lo) = (0usize, 0usize);
+        while f < nf {
+            let next = touched
+                .get(ti)
+                .map_or(nf, |&t| t as usize)
+                .min(inserts.get(ii).map_or(nf, |&(g, _)| g as usize));
+            if next > f {
+                // Rows f..next are unchanged: one copy, offsets shifted by the same amount.
+                let old_next = self.start[next] as usize;
+                let (to, from) = (out.len() as i64, old_lo as i64);
+                out.extend_from_slice(&self.items[old_lo..old_next]);
+                for s in &mut self.start[f + 1..=next] {
+                    *s = (i64::from(*s) + to - from) as u32;
+                }
+                (f, old_lo) = (next, old_next);
+                continue;
+            }
             let old_hi = self.start[f + 1] as usize;
-            // Row f's old items: the first ones from the queue, the rest in place.
-            row.clear();
-            if read > old_lo {
-                let k = read.min(old_hi) - old_lo;
-                row.extend(queue.drain(..k));
-            }
-            if old_hi > read {
-                row.extend_from_slice(&self.items[read.max(old_lo)..old_hi]);
-                read = old_hi;
-            }
-            let out: &[u32] = if touched.get(ti) == Some(&(f as u32)) {
+            if touched.get(ti) == Some(&(f as u32)) {
+                out.extend_from_slice(new.row(ti));
                 ti += 1;
-                new.row(ti - 1)
-            } else if inserts.get(ii).is_some_and(|&(g, _)| g as usize == f) {
+            } else {
                 let n = inserts[ii..].partition_point(|&(g, _)| g as usize == f);
-                let add = inserts[ii..ii + n].iter().map(|&(_, h)| h);
-                ii += n;
                 merged.clear();
-                merged.extend(row.iter().copied().chain(add));
+                merged.extend_from_slice(&self.items[old_lo..old_hi]);
+                merged.extend(inserts[ii..ii + n].iter().map(|&(_, h)| h));
                 merged.sort_unstable();
                 merged.dedup();
-                &merged
-            } else {
-                &row
-            };
-            let end = write + out.len();
-            let keep = end.min(old_len);
-            if keep > read {
-                queue.extend(&self.items[read..keep]);
-                read = keep;
+                out.extend_from_slice(&merged);
+                ii += n;
             }
-            self.items[write..end].copy_from_slice(out);
-            write = end;
-            self.start[f + 1] = write as u32;
-            old_lo = old_hi;
+            self.start[f + 1] = out.len() as u32;
+            (f, old_lo) = (f + 1, old_hi);
         }
-        debug_assert!(queue.is_empty() && ti == touched.len() && ii == inserts.len());
-        self.items.truncate(write);
+        debug_assert!(ti == touched.len() && ii == inserts.len());
+        self.items = out;
     }
 }
 
@@ -149,6 +136,10 @@ pub(super) fn grown_box(boxes: &[Box32], face: [u32; 3]) -> Box32 {
     let [a, b, c] = face.map(|v| boxes[v as usize]);
     a.union(b).union(c)
 }
+
+/// Tasks of the tree's self-join a rebuild asks for (split further as the tree allows), so that
+/// the pool's threads share the work evenly.
+pub(super) const SELF_JOIN_TASKS: usize = 64;
 
 /// Faces (with distinct indices) per sequential batch of an update: bounds the memory of the
 /// new rows held before they are spliced in.
@@ -345,47 +336,51 @@ impl<'a> IncrementalChecker<'a> {
             margin,
             updated_since_build: 0,
         };
-        // One pass: the sorted rows of every chunk of faces (row lengths and items), then one
-        // array with offsets. A running total stops every chunk once the list cannot have u32
-        // offsets (then no list is kept, whichever chunk noticed).
+        // The pairs of the tree's self-join, in parallel over its tasks; a running total stops
+        // every task once the list cannot have u32 offsets (then no list is kept, whichever task
+        // noticed). Then one array with offsets, each row sorted: the result does not depend on
+        // the tasks.
         let total = AtomicU64::new(0);
         let limit = u64::from(u32::MAX);
-        let parts: Vec<(Vec<u32>, Vec<u32>)> = (0..nf.div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|c| {
-                let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(nf));
-                let (mut lens, mut items) = (Vec::with_capacity(hi - lo), Vec::new());
-                for f in lo..hi {
-                    if total.load(Ordering::Relaxed) > limit {
-                        break;
-                    }
-                    let at = items.len();
-                    if self.distinct(f) {
-                        self.candidates_of(&list, f as u32, false, |g| items.push(g));
-                        items[at..].sort_unstable();
-                    }
-                    lens.push((items.len() - at) as u32);
-                    total.fetch_add((items.len() - at) as u64, Ordering::Relaxed);
+        let faces = self.faces;
+        let tasks = list.tree.pair_tasks(SELF_JOIN_TASKS);
+        let parts: Vec<Vec<(u32, u32)>> = tasks
+            .par_iter()
+            .map(|&task| {
+                let mut pairs = Vec::new();
+                if total.load(Ordering::Relaxed) > limit {
+                    return pairs;
                 }
-                (lens, items)
+                list.tree.task_pairs(task, |f, g| {
+                    if !share_vertex(&faces[f as usize], &faces[g as usize]) {
+                        pairs.push((f.min(g), f.max(g)));
+                    }
+                });
+                total.fetch_add(pairs.len() as u64, Ordering::Relaxed);
+                pairs
             })
             .collect();
         let total = total.into_inner();
         if total > limit {
             return;
         }
-        // With room for the growth of later updates (a reallocation copies the whole list).
-        let total = total as usize;
-        let mut start = Vec::with_capacity(nf + 1);
-        start.push(0u32);
-        let mut items = Vec::with_capacity(total + total / 16);
-        for (lens, part) in parts {
-            for l in lens {
-                start.push(start.last().copied().unwrap_or(0) + l);
-            }
-            items.extend_from_slice(&part);
+        let mut start = vec![0u32; nf + 1];
+        for &(f, _) in parts.iter().flatten() {
+            start[f as usize + 1] += 1;
         }
-        debug_assert_eq!(start.len(), nf + 1);
+        for f in 0..nf {
+            start[f + 1] += start[f];
+        }
+        let mut items = vec![0u32; total as usize];
+        let mut at: Vec<u32> = start[..nf].to_vec();
+        for &(f, g) in parts.iter().flatten() {
+            items[at[f as usize] as usize] = g;
+            at[f as usize] += 1;
+        }
+        drop((parts, at));
+        for f in 0..nf {
+            items[start[f] as usize..start[f + 1] as usize].sort_unstable();
+        }
         self.stats.candidates = items.len();
         list.rows = Rows { start, items };
         self.list = Some(list);
