@@ -12,9 +12,19 @@
 //! direct factorization in the process and then stays, so only the first row (8k, low_rank)
 //! counts it.
 //!
+//! Then a real case: a 7000-vertex template of one VerSe vertebra (verse004, label 20, built as
+//! `lapshape template --label 20 --vertices 7000` builds it) fitted to the other eight labels of
+//! the scan with the default configuration. With `FIT_BENCH_BASELINE` set to a `lapshape` binary
+//! built from another commit (e.g. main's), every label is also fitted by that binary (`lapshape
+//! fit`, same template file and image), alternating with this build's fits in one run so that the
+//! machine's load affects both alike; the table gives both fits' seconds (the report's
+//! `wall_seconds`: the fit alone, no file reading), their ratio, iterations, Dice, self-intersecting
+//! pairs and the per-stage seconds summed over the trace (search, guard, solve, fold check with
+//! its re-solves). `FIT_BENCH_REPS` (default 2) repeats each fit and keeps the fastest.
+//!
 //! `cargo bench -p lapshape --bench fit`
 //!
-//! The table (with the machine's load before and after) is written to
+//! The tables (with the machine's load before and after) are written to
 //! `docs/results/bench_fit.md`, which docs/fit.md quotes.
 
 use std::hint::black_box;
@@ -25,9 +35,13 @@ use std::time::Instant;
 mod results;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use lapshape::fit::{fit, FitConfig, NoObserver, SolveStrategy};
+use lapshape::fit::{fit, FitConfig, FitReport, NoObserver, SolveStrategy};
+use lapshape::image::label::{select, LabelSelector};
+use lapshape::io::image::read_image;
+use lapshape::io::mesh::{read_mesh, write_mesh, PointData};
 use lapshape::shapes::phantom::c2;
 use lapshape::synth::{synthesize, table1_case};
+use lapshape::template::{build_template, TemplateOptions};
 use lapshape::{Mesh, Volume};
 
 #[path = "support/counting.rs"]
@@ -92,6 +106,218 @@ fn load() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
         .unwrap_or_else(|_| "?".into())
+}
+
+/// The shipped VerSe segmentation (verse004, labels 16–24).
+const VERSE_SEG: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../data/verse004-thoracolumbar/sub-verse004_seg-vert_msk.nii.gz"
+);
+
+/// One VerSe fit as the table reports it.
+struct VerseFit {
+    wall: f64,
+    iterations: usize,
+    dice: f64,
+    pairs: usize,
+    /// Search, guard, solve and fold-check seconds summed over the trace.
+    stages: [f64; 4],
+}
+
+impl VerseFit {
+    fn of_report(r: &FitReport) -> VerseFit {
+        let sum = |f: fn(&lapshape::fit::IterationRecord) -> f64| r.trace.iter().map(f).sum();
+        VerseFit {
+            wall: r.wall_seconds,
+            iterations: r.iterations,
+            dice: r.qc.dice,
+            pairs: r.qc.self_intersecting_pairs,
+            stages: [
+                sum(|t| t.search_seconds),
+                sum(|t| t.guard_seconds),
+                sum(|t| t.solve_seconds),
+                sum(|t| t.fold_seconds),
+            ],
+        }
+    }
+
+    /// The same from a report JSON written by `lapshape fit`.
+    fn of_json(v: &serde_json::Value) -> VerseFit {
+        let f = |x: &serde_json::Value| x.as_f64().expect("a number");
+        let sum = |key: &str| -> f64 {
+            v["trace"]
+                .as_array()
+                .expect("a trace")
+                .iter()
+                .map(|t| f(&t[key]))
+                .sum()
+        };
+        VerseFit {
+            wall: f(&v["wall_seconds"]),
+            iterations: v["iterations"].as_u64().expect("iterations") as usize,
+            dice: f(&v["qc"]["dice"]),
+            pairs: v["qc"]["self_intersecting_pairs"].as_u64().expect("pairs") as usize,
+            stages: [
+                sum("search_seconds"),
+                sum("guard_seconds"),
+                sum("solve_seconds"),
+                sum("fold_seconds"),
+            ],
+        }
+    }
+
+    fn stages(&self) -> String {
+        let [a, b, c, d] = self.stages;
+        format!("{a:.2} / {b:.2} / {c:.2} / {d:.2}")
+    }
+}
+
+/// The VerSe case (see the module docs): the table and its note.
+fn verse() -> (String, String) {
+    let labels = [16u32, 17, 18, 19, 21, 22, 23, 24];
+    let reps: usize = std::env::var("FIT_BENCH_REPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2)
+        .max(1);
+    let baseline = std::env::var_os("FIT_BENCH_BASELINE").map(std::path::PathBuf::from);
+    let image = read_image(std::path::Path::new(VERSE_SEG))
+        .expect("the VerSe image")
+        .volume;
+    let opts = TemplateOptions {
+        target_vertices: 7000,
+        ..TemplateOptions::default()
+    };
+    let built = build_template(&image, &LabelSelector::Label(20.0), &opts)
+        .expect("the VerSe template")
+        .mesh;
+    // Both builds fit the template as read back from one file.
+    let dir = std::env::temp_dir().join(format!("lapshape-bench-fit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a work folder");
+    let template_path = dir.join("template.vtk");
+    write_mesh(&template_path, &built, &PointData::default()).expect("the template file");
+    let template = read_mesh(&template_path).expect("the template, read back");
+    println!(
+        "VerSe: template of label 20, {} vertices; {reps} repetitions; baseline {:?}; load {}",
+        template.n_vertices(),
+        baseline,
+        load()
+    );
+    let load_before = load();
+    let cfg = FitConfig::default();
+    let mut best: Vec<[Option<VerseFit>; 2]> = labels.iter().map(|_| [None, None]).collect();
+    let mut solver = String::new();
+    let keep = |slot: &mut Option<VerseFit>, run: VerseFit| {
+        if slot.as_ref().is_none_or(|b| run.wall < b.wall) {
+            *slot = Some(run);
+        }
+    };
+    for rep in 0..reps {
+        for (k, &label) in labels.iter().enumerate() {
+            // Alternate which build goes first.
+            for side in [rep % 2, 1 - rep % 2] {
+                if side == 0 {
+                    let Some(bin) = &baseline else { continue };
+                    let out = dir.join(format!("baseline{label}.vtk"));
+                    let status = std::process::Command::new(bin)
+                        .args(["fit", "--template"])
+                        .arg(&template_path)
+                        .arg("--image")
+                        .arg(VERSE_SEG)
+                        .args(["--label", &label.to_string(), "-q", "--force", "-o"])
+                        .arg(&out)
+                        .status()
+                        .expect("the baseline binary runs");
+                    assert!(status.success(), "baseline fit of label {label} failed");
+                    let text =
+                        std::fs::read_to_string(dir.join(format!("baseline{label}_report.json")))
+                            .expect("the baseline report");
+                    let v: serde_json::Value = serde_json::from_str(&text).expect("report JSON");
+                    keep(&mut best[k][0], VerseFit::of_json(&v));
+                } else {
+                    let mask = select(&image, &LabelSelector::Label(f64::from(label)));
+                    let r = fit(&template, &mask, &cfg, None, &mut NoObserver).expect("fit");
+                    solver = format!("{:?}", r.report.config.solver);
+                    keep(&mut best[k][1], VerseFit::of_report(&r.report));
+                }
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut rows = Vec::new();
+    let (mut total_before, mut total_after) = (0.0, 0.0);
+    for (label, [before, after]) in labels.iter().zip(&best) {
+        let after = after.as_ref().expect("this build's fit");
+        total_after += after.wall;
+        let pair = |b: Option<String>, a: String| match b {
+            Some(b) => format!("{b} → {a}"),
+            None => a,
+        };
+        if let Some(b) = before {
+            total_before += b.wall;
+        }
+        let row = vec![
+            label.to_string(),
+            pair(
+                before.as_ref().map(|b| format!("{:.2}", b.wall)),
+                format!("{:.2}", after.wall),
+            ),
+            before
+                .as_ref()
+                .map_or("-".into(), |b| format!("{:.2}", after.wall / b.wall)),
+            pair(
+                before.as_ref().map(|b| b.iterations.to_string()),
+                after.iterations.to_string(),
+            ),
+            pair(
+                before.as_ref().map(|b| format!("{:.4}", b.dice)),
+                format!("{:.4}", after.dice),
+            ),
+            pair(
+                before.as_ref().map(|b| b.pairs.to_string()),
+                after.pairs.to_string(),
+            ),
+            before.as_ref().map_or("-".into(), VerseFit::stages),
+            after.stages(),
+        ];
+        println!("  {}", row.join(" | "));
+        rows.push(row);
+    }
+    if baseline.is_some() {
+        rows.push(vec![
+            "all".into(),
+            format!("{total_before:.2} → {total_after:.2}"),
+            format!("{:.2}", total_after / total_before),
+            "".into(),
+            "".into(),
+            "".into(),
+            "".into(),
+            "".into(),
+        ]);
+    }
+    let table = results::table(
+        &[
+            "label",
+            "fit seconds, baseline → this build",
+            "ratio",
+            "iterations",
+            "Dice",
+            "self-int. pairs",
+            "search / guard / solve / fold s, baseline",
+            "search / guard / solve / fold s, this build",
+        ],
+        &rows,
+    );
+    let note = format!(
+        "VerSe verse004: template of label 20 with {} vertices fitted to labels 16–19, 21–24 \
+         (default configuration: solver `auto`, here {}), fastest of {reps} runs each, the builds \
+         alternating; baseline: {}; load average {load_before} before the runs, {} after.",
+        template.n_vertices(),
+        solver,
+        baseline.map_or("none".into(), |b| format!("`{}`", b.display())),
+        load()
+    );
+    (table.trim_end().to_string(), note)
 }
 
 fn bench(c: &mut Criterion) {
@@ -180,11 +406,12 @@ fn bench(c: &mut Criterion) {
         ));
         cases.push((n, template, mask));
     }
+    let (verse_table, verse_note) = verse();
     results::record(
         "bench_fit",
-        "cargo bench -p lapshape --bench fit",
+        "FIT_BENCH_BASELINE=lapshape-main FIT_BENCH_QUICK=1 cargo bench -p lapshape --bench fit",
         &format!(
-            "{}\n{}",
+            "{}\n{}\n\n{verse_table}\n{verse_note}",
             results::table(
                 &[
                     "vertices",

@@ -425,6 +425,10 @@ const TABLE: &[Entry] = &[
         check: Check::Cargo,
     },
     Entry {
+        cmd: "FIT_BENCH_BASELINE=lapshape-main FIT_BENCH_QUICK=1 cargo bench -p lapshape --bench fit",
+        check: Check::Cargo,
+    },
+    Entry {
         cmd: "lapshape template --image data/verse004-thoracolumbar/sub-verse004_seg-vert_msk.nii.gz --label 20 --genus 1 -o t20.vtk",
         check: Check::Run(Run {
             setup: verse_in_data,
