@@ -156,8 +156,10 @@ pub struct FitConfig {
     /// Self-intersection guard: "full" (the paper's, default), "to_boundary" or "off".
     pub guard: GuardMode,
     /// Normal-equation solver: "auto" (default: "low_rank" when its estimated memory fits in two
-    /// bytes per voxel of the image, else "matrix_free", so the fit stays within 4 bytes per
-    /// voxel plus the mesh; the report's config names the one used), "low_rank" (refactor when
+    /// bytes per voxel of the image, so the fit stays within 4 bytes per voxel plus the mesh,
+    /// else "hybrid" up to 128 MB of direct-solver memory, else "matrix_free"; the report's
+    /// config names the one used), "hybrid" ("matrix_free" until an α level runs past three
+    /// iterations, then "low_rank" for the rest of the fit), "low_rank" (refactor when
     /// α changes or many constraints flipped, exact Woodbury corrections otherwise: fastest),
     /// "matrix_free" (CG preconditioned by an incomplete Cholesky factor, no matrix assembled:
     /// least memory), "adaptive" / "per_level" (PCG with the level's factor) or "refactor"
@@ -363,7 +365,7 @@ pub const FIT_PARAMS: &[Param<FitConfig>] = &[
     Param { key: "t_boundary_max", meaning: "search distance at alpha_max; auto = max(4 x mean edge, 0.15 x RMS radius, 4 x t_sampling); at most 10000 x t_sampling", valid: length(1000.0), get: |c| len(c.t_boundary_max) },
     Param { key: "t_boundary_min", meaning: "search distance at alpha_min; auto = max(mean edge, 4 x t_sampling), at most t_boundary_max", valid: length(1000.0), get: |c| len(c.t_boundary_min) },
     Param { key: "guard", meaning: "self-intersection guard of the search segments", valid: Valid::Choice(&["full", "to_boundary", "off"]), get: |c| word(&c.guard) },
-    Param { key: "solver", meaning: "normal-equation solver (auto: low_rank where its memory fits, else matrix_free)", valid: Valid::Choice(&["auto", "low_rank", "matrix_free", "adaptive", "per_level", "refactor"]), get: |c| word(&c.solver) },
+    Param { key: "solver", meaning: "normal-equation solver (auto: low_rank where its memory fits the image, else hybrid, else matrix_free)", valid: Valid::Choice(&["auto", "low_rank", "hybrid", "matrix_free", "adaptive", "per_level", "refactor"]), get: |c| word(&c.solver) },
     Param { key: "sticky_guard", meaning: "keep a vertex the guard dropped unconstrained for the rest of its alpha stage", valid: Valid::Bool, get: |c| c.sticky_guard.into() },
     Param { key: "fold_check", meaning: "after each solve, reject new self-intersections (drop their constraints, solve again)", valid: Valid::Bool, get: |c| c.fold_check.into() },
     Param { key: "fold_repair_rounds", meaning: "re-solves per iteration the fold check may spend", valid: Valid::Number(Range::count(1, 100)), get: |c| c.fold_repair_rounds.into() },

@@ -94,8 +94,9 @@ impl<'f> FoldCheck<'f> {
 
     /// The check of the solution `next` of one iteration from `positions`: while `next` has
     /// self-intersecting pairs not in the allowed set, drop the constraints within r − 1 rings of
-    /// the offending faces' vertices (round r ≤ `rounds`; their `s` set to 0) and solve again;
-    /// then hold a growing neighbourhood of the offenders at `positions`, blended into the step
+    /// the offending faces' vertices (round r ≤ `rounds`; their `s` set to 0) and solve again
+    /// (a re-solve that removed none of them jumps to the last round's rings: the rings between
+    /// rarely help then, measured on the VerSe fits in docs/fit.md); then hold a growing neighbourhood of the offenders at `positions`, blended into the step
     /// over [`BLEND_RINGS`] rings, for up to [`FREEZE_ROUNDS`] rings; else reject the step. An
     /// accepted step's pairs become the allowed set.
     pub(super) fn check(
@@ -107,7 +108,11 @@ impl<'f> FoldCheck<'f> {
         s: &mut [f64],
     ) -> Result<FoldOutcome> {
         let mut dropped = Vec::new();
-        for round in 1..=self.rounds + 1 {
+        // New pairs left after the previous round's solve.
+        let mut last_count = usize::MAX;
+        let mut round = 0;
+        while round <= self.rounds {
+            round += 1;
             let (all, new_pairs) = intersections(&mut self.checker, &next, &self.allowed)?;
             if new_pairs.is_empty() {
                 self.allowed = all;
@@ -121,6 +126,12 @@ impl<'f> FoldCheck<'f> {
             if round > self.rounds {
                 return self.hold(faces, positions, &next, new_pairs, dropped);
             }
+            // A re-solve that removed none of the new pairs: the rings in between rarely do
+            // either, so go straight to the widest drop (its re-solve, then the hold if needed).
+            if new_pairs.len() >= last_count && round < self.rounds {
+                round = self.rounds;
+            }
+            last_count = new_pairs.len();
             let seeds = pair_vertices(faces, &new_pairs);
             let dist = ring_distance(&self.ring1, &seeds, round - 1);
             for v in (0..s.len()).filter(|&v| dist[v].is_some()) {

@@ -42,7 +42,9 @@ mod matrix_free;
 mod strategy;
 
 use direct::Direct;
-pub use strategy::{SolveStrategy, SolverStats, TIKHONOV_MU};
+pub use strategy::{
+    SolveStrategy, SolverStats, HYBRID_MAX_BYTES, HYBRID_SWITCH_SOLVES, TIKHONOV_MU,
+};
 
 use glam::DVec3;
 
@@ -66,6 +68,49 @@ pub struct NormalSystem {
 enum Backend {
     Direct(Box<Direct>),
     MatrixFree(Box<matrix_free::MatrixFree>),
+    Hybrid(Box<Hybrid>),
+}
+
+/// [`SolveStrategy::Hybrid`]: the matrix-free solver until an α level runs past
+/// [`HYBRID_SWITCH_SOLVES`] solves, then the low-rank direct solver for the rest of the fit.
+struct Hybrid {
+    mf: matrix_free::MatrixFree,
+    /// The Laplacian the direct solver is assembled from when the fit switches (freed then).
+    lap: Option<Laplacian>,
+    direct: Option<Direct>,
+    /// Solves of the current α level so far (the fold check's re-solves not counted).
+    level_solves: usize,
+}
+
+impl Hybrid {
+    fn stats(&self) -> SolverStats {
+        let a = self.mf.stats();
+        let Some(d) = &self.direct else { return a };
+        let b = d.stats();
+        SolverStats {
+            numeric_factorizations: a.numeric_factorizations + b.numeric_factorizations,
+            direct_solves: a.direct_solves + b.direct_solves,
+            pcg_solves: a.pcg_solves + b.pcg_solves,
+            pcg_iterations: a.pcg_iterations + b.pcg_iterations,
+            lowrank_solves: a.lowrank_solves + b.lowrank_solves,
+            lowrank_columns: a.lowrank_columns + b.lowrank_columns,
+            cg_unconverged: a.cg_unconverged + b.cg_unconverged,
+        }
+    }
+
+    /// Count one solve of the level (`first`: not a re-solve) and switch to the direct solver
+    /// past [`HYBRID_SWITCH_SOLVES`].
+    fn count(&mut self, first: bool) -> Result<()> {
+        if first {
+            self.level_solves += 1;
+        }
+        if self.direct.is_none() && self.level_solves > HYBRID_SWITCH_SOLVES {
+            if let Some(lap) = self.lap.take() {
+                self.direct = Some(Direct::new(&lap, SolveStrategy::LowRank)?);
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Default residual tolerance of the matrix-free solver (RMS per coordinate, mm).
@@ -87,6 +132,12 @@ impl NormalSystem {
             SolveStrategy::MatrixFree => Backend::MatrixFree(Box::new(
                 matrix_free::MatrixFree::new(lap, matrix_free::PreconditionerKind::Ic0)?,
             )),
+            SolveStrategy::Hybrid => Backend::Hybrid(Box::new(Hybrid {
+                mf: matrix_free::MatrixFree::new(lap, matrix_free::PreconditionerKind::Ic0)?,
+                lap: Some(lap.clone()),
+                direct: None,
+                level_solves: 0,
+            })),
             _ => Backend::Direct(Box::new(Direct::new(lap, strategy)?)),
         };
         Ok(NormalSystem {
@@ -102,7 +153,7 @@ impl NormalSystem {
     fn direct_mut(&mut self) -> &mut Direct {
         match &mut self.backend {
             Backend::Direct(d) => d,
-            Backend::MatrixFree(_) => panic!("not an assembled strategy"),
+            _ => panic!("not an assembled strategy"),
         }
     }
 
@@ -111,7 +162,7 @@ impl NormalSystem {
     fn matrix_free_mut(&mut self) -> &mut matrix_free::MatrixFree {
         match &mut self.backend {
             Backend::MatrixFree(m) => m,
-            Backend::Direct(_) => panic!("not the matrix-free strategy"),
+            _ => panic!("not the matrix-free strategy"),
         }
     }
 
@@ -120,6 +171,7 @@ impl NormalSystem {
         match &self.backend {
             Backend::Direct(d) => d.n(),
             Backend::MatrixFree(m) => m.n(),
+            Backend::Hybrid(h) => h.mf.n(),
         }
     }
 
@@ -129,6 +181,7 @@ impl NormalSystem {
         match &self.backend {
             Backend::Direct(d) => d.row_idx.len(),
             Backend::MatrixFree(_) => 0,
+            Backend::Hybrid(h) => h.direct.as_ref().map_or(0, |d| d.row_idx.len()),
         }
     }
 
@@ -137,6 +190,7 @@ impl NormalSystem {
         match &self.backend {
             Backend::Direct(d) => d.stats(),
             Backend::MatrixFree(m) => m.stats(),
+            Backend::Hybrid(h) => h.stats(),
         }
     }
 
@@ -146,6 +200,12 @@ impl NormalSystem {
             Backend::Direct(d) => d.invalidate(),
             // Nothing is factored.
             Backend::MatrixFree(_) => {}
+            Backend::Hybrid(h) => {
+                h.level_solves = 0;
+                if let Some(d) = &mut h.direct {
+                    d.invalidate();
+                }
+            }
         }
     }
 
@@ -154,6 +214,8 @@ impl NormalSystem {
         match &self.backend {
             Backend::Direct(d) => d.ltl_apply(x),
             Backend::MatrixFree(m) => m.ltl_apply(x),
+            // The matrix-free passes throughout, so LᵀL·X does not change with the switch.
+            Backend::Hybrid(h) => h.mf.ltl_apply(x),
         }
     }
 
@@ -197,16 +259,21 @@ impl NormalSystem {
         let b: Vec<DVec3> = (0..s.len())
             .map(|i| ltl_vref[i] * a2 + c[i] * s[i] + v_cur[i] * TIKHONOV_MU)
             .collect();
+        let stop = cg::Stop::rms(
+            self.cg_tolerance,
+            self.cg_relative,
+            self.cg_max_iterations,
+            s.len(),
+        );
         let x = match &mut self.backend {
             Backend::Direct(d) => d.solve(alpha, s, &b, v_cur)?,
-            Backend::MatrixFree(m) => {
-                let stop = cg::Stop::rms(
-                    self.cg_tolerance,
-                    self.cg_relative,
-                    self.cg_max_iterations,
-                    s.len(),
-                );
-                m.solve_system(alpha, s, b, v_cur, guess, stop)
+            Backend::MatrixFree(m) => m.solve_system(alpha, s, b, v_cur, guess, stop),
+            Backend::Hybrid(h) => {
+                h.count(guess.is_none())?;
+                match &mut h.direct {
+                    Some(d) => d.solve(alpha, s, &b, v_cur)?,
+                    None => h.mf.solve_system(alpha, s, b, v_cur, guess, stop),
+                }
             }
         };
         if x.iter().any(|v| !v.is_finite()) {

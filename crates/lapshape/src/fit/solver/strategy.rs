@@ -7,6 +7,18 @@ use serde::{Deserialize, Serialize};
 /// The Tikhonov weight μ toward the current positions (see the module documentation).
 pub const TIKHONOV_MU: f64 = 1e-6;
 
+/// [`SolveStrategy::Hybrid`]: an α level's solves after this many (not counting the fold check's
+/// re-solves) run on the direct solver. Measured on the VerSe cross-level fits (docs/fit.md): a
+/// 7000-vertex matrix-free solve costs 45–80 ms, a factorization about the same and a Woodbury
+/// correction a few; the phantom's fits with the default placement take at most two iterations
+/// per level and never switch.
+pub const HYBRID_SWITCH_SOLVES: usize = 3;
+
+/// [`SolveStrategy::Auto`] runs [`SolveStrategy::Hybrid`] only where the direct solver's
+/// estimated memory ([`SolveStrategy::direct_bytes`]) is at most this (128 MB: about 48 000
+/// vertices of a 1-ring Laplacian), whatever the image.
+pub const HYBRID_MAX_BYTES: f64 = 128e6;
+
 /// How the normal equations are solved across iterations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -33,11 +45,20 @@ pub enum SolveStrategy {
     /// vertex at 20k vertices, plus a 17 MB buffer); exact up to [`super::NormalSystem::cg_tolerance`]
     /// and [`super::NormalSystem::cg_relative`]. For memory-bound runs; measurements in docs/fit.md.
     MatrixFree,
+    /// [`SolveStrategy::MatrixFree`] while an α level is short, [`SolveStrategy::LowRank`] from
+    /// the iteration after the [`HYBRID_SWITCH_SOLVES`]-th of a level on (for the rest of the
+    /// fit): a factorization pays for itself only over several iterations, a long level then
+    /// costs a Woodbury correction per iteration instead of a conjugate-gradient solve. What
+    /// [`SolveStrategy::Auto`] runs where the direct solver's memory exceeds the image's two
+    /// bytes per voxel but not [`HYBRID_MAX_BYTES`].
+    Hybrid,
     /// Default: [`SolveStrategy::LowRank`] when its estimated memory
     /// ([`SolveStrategy::direct_bytes`]) fits in two bytes per voxel of the target image, else
     /// [`SolveStrategy::MatrixFree`] — so the whole fit stays within 4 bytes per voxel plus the
     /// mesh (the mask takes one byte per voxel, the rest of the fit less than one) and uses the
-    /// faster direct solver where the image leaves room (clinical CT volumes). See
+    /// faster direct solver where the image leaves room (clinical CT volumes); else
+    /// [`SolveStrategy::Hybrid`] when the estimate is at most [`HYBRID_MAX_BYTES`] (the fit then
+    /// stays within the image's budget unless an α level runs long), else `MatrixFree`. See
     /// [`SolveStrategy::resolve`].
     #[default]
     Auto,
@@ -59,11 +80,15 @@ impl SolveStrategy {
 
     /// The strategy to run for a fit of `n` vertices (Laplacian with `lap_nnz` entries) to an
     /// image of `voxels` voxels: itself, or for [`SolveStrategy::Auto`] `LowRank` when
-    /// [`SolveStrategy::direct_bytes`] ≤ 2 × `voxels`, else `MatrixFree`.
+    /// [`SolveStrategy::direct_bytes`] ≤ 2 × `voxels`, else `Hybrid` when it is at most
+    /// [`HYBRID_MAX_BYTES`], else `MatrixFree`.
     pub fn resolve(self, n: usize, lap_nnz: usize, voxels: usize) -> SolveStrategy {
         match self {
             SolveStrategy::Auto if Self::direct_bytes(n, lap_nnz) <= 2.0 * voxels as f64 => {
                 SolveStrategy::LowRank
+            }
+            SolveStrategy::Auto if Self::direct_bytes(n, lap_nnz) <= HYBRID_MAX_BYTES => {
+                SolveStrategy::Hybrid
             }
             SolveStrategy::Auto => SolveStrategy::MatrixFree,
             s => s,
