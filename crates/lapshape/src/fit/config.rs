@@ -598,6 +598,8 @@ mod tests {
         assert_eq!(c.beta, 1.0);
         let c = FitConfig::from_toml_str("solver = \"matrix_free\"\n").unwrap();
         assert_eq!(c.solver, SolveStrategy::MatrixFree);
+        let c = FitConfig::from_toml_str("solver = \"hybrid\"\n").unwrap();
+        assert_eq!(c.solver, SolveStrategy::Hybrid);
         assert!(FitConfig::from_toml_str("solver = \"cholmod\"\n").is_err());
         let mut d = FitConfig {
             t_boundary_max: Length::Mm(3.5),

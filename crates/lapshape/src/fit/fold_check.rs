@@ -247,3 +247,77 @@ fn ring_distance(topo: &Csr, seeds: &[usize], max: usize) -> Vec<Option<usize>> 
     }
     dist
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use crate::fit::solver::SolveStrategy;
+    use crate::laplacian::Laplacian;
+    use crate::mesh::topology::Topology;
+    use crate::shapes::icosphere;
+
+    #[test]
+    fn a_re_solve_that_clears_nothing_jumps_to_the_widest_drop_then_holds() {
+        // A sphere whose solution pushes vertex 0 through the far side: every constraint and the
+        // differential coordinates ask for the fold, so no drop clears it and only a hold can.
+        let mesh = icosphere(3, 10.0, DVec3::ZERO);
+        let faces = mesh.faces().to_vec();
+        let positions = mesh.positions().to_vec();
+        let n = positions.len();
+        let mut folded = positions.clone();
+        folded[0] = -1.3 * positions[0];
+        let topo = Topology::new(n, &faces);
+        let ring1 = topo.neighbor_rows().clone();
+        let lap = Laplacian::uniform(&mesh, 1);
+        let mut sys = NormalSystem::new(&lap, SolveStrategy::LowRank).unwrap();
+        let ltl_vref = sys.ltl_apply(&folded);
+        let mut s = vec![1.0; n];
+        let rounds = 4;
+        let mut fold = FoldCheck::new(&faces, &positions, ring1.clone(), rounds).unwrap();
+        assert_eq!(fold.pairs(), 0);
+        let next = sys.solve(1.0, &s, &folded, &ltl_vref, &positions).unwrap();
+        let solves = sys.stats();
+        let solve = Resolve {
+            sys: &mut sys,
+            alpha: 1.0,
+            targets: &folded,
+            ltl_vref: &ltl_vref,
+        };
+        let out = fold.check(solve, &faces, &positions, next, &mut s).unwrap();
+        // Two re-solves: round 1's (the offenders' own constraints dropped), which cleared none
+        // of the new pairs, then round 4's (within 3 rings of them); not four.
+        let after = sys.stats();
+        let re_solves = (after.direct_solves + after.lowrank_solves + after.pcg_solves)
+            - (solves.direct_solves + solves.lowrank_solves + solves.pcg_solves);
+        assert_eq!(re_solves, 2);
+        // Dropped: the offending faces' vertices and everything within 3 rings of them, by a
+        // breadth-first search of its own from the vertices of the faces that cross.
+        let crossing = crate::mesh::self_intersections::pairs_of(&faces, &folded);
+        assert!(!crossing.is_empty());
+        let mut want: Vec<usize> = pair_vertices(&faces, &crossing);
+        for _ in 0..rounds - 1 {
+            let mut grown = want.clone();
+            for &v in &want {
+                grown.extend(ring1.row(v).iter().map(|&u| u as usize));
+            }
+            grown.sort_unstable();
+            grown.dedup();
+            want = grown;
+        }
+        let mut dropped = out.dropped.clone();
+        dropped.sort_unstable();
+        assert!(dropped.len() > 7, "{}", dropped.len());
+        for v in &dropped {
+            assert_eq!(s[*v], 0.0);
+        }
+        // The solves keep the fold as asked, so the offenders are the folded mesh's.
+        assert_eq!(dropped, want);
+        // The hold then keeps the mesh clean, vertex 0 at its place.
+        assert!(!out.rejected);
+        assert!(out.held > 0);
+        assert_eq!(out.next[0], positions[0]);
+        assert_eq!(fold.pairs(), 0);
+        assert!(crate::mesh::self_intersections::pairs_of(&faces, &out.next).is_empty());
+    }
+}

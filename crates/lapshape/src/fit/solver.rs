@@ -320,15 +320,22 @@ mod tests {
         );
         // A 2-ring Laplacian (about 19 entries per row) costs more than 7× as much beyond 17 MB.
         assert!(SolveStrategy::direct_bytes(n8, 19 * n8) - 17e6 > 7.0 * 2048.0 * 8000.0);
-        // The C2 benchmark image (3.95M voxels at 0.2 mm) leaves 7.9 MB: matrix-free; a
-        // 512×512×300 CT (78.6M voxels) leaves 157 MB: the direct solver.
+        // The C2 benchmark image (3.95M voxels at 0.2 mm) leaves 7.9 MB: hybrid (the direct
+        // solver's estimate is under 128 MB); a 512×512×300 CT (78.6M voxels) leaves 157 MB:
+        // the direct solver; beyond 128 MB (about 39k vertices) on a small image: matrix-free.
         let auto = SolveStrategy::Auto;
         assert_eq!(
             auto.resolve(n8, 7 * n8, 3_950_144),
-            SolveStrategy::MatrixFree
+            SolveStrategy::Hybrid
         );
         assert_eq!(
             auto.resolve(n20, 7 * n20, 3_950_144),
+            SolveStrategy::Hybrid
+        );
+        assert!(SolveStrategy::direct_bytes(38_000, 7 * 38_000) < HYBRID_MAX_BYTES);
+        assert!(SolveStrategy::direct_bytes(40_000, 7 * 40_000) > HYBRID_MAX_BYTES);
+        assert_eq!(
+            auto.resolve(n80, 7 * n80, 3_950_144),
             SolveStrategy::MatrixFree
         );
         assert_eq!(
@@ -338,10 +345,7 @@ mod tests {
         // The boundary: exactly two bytes per voxel of the estimate.
         let edge = (SolveStrategy::direct_bytes(n8, 7 * n8) / 2.0).ceil() as usize;
         assert_eq!(auto.resolve(n8, 7 * n8, edge), SolveStrategy::LowRank);
-        assert_eq!(
-            auto.resolve(n8, 7 * n8, edge - 1),
-            SolveStrategy::MatrixFree
-        );
+        assert_eq!(auto.resolve(n8, 7 * n8, edge - 1), SolveStrategy::Hybrid);
         // Explicit strategies are kept whatever the image.
         for s in [
             SolveStrategy::LowRank,
@@ -499,11 +503,49 @@ mod tests {
                     assert_eq!(st.numeric_factorizations, 1);
                     assert_eq!(st.pcg_solves, 1);
                 }
-                SolveStrategy::MatrixFree | SolveStrategy::Auto => {
+                SolveStrategy::MatrixFree | SolveStrategy::Hybrid | SolveStrategy::Auto => {
                     unreachable!("not in this test's list")
                 }
             }
         }
+    }
+
+    #[test]
+    fn hybrid_is_matrix_free_in_a_short_level_and_low_rank_after() {
+        let (lap, vref, vcur, s, c) = torus_problem(1);
+        let mut hy = NormalSystem::new(&lap, SolveStrategy::Hybrid).unwrap();
+        let mut mf = NormalSystem::new(&lap, SolveStrategy::MatrixFree).unwrap();
+        let ltlv = hy.ltl_apply(&vref);
+        assert_eq!(ltlv, mf.ltl_apply(&vref));
+        // The fold check's re-solves (with a guess) do not count towards the switch.
+        let x = hy.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
+        assert_eq!(x, mf.solve(3.0, &s, &c, &ltlv, &vcur).unwrap());
+        for _ in 0..5 {
+            let g = hy.solve_from(3.0, &s, &c, &ltlv, &vcur, Some(&x)).unwrap();
+            assert_eq!(g, mf.solve_from(3.0, &s, &c, &ltlv, &vcur, Some(&x)).unwrap());
+        }
+        // The level's solves up to the switch are the matrix-free solver's, bit for bit.
+        for _ in 1..HYBRID_SWITCH_SOLVES {
+            let x = hy.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
+            assert_eq!(x, mf.solve(3.0, &s, &c, &ltlv, &vcur).unwrap());
+        }
+        assert_eq!(hy.stats().numeric_factorizations, 0);
+        assert_eq!(hy.stats(), mf.stats());
+        // The next one is the low-rank solver's: exact, bit for bit a fresh low-rank system's.
+        let mut lr = NormalSystem::new(&lap, SolveStrategy::LowRank).unwrap();
+        let x = hy.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
+        assert_eq!(x, lr.solve(3.0, &s, &c, &ltlv, &vcur).unwrap());
+        let want = dense_solve(&lap, 3.0, &s, &c, &vref, &vcur);
+        assert!(max_dist(&x, &want) < 1e-8);
+        assert_eq!(hy.stats().numeric_factorizations, 1);
+        assert_eq!(hy.stats().pcg_solves, mf.stats().pcg_solves);
+        // A new level starts on the direct solver (the switch is for the rest of the fit).
+        hy.invalidate();
+        lr.invalidate();
+        let x = hy.solve(1.0, &s, &c, &ltlv, &vcur).unwrap();
+        assert_eq!(x, lr.solve(1.0, &s, &c, &ltlv, &vcur).unwrap());
+        assert_eq!(hy.stats().numeric_factorizations, 2);
+        assert!(hy.nnz() > 0);
     }
 
     #[test]

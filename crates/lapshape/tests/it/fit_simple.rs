@@ -38,9 +38,10 @@ fn icosphere_fits_an_ellipsoid() {
     }
     assert!(rep.converged);
     // The default solver ("auto") on an image of 0.3M voxels: the direct solver's 17 MB work
-    // space alone exceeds two bytes per voxel, so the matrix-free one ran, and the report says so.
+    // space alone exceeds two bytes per voxel, so the hybrid one ran (matrix-free until a level
+    // runs long), and the report says so.
     assert!(mask.data().len() < 1_000_000);
-    assert_eq!(rep.config.solver, lapshape::fit::SolveStrategy::MatrixFree);
+    assert_eq!(rep.config.solver, lapshape::fit::SolveStrategy::Hybrid);
     // Every vertex on the ellipsoid: |q/ax| = 1 within about half a voxel.
     let mut worst = 0.0f64;
     for p in r.fitted.positions() {

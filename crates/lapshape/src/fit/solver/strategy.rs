@@ -15,7 +15,7 @@ pub const TIKHONOV_MU: f64 = 1e-6;
 pub const HYBRID_SWITCH_SOLVES: usize = 3;
 
 /// [`SolveStrategy::Auto`] runs [`SolveStrategy::Hybrid`] only where the direct solver's
-/// estimated memory ([`SolveStrategy::direct_bytes`]) is at most this (128 MB: about 48 000
+/// estimated memory ([`SolveStrategy::direct_bytes`]) is at most this (128 MB: about 39 000
 /// vertices of a 1-ring Laplacian), whatever the image.
 pub const HYBRID_MAX_BYTES: f64 = 128e6;
 
