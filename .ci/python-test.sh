@@ -18,7 +18,7 @@ VENV=${PYTHON_VENV:-$WORK/venv}
 MATURIN_VERSION=${MATURIN_VERSION:-1.16.0}
 start=$(date +%s)
 
-echo "== python-test: maturin $MATURIN_VERSION, numpy, pytest, nibabel, trimesh in $VENV"
+echo "== python-test: maturin $MATURIN_VERSION, numpy, pytest, nibabel, trimesh, pyvista in $VENV"
 if [ ! -x "$VENV/bin/maturin" ]; then
     if ! python3 -m venv "$VENV"; then
         # Debian/Ubuntu ship the venv module (ensurepip) separately.
@@ -32,7 +32,7 @@ if [ ! -x "$VENV/bin/maturin" ]; then
         fi
     fi
     "$VENV/bin/pip" install --quiet --disable-pip-version-check \
-        "maturin==$MATURIN_VERSION" numpy pytest nibabel trimesh
+        "maturin==$MATURIN_VERSION" numpy pytest nibabel trimesh pyvista
 fi
 t_venv=$(date +%s)
 

@@ -147,6 +147,73 @@ def test_pyvista_round_trip(data):
 # ----------------------------------------------------------------------------- dtypes, layouts
 
 
+def test_import_and_fit_need_no_optional_package(data):
+    """With nibabel, trimesh and pyvista made unimportable, lapshape imports, fits from paths and
+    arrays, and only the converters that need one of them fail (with ImportError)."""
+    script = f"""
+import importlib.abc, sys
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("nibabel", "trimesh", "pyvista"):
+            raise ModuleNotFoundError(f"No module named {{name!r}} (blocked)")
+        return None
+sys.meta_path.insert(0, Block())
+import numpy as np
+import lapshape
+r = lapshape.fit({str(data / "sphere.vtk")!r}, {str(data / "coarse" / "label.nii.gz")!r})
+v, f, _ = lapshape.read_mesh({str(data / "sphere.vtk")!r})
+img = lapshape.read_image({str(data / "coarse" / "label.nii.gz")!r})
+assert np.array_equal(lapshape.fit((v, f), img).vertices, r.vertices)
+for conv in (lambda: lapshape.to_trimesh(v, f), lambda: lapshape.to_pyvista(v, f),
+             lambda: lapshape.to_nibabel(*img)):
+    try:
+        conv()
+    except ImportError:
+        pass
+    else:
+        raise SystemExit("a converter worked without its package")
+assert not any(m.split(".")[0] in ("nibabel", "trimesh", "pyvista") for m in sys.modules)
+print("ok", r.vertices.shape[0])
+"""
+    import sys
+    p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["ok", "162"]
+
+
+def test_every_public_name_has_a_docstring_and_a_stub():
+    """Every name of ``lapshape.__all__`` has a docstring and is declared in the installed
+    package's ``__init__.pyi`` (functions with the same parameter names as at run time)."""
+    import ast
+    import inspect
+    stub_path = Path(lapshape.__file__).with_name("__init__.pyi")
+    tree = ast.parse(stub_path.read_text())
+    stubs = {}
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            stubs[node.name] = node
+        elif isinstance(node, ast.Assign):
+            for t in node.targets:
+                if isinstance(t, ast.Name):
+                    stubs[t.id] = node
+    assert (stub_path.parent / "py.typed").is_file()
+    for name in lapshape.__all__:
+        obj = getattr(lapshape, name)
+        assert inspect.getdoc(obj), f"{name} has no docstring"
+        assert name in stubs, f"{name} is not in __init__.pyi"
+        node = stubs[name]
+        if inspect.isfunction(obj) or inspect.isbuiltin(obj):
+            assert isinstance(node, ast.FunctionDef), name
+            try:
+                params = list(inspect.signature(obj).parameters)
+            except ValueError:
+                continue
+            a = node.args
+            declared = [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs]
+            declared += [x.arg for x in (a.vararg, a.kwarg) if x is not None]
+            assert declared == params, f"{name}: stub {declared} vs {params}"
+
+
 @pytest.fixture(scope="session")
 def small(data):
     """The sphere and the coarse target as arrays, and their fit."""
