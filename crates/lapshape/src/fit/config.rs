@@ -158,8 +158,8 @@ pub struct FitConfig {
     /// Normal-equation solver: "auto" (default: "low_rank" when its estimated memory fits in two
     /// bytes per voxel of the image, so the fit stays within 4 bytes per voxel plus the mesh,
     /// else "hybrid" up to 128 MB of direct-solver memory, else "matrix_free"; the report's
-    /// config names the one used), "hybrid" ("matrix_free" until an α level runs past three
-    /// iterations, then "low_rank" for the rest of the fit), "low_rank" (refactor when
+    /// config names the one used), "hybrid" ("matrix_free" until an α level runs past two
+    /// solves, then "low_rank" for the rest of the fit), "low_rank" (refactor when
     /// α changes or many constraints flipped, exact Woodbury corrections otherwise: fastest),
     /// "matrix_free" (CG preconditioned by an incomplete Cholesky factor, no matrix assembled:
     /// least memory), "adaptive" / "per_level" (PCG with the level's factor) or "refactor"

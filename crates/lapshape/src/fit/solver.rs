@@ -78,7 +78,7 @@ struct Hybrid {
     /// The Laplacian the direct solver is assembled from when the fit switches (freed then).
     lap: Option<Laplacian>,
     direct: Option<Direct>,
-    /// Solves of the current α level so far (the fold check's re-solves not counted).
+    /// Solves of the current α level so far (the fold check's re-solves included).
     level_solves: usize,
 }
 
@@ -98,12 +98,10 @@ impl Hybrid {
         }
     }
 
-    /// Count one solve of the level (`first`: not a re-solve) and switch to the direct solver
-    /// past [`HYBRID_SWITCH_SOLVES`].
-    fn count(&mut self, first: bool) -> Result<()> {
-        if first {
-            self.level_solves += 1;
-        }
+    /// Count one solve of the level and switch to the direct solver past
+    /// [`HYBRID_SWITCH_SOLVES`].
+    fn count(&mut self) -> Result<()> {
+        self.level_solves += 1;
         if self.direct.is_none() && self.level_solves > HYBRID_SWITCH_SOLVES {
             if let Some(lap) = self.lap.take() {
                 self.direct = Some(Direct::new(&lap, SolveStrategy::LowRank)?);
@@ -269,7 +267,7 @@ impl NormalSystem {
             Backend::Direct(d) => d.solve(alpha, s, &b, v_cur)?,
             Backend::MatrixFree(m) => m.solve_system(alpha, s, b, v_cur, guess, stop),
             Backend::Hybrid(h) => {
-                h.count(guess.is_none())?;
+                h.count()?;
                 match &mut h.direct {
                     Some(d) => d.solve(alpha, s, &b, v_cur)?,
                     None => h.mf.solve_system(alpha, s, b, v_cur, guess, stop),
@@ -517,18 +515,13 @@ mod tests {
         let mut mf = NormalSystem::new(&lap, SolveStrategy::MatrixFree).unwrap();
         let ltlv = hy.ltl_apply(&vref);
         assert_eq!(ltlv, mf.ltl_apply(&vref));
-        // The fold check's re-solves (with a guess) do not count towards the switch.
+        // The level's solves up to the switch — an iteration's and a fold-check re-solve (with a
+        // guess) alike — are the matrix-free solver's, bit for bit.
+        assert_eq!(HYBRID_SWITCH_SOLVES, 2);
         let x = hy.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
         assert_eq!(x, mf.solve(3.0, &s, &c, &ltlv, &vcur).unwrap());
-        for _ in 0..5 {
-            let g = hy.solve_from(3.0, &s, &c, &ltlv, &vcur, Some(&x)).unwrap();
-            assert_eq!(g, mf.solve_from(3.0, &s, &c, &ltlv, &vcur, Some(&x)).unwrap());
-        }
-        // The level's solves up to the switch are the matrix-free solver's, bit for bit.
-        for _ in 1..HYBRID_SWITCH_SOLVES {
-            let x = hy.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
-            assert_eq!(x, mf.solve(3.0, &s, &c, &ltlv, &vcur).unwrap());
-        }
+        let g = hy.solve_from(3.0, &s, &c, &ltlv, &vcur, Some(&x)).unwrap();
+        assert_eq!(g, mf.solve_from(3.0, &s, &c, &ltlv, &vcur, Some(&x)).unwrap());
         assert_eq!(hy.stats().numeric_factorizations, 0);
         assert_eq!(hy.stats(), mf.stats());
         // The next one is the low-rank solver's: exact, bit for bit a fresh low-rank system's.
@@ -546,6 +539,16 @@ mod tests {
         assert_eq!(x, lr.solve(1.0, &s, &c, &ltlv, &vcur).unwrap());
         assert_eq!(hy.stats().numeric_factorizations, 2);
         assert!(hy.nnz() > 0);
+        // Short levels never switch: the count starts again at every level.
+        let mut hy = NormalSystem::new(&lap, SolveStrategy::Hybrid).unwrap();
+        for alpha in [20.0, 10.0, 5.0, 1.0] {
+            hy.invalidate();
+            for _ in 0..HYBRID_SWITCH_SOLVES {
+                hy.solve(alpha, &s, &c, &ltlv, &vcur).unwrap();
+            }
+        }
+        assert_eq!(hy.stats().numeric_factorizations, 0);
+        assert_eq!(hy.nnz(), 0);
     }
 
     #[test]

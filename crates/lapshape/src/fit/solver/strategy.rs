@@ -7,12 +7,12 @@ use serde::{Deserialize, Serialize};
 /// The Tikhonov weight μ toward the current positions (see the module documentation).
 pub const TIKHONOV_MU: f64 = 1e-6;
 
-/// [`SolveStrategy::Hybrid`]: an α level's solves after this many (not counting the fold check's
-/// re-solves) run on the direct solver. Measured on the VerSe cross-level fits (docs/fit.md): a
-/// 7000-vertex matrix-free solve costs 45–80 ms, a factorization about the same and a Woodbury
+/// [`SolveStrategy::Hybrid`]: an α level's solves after this many (the fold check's re-solves
+/// included) run on the direct solver. Measured on the VerSe cross-level fits (docs/fit.md): a
+/// 7000-vertex matrix-free solve costs 45–90 ms, a factorization about the same and a Woodbury
 /// correction a few; the phantom's fits with the default placement take at most two iterations
-/// per level and never switch.
-pub const HYBRID_SWITCH_SOLVES: usize = 3;
+/// per level without a fold repair and never switch.
+pub const HYBRID_SWITCH_SOLVES: usize = 2;
 
 /// [`SolveStrategy::Auto`] runs [`SolveStrategy::Hybrid`] only where the direct solver's
 /// estimated memory ([`SolveStrategy::direct_bytes`]) is at most this (128 MB: about 39 000
