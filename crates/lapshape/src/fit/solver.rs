@@ -322,14 +322,8 @@ mod tests {
         // solver's estimate is under 128 MB); a 512×512×300 CT (78.6M voxels) leaves 157 MB:
         // the direct solver; beyond 128 MB (about 39k vertices) on a small image: matrix-free.
         let auto = SolveStrategy::Auto;
-        assert_eq!(
-            auto.resolve(n8, 7 * n8, 3_950_144),
-            SolveStrategy::Hybrid
-        );
-        assert_eq!(
-            auto.resolve(n20, 7 * n20, 3_950_144),
-            SolveStrategy::Hybrid
-        );
+        assert_eq!(auto.resolve(n8, 7 * n8, 3_950_144), SolveStrategy::Hybrid);
+        assert_eq!(auto.resolve(n20, 7 * n20, 3_950_144), SolveStrategy::Hybrid);
         assert!(SolveStrategy::direct_bytes(38_000, 7 * 38_000) < HYBRID_MAX_BYTES);
         assert!(SolveStrategy::direct_bytes(40_000, 7 * 40_000) > HYBRID_MAX_BYTES);
         assert_eq!(
@@ -521,7 +515,10 @@ mod tests {
         let x = hy.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
         assert_eq!(x, mf.solve(3.0, &s, &c, &ltlv, &vcur).unwrap());
         let g = hy.solve_from(3.0, &s, &c, &ltlv, &vcur, Some(&x)).unwrap();
-        assert_eq!(g, mf.solve_from(3.0, &s, &c, &ltlv, &vcur, Some(&x)).unwrap());
+        assert_eq!(
+            g,
+            mf.solve_from(3.0, &s, &c, &ltlv, &vcur, Some(&x)).unwrap()
+        );
         assert_eq!(hy.stats().numeric_factorizations, 0);
         assert_eq!(hy.stats(), mf.stats());
         // The next one is the low-rank solver's: exact, bit for bit a fresh low-rank system's.
