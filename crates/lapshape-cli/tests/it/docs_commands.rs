@@ -191,6 +191,14 @@ const TABLE: &[Entry] = &[
         },
     },
     Entry {
+        cmd: "python3 bench/run.py --no-peer --variant stiff_rotated2=bench/configs/stiff_rotated2.toml --variant stiff_rotated2_end05=bench/configs/stiff_rotated2_end05.toml --out bench/results/candidates-stiff --work bench/work/candidates-stiff",
+        check: Check::NotRun {
+            reason: "the benchmark without the peer, the default against a stiffer rotation-aware \
+                     prior: a few minutes, installs its venv; its results are committed in \
+                     bench/results/candidates-stiff/",
+        },
+    },
+    Entry {
         cmd: "python3 bench/run.py --no-peer --variant rings2=bench/configs/rings2.toml --variant alpha_min2=bench/configs/alpha_min2.toml --out bench/results/candidates --work bench/work/candidates",
         check: Check::NotRun {
             reason: "the benchmark without the peer, the default against two candidate \
