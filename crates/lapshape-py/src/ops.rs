@@ -714,14 +714,7 @@ fn stats<'py>(
             ))),
         })
         .collect::<PyResult<Vec<_>>>()?;
-    if !(0.0..1.0).contains(&cluster_p) {
-        return Err(bad_input(format!(
-            "cluster_p {cluster_p}: use a p-value in (0, 1), or 0 for no cluster inference"
-        )));
-    }
-    lapshape_stats::run::PERMUTATIONS_RANGE
-        .check_count("permutations", permutations as u64)
-        .py_err()?;
+    // Every numeric setting is checked by the library (`lapshape_stats::run`), as for the CLI.
     let spec = StudySpec {
         cohort,
         variables,
@@ -735,7 +728,8 @@ fn stats<'py>(
                 e: tfce_e,
                 h: tfce_h,
             }),
-            cluster_p: (cluster_p > 0.0).then_some(cluster_p),
+            // 0 is no cluster inference; any other value is checked by the library.
+            cluster_p: (cluster_p != 0.0).then_some(cluster_p),
             scheme: None,
         },
         scale,

@@ -488,3 +488,15 @@ def test_stats_matches_the_cli(data, cohort, tmp_path):
         assert (tmp_path / "py" / rel).read_bytes() == (tmp_path / "cli" / rel).read_bytes(), rel
     with pytest.raises(lapshape.BadInput):
         lapshape.stats(tmp_path / "x", meshes=tmp_path / "fits", manifest=cohort / "m.csv")
+    # Every numeric setting out of its range is refused by the library, naming the option, and
+    # nothing is written.
+    bad = [("modes", 0, "--modes"), ("specificity_samples", 10**7, "--specificity-samples"),
+           ("mode_sd", float("nan"), "--mode-sd"), ("mode_sd", 0.0, "--mode-sd"),
+           ("tfce_e", -1.0, "--tfce-e"), ("tfce_h", 11.0, "--tfce-h"),
+           ("cluster_p", 0.7, "--cluster-p"), ("cluster_p", -0.01, "--cluster-p"),
+           ("permutations", 0, "--permutations")]
+    for key, value, flag in bad:
+        out_dir = tmp_path / f"bad_{key}"
+        with pytest.raises(lapshape.BadInput, match=flag):
+            lapshape.stats(out_dir, meshes=tmp_path / "fits", **{**args, key: value})
+        assert not out_dir.exists(), key

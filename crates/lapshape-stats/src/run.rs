@@ -135,6 +135,17 @@ pub const CENTROID_SIZE: &str = "centroid_size";
 /// Valid numbers of permutations.
 pub const PERMUTATIONS_RANGE: lapshape::params::Range =
     lapshape::params::Range::count(1, 10_000_000);
+/// Valid largest numbers of modes (model measures and mode outputs).
+pub const MODES_RANGE: lapshape::params::Range = lapshape::params::Range::count(1, 1000);
+/// Valid numbers of specificity samples (each is compared with every training shape).
+pub const SPECIFICITY_SAMPLES_RANGE: lapshape::params::Range =
+    lapshape::params::Range::count(1, 100_000);
+/// Valid multiples of σ for the mode shapes (mean ± k·σ).
+pub const MODE_SD_RANGE: lapshape::params::Range = lapshape::params::Range::above(0.0, 10.0);
+/// Valid TFCE exponents E and H.
+pub const TFCE_EXPONENT_RANGE: lapshape::params::Range = lapshape::params::Range::above(0.0, 10.0);
+/// Valid cluster-forming thresholds (uncorrected p; 0 turns cluster inference off).
+pub const CLUSTER_P_RANGE: lapshape::params::Range = lapshape::params::Range::closed(0.0, 0.5);
 
 /// Run the study.
 pub fn run(spec: &StudySpec, events: &(dyn Fn(Event) + Sync)) -> Result<StudyOutcome> {
@@ -333,19 +344,22 @@ fn check_spec(spec: &StudySpec) -> Result<()> {
             "--response: at least one response is needed",
         ));
     }
-    if !(spec.k_sigma > 0.0 && spec.k_sigma <= 10.0) {
-        return Err(Error::invalid_input(format!(
-            "--mode-sd {} is out of range (0, 10]",
-            spec.k_sigma
-        )));
-    }
+    MODE_SD_RANGE.check("--mode-sd", spec.k_sigma)?;
+    MODES_RANGE.check_count("--modes", spec.max_modes as u64)?;
+    SPECIFICITY_SAMPLES_RANGE
+        .check_count("--specificity-samples", spec.specificity_samples as u64)?;
     if let Some(t) = spec.inference.tfce {
-        if !(t.e > 0.0 && t.e <= 10.0 && t.h > 0.0 && t.h <= 10.0) {
-            return Err(Error::invalid_input(format!(
-                "--tfce-e {} / --tfce-h {}: both must be in (0, 10]",
-                t.e, t.h
-            )));
+        TFCE_EXPONENT_RANGE.check("--tfce-e", t.e)?;
+        TFCE_EXPONENT_RANGE.check("--tfce-h", t.h)?;
+    }
+    if let Some(p) = spec.inference.cluster_p {
+        // 0 means no cluster inference (None), so a given threshold is positive.
+        if p == 0.0 {
+            return Err(Error::invalid_input(
+                "--cluster-p 0 is no cluster inference: give no threshold instead",
+            ));
         }
+        CLUSTER_P_RANGE.check("--cluster-p", p)?;
     }
     let inputs: Vec<&Path> = spec.cohort.paths.iter().map(PathBuf::as_path).collect();
     check_output(&spec.out_dir, &inputs)

@@ -109,6 +109,18 @@ pub struct PhantomStudy {
     pub patch: Vec<bool>,
 }
 
+/// Valid subjects per group of [`write_phantom_study`].
+pub const PER_GROUP_RANGE: lapshape::params::Range = lapshape::params::Range::count(2, 500);
+/// Valid template vertex counts of [`write_phantom_study`].
+pub const STUDY_VERTICES_RANGE: lapshape::params::Range =
+    lapshape::params::Range::count(500, 50_000);
+/// Valid voxel spacings of [`write_phantom_study`] (mm).
+pub const STUDY_SPACING_RANGE: lapshape::params::Range =
+    lapshape::params::Range::closed(0.1, 2.0).unit("mm");
+/// Valid bump heights of [`write_phantom_study`] (mm, signed: negative is inward).
+pub const BUMP_RANGE: lapshape::params::Range =
+    lapshape::params::Range::closed(-3.0, 3.0).unit("mm");
+
 /// Options of [`write_phantom_study`].
 #[derive(Debug, Clone)]
 pub struct PhantomStudyOptions {
@@ -163,11 +175,10 @@ pub fn write_phantom_study(
     use lapshape::mesh::Mesh;
     use rand::RngExt;
 
-    if o.per_group < 2 {
-        return Err(Error::invalid_input(
-            "a study needs at least 2 subjects per group",
-        ));
-    }
+    PER_GROUP_RANGE.check_count("--per-group", o.per_group as u64)?;
+    STUDY_VERTICES_RANGE.check_count("--vertices", o.template_vertices as u64)?;
+    STUDY_SPACING_RANGE.check("--spacing", o.spacing)?;
+    BUMP_RANGE.check("--bump", o.bump_mm)?;
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let template = lapshape::shapes::phantom::c2(o.template_vertices);
     let pos = template.positions().to_vec();

@@ -4,8 +4,11 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Result};
-use lapshape_stats::synthetic::{write_phantom_study, PhantomStudyOptions};
+use anyhow::Result;
+use lapshape_stats::synthetic::{
+    write_phantom_study, PhantomStudyOptions, BUMP_RANGE, PER_GROUP_RANGE, STUDY_SPACING_RANGE,
+    STUDY_VERTICES_RANGE,
+};
 
 /// Arguments of `lapshape phantom-study`.
 #[derive(Debug, clap::Args)]
@@ -13,17 +16,34 @@ pub struct Args {
     /// Output folder: template.vtk, manifest.csv, truth.vtk, one sub-XX.nii.gz per subject.
     #[arg(long, short)]
     pub output: PathBuf,
-    /// Subjects per group (groups `a` and `b`, alternating).
-    #[arg(long, default_value_t = 10)]
+    #[arg(
+        long,
+        default_value_t = 10,
+        value_parser = crate::ranges::count::<usize>(PER_GROUP_RANGE, "--per-group"),
+        help = crate::ranges::help("Subjects per group (groups `a` and `b`, alternating).", &PER_GROUP_RANGE)
+    )]
     pub per_group: usize,
-    /// Approximate template vertex count.
-    #[arg(long, default_value_t = 1500)]
+    #[arg(
+        long,
+        default_value_t = 1500,
+        value_parser = crate::ranges::count::<usize>(STUDY_VERTICES_RANGE, "--vertices"),
+        help = crate::ranges::help("Approximate template vertex count.", &STUDY_VERTICES_RANGE)
+    )]
     pub vertices: usize,
-    /// Voxel spacing of the images, mm.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(
+        long,
+        default_value_t = 0.5,
+        value_parser = crate::ranges::real(STUDY_SPACING_RANGE, "--spacing"),
+        help = crate::ranges::help("Voxel spacing of the images.", &STUDY_SPACING_RANGE)
+    )]
     pub spacing: f64,
-    /// Height of group b's planted bump along the outward normal, mm.
-    #[arg(long, default_value_t = 1.5, allow_hyphen_values = true)]
+    #[arg(
+        long,
+        default_value_t = 1.5,
+        allow_hyphen_values = true,
+        value_parser = crate::ranges::real(BUMP_RANGE, "--bump"),
+        help = crate::ranges::help("Height of group b's planted bump along the outward normal.", &BUMP_RANGE)
+    )]
     pub bump: f64,
     /// Seed of the subjects' variation and poses.
     #[arg(long, default_value_t = 0)]
@@ -35,21 +55,6 @@ pub struct Args {
 
 /// Run `lapshape phantom-study`.
 pub fn run(args: Args) -> Result<()> {
-    if !(2..=500).contains(&args.per_group) {
-        bail!(
-            "--per-group {}: use 2 to 500 subjects per group",
-            args.per_group
-        );
-    }
-    if !(500..=50_000).contains(&args.vertices) {
-        bail!("--vertices {}: use 500 to 50000", args.vertices);
-    }
-    if !(args.spacing >= 0.1 && args.spacing <= 2.0) {
-        bail!("--spacing {}: use 0.1 to 2 mm", args.spacing);
-    }
-    if args.bump.is_nan() || args.bump.abs() > 3.0 {
-        bail!("--bump {}: use at most 3 mm in size", args.bump);
-    }
     let manifest = args.output.join("manifest.csv");
     if manifest.exists() && !args.force {
         return Err(lapshape::Error::new(

@@ -11,7 +11,10 @@ use lapshape_stats::cohort::Cohort;
 use lapshape_stats::design::Variables;
 use lapshape_stats::glm::Response;
 use lapshape_stats::inference::InferenceOptions;
-use lapshape_stats::run::{self as study, Event, StudySpec, PERMUTATIONS_RANGE};
+use lapshape_stats::run::{
+    self as study, Event, StudySpec, CLUSTER_P_RANGE, MODES_RANGE, MODE_SD_RANGE,
+    PERMUTATIONS_RANGE, SPECIFICITY_SAMPLES_RANGE, TFCE_EXPONENT_RANGE,
+};
 use lapshape_stats::tfce::TfceParams;
 
 /// Arguments of `lapshape stats`.
@@ -61,27 +64,51 @@ pub struct Args {
     /// No TFCE.
     #[arg(long)]
     pub no_tfce: bool,
-    /// TFCE extent exponent E (1 for surfaces).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(
+        long,
+        default_value_t = 1.0,
+        value_parser = crate::ranges::real(TFCE_EXPONENT_RANGE, "--tfce-e"),
+        help = crate::ranges::help("TFCE extent exponent E (1 for surfaces).", &TFCE_EXPONENT_RANGE)
+    )]
     pub tfce_e: f64,
-    /// TFCE height exponent H.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(
+        long,
+        default_value_t = 2.0,
+        value_parser = crate::ranges::real(TFCE_EXPONENT_RANGE, "--tfce-h"),
+        help = crate::ranges::help("TFCE height exponent H.", &TFCE_EXPONENT_RANGE)
+    )]
     pub tfce_h: f64,
-    /// Cluster-forming threshold as an uncorrected p-value (`0` turns cluster inference off).
-    #[arg(long, default_value_t = 0.001)]
+    #[arg(
+        long,
+        default_value_t = 0.001,
+        value_parser = crate::ranges::real(CLUSTER_P_RANGE, "--cluster-p"),
+        help = crate::ranges::help("Cluster-forming threshold as an uncorrected p-value (`0` turns cluster inference off).", &CLUSTER_P_RANGE)
+    )]
     pub cluster_p: f64,
     /// Similarity alignment (scale removed; centroid size is written per subject so it can
     /// enter the model as a covariate). Default: rigid.
     #[arg(long)]
     pub scale: bool,
-    /// Largest number of modes in the model measures and mode outputs.
-    #[arg(long, default_value_t = 10)]
+    #[arg(
+        long,
+        default_value_t = 10,
+        value_parser = crate::ranges::count::<usize>(MODES_RANGE, "--modes"),
+        help = crate::ranges::help("Largest number of modes in the model measures and mode outputs.", &MODES_RANGE)
+    )]
     pub modes: usize,
-    /// Random model shapes for specificity.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(
+        long,
+        default_value_t = 1000,
+        value_parser = crate::ranges::count::<usize>(SPECIFICITY_SAMPLES_RANGE, "--specificity-samples"),
+        help = crate::ranges::help("Random model shapes for specificity.", &SPECIFICITY_SAMPLES_RANGE)
+    )]
     pub specificity_samples: usize,
-    /// Mode shapes at mean ± this many standard deviations.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(
+        long,
+        default_value_t = 2.0,
+        value_parser = crate::ranges::real(MODE_SD_RANGE, "--mode-sd"),
+        help = crate::ranges::help("Mode shapes at mean ± this many standard deviations.", &MODE_SD_RANGE)
+    )]
     pub mode_sd: f64,
     /// No PNG/SVG figures.
     #[arg(long)]
@@ -115,13 +142,6 @@ pub fn run(args: Args) -> Result<()> {
             ))),
         })
         .collect::<lapshape::Result<Vec<_>>>()?;
-    if !(args.cluster_p >= 0.0 && args.cluster_p < 1.0) {
-        return Err(lapshape::Error::invalid_input(format!(
-            "--cluster-p {}: use a p-value in (0, 1), or 0 for no cluster inference",
-            args.cluster_p
-        ))
-        .into());
-    }
     if !args.quiet {
         eprintln!(
             "stats: {} subjects, {} vertices{}",
@@ -150,7 +170,7 @@ pub fn run(args: Args) -> Result<()> {
                 e: args.tfce_e,
                 h: args.tfce_h,
             }),
-            cluster_p: (args.cluster_p > 0.0).then_some(args.cluster_p),
+            cluster_p: (args.cluster_p != 0.0).then_some(args.cluster_p),
             scheme: None,
         },
         scale: args.scale,

@@ -208,3 +208,76 @@ fn batch_then_stats_finds_the_planted_difference() {
     assert_ne!(out.status.code(), Some(0));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--force"));
 }
+
+#[test]
+fn numeric_options_of_stats_and_phantom_study_show_and_enforce_their_ranges() {
+    // Each option's help names its valid range, and a value outside it is refused before any
+    // work: exit 2, a message naming the option, nothing written.
+    let d = tempfile::tempdir().unwrap();
+    let bin = env!("CARGO_BIN_EXE_lapshape");
+    let help = |sub: &str| {
+        let out = std::process::Command::new(bin)
+            .args([sub, "--help"])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout)
+            .split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let cases: &[(&str, &[(&str, &str, &str)])] = &[
+        (
+            "stats",
+            &[
+                ("--permutations", "0", "[1, 10000000]"),
+                ("--modes", "0", "[1, 1000]"),
+                ("--specificity-samples", "1000000", "[1, 100000]"),
+                ("--mode-sd", "0", "(0, 10]"),
+                ("--tfce-e", "-1", "(0, 10]"),
+                ("--tfce-h", "nan", "(0, 10]"),
+                ("--cluster-p", "0.7", "[0, 0.5]"),
+            ],
+        ),
+        (
+            "phantom-study",
+            &[
+                ("--per-group", "1", "[2, 500]"),
+                ("--vertices", "100", "[500, 50000]"),
+                ("--spacing", "0.01", "[0.1, 2] mm"),
+                ("--bump", "-4", "[-3, 3] mm"),
+            ],
+        ),
+    ];
+    for (sub, opts) in cases {
+        let text = help(sub);
+        for (flag, bad, range) in *opts {
+            let shown = format!("Valid range: {range}.");
+            let at = text
+                .find(&format!("{flag} <"))
+                .unwrap_or_else(|| panic!("{sub} {flag}"));
+            assert!(
+                text[at..].split(" --").next().unwrap().contains(&shown),
+                "{sub} {flag}: help does not show {shown}: {}",
+                &text[at..(at + 200).min(text.len())]
+            );
+            let out_dir = d.path().join(format!("{sub}{flag}"));
+            let mut args = vec![sub.to_string(), "-o".into(), out_dir.display().to_string()];
+            if *sub == "stats" {
+                args.extend(["--meshes".into(), d.path().display().to_string()]);
+            }
+            args.push(format!("{flag}={bad}"));
+            let out = std::process::Command::new(bin)
+                .args(&args)
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{sub} {flag}={bad}: {err}");
+            assert!(err.contains(flag), "{sub} {flag}={bad}: {err}");
+            assert!(
+                !out_dir.exists(),
+                "{sub} {flag}={bad} wrote {}",
+                out_dir.display()
+            );
+        }
+    }
+}
