@@ -225,7 +225,9 @@ fn numeric_options_of_stats_and_phantom_study_show_and_enforce_their_ranges() {
             .collect::<Vec<_>>()
             .join(" ")
     };
-    let cases: &[(&str, &[(&str, &str, &str)])] = &[
+    // (option, a value outside its range, the range as the help shows it)
+    type Opts = &'static [(&'static str, &'static str, &'static str)];
+    let cases: &[(&str, Opts)] = &[
         (
             "stats",
             &[
