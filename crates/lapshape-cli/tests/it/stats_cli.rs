@@ -225,34 +225,50 @@ fn numeric_options_of_stats_and_phantom_study_show_and_enforce_their_ranges() {
             .collect::<Vec<_>>()
             .join(" ")
     };
-    // (option, a value outside its range, the range as the help shows it)
-    type Opts = &'static [(&'static str, &'static str, &'static str)];
+    // (option, a value outside its range, the range as the help shows it, the range itself);
+    // every option is also run at 0, negative, NaN, ±infinity and huge, each value outside its
+    // range refused alike.
+    use lapshape_stats::run::{
+        CLUSTER_P_RANGE, MODES_RANGE, MODE_SD_RANGE, PERMUTATIONS_RANGE, SPECIFICITY_SAMPLES_RANGE,
+        TFCE_EXPONENT_RANGE,
+    };
+    use lapshape_stats::synthetic::{
+        BUMP_RANGE, PER_GROUP_RANGE, STUDY_SPACING_RANGE, STUDY_VERTICES_RANGE,
+    };
+    type Range = lapshape::params::Range;
+    type Opts = &'static [(&'static str, &'static str, &'static str, Range)];
+    const EXTREMES: [&str; 6] = ["0", "-1", "nan", "inf", "-inf", "1e300"];
     let cases: &[(&str, Opts)] = &[
         (
             "stats",
             &[
-                ("--permutations", "0", "[1, 10000000]"),
-                ("--modes", "0", "[1, 1000]"),
-                ("--specificity-samples", "1000000", "[1, 100000]"),
-                ("--mode-sd", "0", "(0, 10]"),
-                ("--tfce-e", "-1", "(0, 10]"),
-                ("--tfce-h", "nan", "(0, 10]"),
-                ("--cluster-p", "0.7", "[0, 0.5]"),
+                ("--permutations", "0", "[1, 10000000]", PERMUTATIONS_RANGE),
+                ("--modes", "0", "[1, 1000]", MODES_RANGE),
+                (
+                    "--specificity-samples",
+                    "1000000",
+                    "[1, 100000]",
+                    SPECIFICITY_SAMPLES_RANGE,
+                ),
+                ("--mode-sd", "0", "(0, 10]", MODE_SD_RANGE),
+                ("--tfce-e", "-1", "(0, 10]", TFCE_EXPONENT_RANGE),
+                ("--tfce-h", "nan", "(0, 10]", TFCE_EXPONENT_RANGE),
+                ("--cluster-p", "0.7", "[0, 0.5]", CLUSTER_P_RANGE),
             ],
         ),
         (
             "phantom-study",
             &[
-                ("--per-group", "1", "[2, 500]"),
-                ("--vertices", "100", "[500, 50000]"),
-                ("--spacing", "0.01", "[0.1, 2] mm"),
-                ("--bump", "-4", "[-3, 3] mm"),
+                ("--per-group", "1", "[2, 500]", PER_GROUP_RANGE),
+                ("--vertices", "100", "[500, 50000]", STUDY_VERTICES_RANGE),
+                ("--spacing", "0.01", "[0.1, 2] mm", STUDY_SPACING_RANGE),
+                ("--bump", "-4", "[-3, 3] mm", BUMP_RANGE),
             ],
         ),
     ];
     for (sub, opts) in cases {
         let text = help(sub);
-        for (flag, bad, range) in *opts {
+        for (flag, bad, range, valid) in *opts {
             let shown = format!("Valid range: {range}.");
             let at = text
                 .find(&format!("{flag} <"))
@@ -262,24 +278,29 @@ fn numeric_options_of_stats_and_phantom_study_show_and_enforce_their_ranges() {
                 "{sub} {flag}: help does not show {shown}: {}",
                 &text[at..(at + 200).min(text.len())]
             );
-            let out_dir = d.path().join(format!("{sub}{flag}"));
-            let mut args = vec![sub.to_string(), "-o".into(), out_dir.display().to_string()];
-            if *sub == "stats" {
-                args.extend(["--meshes".into(), d.path().display().to_string()]);
+            let outside = EXTREMES
+                .into_iter()
+                .filter(|v| !valid.contains(v.parse::<f64>().unwrap()));
+            for bad in std::iter::once(*bad).chain(outside) {
+                let out_dir = d.path().join(format!("{sub}{flag}{bad}"));
+                let mut args = vec![sub.to_string(), "-o".into(), out_dir.display().to_string()];
+                if *sub == "stats" {
+                    args.extend(["--meshes".into(), d.path().display().to_string()]);
+                }
+                args.push(format!("{flag}={bad}"));
+                let out = std::process::Command::new(bin)
+                    .args(&args)
+                    .output()
+                    .unwrap();
+                let err = String::from_utf8_lossy(&out.stderr);
+                assert_eq!(out.status.code(), Some(2), "{sub} {flag}={bad}: {err}");
+                assert!(err.contains(flag), "{sub} {flag}={bad}: {err}");
+                assert!(
+                    !out_dir.exists(),
+                    "{sub} {flag}={bad} wrote {}",
+                    out_dir.display()
+                );
             }
-            args.push(format!("{flag}={bad}"));
-            let out = std::process::Command::new(bin)
-                .args(&args)
-                .output()
-                .unwrap();
-            let err = String::from_utf8_lossy(&out.stderr);
-            assert_eq!(out.status.code(), Some(2), "{sub} {flag}={bad}: {err}");
-            assert!(err.contains(flag), "{sub} {flag}={bad}: {err}");
-            assert!(
-                !out_dir.exists(),
-                "{sub} {flag}={bad} wrote {}",
-                out_dir.display()
-            );
         }
     }
 }

@@ -96,8 +96,9 @@ impl<'f> FoldCheck<'f> {
     /// self-intersecting pairs not in the allowed set, drop the constraints within r − 1 rings of
     /// the offending faces' vertices (round r ≤ `rounds`; their `s` set to 0) and solve again
     /// (a re-solve that removed none of them jumps to the last round's rings: the rings between
-    /// rarely help then, measured on the VerSe fits in docs/fit.md); then hold a growing neighbourhood of the offenders at `positions`, blended into the step
-    /// over [`BLEND_RINGS`] rings, for up to [`FREEZE_ROUNDS`] rings; else reject the step. An
+    /// rarely help then, measured on the VerSe fits in docs/fit.md); then hold a growing
+    /// neighbourhood of the offenders at `positions`, blended into the step over [`BLEND_RINGS`]
+    /// rings, for up to [`FREEZE_ROUNDS`] rings; else reject the step. An
     /// accepted step's pairs become the allowed set.
     pub(super) fn check(
         &mut self,

@@ -74,27 +74,25 @@ enum Backend {
 /// [`SolveStrategy::Hybrid`]: the matrix-free solver until an α level runs past
 /// [`HYBRID_SWITCH_SOLVES`] solves, then the low-rank direct solver for the rest of the fit.
 struct Hybrid {
+    /// The matrix-free solver (it also applies LᵀL after the switch).
     mf: matrix_free::MatrixFree,
-    /// The Laplacian the direct solver is assembled from when the fit switches (freed then).
-    lap: Option<Laplacian>,
-    direct: Option<Direct>,
+    phase: HybridPhase,
     /// Solves of the current α level so far (the fold check's re-solves included).
     level_solves: usize,
 }
 
+/// Before the switch the hybrid keeps the Laplacian to assemble the direct solver from; after
+/// it, the direct solver alone.
+enum HybridPhase {
+    MatrixFree(Laplacian),
+    Direct(Box<Direct>),
+}
+
 impl Hybrid {
     fn stats(&self) -> SolverStats {
-        let a = self.mf.stats();
-        let Some(d) = &self.direct else { return a };
-        let b = d.stats();
-        SolverStats {
-            numeric_factorizations: a.numeric_factorizations + b.numeric_factorizations,
-            direct_solves: a.direct_solves + b.direct_solves,
-            pcg_solves: a.pcg_solves + b.pcg_solves,
-            pcg_iterations: a.pcg_iterations + b.pcg_iterations,
-            lowrank_solves: a.lowrank_solves + b.lowrank_solves,
-            lowrank_columns: a.lowrank_columns + b.lowrank_columns,
-            cg_unconverged: a.cg_unconverged + b.cg_unconverged,
+        match &self.phase {
+            HybridPhase::MatrixFree(_) => self.mf.stats(),
+            HybridPhase::Direct(d) => self.mf.stats() + d.stats(),
         }
     }
 
@@ -102,9 +100,10 @@ impl Hybrid {
     /// [`HYBRID_SWITCH_SOLVES`].
     fn count(&mut self) -> Result<()> {
         self.level_solves += 1;
-        if self.direct.is_none() && self.level_solves > HYBRID_SWITCH_SOLVES {
-            if let Some(lap) = self.lap.take() {
-                self.direct = Some(Direct::new(&lap, SolveStrategy::LowRank)?);
+        if let HybridPhase::MatrixFree(lap) = &self.phase {
+            if self.level_solves > HYBRID_SWITCH_SOLVES {
+                self.phase =
+                    HybridPhase::Direct(Box::new(Direct::new(lap, SolveStrategy::LowRank)?));
             }
         }
         Ok(())
@@ -132,8 +131,7 @@ impl NormalSystem {
             )),
             SolveStrategy::Hybrid => Backend::Hybrid(Box::new(Hybrid {
                 mf: matrix_free::MatrixFree::new(lap, matrix_free::PreconditionerKind::Ic0)?,
-                lap: Some(lap.clone()),
-                direct: None,
+                phase: HybridPhase::MatrixFree(lap.clone()),
                 level_solves: 0,
             })),
             _ => Backend::Direct(Box::new(Direct::new(lap, strategy)?)),
@@ -179,7 +177,10 @@ impl NormalSystem {
         match &self.backend {
             Backend::Direct(d) => d.row_idx.len(),
             Backend::MatrixFree(_) => 0,
-            Backend::Hybrid(h) => h.direct.as_ref().map_or(0, |d| d.row_idx.len()),
+            Backend::Hybrid(h) => match &h.phase {
+                HybridPhase::MatrixFree(_) => 0,
+                HybridPhase::Direct(d) => d.row_idx.len(),
+            },
         }
     }
 
@@ -200,7 +201,7 @@ impl NormalSystem {
             Backend::MatrixFree(_) => {}
             Backend::Hybrid(h) => {
                 h.level_solves = 0;
-                if let Some(d) = &mut h.direct {
+                if let HybridPhase::Direct(d) = &mut h.phase {
                     d.invalidate();
                 }
             }
@@ -268,9 +269,11 @@ impl NormalSystem {
             Backend::MatrixFree(m) => m.solve_system(alpha, s, b, v_cur, guess, stop),
             Backend::Hybrid(h) => {
                 h.count()?;
-                match &mut h.direct {
-                    Some(d) => d.solve(alpha, s, &b, v_cur)?,
-                    None => h.mf.solve_system(alpha, s, b, v_cur, guess, stop),
+                match &mut h.phase {
+                    HybridPhase::Direct(d) => d.solve(alpha, s, &b, v_cur)?,
+                    HybridPhase::MatrixFree(_) => {
+                        h.mf.solve_system(alpha, s, b, v_cur, guess, stop)
+                    }
                 }
             }
         };

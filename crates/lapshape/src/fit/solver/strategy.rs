@@ -118,3 +118,20 @@ pub struct SolverStats {
     #[serde(default)]
     pub cg_unconverged: usize,
 }
+
+/// The counters of two solvers' work together (the hybrid strategy runs two).
+impl std::ops::Add for SolverStats {
+    type Output = SolverStats;
+
+    fn add(self, o: SolverStats) -> SolverStats {
+        SolverStats {
+            numeric_factorizations: self.numeric_factorizations + o.numeric_factorizations,
+            direct_solves: self.direct_solves + o.direct_solves,
+            pcg_solves: self.pcg_solves + o.pcg_solves,
+            pcg_iterations: self.pcg_iterations + o.pcg_iterations,
+            lowrank_solves: self.lowrank_solves + o.lowrank_solves,
+            lowrank_columns: self.lowrank_columns + o.lowrank_columns,
+            cg_unconverged: self.cg_unconverged + o.cg_unconverged,
+        }
+    }
+}
