@@ -205,6 +205,12 @@ fn verse() -> (String, String) {
     );
     let load_before = load();
     let cfg = FitConfig::default();
+    // Each label's mask once (the fit's own time excludes it, but the repetitions need not
+    // rebuild it).
+    let masks: Vec<Volume<u8>> = labels
+        .iter()
+        .map(|&l| select(&image, &LabelSelector::Label(f64::from(l))))
+        .collect();
     let mut best: Vec<[Option<VerseFit>; 2]> = labels.iter().map(|_| [None, None]).collect();
     let mut solver = String::new();
     let keep = |slot: &mut Option<VerseFit>, run: VerseFit| {
@@ -235,8 +241,7 @@ fn verse() -> (String, String) {
                     let v: serde_json::Value = serde_json::from_str(&text).expect("report JSON");
                     keep(&mut best[k][0], VerseFit::of_json(&v));
                 } else {
-                    let mask = select(&image, &LabelSelector::Label(f64::from(label)));
-                    let r = fit(&template, &mask, &cfg, None, &mut NoObserver).expect("fit");
+                    let r = fit(&template, &masks[k], &cfg, None, &mut NoObserver).expect("fit");
                     solver = format!("{:?}", r.report.config.solver);
                     keep(&mut best[k][1], VerseFit::of_report(&r.report));
                 }
