@@ -199,6 +199,14 @@ const TABLE: &[Entry] = &[
         },
     },
     Entry {
+        cmd: "python3 bench/run.py --no-peer --variant sliding=bench/configs/sliding.toml --out bench/results/sliding --work bench/work/sliding",
+        check: Check::NotRun {
+            reason: "the benchmark without the peer, the default against the sliding data term: \
+                     a few minutes, installs its venv; its results are committed in \
+                     bench/results/sliding/",
+        },
+    },
+    Entry {
         cmd: "python3 bench/run.py --no-peer --variant rings2=bench/configs/rings2.toml --variant alpha_min2=bench/configs/alpha_min2.toml --out bench/results/candidates --work bench/work/candidates",
         check: Check::NotRun {
             reason: "the benchmark without the peer, the default against two candidate \

@@ -143,6 +143,13 @@ pub struct FitConfig {
     /// fraction of the way to the boundary a constrained vertex is pulled (more than 1 would
     /// aim past the boundary). Default 1.
     pub beta: f64,
+    /// Weight γ₀ of the tangential part of the data term at α_max, in [0, 1]: a constrained
+    /// vertex's residual xᵢ − Cᵢ counts fully along its normal nᵢ and γ-weighted across it,
+    /// γ rising linearly in α to 1 at α_min. 1 is the paper's Eq. (2) throughout (point to
+    /// point: Cᵢ pins the vertex where the search found it); below 1 the vertex may slide along
+    /// the boundary's tangent plane where the differential coordinates ask (point to plane at
+    /// 0). Module `solver::sliding`, docs/correspondence.md. Default 1.
+    pub tangential_weight: f64,
     /// Neighbourhood of the uniform Laplacian (Eq. 1): 1 = 1-ring (default), N = N-ring.
     pub rings: usize,
     /// Reference differential coordinates of Eq. (2): "template" (default) or "current".
@@ -203,6 +210,7 @@ impl Default for FitConfig {
             epsilon: Length::Auto,
             max_iterations: 600,
             beta: 1.0,
+            tangential_weight: 1.0,
             rings: 1,
             laplacian_reference: LaplacianReference::default(),
             t_sampling: Length::Auto,
@@ -239,6 +247,8 @@ pub struct ResolvedConfig {
     pub schedule: Schedule,
     /// β of Eq. (2).
     pub beta: f64,
+    /// γ₀, the data term's tangential weight at α_max ([`ResolvedConfig::tangential_weight_at`]).
+    pub tangential_weight: f64,
     /// Laplacian neighbourhood rings.
     pub rings: usize,
     /// Reference differential coordinates.
@@ -297,6 +307,17 @@ impl ResolvedConfig {
             return self.t_boundary_max;
         }
         self.t_boundary_max + (self.t_boundary_min - self.t_boundary_max) * p
+    }
+
+    /// The data term's tangential weight at rigidity `alpha`: `tangential_weight` γ₀ at α_max,
+    /// rising linearly in α to 1 (the paper's point-to-point term) at α_min, so the last stage
+    /// pins each vertex where its last search found the boundary; γ₀ throughout for a fixed α.
+    pub fn tangential_weight_at(&self, alpha: f64) -> f64 {
+        let g0 = self.tangential_weight;
+        if g0 >= 1.0 || self.schedule.is_fixed() {
+            return g0.min(1.0);
+        }
+        g0 + (1.0 - g0) * self.schedule.progress(alpha)
     }
 }
 
@@ -359,6 +380,7 @@ pub const FIT_PARAMS: &[Param<FitConfig>] = &[
     Param { key: "epsilon", meaning: "convergence threshold on the mean vertex displacement per iteration (Eq. 4); auto = 0.05 x smallest voxel spacing", valid: length(100.0), get: |c| len(c.epsilon) },
     Param { key: "max_iterations", meaning: "iteration cap over all stages; reaching it reports the fit as not converged", valid: Valid::Number(Range::count(1, 100_000)), get: |c| c.max_iterations.into() },
     Param { key: "beta", meaning: "fraction of the way to the boundary a constrained vertex is pulled (Eq. 2-3)", valid: Valid::Number(Range::above(0.0, 1.0)), get: |c| c.beta.into() },
+    Param { key: "tangential_weight", meaning: "weight at alpha_max of a constrained vertex's offset across its normal, rising linearly to 1 at alpha_min (1 = point to point, Eq. 2; 0 = point to plane: it slides along the boundary)", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.tangential_weight.into() },
     Param { key: "rings", meaning: "neighbourhood of the uniform Laplacian (Eq. 1): 1 = 1-ring, N = N-ring", valid: Valid::Number(Range::count(1, 4)), get: |c| c.rings.into() },
     Param { key: "laplacian_reference", meaning: "differential coordinates preserved by Eq. (2): of the placed template, of the current mesh, or the template's turned by each neighbourhood's local rotation", valid: Valid::Choice(&["template", "current", "rotated"]), get: |c| word(&c.laplacian_reference) },
     Param { key: "t_sampling", meaning: "boundary-search step along the normal; auto = 0.5 x smallest voxel spacing", valid: length(100.0), get: |c| len(c.t_sampling) },
@@ -499,6 +521,7 @@ impl FitConfig {
             affine_refinement: self.affine_refinement,
             schedule,
             beta: self.beta,
+            tangential_weight: self.tangential_weight,
             rings: self.rings,
             laplacian_reference: self.laplacian_reference,
             t_sampling,

@@ -142,6 +142,8 @@ impl<'f> FoldCheck<'f> {
                 }
             }
             // The re-solve starts from the last solution, off only near the dropped constraints.
+            // Re-solves use the point-to-point term: the iteration's own solve has slid.
+            solve.sys.set_planes(1.0, &[]);
             next = solve.sys.solve_from(
                 solve.alpha,
                 s,

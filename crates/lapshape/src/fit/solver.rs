@@ -29,7 +29,9 @@
 //! This file holds the system and its dispatch; each backend has its own file: `direct` (the
 //! assembled strategies), `lowrank` (its Woodbury correction), `matrix_free` (conjugate gradients
 //! on the operator, preconditioned by `ic0`). Both backends' conjugate gradients are the one loop
-//! of `cg`, behind a preconditioner (the level's factor, IC(0) or Jacobi).
+//! of `cg`, behind a preconditioner (the level's factor, IC(0) or Jacobi). `sliding` holds the
+//! data term with a tangential weight below 1 ([`NormalSystem::set_planes`]), which couples the
+//! three columns and is solved on top of the backend's point-to-point solve.
 
 // Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
@@ -39,6 +41,7 @@ mod direct;
 mod ic0;
 mod lowrank;
 mod matrix_free;
+mod sliding;
 mod strategy;
 
 use direct::Direct;
@@ -63,6 +66,9 @@ pub struct NormalSystem {
     pub cg_relative: f64,
     /// [`SolveStrategy::MatrixFree`]: CG iteration cap per solve.
     pub cg_max_iterations: usize,
+    /// The data term's tangent planes ([`NormalSystem::set_planes`]), when its tangential weight
+    /// is below 1.
+    planes: Option<sliding::Planes>,
 }
 
 enum Backend {
@@ -141,7 +147,20 @@ impl NormalSystem {
             cg_tolerance: MATRIX_FREE_TOLERANCE,
             cg_relative: MATRIX_FREE_RELATIVE,
             cg_max_iterations: 5000,
+            planes: None,
         })
+    }
+
+    /// The data term of the following solves: with `tangential_weight` γ < 1, a constrained
+    /// vertex's residual xᵢ − Cᵢ counts fully along `normals[i]` (unit) and γ-weighted across
+    /// it (module `sliding`); γ = 1 is the paper's point-to-point term (the planes are dropped).
+    pub fn set_planes(&mut self, tangential_weight: f64, normals: &[DVec3]) {
+        self.planes = (tangential_weight < 1.0).then(|| sliding::Planes {
+            gamma: tangential_weight,
+            normals: normals.to_vec(),
+            max_iterations: sliding::SLIDING_MAX_ITERATIONS,
+            relative: sliding::SLIDING_RELATIVE,
+        });
     }
 
     /// The assembled backend (tests tune its thresholds).
@@ -264,19 +283,13 @@ impl NormalSystem {
             self.cg_max_iterations,
             s.len(),
         );
-        let x = match &mut self.backend {
-            Backend::Direct(d) => d.solve(alpha, s, &b, v_cur)?,
-            Backend::MatrixFree(m) => m.solve_system(alpha, s, b, v_cur, guess, stop),
-            Backend::Hybrid(h) => {
-                h.count()?;
-                match &mut h.phase {
-                    HybridPhase::Direct(d) => d.solve(alpha, s, &b, v_cur)?,
-                    HybridPhase::MatrixFree(_) => {
-                        h.mf.solve_system(alpha, s, b, v_cur, guess, stop)
-                    }
-                }
-            }
-        };
+        let mut x = self.solve_rhs(alpha, s, b, v_cur, guess, stop, true)?;
+        if let Some(planes) = self.planes.take() {
+            // The point-to-point solution starts the sliding term's iteration.
+            let r = sliding::solve(self, &planes, alpha, s, c, ltl_vref, v_cur, &mut x);
+            self.planes = Some(planes);
+            r?;
+        }
         if x.iter().any(|v| !v.is_finite()) {
             return Err(Error::new(
                 ErrorKind::Numerical,
@@ -284,6 +297,35 @@ impl NormalSystem {
             ));
         }
         Ok(x)
+    }
+
+    /// (α² LᵀL + S + μI) X = `b` by the backend, starting at `x0` (or `guess`, matrix-free);
+    /// `count` says whether the solve counts towards the hybrid's switch (the sliding term's
+    /// inner solves do not: they are one solve of the fit loop).
+    #[allow(clippy::too_many_arguments)]
+    fn solve_rhs(
+        &mut self,
+        alpha: f64,
+        s: &[f64],
+        b: Vec<DVec3>,
+        x0: &[DVec3],
+        guess: Option<&[DVec3]>,
+        stop: cg::Stop,
+        count: bool,
+    ) -> Result<Vec<DVec3>> {
+        Ok(match &mut self.backend {
+            Backend::Direct(d) => d.solve(alpha, s, &b, x0)?,
+            Backend::MatrixFree(m) => m.solve_system(alpha, s, b, x0, guess, stop),
+            Backend::Hybrid(h) => {
+                if count {
+                    h.count()?;
+                }
+                match &mut h.phase {
+                    HybridPhase::Direct(d) => d.solve(alpha, s, &b, x0)?,
+                    HybridPhase::MatrixFree(_) => h.mf.solve_system(alpha, s, b, x0, guess, stop),
+                }
+            }
+        })
     }
 }
 
@@ -439,6 +481,162 @@ mod tests {
                 .unwrap()
         };
         (pool(1), pool(2))
+    }
+
+    /// Gaussian elimination with partial pivoting.
+    fn gauss(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Vec<f64> {
+        let n = b.len();
+        for p in 0..n {
+            let piv = (p..n)
+                .max_by(|&x, &y| a[x][p].abs().total_cmp(&a[y][p].abs()))
+                .unwrap();
+            a.swap(p, piv);
+            b.swap(p, piv);
+            for r in p + 1..n {
+                let f = a[r][p] / a[p][p];
+                for k in p..n {
+                    a[r][k] -= f * a[p][k];
+                }
+                b[r] -= f * b[p];
+            }
+        }
+        let mut x = vec![0.0; n];
+        for p in (0..n).rev() {
+            let mut acc = b[p];
+            for k in p + 1..n {
+                acc -= a[p][k] * x[k];
+            }
+            x[p] = acc / a[p][p];
+        }
+        x
+    }
+
+    /// Dense reference of the sliding term (module `sliding`): the 3n×3n normal equations
+    /// α² (LᵀL ⊗ I₃) + Σ sᵢ Dᵢ + μI, Dᵢ = γI + (1 − γ) nᵢnᵢᵀ, assembled entry by entry.
+    #[allow(clippy::too_many_arguments)]
+    fn dense_sliding_solve(
+        lap: &Laplacian,
+        alpha: f64,
+        gamma: f64,
+        normals: &[DVec3],
+        s: &[f64],
+        c: &[DVec3],
+        vref: &[DVec3],
+        vcur: &[DVec3],
+    ) -> Vec<DVec3> {
+        let n = lap.n();
+        let mut l = vec![vec![0.0; n]; n];
+        for i in 0..n {
+            let (cc, v) = lap.row(i);
+            for (&j, &w) in cc.iter().zip(v) {
+                l[i][j as usize] = w;
+            }
+        }
+        let mut a = vec![vec![0.0; 3 * n]; 3 * n];
+        for j in 0..n {
+            for k in 0..n {
+                let mut acc = 0.0;
+                for i in 0..n {
+                    acc += l[i][j] * l[i][k];
+                }
+                for d in 0..3 {
+                    a[3 * j + d][3 * k + d] = alpha * alpha * acc;
+                }
+            }
+        }
+        let lv = lap.apply(vref);
+        let ltlv = lap.apply_transpose(&lv);
+        let mut b = vec![0.0; 3 * n];
+        for i in 0..n {
+            let nn = normals[i].to_array();
+            for d in 0..3 {
+                a[3 * i + d][3 * i + d] += TIKHONOV_MU;
+                b[3 * i + d] = alpha * alpha * ltlv[i][d] + TIKHONOV_MU * vcur[i][d];
+                for e in 0..3 {
+                    let dij =
+                        s[i] * ((d == e) as u8 as f64 * gamma + (1.0 - gamma) * nn[d] * nn[e]);
+                    a[3 * i + d][3 * i + e] += dij;
+                    b[3 * i + d] += dij * c[i][e];
+                }
+            }
+        }
+        let x = gauss(a, b);
+        (0..n)
+            .map(|i| DVec3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]))
+            .collect()
+    }
+
+    #[test]
+    fn sliding_solution_matches_the_dense_point_to_plane_equations() {
+        let (lap, vref, vcur, s, c) = torus_problem(1);
+        let centre = DVec3::new(1.0, -2.0, 0.5);
+        let normals: Vec<DVec3> = vcur
+            .iter()
+            .map(|p| (*p - centre + DVec3::new(0.3, 0.1, 0.7)).normalize())
+            .collect();
+        for strat in [
+            SolveStrategy::LowRank,
+            SolveStrategy::MatrixFree,
+            SolveStrategy::Hybrid,
+        ] {
+            for gamma in [0.0, 0.4] {
+                let mut sys = NormalSystem::new(&lap, strat).unwrap();
+                sys.cg_tolerance = 0.0;
+                sys.cg_relative = 1e-13;
+                let ltlv = sys.ltl_apply(&vref);
+                let p2p = sys.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
+                sys.set_planes(gamma, &normals);
+                if let Some(p) = sys.planes.as_mut() {
+                    p.max_iterations = 500;
+                    p.relative = 1e-13;
+                }
+                let x = sys.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
+                let want = dense_sliding_solve(&lap, 3.0, gamma, &normals, &s, &c, &vref, &vcur);
+                let err = max_dist(&x, &want);
+                assert!(err < 1e-6, "{strat:?} γ = {gamma}: {err:e}");
+                // The point-to-point solution is another system's: far from this one.
+                assert!(max_dist(&p2p, &want) > 1e-2, "{strat:?} γ = {gamma}");
+                // γ = 1 drops the planes: the point-to-point solution again.
+                sys.set_planes(1.0, &normals);
+                let back = sys.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
+                assert!(max_dist(&back, &p2p) < 1e-9, "{strat:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn sliding_steps_lower_the_point_to_plane_energy_from_the_point_to_point_solution() {
+        let (lap, vref, vcur, s, c) = torus_problem(1);
+        let normals: Vec<DVec3> = vcur.iter().map(|p| p.normalize()).collect();
+        let gamma = 0.1;
+        let mut sys = NormalSystem::new(&lap, SolveStrategy::LowRank).unwrap();
+        let ltlv = sys.ltl_apply(&vref);
+        let alpha: f64 = 2.0;
+        // The sliding energy of the module docs.
+        let energy = |x: &[DVec3]| -> f64 {
+            let d: Vec<DVec3> = x.iter().zip(&vref).map(|(a, b)| *a - *b).collect();
+            let ld = lap.apply(&d);
+            let mut e = alpha * alpha * ld.iter().map(|v| v.length_squared()).sum::<f64>();
+            for i in 0..x.len() {
+                let r = x[i] - c[i];
+                let rn = normals[i].dot(r);
+                e += s[i] * (rn * rn + gamma * (r - normals[i] * rn).length_squared());
+                e += TIKHONOV_MU * (x[i] - vcur[i]).length_squared();
+            }
+            e
+        };
+        let p2p = sys.solve(alpha, &s, &c, &ltlv, &vcur).unwrap();
+        sys.set_planes(gamma, &normals);
+        let few = sys.solve(alpha, &s, &c, &ltlv, &vcur).unwrap();
+        let want = dense_sliding_solve(&lap, alpha, gamma, &normals, &s, &c, &vref, &vcur);
+        let (e_p2p, e_few, e_min) = (energy(&p2p), energy(&few), energy(&want));
+        // Each conjugate-gradient step lowers the energy: the default few steps recover most
+        // of the gap between the point-to-point solution and the minimiser.
+        assert!(e_min <= e_few && e_few < e_p2p, "{e_min} {e_few} {e_p2p}");
+        assert!(
+            e_few - e_min < 0.5 * (e_p2p - e_min),
+            "{e_min} {e_few} {e_p2p}"
+        );
     }
 
     #[test]

@@ -245,6 +245,10 @@ impl<'a> FitStep<'a> {
         let t_solve = Instant::now();
         let before = self.sys.stats();
         let mut assigned = self.assign(&hits, &guard_hits);
+        // The sliding data term's weight at this α (1: the paper's point-to-point term).
+        // The sliding data term's weight at this α (1: the paper's point-to-point term).
+        self.sys
+            .set_planes(self.cfg.tangential_weight_at(alpha), &normals);
         // The search's results are in `s` and `targets` now (peak memory during the solve).
         drop((hits, guard_hits, normals));
         let ltl_current;

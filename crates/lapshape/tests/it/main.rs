@@ -31,6 +31,7 @@ mod fit_placement;
 mod fit_qc_flags;
 mod fit_reference;
 mod fit_simple;
+mod fit_sliding;
 mod fit_table1;
 mod fit_verse;
 
