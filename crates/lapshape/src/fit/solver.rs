@@ -116,6 +116,26 @@ impl Hybrid {
     }
 }
 
+/// The point-to-point system of one solve, as the sliding term's preconditioner.
+struct PointToPoint<'a> {
+    sys: &'a mut NormalSystem,
+    alpha: f64,
+    s: &'a [f64],
+    stop: cg::Stop,
+    zeros: Vec<DVec3>,
+}
+
+impl sliding::PointToPoint for PointToPoint<'_> {
+    fn ltl_apply(&self, x: &[DVec3]) -> Vec<DVec3> {
+        self.sys.ltl_apply(x)
+    }
+
+    fn solve(&mut self, r: Vec<DVec3>) -> Result<Vec<DVec3>> {
+        self.sys
+            .solve_rhs(self.alpha, self.s, r, &self.zeros, None, self.stop, false)
+    }
+}
+
 /// Default residual tolerance of the matrix-free solver (RMS per coordinate, mm).
 pub const MATRIX_FREE_TOLERANCE: f64 = 1e-7;
 /// Default relative residual reduction of the matrix-free solver. Measured on the C2 phantom
@@ -286,7 +306,19 @@ impl NormalSystem {
         let mut x = self.solve_rhs(alpha, s, b, v_cur, guess, stop, true)?;
         if let Some(planes) = self.planes.take() {
             // The point-to-point solution starts the sliding term's iteration.
-            let r = sliding::solve(self, &planes, alpha, s, c, ltl_vref, v_cur, &mut x);
+            let stop = cg::Stop {
+                squares: 0.0,
+                relative: sliding::INNER_RELATIVE,
+                max_iterations: self.cg_max_iterations,
+            };
+            let mut p2p = PointToPoint {
+                zeros: vec![DVec3::ZERO; s.len()],
+                sys: self,
+                alpha,
+                s,
+                stop,
+            };
+            let r = sliding::solve(&mut p2p, &planes, alpha, s, c, ltl_vref, v_cur, &mut x);
             self.planes = Some(planes);
             r?;
         }

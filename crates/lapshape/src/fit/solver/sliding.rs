@@ -29,9 +29,17 @@
 
 use glam::DVec3;
 
-use super::cg::Stop;
-use super::{NormalSystem, TIKHONOV_MU};
+use super::strategy::TIKHONOV_MU;
 use crate::error::Result;
+
+/// The point-to-point system the sliding term is preconditioned by: P = α² LᵀL + S + μI of the
+/// same iteration, as the backend solves it.
+pub(super) trait PointToPoint {
+    /// LᵀL·x.
+    fn ltl_apply(&self, x: &[DVec3]) -> Vec<DVec3>;
+    /// P⁻¹ r (the matrix-free backend to a relative residual of [`INNER_RELATIVE`]).
+    fn solve(&mut self, r: Vec<DVec3>) -> Result<Vec<DVec3>>;
+}
 
 /// The tangent planes of one iteration's data term.
 pub(super) struct Planes {
@@ -51,7 +59,7 @@ pub const SLIDING_MAX_ITERATIONS: usize = 3;
 /// at the point-to-point solution.
 pub const SLIDING_RELATIVE: f64 = 1e-3;
 /// Relative residual of the matrix-free backend's inner solves of P.
-const INNER_RELATIVE: f64 = 1e-3;
+pub const INNER_RELATIVE: f64 = 1e-3;
 
 impl Planes {
     /// sᵢ Dᵢ x.
@@ -77,7 +85,7 @@ fn dot(a: &[DVec3], b: &[DVec3]) -> f64 {
 /// the sliding energy (module docs).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn solve(
-    sys: &mut NormalSystem,
+    p2p: &mut impl PointToPoint,
     planes: &Planes,
     alpha: f64,
     s: &[f64],
@@ -88,13 +96,13 @@ pub(super) fn solve(
 ) -> Result<()> {
     let n = s.len();
     let a2 = alpha * alpha;
-    let apply = |sys: &NormalSystem, v: &[DVec3]| -> Vec<DVec3> {
-        let l = sys.ltl_apply(v);
+    // A·v.
+    let apply = |l: Vec<DVec3>, v: &[DVec3]| -> Vec<DVec3> {
         (0..n)
             .map(|i| l[i] * a2 + planes.data(i, s[i], v[i]) + v[i] * TIKHONOV_MU)
             .collect()
     };
-    let ax = apply(sys, x);
+    let ax = apply(p2p.ltl_apply(x), x);
     let mut r: Vec<DVec3> = (0..n)
         .map(|i| ltl_vref[i] * a2 + planes.data(i, s[i], c[i]) + v_cur[i] * TIKHONOV_MU - ax[i])
         .collect();
@@ -103,20 +111,14 @@ pub(super) fn solve(
         return Ok(());
     }
     let limit = planes.relative * planes.relative * r0;
-    let stop = Stop {
-        squares: 0.0,
-        relative: INNER_RELATIVE,
-        max_iterations: sys.cg_max_iterations,
-    };
-    let zeros = vec![DVec3::ZERO; n];
-    let mut z = sys.solve_rhs(alpha, s, r.clone(), &zeros, None, stop, false)?;
+    let mut z = p2p.solve(r.clone())?;
     let mut p = z.clone();
     let mut rz = dot(&r, &z);
     for _ in 0..planes.max_iterations {
         if rz.is_nan() || rz <= 0.0 {
             break;
         }
-        let q = apply(sys, &p);
+        let q = apply(p2p.ltl_apply(&p), &p);
         let pq = dot(&p, &q);
         if pq.is_nan() || pq <= 0.0 {
             break;
@@ -129,7 +131,7 @@ pub(super) fn solve(
         if dot(&r, &r) <= limit {
             break;
         }
-        let z_new = sys.solve_rhs(alpha, s, r.clone(), &zeros, None, stop, false)?;
+        let z_new = p2p.solve(r.clone())?;
         let rz_new = dot(&r, &z_new);
         let beta = (rz_new - dot(&r, &z)) / rz;
         rz = rz_new;
