@@ -426,16 +426,8 @@ mod tests {
         }
     }
 
-    /// Dense reference: assemble AᵀA and AᵀB of Eq. (3) explicitly and solve by Gaussian
-    /// elimination.
-    fn dense_solve(
-        lap: &Laplacian,
-        alpha: f64,
-        s: &[f64],
-        c: &[DVec3],
-        vref: &[DVec3],
-        vcur: &[DVec3],
-    ) -> Vec<DVec3> {
+    /// LᵀL as a dense matrix, from the Laplacian's rows.
+    fn dense_ltl(lap: &Laplacian) -> Vec<Vec<f64>> {
         let n = lap.n();
         let mut l = vec![vec![0.0; n]; n];
         for i in 0..n {
@@ -447,11 +439,29 @@ mod tests {
         let mut m = vec![vec![0.0; n]; n];
         for j in 0..n {
             for k in 0..n {
-                let mut a = 0.0;
                 for i in 0..n {
-                    a += l[i][j] * l[i][k];
+                    m[j][k] += l[i][j] * l[i][k];
                 }
-                m[j][k] = alpha * alpha * a;
+            }
+        }
+        m
+    }
+
+    /// Dense reference: assemble AᵀA and AᵀB of Eq. (3) explicitly and solve by Gaussian
+    /// elimination.
+    fn dense_solve(
+        lap: &Laplacian,
+        alpha: f64,
+        s: &[f64],
+        c: &[DVec3],
+        vref: &[DVec3],
+        vcur: &[DVec3],
+    ) -> Vec<DVec3> {
+        let n = lap.n();
+        let mut m = dense_ltl(lap);
+        for j in 0..n {
+            for k in 0..n {
+                m[j][k] *= alpha * alpha;
             }
             m[j][j] += s[j] + TIKHONOV_MU;
         }
@@ -459,32 +469,13 @@ mod tests {
         let ltlv = lap.apply_transpose(&lv);
         let mut out = vec![DVec3::ZERO; n];
         for comp in 0..3 {
-            let mut a = m.clone();
-            let mut b: Vec<f64> = (0..n)
+            let b: Vec<f64> = (0..n)
                 .map(|i| {
                     alpha * alpha * ltlv[i][comp] + s[i] * c[i][comp] + TIKHONOV_MU * vcur[i][comp]
                 })
                 .collect();
-            for p in 0..n {
-                let piv = (p..n)
-                    .max_by(|&x, &y| a[x][p].abs().total_cmp(&a[y][p].abs()))
-                    .unwrap();
-                a.swap(p, piv);
-                b.swap(p, piv);
-                for r in p + 1..n {
-                    let f = a[r][p] / a[p][p];
-                    for k in p..n {
-                        a[r][k] -= f * a[p][k];
-                    }
-                    b[r] -= f * b[p];
-                }
-            }
-            for p in (0..n).rev() {
-                let mut acc = b[p];
-                for k in p + 1..n {
-                    acc -= a[p][k] * out[k][comp];
-                }
-                out[p][comp] = acc / a[p][p];
+            for (o, x) in out.iter_mut().zip(gauss(m.clone(), b)) {
+                o[comp] = x;
             }
         }
         out
@@ -557,22 +548,12 @@ mod tests {
         vcur: &[DVec3],
     ) -> Vec<DVec3> {
         let n = lap.n();
-        let mut l = vec![vec![0.0; n]; n];
-        for i in 0..n {
-            let (cc, v) = lap.row(i);
-            for (&j, &w) in cc.iter().zip(v) {
-                l[i][j as usize] = w;
-            }
-        }
+        let ltl = dense_ltl(lap);
         let mut a = vec![vec![0.0; 3 * n]; 3 * n];
         for j in 0..n {
             for k in 0..n {
-                let mut acc = 0.0;
-                for i in 0..n {
-                    acc += l[i][j] * l[i][k];
-                }
                 for d in 0..3 {
-                    a[3 * j + d][3 * k + d] = alpha * alpha * acc;
+                    a[3 * j + d][3 * k + d] = alpha * alpha * ltl[j][k];
                 }
             }
         }
