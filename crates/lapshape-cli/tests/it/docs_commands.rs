@@ -199,9 +199,10 @@ const TABLE: &[Entry] = &[
         },
     },
     Entry {
-        cmd: "python3 bench/run.py --no-peer --variant sliding=bench/configs/sliding.toml --out bench/results/sliding --work bench/work/sliding",
+        cmd: "python3 bench/run.py --no-peer --variant sliding=bench/configs/sliding.toml --variant sliding_beta07=bench/configs/sliding_beta07.toml --variant sliding_beta05=bench/configs/sliding_beta05.toml --out bench/results/sliding --work bench/work/sliding",
         check: Check::NotRun {
-            reason: "the benchmark without the peer, the default against the sliding data term: \
+            reason: "the benchmark without the peer, the default against the sliding data term \
+                     and two partial pulls: \
                      a few minutes, installs its venv; its results are committed in \
                      bench/results/sliding/",
         },
