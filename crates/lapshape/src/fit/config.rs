@@ -314,8 +314,8 @@ impl ResolvedConfig {
     /// pins each vertex where its last search found the boundary; γ₀ throughout for a fixed α.
     pub fn tangential_weight_at(&self, alpha: f64) -> f64 {
         let g0 = self.tangential_weight;
-        if g0 >= 1.0 || self.schedule.is_fixed() {
-            return g0.min(1.0);
+        if self.schedule.is_fixed() {
+            return g0;
         }
         g0 + (1.0 - g0) * self.schedule.progress(alpha)
     }
@@ -656,5 +656,57 @@ mod tests {
         assert_eq!(a.t_boundary(20.0), a.t_boundary_max);
         assert_eq!(a.t_boundary(1.0), a.t_boundary_min);
         assert!(a.t_boundary(10.0) < a.t_boundary_max && a.t_boundary(10.0) > a.t_boundary_min);
+    }
+
+    #[test]
+    fn the_tangential_weight_rises_linearly_in_alpha_to_one() {
+        // α = 20 → 1 over 8 steps: γ₀ at α_max, 1 at α_min, linear in α between.
+        let c = FitConfig {
+            tangential_weight: 0.2,
+            ..FitConfig::default()
+        };
+        let r = c.resolve(0.2, 1.0, 15.0).unwrap();
+        assert_eq!(r.tangential_weight_at(20.0), 0.2);
+        assert_eq!(r.tangential_weight_at(1.0), 1.0);
+        let mid = r.tangential_weight_at(10.5);
+        assert!((mid - 0.6).abs() < 1e-12, "{mid}");
+        // The paper's term stays the paper's at every α.
+        let p = FitConfig::default().resolve(0.2, 1.0, 15.0).unwrap();
+        for a in [20.0, 10.5, 1.0] {
+            assert_eq!(p.tangential_weight_at(a), 1.0);
+        }
+        // A fixed α keeps γ₀ throughout.
+        let f = FitConfig {
+            tangential_weight: 0.2,
+            alpha_max: 5.0,
+            alpha_min: 5.0,
+            ..FitConfig::default()
+        };
+        assert_eq!(
+            f.resolve(0.2, 1.0, 15.0).unwrap().tangential_weight_at(5.0),
+            0.2
+        );
+        // Outside [0, 1] (negative, NaN, above 1, huge) the key is refused by name.
+        for bad in [-0.1, f64::NAN, 1.5, 1e300, f64::INFINITY] {
+            let e = FitConfig {
+                tangential_weight: bad,
+                ..FitConfig::default()
+            }
+            .check()
+            .unwrap_err();
+            assert!(
+                e.message().contains("tangential_weight"),
+                "{bad}: {}",
+                e.message()
+            );
+        }
+        for good in [0.0, 1.0] {
+            FitConfig {
+                tangential_weight: good,
+                ..FitConfig::default()
+            }
+            .check()
+            .unwrap();
+        }
     }
 }

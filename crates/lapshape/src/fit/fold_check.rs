@@ -141,9 +141,10 @@ impl<'f> FoldCheck<'f> {
                     dropped.push(v);
                 }
             }
-            // The re-solve starts from the last solution, off only near the dropped constraints.
-            // Re-solves use the point-to-point term: the iteration's own solve has slid.
-            solve.sys.set_planes(1.0, &[]);
+            // The re-solve starts from the last solution, off only near the dropped constraints
+            // (matrix-free; the direct solvers solve exactly). It uses the point-to-point term,
+            // so an iteration that needs a repair takes a point-to-point step.
+            solve.sys.clear_planes();
             next = solve.sys.solve_from(
                 solve.alpha,
                 s,

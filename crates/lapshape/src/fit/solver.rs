@@ -173,14 +173,20 @@ impl NormalSystem {
 
     /// The data term of the following solves: with `tangential_weight` γ < 1, a constrained
     /// vertex's residual xᵢ − Cᵢ counts fully along `normals[i]` (unit) and γ-weighted across
-    /// it (module `sliding`); γ = 1 is the paper's point-to-point term (the planes are dropped).
-    pub fn set_planes(&mut self, tangential_weight: f64, normals: &[DVec3]) {
-        self.planes = (tangential_weight < 1.0).then(|| sliding::Planes {
+    /// it (module `sliding`); γ = 1 is the paper's point-to-point term (the planes are dropped,
+    /// as by [`NormalSystem::clear_planes`]).
+    pub fn set_planes(&mut self, tangential_weight: f64, normals: Vec<DVec3>) {
+        self.planes = (tangential_weight < 1.0).then_some(sliding::Planes {
             gamma: tangential_weight,
-            normals: normals.to_vec(),
+            normals,
             max_iterations: sliding::SLIDING_MAX_ITERATIONS,
             relative: sliding::SLIDING_RELATIVE,
         });
+    }
+
+    /// The paper's point-to-point data term for the following solves.
+    pub fn clear_planes(&mut self) {
+        self.planes = None;
     }
 
     /// The assembled backend (tests tune its thresholds).
@@ -598,7 +604,7 @@ mod tests {
                 sys.cg_relative = 1e-13;
                 let ltlv = sys.ltl_apply(&vref);
                 let p2p = sys.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
-                sys.set_planes(gamma, &normals);
+                sys.set_planes(gamma, normals.clone());
                 if let Some(p) = sys.planes.as_mut() {
                     p.max_iterations = 500;
                     p.relative = 1e-13;
@@ -610,7 +616,7 @@ mod tests {
                 // The point-to-point solution is another system's: far from this one.
                 assert!(max_dist(&p2p, &want) > 1e-2, "{strat:?} γ = {gamma}");
                 // γ = 1 drops the planes: the point-to-point solution again.
-                sys.set_planes(1.0, &normals);
+                sys.set_planes(1.0, normals.clone());
                 let back = sys.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
                 assert!(max_dist(&back, &p2p) < 1e-9, "{strat:?}");
             }
@@ -639,7 +645,7 @@ mod tests {
             e
         };
         let p2p = sys.solve(alpha, &s, &c, &ltlv, &vcur).unwrap();
-        sys.set_planes(gamma, &normals);
+        sys.set_planes(gamma, normals.clone());
         let few = sys.solve(alpha, &s, &c, &ltlv, &vcur).unwrap();
         let want = dense_sliding_solve(&lap, alpha, gamma, &normals, &s, &c, &vref, &vcur);
         let (e_p2p, e_few, e_min) = (energy(&p2p), energy(&few), energy(&want));

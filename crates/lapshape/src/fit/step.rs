@@ -245,12 +245,12 @@ impl<'a> FitStep<'a> {
         let t_solve = Instant::now();
         let before = self.sys.stats();
         let mut assigned = self.assign(&hits, &guard_hits);
-        // The sliding data term's weight at this α (1: the paper's point-to-point term).
-        // The sliding data term's weight at this α (1: the paper's point-to-point term).
+        // The sliding data term's weight at this α (1: the paper's point-to-point term); the
+        // planes take the search's normals.
         self.sys
-            .set_planes(self.cfg.tangential_weight_at(alpha), &normals);
+            .set_planes(self.cfg.tangential_weight_at(alpha), normals);
         // The search's results are in `s` and `targets` now (peak memory during the solve).
-        drop((hits, guard_hits, normals));
+        drop((hits, guard_hits));
         let ltl_current;
         let ltl_vref: &[DVec3] = match (&self.template_ltl, &self.rotated) {
             (Some(t), _) => t,

@@ -61,8 +61,8 @@ prop_compose! {
     fn config()(
         (affine_refinement, alpha_max, alpha_min, kappa_max, epsilon, max_iterations, beta) in
             (count(), float(), float(), count(), length(), count(), float()),
-        (rings, t_sampling, t_boundary_max, t_boundary_min, fold_repair_rounds, affine_min_overlap) in
-            (count(), length(), length(), length(), count(), float()),
+        (rings, t_sampling, t_boundary_max, t_boundary_min, fold_repair_rounds, affine_min_overlap, tangential_weight) in
+            (count(), length(), length(), length(), count(), float(), float()),
     ) -> FitConfig {
         FitConfig {
             affine_refinement,
@@ -78,6 +78,7 @@ prop_compose! {
             t_boundary_min,
             fold_repair_rounds,
             affine_min_overlap,
+            tangential_weight,
             ..FitConfig::default()
         }
     }
@@ -110,6 +111,8 @@ proptest! {
                         prop_assert!(r.t_boundary_max / r.t_sampling <= lapshape::fit::config::MAX_SEARCH_STEPS);
                         for a in [r.schedule.alpha(0), r.schedule.alpha(r.schedule.kappa_max)] {
                             prop_assert!(a.is_finite() && a > 0.0);
+                            let g = r.tangential_weight_at(a);
+                            prop_assert!((0.0..=1.0).contains(&g), "γ = {g} at α = {a}");
                         }
                     }
                     Err(e) => prop_assert_eq!(e.kind(), ErrorKind::InvalidInput, "{}", e),
