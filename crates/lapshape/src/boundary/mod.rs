@@ -15,6 +15,10 @@
 // Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
+mod midpoints;
+
+pub use midpoints::midpoint_corrections;
+
 use glam::{DMat4, DVec3};
 use rayon::prelude::*;
 

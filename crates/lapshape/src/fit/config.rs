@@ -91,6 +91,20 @@ pub enum LaplacianReference {
     Rotated,
 }
 
+/// Where the data term of Eq. (2) fits the mesh to the boundary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BoundaryFit {
+    /// The paper's: each constrained vertex to its own boundary point, Cᵢ = vᵢ + β cᵢ.
+    #[default]
+    Vertices,
+    /// The faces too: each target moved along its normal by the mean boundary residual at the
+    /// midpoints of the vertex's edges, so the flat triangles between boundary points lie on
+    /// the boundary in the mean instead of cutting its curves
+    /// ([`crate::boundary::midpoint_corrections`]).
+    Surface,
+}
+
 /// Which segment the self-intersection guard tests.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -150,6 +164,11 @@ pub struct FitConfig {
     /// the boundary's tangent plane where the differential coordinates ask (point to plane at
     /// 0). Module `solver::sliding`, docs/correspondence.md. Default 1.
     pub tangential_weight: f64,
+    /// Where the data term fits the mesh to the boundary: "vertices" (the paper's Eq. 2: each
+    /// constrained vertex to its own boundary point; default) or "surface" (each target moved
+    /// along its normal by the mean boundary residual at its edges' midpoints, so the faces
+    /// between the vertices lie on the boundary in the mean; [`BoundaryFit`]).
+    pub boundary_fit: BoundaryFit,
     /// Neighbourhood of the uniform Laplacian (Eq. 1): 1 = 1-ring (default), N = N-ring.
     pub rings: usize,
     /// Reference differential coordinates of Eq. (2): "template" (default) or "current".
@@ -211,6 +230,7 @@ impl Default for FitConfig {
             max_iterations: 600,
             beta: 1.0,
             tangential_weight: 1.0,
+            boundary_fit: BoundaryFit::default(),
             rings: 1,
             laplacian_reference: LaplacianReference::default(),
             t_sampling: Length::Auto,
@@ -249,6 +269,9 @@ pub struct ResolvedConfig {
     pub beta: f64,
     /// γ₀, the data term's tangential weight at α_max ([`ResolvedConfig::tangential_weight_at`]).
     pub tangential_weight: f64,
+    /// Where the data term fits the mesh to the boundary.
+    #[serde(default)]
+    pub boundary_fit: BoundaryFit,
     /// Laplacian neighbourhood rings.
     pub rings: usize,
     /// Reference differential coordinates.
@@ -381,6 +404,7 @@ pub const FIT_PARAMS: &[Param<FitConfig>] = &[
     Param { key: "max_iterations", meaning: "iteration cap over all stages; reaching it reports the fit as not converged", valid: Valid::Number(Range::count(1, 100_000)), get: |c| c.max_iterations.into() },
     Param { key: "beta", meaning: "fraction of the way to the boundary a constrained vertex is pulled (Eq. 2-3)", valid: Valid::Number(Range::above(0.0, 1.0)), get: |c| c.beta.into() },
     Param { key: "tangential_weight", meaning: "weight at alpha_max of a constrained vertex's offset across its normal, rising linearly to 1 at alpha_min (1 = point to point, Eq. 2; 0 = point to plane: it slides along the boundary)", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.tangential_weight.into() },
+    Param { key: "boundary_fit", meaning: "where the data term meets the boundary: vertices (Eq. 2, each vertex at its own boundary point) or surface (targets moved along the normal by the boundary residual at the edge midpoints, so the faces lie on the boundary in the mean)", valid: Valid::Choice(&["vertices", "surface"]), get: |c| word(&c.boundary_fit) },
     Param { key: "rings", meaning: "neighbourhood of the uniform Laplacian (Eq. 1): 1 = 1-ring, N = N-ring", valid: Valid::Number(Range::count(1, 4)), get: |c| c.rings.into() },
     Param { key: "laplacian_reference", meaning: "differential coordinates preserved by Eq. (2): of the placed template, of the current mesh, or the template's turned by each neighbourhood's local rotation", valid: Valid::Choice(&["template", "current", "rotated"]), get: |c| word(&c.laplacian_reference) },
     Param { key: "t_sampling", meaning: "boundary-search step along the normal; auto = 0.5 x smallest voxel spacing", valid: length(100.0), get: |c| len(c.t_sampling) },
@@ -522,6 +546,7 @@ impl FitConfig {
             schedule,
             beta: self.beta,
             tangential_weight: self.tangential_weight,
+            boundary_fit: self.boundary_fit,
             rings: self.rings,
             laplacian_reference: self.laplacian_reference,
             t_sampling,
@@ -707,6 +732,28 @@ mod tests {
             }
             .check()
             .unwrap();
+        }
+    }
+
+    #[test]
+    fn boundary_fit_reads_its_two_words_and_refuses_others() {
+        // The paper's per-vertex target is the default.
+        assert_eq!(FitConfig::default().boundary_fit, BoundaryFit::Vertices);
+        let c = FitConfig::from_toml_str("boundary_fit = \"surface\"\n").unwrap();
+        assert_eq!(c.boundary_fit, BoundaryFit::Surface);
+        let back = FitConfig::from_toml_str(&c.to_toml_string()).unwrap();
+        assert_eq!(back.boundary_fit, BoundaryFit::Surface);
+        assert_eq!(
+            c.resolve(0.3, 1.0, 10.0).unwrap().boundary_fit,
+            BoundaryFit::Surface
+        );
+        for bad in ["\"faces\"", "\"Surface\"", "1", "true"] {
+            let e = FitConfig::from_toml_str(&format!("boundary_fit = {bad}\n")).unwrap_err();
+            assert!(
+                e.message().contains("boundary_fit"),
+                "{bad}: {}",
+                e.message()
+            );
         }
     }
 }

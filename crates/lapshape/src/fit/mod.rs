@@ -52,7 +52,7 @@ mod step;
 
 use std::time::Instant;
 
-pub use config::{FitConfig, GuardMode, LaplacianReference, Length, ResolvedConfig};
+pub use config::{BoundaryFit, FitConfig, GuardMode, LaplacianReference, Length, ResolvedConfig};
 pub use flags::{QcFlags, QcThresholds, SnapPolicy};
 pub use fold_check::FORCED_HOLD_FRACTION;
 pub use report::{

@@ -11,18 +11,18 @@ use std::time::Instant;
 
 use glam::DVec3;
 
-use super::config::{LaplacianReference, ResolvedConfig};
+use super::config::{BoundaryFit, LaplacianReference, ResolvedConfig};
 use super::fold_check::{FoldCheck, Resolve};
 use super::guard::Guard;
 use super::inputs::TemplateTopology;
 use super::report::{ConstraintState, IterationRecord};
 use super::solver::{NormalSystem, SolverStats};
-use crate::boundary::{search_all, Hit, MaskField, SearchParams};
+use crate::boundary::{midpoint_corrections, search_all, Hit, MaskField, SearchParams};
 use crate::error::{Error, ErrorKind, Result};
 use crate::image::Volume;
 use crate::laplacian::rotation::rotated_coordinates;
 use crate::laplacian::Laplacian;
-use crate::mesh::topology::Csr;
+use crate::mesh::topology::{unique_edges, Csr};
 use crate::mesh::vertex_normals_of;
 use crate::schedule::e_deform;
 
@@ -128,6 +128,8 @@ pub(super) struct FitStep<'a> {
     domain: Domain,
     /// The template's faces serve the whole loop (peak memory: no copies).
     faces: &'a [[u32; 3]],
+    /// With [`BoundaryFit::Surface`], the template's edges, whose midpoints correct the targets.
+    edges: Option<Vec<[u32; 2]>>,
     guard: Guard,
     sys: NormalSystem,
     /// LᵀL times the placed positions, for [`LaplacianReference::Template`].
@@ -197,6 +199,7 @@ impl<'a> FitStep<'a> {
             tolerance: 1e-3 * mask.spacing().min_element(),
             domain: Domain::around(mask),
             faces,
+            edges: (cfg.boundary_fit == BoundaryFit::Surface).then(|| unique_edges(faces)),
             guard,
             sys,
             template_ltl,
@@ -245,6 +248,10 @@ impl<'a> FitStep<'a> {
         let t_solve = Instant::now();
         let before = self.sys.stats();
         let mut assigned = self.assign(&hits, &guard_hits);
+        if let Some(edges) = self.edges.take() {
+            self.fit_surface(&edges, &normals, &hits, &params);
+            self.edges = Some(edges);
+        }
         // The sliding data term's weight at this α (1: the paper's point-to-point term); the
         // planes take the search's normals.
         self.sys
@@ -358,6 +365,33 @@ impl<'a> FitStep<'a> {
             }
         }
         out
+    }
+
+    /// [`BoundaryFit::Surface`]: move every constrained vertex's target along its normal by the
+    /// mean boundary residual at the midpoints of its edges between constrained vertices
+    /// ([`midpoint_corrections`]), scaled by β like the rest of the pull.
+    fn fit_surface(
+        &mut self,
+        edges: &[[u32; 2]],
+        normals: &[DVec3],
+        hits: &[Option<Hit>],
+        params: &SearchParams,
+    ) {
+        let constrained: Vec<bool> = self.s.iter().map(|&s| s > 0.0).collect();
+        let corrections = midpoint_corrections(
+            &self.field,
+            edges,
+            &self.positions,
+            normals,
+            hits,
+            &constrained,
+            params,
+        );
+        for i in 0..self.positions.len() {
+            if constrained[i] {
+                self.targets[i] += normals[i] * (self.cfg.beta * corrections[i]);
+            }
+        }
     }
 
     /// The divergence check: every vertex of `next` within the image's bounding box grown by its

@@ -32,6 +32,7 @@ mod fit_qc_flags;
 mod fit_reference;
 mod fit_simple;
 mod fit_sliding;
+mod fit_surface;
 mod fit_table1;
 mod fit_verse;
 
