@@ -207,6 +207,15 @@ const TABLE: &[Entry] = &[
                      bench/results/sliding/",
         },
     },
+    // docs/surface-fit.md
+    Entry {
+        cmd: "python3 bench/run.py --no-peer --variant surface=bench/configs/surface.toml --variant surface_sliding=bench/configs/surface_sliding.toml --out bench/results/surface --work bench/work/surface",
+        check: Check::NotRun {
+            reason: "the benchmark without the peer, the default against the surface fit alone \
+                     and with the sliding data term: a few minutes, installs its venv; its \
+                     results are committed in bench/results/surface/",
+        },
+    },
     Entry {
         cmd: "python3 bench/run.py --no-peer --variant rings2=bench/configs/rings2.toml --variant alpha_min2=bench/configs/alpha_min2.toml --out bench/results/candidates --work bench/work/candidates",
         check: Check::NotRun {
