@@ -453,8 +453,15 @@ def test_batch_stops_on_keyboard_interrupt_and_resumes(data, cohort, tmp_path):
         if done == 2:
             os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C, delivered to the main thread
 
-    with pytest.raises(KeyboardInterrupt):
-        lapshape.batch(cohort / "m.csv", data / "sphere.vtk", out, jobs=1, progress=interrupt)
+    # Python's own Ctrl-C handler, whatever this process inherited: a shell that starts a job in
+    # the background (`cmd &`, without job control) starts it with SIGINT ignored.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            lapshape.batch(cohort / "m.csv", data / "sphere.vtk", out, jobs=1,
+                           progress=interrupt)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     rows = list(csv.DictReader((out / "summary.csv").open()))
     assert [r["id"] for r in rows] == ["s0", "s1"]
     assert not (out / "s2").exists()
