@@ -385,6 +385,7 @@ def measures(ev, verts, case):
         "sd_max": sd["max"],
         "self_int": ev["self_intersections"],
         "flipped": ev["flipped_faces"],
+        "folded": ev["folded_edges"],
     }
     if ev.get("correspondence"):
         c = ev["correspondence"]
@@ -508,6 +509,7 @@ ACCURACY_CORR = [
 COST = [
     ("self_int", "self-int. pairs", "count", False),
     ("flipped", "flipped faces", "count", False),
+    ("folded", "folded edges", "count", False),
     ("seconds", "s", "s", True),
     ("cpu_seconds", "CPU s", "s", False),
     ("max_rss_mb", "peak RSS MB", "mb", True),
@@ -838,7 +840,8 @@ def show(g, c, name, rec):
 CSV_COLUMNS = [
     "group", "case", "detail", "method", "config", "rc", "error", "dice", "sd_mean", "sd_p95",
     "sd_max", "corr_mean", "corr_p95", "corr_max", "lm_mean", "lm", "self_int", "flipped",
-    "seconds", "cpu_seconds", "max_rss_mb", "iterations", "converged", "stop_reason", "flags",
+    "folded", "seconds", "cpu_seconds", "max_rss_mb", "iterations", "converged", "stop_reason",
+    "flags",
     "placed_dice", "placed_corr_mean", "placed_lm_mean", "peer_seconds_nricp",
     "peer_seconds_target", "peer_seconds_import", "peer_target_faces",
 ]  # fmt: skip

@@ -346,6 +346,7 @@ fn qc_table(r: &FitReport) -> String {
             format!("{} of {}", q.flipped_faces, q.n_faces),
             "flipped_faces",
         ),
+        ("folded edges", q.folded_edges.to_string(), ""),
         (
             "distorted faces",
             q.distorted_faces.to_string(),

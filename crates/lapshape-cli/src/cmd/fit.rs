@@ -128,10 +128,10 @@ pub fn warn_if_stl(out: &Path) {
 }
 
 /// The fit's summary line: stop reason, Dice, symmetric surface distance, self-intersections,
-/// flipped faces and the raised QC flags.
+/// flipped faces, folded edges and the raised QC flags.
 pub fn summary_line(out: &Path, r: &lapshape::fit::FitReport) -> String {
     format!(
-        "{}: {} after {} iterations ({} factorizations), Dice {:.4}, surface distance (symmetric) mean {:.3} mm / p95 {:.3} mm / max {:.3} mm, {} self-intersecting pairs, {} flipped faces, placement rotation {:.1}°, {:.2} s; flags: {}",
+        "{}: {} after {} iterations ({} factorizations), Dice {:.4}, surface distance (symmetric) mean {:.3} mm / p95 {:.3} mm / max {:.3} mm, {} self-intersecting pairs, {} flipped faces, {} folded edges, placement rotation {:.1}°, {:.2} s; flags: {}",
         out.display(),
         match r.stop_reason {
             lapshape::fit::StopReason::Converged => "converged",
@@ -146,6 +146,7 @@ pub fn summary_line(out: &Path, r: &lapshape::fit::FitReport) -> String {
         r.qc.surface_distance.max,
         r.qc.self_intersecting_pairs,
         r.qc.flipped_faces,
+        r.qc.folded_edges,
         r.placement.rotation_angle_deg,
         r.wall_seconds,
         if r.flags.raised.is_empty() {

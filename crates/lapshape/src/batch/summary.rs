@@ -53,6 +53,10 @@ pub struct SubjectQc {
     pub self_intersecting_pairs: usize,
     /// Faces flipped against the template.
     pub flipped_faces: usize,
+    /// Edges across which the fitted surface folds by more than 90°
+    /// ([`crate::mesh::quality::folded_edges`]; 0 in summaries written before it existed).
+    #[serde(default)]
+    pub folded_edges: usize,
     /// Faces whose area changed strongly against the placed template.
     pub distorted_faces: usize,
     /// Faces of the mesh.
@@ -148,6 +152,7 @@ impl SubjectSummary {
             mask_to_mesh_mean: q.surface_distance.mask_to_mesh_mean,
             self_intersecting_pairs: q.self_intersecting_pairs,
             flipped_faces: q.flipped_faces,
+            folded_edges: q.folded_edges,
             distorted_faces: q.distorted_faces,
             n_faces: q.n_faces,
             placement_rotation_deg: report.placement.rotation_angle_deg,
@@ -232,7 +237,7 @@ pub struct BatchSummary {
 }
 
 /// Header of `summary.csv` before the flag columns.
-pub const CSV_COLUMNS: [&str; 21] = [
+pub const CSV_COLUMNS: [&str; 22] = [
     "id",
     "status",
     "reused",
@@ -247,6 +252,7 @@ pub const CSV_COLUMNS: [&str; 21] = [
     "mask_to_mesh_mean_mm",
     "self_intersecting_pairs",
     "flipped_faces",
+    "folded_edges",
     "distorted_faces",
     "n_faces",
     "placement_rotation_deg",
@@ -344,6 +350,7 @@ impl BatchSummary {
                 q.map(|q| q.self_intersecting_pairs.to_string())
                     .unwrap_or_default(),
                 q.map(|q| q.flipped_faces.to_string()).unwrap_or_default(),
+                q.map(|q| q.folded_edges.to_string()).unwrap_or_default(),
                 q.map(|q| q.distorted_faces.to_string()).unwrap_or_default(),
                 q.map(|q| q.n_faces.to_string()).unwrap_or_default(),
                 num(q.map(|q| q.placement_rotation_deg)),

@@ -1,7 +1,7 @@
 //! Evaluation measures — the single source of the numbers in the paper's Table 2 and of the fit's
 //! quality control: volume overlap (Eq. 6), symmetric surface distance, edge-length statistics,
-//! point-distribution SDs and relative SD (Eq. 7), self-intersections, flipped faces, enclosed
-//! volume, and the correspondence error against a ground-truth mesh.
+//! point-distribution SDs and relative SD (Eq. 7), self-intersections, flipped faces, folded
+//! edges, enclosed volume, and the correspondence error against a ground-truth mesh.
 //!
 //! | measure | function |
 //! |---|---|
@@ -23,7 +23,9 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 use crate::image::Volume;
 use crate::mesh::moments::signed_volume;
-use crate::mesh::quality::{coordinate_sd, edge_stats, flipped_faces, relative_sd, EdgeStats};
+use crate::mesh::quality::{
+    coordinate_sd, edge_stats, flipped_faces, folded_edges, relative_sd, EdgeStats,
+};
 use crate::mesh::self_intersections::count_self_intersections;
 use crate::mesh::Mesh;
 
@@ -54,6 +56,9 @@ pub struct EvalReport {
     /// (dot product < 0; [`flipped_faces`], the definition the fit's QC uses too), when a
     /// template is given.
     pub flipped_faces: Option<usize>,
+    /// Edges across which the surface turns by more than 90° (the two faces' normals point
+    /// against each other; [`folded_edges`]): local folds, with or without a self-intersection.
+    pub folded_edges: usize,
     /// Number of intersecting pairs of non-adjacent triangles.
     pub self_intersections: usize,
     /// Correspondence error against the ground-truth mesh (when given), in mm and in template
@@ -136,6 +141,7 @@ pub fn evaluate(
         coordinate_sd: sd.to_array(),
         relative_sd: relative,
         flipped_faces: flipped,
+        folded_edges: folded_edges(mesh),
         self_intersections: count_self_intersections(mesh),
         correspondence,
     })

@@ -8,7 +8,8 @@
 //! - Self-intersecting triangle pairs ([`crate::mesh::self_intersections`]), faces flipped
 //!   against the template as given ([`crate::mesh::quality::flipped_faces`], the definition
 //!   `lapshape eval --template` uses), faces whose area changed strongly against the placed
-//!   template ([`distorted_faces`]), edge-length statistics and the relative SD of Eq. (7)
+//!   template ([`distorted_faces`]), edges across which the fitted surface folds by more than
+//!   90° ([`crate::mesh::quality::folded_edges`]), edge-length statistics and the relative SD of Eq. (7)
 //!   against the template.
 
 // Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
@@ -17,7 +18,7 @@
 use crate::error::Result;
 use crate::fit::report::{EdgeSummary, FitQc};
 use crate::image::Volume;
-use crate::mesh::quality::{edge_stats_of, flipped_faces, relative_sd};
+use crate::mesh::quality::{edge_stats_of, flipped_faces, folded_edges, relative_sd};
 use crate::mesh::self_intersections::count_self_intersections;
 use crate::mesh::topology::{edge_lengths_of, unique_edges};
 use crate::mesh::Mesh;
@@ -81,6 +82,7 @@ pub fn quality(
         self_intersecting_pairs: self_intersecting_pairs
             .unwrap_or_else(|| count_self_intersections(fitted)),
         flipped_faces: flipped_faces(fitted, template)?,
+        folded_edges: folded_edges(fitted),
         n_faces: fitted.n_faces(),
         distorted_faces: distorted_faces(fitted, placed, distortion_ratio),
         edges_placed: summary(placed, &edges),

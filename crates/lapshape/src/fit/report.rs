@@ -104,6 +104,12 @@ pub struct FitQc {
     /// so only rotation and deformation do: a fit turned upside down shows about half its
     /// faces flipped.
     pub flipped_faces: usize,
+    /// Edges of the fitted mesh across which the surface turns by more than 90° (the two faces'
+    /// normals point against each other; [`crate::mesh::quality::folded_edges`], as `lapshape
+    /// eval`): local folds, which need not intersect. Absent (0) in reports written before
+    /// the measure existed.
+    #[serde(default)]
+    pub folded_edges: usize,
     /// Number of faces of the mesh (the denominator of the flag fractions).
     pub n_faces: usize,
     /// Faces whose normalised area ratio to the placed template is outside [1/k, k],

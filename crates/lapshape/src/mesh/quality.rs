@@ -1,6 +1,6 @@
 //! Edge-length and point-distribution statistics of a mesh (Table 2 of the paper), the relative
-//! standard deviation of Eq. 7, the smallest triangle angle, and faces flipped relative to a
-//! reference mesh.
+//! standard deviation of Eq. 7, the smallest triangle angle, faces flipped relative to a
+//! reference mesh, and folded edges (creases sharper than a right angle).
 //!
 //! All standard deviations are population SDs (divide by n).
 
@@ -99,6 +99,42 @@ pub fn min_angle_deg(mesh: &Mesh) -> f64 {
         }
     }
     best
+}
+
+/// Number of edges shared by exactly two faces whose normals point against each other (their
+/// dot product is negative): the surface turns by more than 90° across the edge, a crease no
+/// smooth organ surface has at the resolution of a fitted template — a local fold of the mesh
+/// that need not intersect itself. The measure of the mesh alone (no reference): a template's
+/// own count is its baseline. Edges with a face of zero area (no normal) and edges of one or of
+/// more than two faces are not counted.
+pub fn folded_edges(mesh: &Mesh) -> usize {
+    let n = mesh.face_area_vectors();
+    let mut half: Vec<(u32, u32, u32)> = Vec::with_capacity(3 * mesh.n_faces());
+    for (fi, f) in mesh.faces().iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if a != b {
+                half.push((a.min(b), a.max(b), fi as u32));
+            }
+        }
+    }
+    half.sort_unstable();
+    let mut count = 0;
+    let mut i = 0;
+    while i < half.len() {
+        let mut j = i + 1;
+        while j < half.len() && (half[j].0, half[j].1) == (half[i].0, half[i].1) {
+            j += 1;
+        }
+        if j - i == 2 {
+            let (x, y) = (n[half[i].2 as usize], n[half[i + 1].2 as usize]);
+            if x.dot(y) < 0.0 {
+                count += 1;
+            }
+        }
+        i = j;
+    }
+    count
 }
 
 /// Number of faces whose normal turned by more than 90° relative to the normal of the same face

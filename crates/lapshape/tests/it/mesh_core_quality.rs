@@ -5,7 +5,7 @@ use crate::support::mesh as mesh_support;
 
 use glam::DVec3;
 use lapshape::mesh::quality::{
-    coordinate_sd, edge_stats, flipped_faces, min_angle_deg, relative_sd,
+    coordinate_sd, edge_stats, flipped_faces, folded_edges, min_angle_deg, relative_sd,
 };
 use lapshape::shapes::{icosphere, torus};
 use lapshape::{ErrorKind, Mesh};
@@ -148,4 +148,87 @@ fn flipped_faces_rejects_other_corners() {
     let e = flipped_faces(&b, &a).unwrap_err();
     assert_eq!(e.kind(), ErrorKind::InvalidInput);
     assert!(e.message().contains("face 3"), "{}", e.message());
+}
+
+/// Two triangles hinged on the x axis, the second turned out of the first's plane by `turn`
+/// degrees (0: flat; their normals' dot product is cos(turn)).
+fn hinge(turn: f64) -> Mesh {
+    let t = turn.to_radians();
+    let p = vec![
+        DVec3::ZERO,
+        DVec3::X,
+        DVec3::new(0.5, 1.0, 0.0),
+        DVec3::new(0.5, -t.cos(), t.sin()),
+    ];
+    Mesh::new(p, vec![[0, 1, 2], [1, 0, 3]]).unwrap()
+}
+
+#[test]
+fn folded_edges_of_known_shapes() {
+    // A hinge is folded once its second face turns past a right angle.
+    for (turn, folded) in [
+        (0.0, 0),
+        (45.0, 0),
+        (89.0, 0),
+        (91.0, 1),
+        (135.0, 1),
+        (179.0, 1),
+    ] {
+        assert_eq!(folded_edges(&hinge(turn)), folded, "turn {turn}°");
+    }
+    // A face of zero area (its apex on the hinge's line) has no normal: nothing counts.
+    let flat = Mesh::new(
+        vec![
+            DVec3::ZERO,
+            DVec3::X,
+            DVec3::new(0.5, 1.0, 0.0),
+            DVec3::new(2.0, 0.0, 0.0),
+        ],
+        vec![[0, 1, 2], [1, 0, 3]],
+    )
+    .unwrap();
+    assert_eq!(folded_edges(&flat), 0);
+    // Regular tetrahedron: adjacent normals meet at cos = −1/3, all six edges are folds;
+    // regular octahedron: cos = +1/3, none; a box: exactly 90° (cos = 0) at its edges, none.
+    let tet = Mesh::new(
+        vec![
+            DVec3::new(1.0, 1.0, 1.0),
+            DVec3::new(1.0, -1.0, -1.0),
+            DVec3::new(-1.0, 1.0, -1.0),
+            DVec3::new(-1.0, -1.0, 1.0),
+        ],
+        vec![[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]],
+    )
+    .unwrap();
+    assert_eq!(folded_edges(&tet), 6);
+    assert_eq!(
+        folded_edges(&reversed(&tet)),
+        6,
+        "independent of the winding"
+    );
+    let o = [DVec3::X, DVec3::Y, -DVec3::X, -DVec3::Y];
+    let mut oct_p = o.to_vec();
+    oct_p.extend([DVec3::Z, -DVec3::Z]);
+    let mut oct_f = Vec::new();
+    for k in 0..4u32 {
+        oct_f.push([k, (k + 1) % 4, 4]);
+        oct_f.push([(k + 1) % 4, k, 5]);
+    }
+    assert_eq!(folded_edges(&Mesh::new(oct_p, oct_f).unwrap()), 0);
+    assert_eq!(folded_edges(&cuboid(1.0, 2.0, 3.0, DVec3::ZERO)), 0);
+    // Smooth closed surfaces have none; pushing one vertex of a sphere far inwards, through the
+    // centre, makes a spike whose ring edges (the vertex's 1-ring) fold: at least the fan's
+    // spokes' outer edges.
+    let s = icosphere(3, 1.0, DVec3::ZERO);
+    assert_eq!(folded_edges(&s), 0);
+    assert_eq!(folded_edges(&torus(2.0, 0.7, 32, 16, DVec3::ZERO)), 0);
+    let mut p = s.positions().to_vec();
+    p[0] = -0.9 * p[0];
+    let spike = Mesh::new(p, s.faces().to_vec()).unwrap();
+    let ring = s.topology().neighbors(0).len();
+    let n = folded_edges(&spike);
+    assert!(
+        n >= ring && n <= 2 * ring,
+        "{n} folded edges, 1-ring of {ring}"
+    );
 }
