@@ -207,6 +207,15 @@ const TABLE: &[Entry] = &[
                      bench/results/sliding/",
         },
     },
+    // docs/crease-relaxation.md
+    Entry {
+        cmd: "python3 bench/run.py --no-peer --variant crease2=bench/configs/crease2.toml --out bench/results/crease --work bench/work/crease",
+        check: Check::NotRun {
+            reason: "the benchmark without the peer, the default against the crease \
+                     relaxation: a few minutes, installs its venv; its results are committed in \
+                     bench/results/crease/",
+        },
+    },
     // docs/surface-fit.md
     Entry {
         cmd: "python3 bench/run.py --no-peer --variant surface=bench/configs/surface.toml --variant surface_sliding=bench/configs/surface_sliding.toml --out bench/results/surface --work bench/work/surface",

@@ -204,6 +204,13 @@ pub struct FitConfig {
     pub fold_check: bool,
     /// Re-solves per iteration the fold check may spend (≥ 1). Default 4.
     pub fold_repair_rounds: usize,
+    /// After the fit loop, relax the fitted mesh's folded edges
+    /// ([`crate::mesh::quality::folded_edges`]): the vertices at each folded edge and this many
+    /// rings around them move to the mean of their 1-ring neighbours, sweep by sweep, until no
+    /// edge is folded ([`crate::fit::CREASE_MAX_SWEEPS`] sweeps at most); the result is kept
+    /// only if it adds no self-intersection. 0 = off (the paper's fit; default); 2 is the
+    /// measured setting (docs/correspondence.md).
+    pub crease_relaxation: usize,
     /// The affine refinement is kept only when the volume overlap (an estimate of the Dice
     /// overlap of the placed template with the mask) it reaches is at least this; otherwise
     /// the moment placement is used. A target that is an affine image of the template reaches
@@ -241,6 +248,7 @@ impl Default for FitConfig {
             sticky_guard: true,
             fold_check: true,
             fold_repair_rounds: 4,
+            crease_relaxation: 0,
             affine_min_overlap: 0.9,
             qc: QcThresholds::default(),
         }
@@ -292,6 +300,9 @@ pub struct ResolvedConfig {
     pub fold_check: bool,
     /// Re-solves per iteration of the fold check.
     pub fold_repair_rounds: usize,
+    /// Rings around the folded edges the crease relaxation moves (0: off).
+    #[serde(default)]
+    pub crease_relaxation: usize,
     /// Least volume overlap for keeping the affine refinement.
     pub affine_min_overlap: f64,
     /// Thresholds of the QC flags.
@@ -415,6 +426,7 @@ pub const FIT_PARAMS: &[Param<FitConfig>] = &[
     Param { key: "sticky_guard", meaning: "keep a vertex the guard dropped unconstrained for the rest of its alpha stage", valid: Valid::Bool, get: |c| c.sticky_guard.into() },
     Param { key: "fold_check", meaning: "after each solve, reject new self-intersections (drop their constraints, solve again)", valid: Valid::Bool, get: |c| c.fold_check.into() },
     Param { key: "fold_repair_rounds", meaning: "re-solves per iteration the fold check may spend", valid: Valid::Number(Range::count(1, 100)), get: |c| c.fold_repair_rounds.into() },
+    Param { key: "crease_relaxation", meaning: "after the fit, relax each folded edge (its faces' normals opposed): its vertices and this many rings around them move to the mean of their neighbours until no edge is folded, kept only without new self-intersections; 0 = off", valid: Valid::Number(Range::count(0, 8)), get: |c| c.crease_relaxation.into() },
     Param { key: "affine_min_overlap", meaning: "least volume overlap for keeping the affine refinement (else the moment placement)", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.affine_min_overlap.into() },
     Param { key: "init.mode", meaning: "initial placement (II.A): moments, moments_scale (with a per-axis or isotropic scale), com (centre of mass) or none", valid: Valid::Choice(&["moments", "moments_scale", "com", "none"]), get: init_mode },
     Param { key: "placement_frame", meaning: "shared: the study's images share one anatomical frame, so the placement keeps the frame (or takes the smallest rotation) unless another candidate scores rotation_margin better; independent: the best-scoring candidate", valid: Valid::Choice(&["shared", "independent"]), get: |c| word(&c.placement_frame) },
@@ -557,6 +569,7 @@ impl FitConfig {
             sticky_guard: self.sticky_guard,
             fold_check: self.fold_check,
             fold_repair_rounds: self.fold_repair_rounds,
+            crease_relaxation: self.crease_relaxation,
             affine_min_overlap: self.affine_min_overlap,
             qc: self.qc,
             min_spacing: h,

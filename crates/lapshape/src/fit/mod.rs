@@ -21,7 +21,9 @@
 //!    then E_deform (Eq. 4) of the step, which ends the stage below ε;
 //!
 //! until the α_min stage converges or the iteration cap is reached (a stage ended by the fold
-//! check is not convergence: [`StopReason::StepsRejected`]); then
+//! check is not convergence: [`StopReason::StepsRejected`]); then, with `crease_relaxation`,
+//!
+//! 8b. the crease relaxation (`crease.rs`): the folded edges' regions relaxed; then
 //!
 //! 9. the QC ([`qc`]) and its flags ([`flags`]), in the [`FitReport`] ([`report`]; what a fit
 //!    writes is in [`outputs`]).
@@ -38,6 +40,7 @@
 //! identical for any number of rayon threads.
 
 pub mod config;
+mod crease;
 pub mod flags;
 mod fold_check;
 mod guard;
@@ -53,6 +56,7 @@ mod step;
 use std::time::Instant;
 
 pub use config::{BoundaryFit, FitConfig, GuardMode, LaplacianReference, Length, ResolvedConfig};
+pub use crease::{CreaseRelaxation, CREASE_MAX_SWEEPS};
 pub use flags::{QcFlags, QcThresholds, SnapPolicy};
 pub use fold_check::FORCED_HOLD_FRACTION;
 pub use report::{
@@ -111,7 +115,19 @@ pub fn fit(
     let faces = template.faces();
     let mut step = FitStep::new(&cfg, mask, faces, guard, system, placed_positions.clone())?;
     let run = stages::run(&mut step, cfg.schedule, observer)?;
-    let end = step.finish();
+    let mut end = step.finish();
+    let crease = if cfg.crease_relaxation > 0 {
+        let (o, pairs) = crease::relax(
+            &mut end.positions,
+            faces,
+            cfg.crease_relaxation,
+            end.known_pairs,
+        )?;
+        end.known_pairs = pairs;
+        Some(o)
+    } else {
+        None
+    };
     let placed = Mesh::new(placed_positions, faces.to_vec())?;
     let fitted = Mesh::new(end.positions, faces.to_vec())?;
     let qc = qc::quality(
@@ -135,6 +151,7 @@ pub fn fit(
         final_constraints: constraint_counts(&end.constraints),
         trace: run.trace,
         qc,
+        crease_relaxation: crease,
         landmarks: fitted_landmarks(landmarks.unwrap_or(&[]), &fitted),
         landmark_snaps: inputs.landmark_snaps,
         flags: QcFlags::default(),

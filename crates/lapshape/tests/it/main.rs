@@ -25,6 +25,7 @@ mod geom_voxelize;
 mod image_io;
 
 // the fit: placement, boundary, guard, schedule, the loop, QC flags; Table 1; real VerSe data
+mod fit_crease;
 mod fit_determinism;
 mod fit_errors;
 mod fit_placement;

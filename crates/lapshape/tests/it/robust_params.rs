@@ -63,6 +63,7 @@ prop_compose! {
             (count(), float(), float(), count(), length(), count(), float()),
         (rings, t_sampling, t_boundary_max, t_boundary_min, fold_repair_rounds, affine_min_overlap, tangential_weight) in
             (count(), length(), length(), length(), count(), float(), float()),
+        crease_relaxation in count(),
     ) -> FitConfig {
         FitConfig {
             affine_refinement,
@@ -79,6 +80,7 @@ prop_compose! {
             fold_repair_rounds,
             affine_min_overlap,
             tangential_weight,
+            crease_relaxation,
             ..FitConfig::default()
         }
     }
