@@ -152,30 +152,12 @@ fn crossing_near(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::boundary::search_vertex;
+    use crate::boundary::{sampled_cube, search_vertex};
     use crate::image::Volume;
-    use glam::{DMat4, DVec4};
 
     /// The half-space x·n ≤ d sampled at spacing `h` on a 40³ grid about the origin.
     fn half_space(n: DVec3, d: f64, h: f64) -> Volume<u8> {
-        let k = 40usize;
-        let origin = DVec3::splat(-0.5 * (k as f64 - 1.0) * h);
-        let aff = DMat4::from_cols(
-            DVec4::new(h, 0.0, 0.0, 0.0),
-            DVec4::new(0.0, h, 0.0, 0.0),
-            DVec4::new(0.0, 0.0, h, 0.0),
-            origin.extend(1.0),
-        );
-        let mut data = vec![0u8; k * k * k];
-        for z in 0..k {
-            for y in 0..k {
-                for x in 0..k {
-                    let p = aff.transform_point3(DVec3::new(x as f64, y as f64, z as f64));
-                    data[x + k * (y + k * z)] = (p.dot(n) <= d) as u8;
-                }
-            }
-        }
-        Volume::new([k, k, k], data, aff).unwrap()
+        sampled_cube(40, h, DVec3::ZERO, |p| p.dot(n) <= d)
     }
 
     #[test]
@@ -238,23 +220,7 @@ mod tests {
         let (r, h) = (6.0, 0.1);
         let mesh = crate::shapes::icosphere::icosphere(3, r, DVec3::ZERO);
         let k = ((2.0 * r + 2.0) / h).ceil() as usize;
-        let origin = DVec3::splat(-0.5 * (k as f64 - 1.0) * h);
-        let aff = DMat4::from_cols(
-            DVec4::new(h, 0.0, 0.0, 0.0),
-            DVec4::new(0.0, h, 0.0, 0.0),
-            DVec4::new(0.0, 0.0, h, 0.0),
-            origin.extend(1.0),
-        );
-        let mut data = vec![0u8; k * k * k];
-        for z in 0..k {
-            for y in 0..k {
-                for x in 0..k {
-                    let p = aff.transform_point3(DVec3::new(x as f64, y as f64, z as f64));
-                    data[x + k * (y + k * z)] = (p.length() <= r) as u8;
-                }
-            }
-        }
-        let vol = Volume::new([k, k, k], data, aff).unwrap();
+        let vol = sampled_cube(k, h, DVec3::ZERO, |p| p.length() <= r);
         let field = MaskField::new(&vol);
         let positions = mesh.positions().to_vec();
         let normals: Vec<DVec3> = positions.iter().map(|p| p.normalize()).collect();

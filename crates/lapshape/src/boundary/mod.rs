@@ -239,33 +239,43 @@ pub fn search_all(
         .collect()
 }
 
+/// A cube of k³ voxels of spacing `h` centred at `centre`, a voxel in the foreground when its
+/// centre is `inside` (the analytic masks of the boundary tests).
+#[cfg(test)]
+pub(crate) fn sampled_cube(
+    k: usize,
+    h: f64,
+    centre: DVec3,
+    inside: impl Fn(DVec3) -> bool,
+) -> Volume<u8> {
+    use glam::DVec4;
+    let origin = centre - DVec3::splat(0.5 * (k as f64 - 1.0) * h);
+    let aff = DMat4::from_cols(
+        DVec4::new(h, 0.0, 0.0, 0.0),
+        DVec4::new(0.0, h, 0.0, 0.0),
+        DVec4::new(0.0, 0.0, h, 0.0),
+        origin.extend(1.0),
+    );
+    let mut data = vec![0u8; k * k * k];
+    for z in 0..k {
+        for y in 0..k {
+            for x in 0..k {
+                let p = aff.transform_point3(DVec3::new(x as f64, y as f64, z as f64));
+                data[x + k * (y + k * z)] = inside(p) as u8;
+            }
+        }
+    }
+    Volume::new([k, k, k], data, aff).unwrap()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::DVec4;
 
     /// A ball of radius `r` about `c` sampled on a grid of spacing `h` (voxel centre inside).
     fn ball(r: f64, c: DVec3, h: f64) -> Volume<u8> {
         let n = ((2.0 * r + 4.0) / h).ceil() as usize;
-        let origin = c - DVec3::splat(0.5 * (n as f64 - 1.0) * h);
-        let aff = DMat4::from_cols(
-            DVec4::new(h, 0.0, 0.0, 0.0),
-            DVec4::new(0.0, h, 0.0, 0.0),
-            DVec4::new(0.0, 0.0, h, 0.0),
-            origin.extend(1.0),
-        );
-        let mut data = vec![0u8; n * n * n];
-        for k in 0..n {
-            for j in 0..n {
-                for i in 0..n {
-                    let p = aff.transform_point3(DVec3::new(i as f64, j as f64, k as f64));
-                    if (p - c).length() <= r {
-                        data[i + n * (j + n * k)] = 1;
-                    }
-                }
-            }
-        }
-        Volume::new([n, n, n], data, aff).unwrap()
+        sampled_cube(n, h, c, |p| (p - c).length() <= r)
     }
 
     #[test]

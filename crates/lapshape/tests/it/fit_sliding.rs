@@ -16,11 +16,12 @@
 
 use crate::support;
 
-use lapshape::eval::correspondence_error;
-use lapshape::fit::{fit, FitConfig, NoObserver};
+use lapshape::fit::FitConfig;
 use lapshape::shapes::phantom::c2;
 use lapshape::Mesh;
-use support::cohorts::{c2_subject, mean_edge, verse_subject, verse_template, Subject, VERSE_SEG};
+use support::cohorts::{
+    c2_subject, fit_measured, verse_subject, verse_template, Subject, VERSE_SEG,
+};
 
 #[test]
 fn sliding_lowers_the_correspondence_error_of_warped_subjects() {
@@ -50,17 +51,7 @@ fn fit_with(template: &Mesh, s: &Subject, gamma: f64) -> (f64, usize, f64) {
         tangential_weight: gamma,
         ..FitConfig::default()
     };
-    let r = fit(template, &s.mask, &cfg, None, &mut NoObserver).unwrap();
-    let c = correspondence_error(&r.fitted, &s.truth, mean_edge(template)).unwrap();
-    eprintln!(
-        "{} γ₀ = {gamma}: Dice {:.4}, self-int. {}, corr. mean {:.3} mm p95 {:.3} mm",
-        s.name, r.report.qc.dice, r.report.qc.self_intersecting_pairs, c.mean_mm, c.p95_mm
-    );
-    (
-        r.report.qc.dice,
-        r.report.qc.self_intersecting_pairs,
-        c.mean_mm,
-    )
+    fit_measured(template, s, &cfg, &format!("γ₀ = {gamma}"))
 }
 
 #[test]

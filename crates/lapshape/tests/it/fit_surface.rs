@@ -20,13 +20,14 @@
 use crate::support;
 
 use glam::DVec3;
-use lapshape::eval::correspondence_error;
 use lapshape::fit::{fit, BoundaryFit, FitConfig, NoObserver};
 use lapshape::mesh::moments::signed_volume;
 use lapshape::shapes::icosphere::icosphere;
 use lapshape::shapes::phantom::c2;
 use lapshape::Mesh;
-use support::cohorts::{c2_subject, mean_edge, verse_subject, verse_template, Subject, VERSE_SEG};
+use support::cohorts::{
+    c2_subject, fit_measured, verse_subject, verse_template, Subject, VERSE_SEG,
+};
 
 fn config(b: BoundaryFit) -> FitConfig {
     FitConfig {
@@ -73,17 +74,27 @@ fn the_surface_fit_closes_the_chord_deficit_of_a_ball() {
 
 /// (Dice, self-intersecting pairs, mean correspondence error mm) of `s` fitted with `b`.
 fn fit_with(template: &Mesh, s: &Subject, b: BoundaryFit) -> (f64, usize, f64) {
-    let r = fit(template, &s.mask, &config(b), None, &mut NoObserver).unwrap();
-    let c = correspondence_error(&r.fitted, &s.truth, mean_edge(template)).unwrap();
-    eprintln!(
-        "{} {b:?}: Dice {:.4}, self-int. {}, corr. mean {:.3} mm p95 {:.3} mm",
-        s.name, r.report.qc.dice, r.report.qc.self_intersecting_pairs, c.mean_mm, c.p95_mm
+    fit_measured(template, s, &config(b), &format!("{b:?}"))
+}
+
+/// Both fits of `s` free of self-intersections, the surface fit's Dice at least 0.002 higher
+/// and its correspondence error no larger.
+fn assert_surface_better(s: &Subject, vertices: (f64, usize, f64), surface: (f64, usize, f64)) {
+    assert_eq!((vertices.1, surface.1), (0, 0), "{}", s.name);
+    assert!(
+        surface.0 >= vertices.0 + 0.002,
+        "{}: Dice {} vs {}",
+        s.name,
+        surface.0,
+        vertices.0
     );
-    (
-        r.report.qc.dice,
-        r.report.qc.self_intersecting_pairs,
-        c.mean_mm,
-    )
+    assert!(
+        surface.2 <= vertices.2,
+        "{}: correspondence {:.3} vs {:.3} mm",
+        s.name,
+        surface.2,
+        vertices.2
+    );
 }
 
 #[test]
@@ -93,22 +104,8 @@ fn the_surface_fit_raises_the_dice_of_warped_subjects() {
         let s = c2_subject(&template, seed, 0.3);
         let vertices = fit_with(&template, &s, BoundaryFit::Vertices);
         let surface = fit_with(&template, &s, BoundaryFit::Surface);
-        assert_eq!((vertices.1, surface.1), (0, 0), "{}", s.name);
         assert!(surface.0 >= 0.995, "{}: Dice {}", s.name, surface.0);
-        assert!(
-            surface.0 >= vertices.0 + 0.002,
-            "{}: Dice {} vs {}",
-            s.name,
-            surface.0,
-            vertices.0
-        );
-        assert!(
-            surface.2 <= vertices.2,
-            "{}: correspondence {:.3} vs {:.3} mm",
-            s.name,
-            surface.2,
-            vertices.2
-        );
+        assert_surface_better(&s, vertices, surface);
     }
 }
 
@@ -122,20 +119,6 @@ fn the_surface_fit_on_stretched_rotated_and_warped_vertebrae() {
         let s = verse_subject(&template, seed, 0.5);
         let vertices = fit_with(&template, &s, BoundaryFit::Vertices);
         let surface = fit_with(&template, &s, BoundaryFit::Surface);
-        assert_eq!((vertices.1, surface.1), (0, 0), "{}", s.name);
-        assert!(
-            surface.0 >= vertices.0 + 0.002,
-            "{}: Dice {} vs {}",
-            s.name,
-            surface.0,
-            vertices.0
-        );
-        assert!(
-            surface.2 <= vertices.2,
-            "{}: correspondence {:.3} vs {:.3} mm",
-            s.name,
-            surface.2,
-            vertices.2
-        );
+        assert_surface_better(&s, vertices, surface);
     }
 }

@@ -249,3 +249,25 @@ pub fn flipped_against(a: &Mesh, b: &Mesh) -> usize {
         .filter(|(x, y)| x.dot(*y) < 0.0)
         .count()
 }
+
+/// (Dice, self-intersecting pairs, mean correspondence error mm) of `s` fitted with `cfg`,
+/// printed with `what` (the configuration's name).
+pub fn fit_measured(
+    template: &Mesh,
+    s: &Subject,
+    cfg: &lapshape::fit::FitConfig,
+    what: &str,
+) -> (f64, usize, f64) {
+    use lapshape::fit::{fit, NoObserver};
+    let r = fit(template, &s.mask, cfg, None, &mut NoObserver).unwrap();
+    let c = lapshape::eval::correspondence_error(&r.fitted, &s.truth, mean_edge(template)).unwrap();
+    eprintln!(
+        "{} {what}: Dice {:.4}, self-int. {}, corr. mean {:.3} mm p95 {:.3} mm",
+        s.name, r.report.qc.dice, r.report.qc.self_intersecting_pairs, c.mean_mm, c.p95_mm
+    );
+    (
+        r.report.qc.dice,
+        r.report.qc.self_intersecting_pairs,
+        c.mean_mm,
+    )
+}
