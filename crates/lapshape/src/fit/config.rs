@@ -207,9 +207,9 @@ pub struct FitConfig {
     /// After the fit loop, relax the fitted mesh's folded edges
     /// ([`crate::mesh::quality::folded_edges`]): the vertices at each folded edge and this many
     /// rings around them move to the mean of their 1-ring neighbours, sweep by sweep, until no
-    /// edge is folded ([`crate::fit::CREASE_MAX_SWEEPS`] sweeps at most); the result is kept
+    /// edge is folded (10 sweeps at most, `CREASE_MAX_SWEEPS`); the result is kept
     /// only if it adds no self-intersection. 0 = off (the paper's fit; default); 2 is the
-    /// measured setting (docs/correspondence.md).
+    /// measured setting (docs/crease-relaxation.md).
     pub crease_relaxation: usize,
     /// The affine refinement is kept only when the volume overlap (an estimate of the Dice
     /// overlap of the placed template with the mask) it reaches is at least this; otherwise

@@ -194,7 +194,7 @@ pub struct FitReport {
     pub qc: FitQc,
     /// What the crease relaxation did (with `crease_relaxation` > 0; absent otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub crease_relaxation: Option<crate::fit::CreaseRelaxation>,
+    pub crease_relaxation: Option<super::crease::CreaseRelaxation>,
     /// Fitted landmark positions (name, vertex, x, y, z), if landmarks were given.
     pub landmarks: Vec<(String, u32, [f64; 3])>,
     /// How each landmark was attached to the template (snap distances), if landmarks were given.
