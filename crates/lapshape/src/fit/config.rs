@@ -749,6 +749,40 @@ mod tests {
     }
 
     #[test]
+    fn crease_relaxation_takes_0_to_8_rings_and_refuses_the_rest() {
+        // Off by default; 0 and 8 are in range and round-trip through the TOML.
+        assert_eq!(FitConfig::default().crease_relaxation, 0);
+        for ok in [0usize, 2, 8] {
+            let c = FitConfig::from_toml_str(&format!("crease_relaxation = {ok}\n")).unwrap();
+            assert_eq!(c.crease_relaxation, ok);
+            let back = FitConfig::from_toml_str(&c.to_toml_string()).unwrap();
+            assert_eq!(back.crease_relaxation, ok);
+            assert_eq!(c.resolve(0.3, 1.0, 10.0).unwrap().crease_relaxation, ok);
+        }
+        // Negative, fractional, NaN, infinite, huge and non-numbers are refused by name.
+        for bad in [
+            "9",
+            "-1",
+            "1.5",
+            "nan",
+            "inf",
+            "1e300",
+            "18446744073709551615",
+            "\"two\"",
+            "true",
+        ] {
+            let e = FitConfig::from_toml_str(&format!("crease_relaxation = {bad}\n"))
+                .and_then(|c| c.check().map(|()| c))
+                .unwrap_err();
+            assert!(
+                e.message().contains("crease_relaxation"),
+                "{bad}: {}",
+                e.message()
+            );
+        }
+    }
+
+    #[test]
     fn boundary_fit_reads_its_two_words_and_refuses_others() {
         // The paper's per-vertex target is the default.
         assert_eq!(FitConfig::default().boundary_fit, BoundaryFit::Vertices);

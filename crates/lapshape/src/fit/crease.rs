@@ -14,6 +14,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
+use crate::mesh::quality::folded_edge_indices;
 use crate::mesh::self_intersections::count_self_intersections;
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
@@ -36,20 +37,6 @@ pub struct CreaseRelaxation {
     pub kept: bool,
 }
 
-/// The edges of `topo` whose two faces' normals point against each other at `p`.
-fn folded(topo: &Topology, faces: &[[u32; 3]], p: &[DVec3]) -> Vec<usize> {
-    let n = |f: u32| {
-        let [a, b, c] = faces[f as usize];
-        (p[b as usize] - p[a as usize]).cross(p[c as usize] - p[a as usize])
-    };
-    (0..topo.edges().len())
-        .filter(|&e| {
-            let ef = topo.edge_faces(e);
-            ef.len() == 2 && n(ef[0]).dot(n(ef[1])) < 0.0
-        })
-        .collect()
-}
-
 /// Relax the folded edges of `positions` (the mesh of `faces`) in place with `rings` rings
 /// around each (module docs). `pairs_before`: the self-intersecting pairs of `positions` when
 /// known (else counted). Returns what it did and, when it moved vertices, the pairs of the new
@@ -61,7 +48,7 @@ pub(super) fn relax(
     pairs_before: Option<usize>,
 ) -> Result<(CreaseRelaxation, Option<usize>)> {
     let topo = Topology::new(positions.len(), faces);
-    let mut bad = folded(&topo, faces, positions);
+    let mut bad = folded_edge_indices(&topo, faces, positions);
     let mut out = CreaseRelaxation {
         folded_before: bad.len(),
         folded_after: bad.len(),
@@ -98,7 +85,7 @@ pub(super) fn relax(
             moved[v] = true;
         }
         out.sweeps += 1;
-        bad = folded(&topo, faces, &p);
+        bad = folded_edge_indices(&topo, faces, &p);
     }
     let before = match pairs_before {
         Some(k) => k,

@@ -7,6 +7,7 @@
 use glam::DVec3;
 use serde::Serialize;
 
+use super::topology::Topology;
 use super::Mesh;
 use crate::error::{Error, Result};
 
@@ -108,33 +109,26 @@ pub fn min_angle_deg(mesh: &Mesh) -> f64 {
 /// own count is its baseline. Edges with a face of zero area (no normal) and edges of one or of
 /// more than two faces are not counted.
 pub fn folded_edges(mesh: &Mesh) -> usize {
-    let n = mesh.face_area_vectors();
-    let mut half: Vec<(u32, u32, u32)> = Vec::with_capacity(3 * mesh.n_faces());
-    for (fi, f) in mesh.faces().iter().enumerate() {
-        for k in 0..3 {
-            let (a, b) = (f[k], f[(k + 1) % 3]);
-            if a != b {
-                half.push((a.min(b), a.max(b), fi as u32));
-            }
-        }
-    }
-    half.sort_unstable();
-    let mut count = 0;
-    let mut i = 0;
-    while i < half.len() {
-        let mut j = i + 1;
-        while j < half.len() && (half[j].0, half[j].1) == (half[i].0, half[i].1) {
-            j += 1;
-        }
-        if j - i == 2 {
-            let (x, y) = (n[half[i].2 as usize], n[half[i + 1].2 as usize]);
-            if x.dot(y) < 0.0 {
-                count += 1;
-            }
-        }
-        i = j;
-    }
-    count
+    folded_edge_indices(mesh.topology(), mesh.faces(), mesh.positions()).len()
+}
+
+/// The folded edges of [`folded_edges`] as indices into `topology.edges()`, for the mesh of
+/// `faces` at `positions` (positions that are not a [`Mesh`] yet, as the crease relaxation's).
+pub fn folded_edge_indices(
+    topology: &Topology,
+    faces: &[[u32; 3]],
+    positions: &[DVec3],
+) -> Vec<usize> {
+    let normal = |f: u32| {
+        let [a, b, c] = faces[f as usize].map(|v| positions[v as usize]);
+        (b - a).cross(c - a)
+    };
+    (0..topology.edges().len())
+        .filter(|&e| match topology.edge_faces(e) {
+            &[f, g] => normal(f).dot(normal(g)) < 0.0,
+            _ => false,
+        })
+        .collect()
 }
 
 /// Number of faces whose normal turned by more than 90° relative to the normal of the same face
