@@ -716,16 +716,18 @@ GROUPS = {
 
 def variant_config(path, group, work):
     """A variant's configuration in `group`: as given, except in table1-paper, where
-    `affine_refinement = 0` is put first unless the file sets it itself."""
-    import tomllib
-
+    `affine_refinement = 0` replaces any value the file gives (the group is the paper's
+    placement)."""
     if group != "table1-paper":
         return path
-    if "affine_refinement" in tomllib.loads(Path(path).read_text()):
-        return path
+    kept = [
+        line
+        for line in Path(path).read_text().splitlines()
+        if not line.replace(" ", "").startswith("affine_refinement=")
+    ]
     merged = work / "configs" / f"paper_{Path(path).name}"
     merged.parent.mkdir(parents=True, exist_ok=True)
-    merged.write_text(PAPER_CONFIG.read_text() + "\n" + Path(path).read_text())
+    merged.write_text(PAPER_CONFIG.read_text() + "\n" + "\n".join(kept) + "\n")
     return merged
 
 

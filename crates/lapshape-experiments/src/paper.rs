@@ -78,14 +78,14 @@ impl PaperConfig {
     pub fn new(spacing_mm: f64) -> Self {
         PaperConfig {
             spacing_mm,
-            // The paper's method: placement by moments only (no affine refinement, which would
-            // fit these affine targets before the deformation starts), progressive α 20 → 1;
-            // everything else at the engine's defaults.
+            // The paper's method (`method = "paper"`): placement by moments only (no affine
+            // refinement, which would fit these affine targets before the deformation starts),
+            // the template's differential coordinates, point-to-point targets, progressive
+            // α 20 → 1; everything else at the engine's defaults.
             fit: FitConfig {
                 alpha_max: 20.0,
                 alpha_min: 1.0,
-                affine_refinement: 0,
-                ..FitConfig::default()
+                ..FitConfig::paper()
             },
             fixed_alphas: [1.0, 20.0],
             fig4_case: 5,

@@ -48,7 +48,10 @@ impl Default for SnowmanConfig {
                 alpha_min: 1.0,
                 kappa_max: 5,
                 max_iterations: 300,
-                ..FitConfig::default()
+                // The paper's deformation (`method = "paper"`), with the engine's default
+                // placement refinement for the first period.
+                affine_refinement: FitConfig::default().affine_refinement,
+                ..FitConfig::paper()
             },
         }
     }

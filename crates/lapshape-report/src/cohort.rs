@@ -121,6 +121,10 @@ pub fn write(dir: &Path, out: &Path, options: &Options) -> Result<Written> {
                 num(f(|q| q.flipped_faces as f64), 0),
             ),
             (
+                f(|q| q.folded_edges as f64),
+                num(f(|q| q.folded_edges as f64), 0),
+            ),
+            (
                 f(|q| q.distorted_faces as f64),
                 num(f(|q| q.distorted_faces as f64), 0),
             ),
@@ -194,6 +198,7 @@ pub fn write(dir: &Path, out: &Path, options: &Options) -> Result<Written> {
         "max SD, mm",
         "self-int.",
         "flipped",
+        "folded",
         "distorted",
         "rotation, °",
         "iterations",

@@ -85,7 +85,7 @@ fn write_record(
     let cfg = lapshape_experiments::paper::PaperConfig::new(args.spacing);
     let changed = changed_keys(
         &serde_json::to_value(&cfg.fit).unwrap_or_default(),
-        &serde_json::to_value(lapshape::fit::FitConfig::default()).unwrap_or_default(),
+        &serde_json::to_value(lapshape::fit::FitConfig::paper()).unwrap_or_default(),
         "",
     );
     let changed = if changed.is_empty() {
@@ -98,8 +98,10 @@ fn write_record(
          Command: `lapshape demo --vertices {} --spacing {}`: the paper experiment (`lapshape \
          experiment paper`) on the built-in C2 phantom.\n\n\
          Template: `c2_phantom.vtk`, {} vertices, genus {}, closed {}.\n\n\
-         Fit configuration: the defaults of `lapshape fit --print-config` except {changed}; \
-         Fig. 4 repeats its case with α fixed.\n\n\
+         Fit configuration: the paper's method, `method = \"paper\"` in `lapshape fit \
+         --print-config` (the placement by moments alone and Eq. 2–3 with the template's fixed \
+         differential coordinates and point-to-point targets), changed: {changed}; Fig. 4 \
+         repeats its case with α fixed.\n\n\
          Outputs: this file, `c2_phantom.vtk`, and the experiment's tables, figures and meshes \
          in `paper/` (docs/experiments.md lists them).\n\n\
          Run time: {:.1} s (the `Seconds` rows and this line are timings; they differ \

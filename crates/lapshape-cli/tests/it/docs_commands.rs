@@ -181,6 +181,14 @@ const TABLE: &[Entry] = &[
                      bench/.venv; its results are committed in bench/results/quick/",
         },
     },
+    // docs/affine-reference.md
+    Entry {
+        cmd: "python3 bench/run.py --variant previous=bench/configs/previous.toml",
+        check: Check::NotRun {
+            reason: "the full benchmark with the previous default as a variant: about 15 \
+                     minutes, installs its venv; its results are committed in bench/results/",
+        },
+    },
     // docs/correspondence.md
     Entry {
         cmd: "python3 bench/run.py --no-peer --variant rotated=bench/configs/rotated.toml --out bench/results/rotated --work bench/work/rotated",

@@ -272,3 +272,84 @@ fn cohort_ids_are_escaped_in_markup_links_and_file_names() {
     // The failed subject has a row but no page.
     assert!(index.contains(">broken<") && !out.join("subjects/broken.html").exists());
 }
+
+#[test]
+fn cohort_table_shows_each_qc_count_under_its_own_heading() {
+    use lapshape::batch::summary::SubjectQc;
+    use lapshape::batch::{BatchSummary, Status, SubjectSummary};
+    let d = tempfile::tempdir().unwrap();
+    let batch = d.path().join("batch");
+    std::fs::create_dir_all(&batch).unwrap();
+    let qc = SubjectQc {
+        dice: 0.987,
+        mean_surface_distance: 0.25,
+        p95_surface_distance: 0.5,
+        max_surface_distance: 1.5,
+        mesh_to_mask_mean: 0.2,
+        mask_to_mesh_mean: 0.3,
+        self_intersecting_pairs: 2,
+        flipped_faces: 17,
+        folded_edges: 5,
+        distorted_faces: 11,
+        n_faces: 1000,
+        placement_rotation_deg: 3.5,
+        converged: true,
+        stop_reason: "converged".into(),
+        iterations: 41,
+        seconds: 1.25,
+    };
+    let summary = BatchSummary {
+        lapshape_version: "0".into(),
+        manifest: "manifest.csv".into(),
+        template: "template.vtk".into(),
+        dice_threshold: None,
+        flag_counts: Default::default(),
+        covariate_names: vec![],
+        counts: Default::default(),
+        subjects: vec![SubjectSummary {
+            id: "s1".into(),
+            status: Status::Ok,
+            reused: false,
+            label: "binary".into(),
+            group: "g".into(),
+            image: "s1.nii.gz".into(),
+            qc: Some(qc),
+            flags: Default::default(),
+            error_kind: None,
+            error: None,
+            covariates: Default::default(),
+        }],
+    };
+    std::fs::write(
+        batch.join("summary.json"),
+        serde_json::to_string(&summary).unwrap(),
+    )
+    .unwrap();
+    let out = d.path().join("report");
+    lapshape_report::write_report(&batch, &out, &Options::default()).unwrap();
+    let index = std::fs::read_to_string(out.join("index.html")).unwrap();
+    // The headings in order, and the subject's cells' values in order.
+    let between = |s: &str, open: &str, close: &str| -> Vec<String> {
+        s.split(open)
+            .skip(1)
+            .map(|t| {
+                let t = &t[t.find('>').unwrap() + 1..];
+                t[..t.find(close).unwrap()].to_string()
+            })
+            .collect()
+    };
+    let thead =
+        &index[index.find("<thead>").unwrap() + "<thead>".len()..index.find("</thead>").unwrap()];
+    let heads = between(thead, "<th", "</th>");
+    let tbody =
+        &index[index.find("<tbody>").unwrap() + "<tbody>".len()..index.find("</tbody>").unwrap()];
+    let cells = between(tbody, "<td", "</td>");
+    assert_eq!(heads.len(), cells.len());
+    let at = |h: &str| cells[heads.iter().position(|x| x == h).unwrap()].clone();
+    assert_eq!(at("Dice"), "0.9870");
+    assert_eq!(at("self-int."), "2");
+    assert_eq!(at("flipped"), "17");
+    assert_eq!(at("folded"), "5");
+    assert_eq!(at("distorted"), "11");
+    assert_eq!(at("iterations"), "41");
+}

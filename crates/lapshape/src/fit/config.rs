@@ -81,14 +81,20 @@ pub enum LaplacianReference {
     /// L·V of the current mesh at each iteration: each step preserves the local shape of the
     /// previous iterate.
     Current,
-    /// L·V of the placed template throughout: the template's local shape is the prior
-    /// (default; measured better correspondence, see docs/fit.md).
-    #[default]
+    /// L·V of the placed template throughout: the template's local shape is the prior (the
+    /// paper's, `method = "paper"`).
     Template,
     /// L·V of the placed template turned by each neighbourhood's rotation from the template to
     /// the current mesh (as-rigid-as-possible local rotations, [`crate::laplacian::rotation`]):
     /// the template's local shape without its local orientation.
     Rotated,
+    /// L·V of the placed template mapped by the least-squares affine map from the placed
+    /// template to the current mesh, re-estimated every iteration
+    /// ([`crate::laplacian::affine`]): the template's local shape without the mesh's global
+    /// pose, stretch and shear, which the placement may have left (default; measured in
+    /// docs/correspondence.md).
+    #[default]
+    Affine,
 }
 
 /// Where the data term of Eq. (2) fits the mesh to the boundary.
@@ -96,12 +102,12 @@ pub enum LaplacianReference {
 #[serde(rename_all = "snake_case")]
 pub enum BoundaryFit {
     /// The paper's: each constrained vertex to its own boundary point, Cᵢ = vᵢ + β cᵢ.
-    #[default]
     Vertices,
     /// The faces too: each target moved along its normal by the mean boundary residual at the
     /// midpoints of the vertex's edges, so the flat triangles between boundary points lie on
     /// the boundary in the mean instead of cutting its curves
-    /// ([`crate::boundary::midpoint_corrections`]).
+    /// ([`crate::boundary::midpoint_corrections`]). Default.
+    #[default]
     Surface,
 }
 
@@ -118,10 +124,46 @@ pub enum GuardMode {
     Off,
 }
 
+/// Which method's settings the keys of [`Method::KEYS`] default to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// The engine's best measured method (default): the moment placement refined by an affine
+    /// fit, the affine-aware differential coordinates (`laplacian_reference = "affine"`), the
+    /// surface data term (`boundary_fit = "surface"`), the sliding term from α_max
+    /// (`tangential_weight = 0`) and the crease relaxation of two rings (`crease_relaxation =
+    /// 2`). Measured against the paper's on the benchmark (docs/correspondence.md).
+    #[default]
+    Lapshape,
+    /// Kim & Park's method as published: the placement by centre of mass, principal axes and
+    /// size alone (II.A, `affine_refinement = 0`) and Eq. (2)–(3) with the template's fixed
+    /// differential coordinates (`laplacian_reference = "template"`), each constrained vertex
+    /// pulled point to point to its own boundary point (`boundary_fit = "vertices"`,
+    /// `tangential_weight = 1`), no crease relaxation. What `lapshape demo` and
+    /// `lapshape experiment paper` run.
+    Paper,
+}
+
+impl Method {
+    /// The keys whose defaults the method sets.
+    pub const KEYS: [&'static str; 5] = [
+        "affine_refinement",
+        "laplacian_reference",
+        "boundary_fit",
+        "tangential_weight",
+        "crease_relaxation",
+    ];
+}
+
 /// All parameters of a fit. Every field has a default; in TOML, omit what you do not change.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FitConfig {
+    /// The method whose settings the keys of [`Method::KEYS`] default to: "lapshape" (default)
+    /// or "paper" (Kim & Park as published: `affine_refinement = 0`, `laplacian_reference =
+    /// "template"`, `boundary_fit = "vertices"`, `tangential_weight = 1`, `crease_relaxation =
+    /// 0`). Keys given in the same document override the method's.
+    pub method: Method,
     /// Initial placement (II.A): `{ mode = "moments" }`, `{ mode = "moments_scale", isotropic =
     /// false }` (default), `{ mode = "com" }` or `{ mode = "none" }`.
     pub init: InitMode,
@@ -162,16 +204,19 @@ pub struct FitConfig {
     /// γ rising linearly in α to 1 at α_min. 1 is the paper's Eq. (2) throughout (point to
     /// point: Cᵢ pins the vertex where the search found it); below 1 the vertex may slide along
     /// the boundary's tangent plane where the differential coordinates ask (point to plane at
-    /// 0). Module `solver::sliding`, docs/correspondence.md. Default 1.
+    /// 0). Module `solver::sliding`, docs/correspondence.md. Default 0 (`method = "paper"`:
+    /// 1).
     pub tangential_weight: f64,
     /// Where the data term fits the mesh to the boundary: "vertices" (the paper's Eq. 2: each
-    /// constrained vertex to its own boundary point; default) or "surface" (each target moved
+    /// constrained vertex to its own boundary point) or "surface" (default: each target moved
     /// along its normal by the mean boundary residual at its edges' midpoints, so the faces
     /// between the vertices lie on the boundary in the mean; [`BoundaryFit`]).
     pub boundary_fit: BoundaryFit,
     /// Neighbourhood of the uniform Laplacian (Eq. 1): 1 = 1-ring (default), N = N-ring.
     pub rings: usize,
-    /// Reference differential coordinates of Eq. (2): "template" (default) or "current".
+    /// Reference differential coordinates of Eq. (2): "affine" (default: the placed template's
+    /// mapped by the mesh's global affine motion), "template" (the paper's), "rotated" or
+    /// "current" ([`LaplacianReference`]).
     pub laplacian_reference: LaplacianReference,
     /// Boundary-search step t_sampling along the normal, mm, or "auto" (0.5 × smallest spacing).
     pub t_sampling: Length,
@@ -208,8 +253,8 @@ pub struct FitConfig {
     /// ([`crate::mesh::quality::folded_edges`]): the vertices at each folded edge and this many
     /// rings around them move to the mean of their 1-ring neighbours, sweep by sweep, until no
     /// edge is folded (10 sweeps at most, `CREASE_MAX_SWEEPS`); the result is kept
-    /// only if it adds no self-intersection. 0 = off (the paper's fit; default); 2 is the
-    /// measured setting (docs/crease-relaxation.md).
+    /// only if it adds no self-intersection. 0 = off (the paper's fit, `method = "paper"`);
+    /// default 2, the measured setting (docs/crease-relaxation.md).
     pub crease_relaxation: usize,
     /// The affine refinement is kept only when the volume overlap (an estimate of the Dice
     /// overlap of the placed template with the mask) it reaches is at least this; otherwise
@@ -225,6 +270,7 @@ pub struct FitConfig {
 impl Default for FitConfig {
     fn default() -> Self {
         FitConfig {
+            method: Method::Lapshape,
             init: InitMode::default(),
             placement_frame: PlacementFrame::default(),
             rotation_margin: crate::align::ROTATION_MARGIN,
@@ -236,7 +282,7 @@ impl Default for FitConfig {
             epsilon: Length::Auto,
             max_iterations: 600,
             beta: 1.0,
-            tangential_weight: 1.0,
+            tangential_weight: 0.0,
             boundary_fit: BoundaryFit::default(),
             rings: 1,
             laplacian_reference: LaplacianReference::default(),
@@ -248,7 +294,7 @@ impl Default for FitConfig {
             sticky_guard: true,
             fold_check: true,
             fold_repair_rounds: 4,
-            crease_relaxation: 0,
+            crease_relaxation: 2,
             affine_min_overlap: 0.9,
             qc: QcThresholds::default(),
         }
@@ -407,6 +453,7 @@ fn init_mode(c: &FitConfig) -> Value {
 /// what it accepts ([`Valid`]) and how to read it from a configuration.
 #[rustfmt::skip]
 pub const FIT_PARAMS: &[Param<FitConfig>] = &[
+    Param { key: "method", meaning: "the method the keys affine_refinement, laplacian_reference, boundary_fit, tangential_weight and crease_relaxation default to: lapshape (the best measured) or paper (Kim & Park as published); keys given alongside override it", valid: Valid::Choice(&["lapshape", "paper"]), get: |c| word(&c.method) },
     Param { key: "affine_refinement", meaning: "affine refinement steps after the moment placement (0 = none)", valid: Valid::Number(Range::count(0, 1000)), get: |c| c.affine_refinement.into() },
     Param { key: "alpha_max", meaning: "starting rigidity alpha_max of the progressive weighting (Eq. 5); >= alpha_min", valid: Valid::Number(Range::closed(1e-3, 1e6)), get: |c| c.alpha_max.into() },
     Param { key: "alpha_min", meaning: "final rigidity alpha_min (Eq. 5); = alpha_max for a fixed alpha", valid: Valid::Number(Range::closed(1e-3, 1e6)), get: |c| c.alpha_min.into() },
@@ -417,7 +464,7 @@ pub const FIT_PARAMS: &[Param<FitConfig>] = &[
     Param { key: "tangential_weight", meaning: "weight at alpha_max of a constrained vertex's offset across its normal, rising linearly to 1 at alpha_min (1 = point to point, Eq. 2; 0 = point to plane: it slides along the boundary)", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.tangential_weight.into() },
     Param { key: "boundary_fit", meaning: "where the data term meets the boundary: vertices (Eq. 2, each vertex at its own boundary point) or surface (targets moved along the normal by the boundary residual at the edge midpoints, so the faces lie on the boundary in the mean)", valid: Valid::Choice(&["vertices", "surface"]), get: |c| word(&c.boundary_fit) },
     Param { key: "rings", meaning: "neighbourhood of the uniform Laplacian (Eq. 1): 1 = 1-ring, N = N-ring", valid: Valid::Number(Range::count(1, 4)), get: |c| c.rings.into() },
-    Param { key: "laplacian_reference", meaning: "differential coordinates preserved by Eq. (2): of the placed template, of the current mesh, or the template's turned by each neighbourhood's local rotation", valid: Valid::Choice(&["template", "current", "rotated"]), get: |c| word(&c.laplacian_reference) },
+    Param { key: "laplacian_reference", meaning: "differential coordinates preserved by Eq. (2): of the placed template, of the current mesh, the template's turned by each neighbourhood's local rotation, or the template's mapped by the mesh's global affine motion", valid: Valid::Choice(&["template", "current", "rotated", "affine"]), get: |c| word(&c.laplacian_reference) },
     Param { key: "t_sampling", meaning: "boundary-search step along the normal; auto = 0.5 x smallest voxel spacing", valid: length(100.0), get: |c| len(c.t_sampling) },
     Param { key: "t_boundary_max", meaning: "search distance at alpha_max; auto = max(4 x mean edge, 0.15 x RMS radius, 4 x t_sampling); at most 10000 x t_sampling", valid: length(1000.0), get: |c| len(c.t_boundary_max) },
     Param { key: "t_boundary_min", meaning: "search distance at alpha_min; auto = max(mean edge, 4 x t_sampling), at most t_boundary_max", valid: length(1000.0), get: |c| len(c.t_boundary_min) },
@@ -466,11 +513,39 @@ impl FitConfig {
     }
 
     /// Parse a TOML document (all keys optional, unknown keys rejected).
+    /// With `method = "paper"`, the keys of [`Method::KEYS`] the document does not give take
+    /// [`FitConfig::paper`]'s values.
     pub fn from_toml_str(text: &str) -> Result<FitConfig> {
-        let c: FitConfig = toml::from_str(text)
-            .map_err(|e| Error::invalid_input(format!("invalid fit configuration: {e}")))?;
+        let invalid =
+            |e: toml::de::Error| Error::invalid_input(format!("invalid fit configuration: {e}"));
+        let mut table: toml::Table = toml::from_str(text).map_err(invalid)?;
+        if table.get("method").and_then(|m| m.as_str()) == Some("paper") {
+            let paper = toml::Table::try_from(FitConfig::paper())
+                .expect("a FitConfig always serialises to a TOML table");
+            for key in Method::KEYS {
+                if !table.contains_key(key) {
+                    table.insert(key.to_string(), paper[key].clone());
+                }
+            }
+        }
+        let c: FitConfig = table.try_into().map_err(invalid)?;
         c.check()?;
         Ok(c)
+    }
+
+    /// Kim & Park's method as published ([`Method::Paper`]): the defaults with
+    /// `affine_refinement = 0`, `laplacian_reference = "template"`, `boundary_fit =
+    /// "vertices"`, `tangential_weight = 1` and `crease_relaxation = 0`.
+    pub fn paper() -> FitConfig {
+        FitConfig {
+            method: Method::Paper,
+            affine_refinement: 0,
+            laplacian_reference: LaplacianReference::Template,
+            boundary_fit: BoundaryFit::Vertices,
+            tangential_weight: 1.0,
+            crease_relaxation: 0,
+            ..FitConfig::default()
+        }
     }
 
     /// The configuration as a TOML document (`lapshape fit --print-config`); parses back to the
@@ -709,7 +784,7 @@ mod tests {
         let mid = r.tangential_weight_at(10.5);
         assert!((mid - 0.6).abs() < 1e-12, "{mid}");
         // The paper's term stays the paper's at every α.
-        let p = FitConfig::default().resolve(0.2, 1.0, 15.0).unwrap();
+        let p = FitConfig::paper().resolve(0.2, 1.0, 15.0).unwrap();
         for a in [20.0, 10.5, 1.0] {
             assert_eq!(p.tangential_weight_at(a), 1.0);
         }
@@ -750,8 +825,10 @@ mod tests {
 
     #[test]
     fn crease_relaxation_takes_0_to_8_rings_and_refuses_the_rest() {
-        // Off by default; 0 and 8 are in range and round-trip through the TOML.
-        assert_eq!(FitConfig::default().crease_relaxation, 0);
+        // Two rings by default, off in the paper's method; 0 and 8 are in range and
+        // round-trip through the TOML.
+        assert_eq!(FitConfig::default().crease_relaxation, 2);
+        assert_eq!(FitConfig::paper().crease_relaxation, 0);
         for ok in [0usize, 2, 8] {
             let c = FitConfig::from_toml_str(&format!("crease_relaxation = {ok}\n")).unwrap();
             assert_eq!(c.crease_relaxation, ok);
@@ -784,16 +861,19 @@ mod tests {
 
     #[test]
     fn boundary_fit_reads_its_two_words_and_refuses_others() {
-        // The paper's per-vertex target is the default.
-        assert_eq!(FitConfig::default().boundary_fit, BoundaryFit::Vertices);
-        let c = FitConfig::from_toml_str("boundary_fit = \"surface\"\n").unwrap();
-        assert_eq!(c.boundary_fit, BoundaryFit::Surface);
-        let back = FitConfig::from_toml_str(&c.to_toml_string()).unwrap();
-        assert_eq!(back.boundary_fit, BoundaryFit::Surface);
-        assert_eq!(
-            c.resolve(0.3, 1.0, 10.0).unwrap().boundary_fit,
-            BoundaryFit::Surface
-        );
+        // The surface fit is the default, the paper's per-vertex target the paper method's.
+        assert_eq!(FitConfig::default().boundary_fit, BoundaryFit::Surface);
+        assert_eq!(FitConfig::paper().boundary_fit, BoundaryFit::Vertices);
+        for (word, fit) in [
+            ("surface", BoundaryFit::Surface),
+            ("vertices", BoundaryFit::Vertices),
+        ] {
+            let c = FitConfig::from_toml_str(&format!("boundary_fit = \"{word}\"\n")).unwrap();
+            assert_eq!(c.boundary_fit, fit);
+            let back = FitConfig::from_toml_str(&c.to_toml_string()).unwrap();
+            assert_eq!(back.boundary_fit, fit);
+            assert_eq!(c.resolve(0.3, 1.0, 10.0).unwrap().boundary_fit, fit);
+        }
         for bad in ["\"faces\"", "\"Surface\"", "1", "true"] {
             let e = FitConfig::from_toml_str(&format!("boundary_fit = {bad}\n")).unwrap_err();
             assert!(
@@ -801,6 +881,63 @@ mod tests {
                 "{bad}: {}",
                 e.message()
             );
+        }
+    }
+
+    #[test]
+    fn method_paper_sets_the_papers_keys_and_given_keys_override_it() {
+        // The default method is lapshape's; its keys differ from the paper's in all five.
+        let d = FitConfig::default();
+        let p = FitConfig::paper();
+        assert_eq!(d.method, Method::Lapshape);
+        assert_eq!(p.method, Method::Paper);
+        assert_eq!(
+            (p.affine_refinement, p.laplacian_reference, p.boundary_fit),
+            (0, LaplacianReference::Template, BoundaryFit::Vertices)
+        );
+        assert_eq!((p.tangential_weight, p.crease_relaxation), (1.0, 0));
+        assert_eq!(
+            (d.affine_refinement, d.laplacian_reference, d.boundary_fit),
+            (10, LaplacianReference::Affine, BoundaryFit::Surface)
+        );
+        assert_eq!((d.tangential_weight, d.crease_relaxation), (0.0, 2));
+        // Every other key is the same in both.
+        let strip = |c: &FitConfig| {
+            let mut t = toml::Table::try_from(c).unwrap();
+            for k in Method::KEYS.iter().chain(&["method"]) {
+                t.remove(*k);
+            }
+            t
+        };
+        assert_eq!(strip(&d), strip(&p));
+        // One value selects the paper's method.
+        assert_eq!(FitConfig::from_toml_str("method = \"paper\"\n").unwrap(), p);
+        assert_eq!(
+            FitConfig::from_toml_str("method = \"lapshape\"\n").unwrap(),
+            d
+        );
+        // A key given alongside overrides the method's value, in either order.
+        for text in [
+            "method = \"paper\"\naffine_refinement = 10\n",
+            "affine_refinement = 10\nmethod = \"paper\"\n",
+        ] {
+            let c = FitConfig::from_toml_str(text).unwrap();
+            assert_eq!(c.affine_refinement, 10);
+            assert_eq!(c.laplacian_reference, LaplacianReference::Template);
+            assert_eq!(c.tangential_weight, 1.0);
+        }
+        // The printed configuration reads back to the same value.
+        for c in [&d, &p] {
+            assert_eq!(&FitConfig::from_toml_str(&c.to_toml_string()).unwrap(), c);
+            assert_eq!(
+                &FitConfig::from_toml_str(&c.to_documented_toml()).unwrap(),
+                c
+            );
+        }
+        // Other words are refused by name.
+        for bad in ["\"kim_park\"", "\"Paper\"", "1", "true"] {
+            let e = FitConfig::from_toml_str(&format!("method = {bad}\n")).unwrap_err();
+            assert!(e.message().contains("method"), "{bad}: {}", e.message());
         }
     }
 }

@@ -55,7 +55,9 @@ mod step;
 
 use std::time::Instant;
 
-pub use config::{BoundaryFit, FitConfig, GuardMode, LaplacianReference, Length, ResolvedConfig};
+pub use config::{
+    BoundaryFit, FitConfig, GuardMode, LaplacianReference, Length, Method, ResolvedConfig,
+};
 pub use crease::{CreaseRelaxation, CREASE_MAX_SWEEPS};
 pub use flags::{QcFlags, QcThresholds, SnapPolicy};
 pub use fold_check::FORCED_HOLD_FRACTION;

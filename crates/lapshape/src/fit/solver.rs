@@ -421,6 +421,31 @@ mod tests {
         let edge = (SolveStrategy::direct_bytes(n8, 7 * n8) / 2.0).ceil() as usize;
         assert_eq!(auto.resolve(n8, 7 * n8, edge), SolveStrategy::LowRank);
         assert_eq!(auto.resolve(n8, 7 * n8, edge - 1), SolveStrategy::Hybrid);
+        // With the sliding data term the low-rank solver replaces the hybrid one wherever the
+        // estimate is within HYBRID_MAX_BYTES, whatever the image; beyond it, matrix-free.
+        assert_eq!(
+            auto.resolve_for(n8, 7 * n8, edge - 1, true),
+            SolveStrategy::LowRank
+        );
+        assert_eq!(
+            auto.resolve_for(n20, 7 * n20, 3_950_144, true),
+            SolveStrategy::LowRank
+        );
+        assert_eq!(
+            auto.resolve_for(n8, 7 * n8, 10, true),
+            SolveStrategy::LowRank
+        );
+        assert_eq!(
+            auto.resolve_for(n80, 7 * n80, 3_950_144, true),
+            SolveStrategy::MatrixFree
+        );
+        assert_eq!(
+            auto.resolve_for(n80, 7 * n80, 3_950_144, false),
+            auto.resolve(n80, 7 * n80, 3_950_144)
+        );
+        for s in [SolveStrategy::Hybrid, SolveStrategy::MatrixFree] {
+            assert_eq!(s.resolve_for(n8, 7 * n8, 10, true), s);
+        }
         // Explicit strategies are kept whatever the image.
         for s in [
             SolveStrategy::LowRank,

@@ -9,7 +9,7 @@
 
 use std::time::Instant;
 
-use glam::DVec3;
+use glam::{DMat3, DVec3};
 
 use super::config::{BoundaryFit, LaplacianReference, ResolvedConfig};
 use super::fold_check::{FoldCheck, Resolve};
@@ -20,6 +20,7 @@ use super::solver::{NormalSystem, SolverStats};
 use crate::boundary::{midpoint_corrections, search_all, Hit, MaskField, SearchParams};
 use crate::error::{Error, ErrorKind, Result};
 use crate::image::Volume;
+use crate::laplacian::affine::{affine_linear_part, map_rows};
 use crate::laplacian::rotation::rotated_coordinates;
 use crate::laplacian::Laplacian;
 use crate::mesh::topology::{unique_edges, Csr};
@@ -48,7 +49,8 @@ impl System {
         voxels: usize,
     ) -> Result<System> {
         let lap = Laplacian::uniform_with(topology.get(), cfg.rings);
-        cfg.solver = cfg.solver.resolve(n, lap.nnz(), voxels);
+        let sliding = cfg.tangential_weight < 1.0;
+        cfg.solver = cfg.solver.resolve_for(n, lap.nnz(), voxels, sliding);
         let ring1 = cfg
             .fold_check
             .then(|| topology.get().neighbor_rows().clone());
@@ -132,8 +134,12 @@ pub(super) struct FitStep<'a> {
     edges: Option<Vec<[u32; 2]>>,
     guard: Guard,
     sys: NormalSystem,
-    /// LᵀL times the placed positions, for [`LaplacianReference::Template`].
+    /// LᵀL times the placed positions, for [`LaplacianReference::Template`] and
+    /// [`LaplacianReference::Affine`].
     template_ltl: Option<Vec<DVec3>>,
+    /// For [`LaplacianReference::Affine`]: the placed positions and the linear part of their
+    /// affine map to the mesh at the start of the current α stage, which maps `template_ltl`.
+    affine: Option<(Vec<DVec3>, DMat3)>,
     /// For [`LaplacianReference::Rotated`]: the Laplacian, the placed positions and their
     /// differential coordinates δ⁰.
     rotated: Option<RotatedReference>,
@@ -176,9 +182,13 @@ impl<'a> FitStep<'a> {
         let System { sys, ring1, lap } = system;
         let n = positions.len();
         let template_ltl = match cfg.laplacian_reference {
-            LaplacianReference::Template => Some(sys.ltl_apply(&positions)),
+            LaplacianReference::Template | LaplacianReference::Affine => {
+                Some(sys.ltl_apply(&positions))
+            }
             LaplacianReference::Current | LaplacianReference::Rotated => None,
         };
+        let affine = (cfg.laplacian_reference == LaplacianReference::Affine)
+            .then(|| (positions.clone(), DMat3::IDENTITY));
         let rotated = lap.map(|lap| RotatedReference {
             delta0: lap.apply(&positions),
             reference: positions.clone(),
@@ -203,6 +213,7 @@ impl<'a> FitStep<'a> {
             guard,
             sys,
             template_ltl,
+            affine,
             rotated,
             fold,
             positions,
@@ -260,6 +271,12 @@ impl<'a> FitStep<'a> {
         drop((hits, guard_hits));
         let ltl_current;
         let ltl_vref: &[DVec3] = match (&self.template_ltl, &self.rotated) {
+            // Lᵀ(δ⁰Aᵀ) = (LᵀL V⁰)Aᵀ: the fixed reference's rows mapped by the stage's A.
+            (Some(t), _) if self.affine.is_some() => {
+                let a = self.affine.as_ref().map_or(DMat3::IDENTITY, |(_, a)| *a);
+                ltl_current = map_rows(a, t);
+                &ltl_current
+            }
             (Some(t), _) => t,
             (None, Some(r)) => {
                 ltl_current = r.ltl_vref(&self.positions);
@@ -410,9 +427,13 @@ impl<'a> FitStep<'a> {
         }
     }
 
-    /// A new stage begins: the factorization is redone for the new α and the stage's drops are
-    /// forgotten.
+    /// A new stage begins: the factorization is redone for the new α, the stage's drops are
+    /// forgotten and the affine reference takes the map of the mesh the last stage left.
     pub(super) fn next_stage(&mut self) {
+        // [`LaplacianReference::Affine`]: the new stage's map, from the mesh the last one left.
+        if let Some((placed, a)) = self.affine.as_mut() {
+            *a = affine_linear_part(placed, &self.positions);
+        }
         self.sys.invalidate();
         self.stage_dropped.iter_mut().for_each(|d| *d = None);
     }

@@ -11,6 +11,7 @@
 // Index loops over parallel arrays (vertices, matrix rows) read clearer than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
+pub mod affine;
 pub mod ltl;
 pub mod rotation;
 

@@ -19,21 +19,17 @@ use lapshape::mesh::self_intersections::count_self_intersections;
 fn crease_relaxation_unfolds_verse_fits_and_moves_only_their_regions() {
     let image = read_image(std::path::Path::new(SEG)).unwrap().volume;
     let template = verse_template(&image);
-    let relaxed_cfg = FitConfig {
-        crease_relaxation: 2,
+    // The default relaxes two rings; the same fit without it is the reference.
+    let relaxed_cfg = FitConfig::default();
+    assert_eq!(relaxed_cfg.crease_relaxation, 2);
+    let plain_cfg = FitConfig {
+        crease_relaxation: 0,
         ..FitConfig::default()
     };
     let (mut before, mut after) = (0, 0);
     for label in [16.0, 24.0] {
         let mask = select(&image, &LabelSelector::Label(label));
-        let a = fit(
-            &template,
-            &mask,
-            &FitConfig::default(),
-            None,
-            &mut NoObserver,
-        )
-        .unwrap();
+        let a = fit(&template, &mask, &plain_cfg, None, &mut NoObserver).unwrap();
         let b = fit(&template, &mask, &relaxed_cfg, None, &mut NoObserver).unwrap();
         assert!(a.report.crease_relaxation.is_none());
         let c = b.report.crease_relaxation.expect("the relaxation's record");

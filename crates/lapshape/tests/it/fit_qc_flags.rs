@@ -101,10 +101,14 @@ fn an_upside_down_fit_raises_flags() {
         rep,
         &rep.flags.raised,
     )];
-    // Measured: Dice 0.73, p95 14.6 mm, 32 of 3008 faces flipped.
+    // Measured: Dice 0.80, p95 14.1 mm, 165 faces distorted, 2 of 3008 flipped (the paper's
+    // method: Dice 0.73, 36 flipped). The mesh is either turned inside out (flipped faces) or
+    // crushed (distorted faces); a flag says which.
     assert!(rep.flags.any(), "{}", describe(rep));
     assert!(
-        rep.flags.flipped_faces && rep.flags.low_dice && rep.flags.high_surface_distance,
+        rep.flags.low_dice
+            && rep.flags.high_surface_distance
+            && (rep.flags.flipped_faces || rep.flags.distortion),
         "{}",
         describe(rep)
     );

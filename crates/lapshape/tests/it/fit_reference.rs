@@ -1,19 +1,24 @@
 //! The reference differential coordinates of Eq. (2) (`laplacian_reference`): the template's
 //! fixed coordinates against the rotation-aware ones (`rotated`, each neighbourhood's local
-//! rotation from the template to the current mesh, `laplacian::rotation`).
+//! rotation from the template to the current mesh, `laplacian::rotation`) and the affine-aware
+//! ones (`affine`, the mesh's global affine motion, `laplacian::affine`).
 //!
 //! With the paper's placement (moments only, no affine refinement), a stretched, rotated and
 //! smoothly warped C2 phantom leaves the deformation a residual rotation to take up: fixed
-//! coordinates resist it and slide vertices tangentially, rotated ones follow it. Both reach
+//! coordinates resist it and slide vertices tangentially, rotated and affine ones follow it. All
+//! three reach
 //! the surface (Dice ≥ 0.99) without self-intersections; the rotated reference's mean
 //! correspondence error against the known map is at most 0.85 × the fixed one's (measured
-//! 0.22 mm against 0.32 mm).
+//! 0.22 mm against 0.32 mm), and the affine reference's at most 0.7 × (measured 0.18 mm, 0.56 ×).
 
 use glam::DVec3;
 use lapshape::eval::correspondence_error;
 use lapshape::fit::{fit, FitConfig, LaplacianReference, NoObserver};
 use lapshape::shapes::phantom::c2;
 use lapshape::synth::{synthesize, SynthSpec};
+
+/// Bound on the affine reference's mean correspondence error relative to the fixed one's.
+const AFFINE_RATIO: f64 = 0.7;
 
 #[test]
 fn rotated_coordinates_follow_a_residual_rotation_that_fixed_ones_resist() {
@@ -26,7 +31,11 @@ fn rotated_coordinates_follow_a_residual_rotation_that_fixed_ones_resist() {
     };
     let target = synthesize(&template, &spec).unwrap();
     let mut errors = Vec::new();
-    for reference in [LaplacianReference::Template, LaplacianReference::Rotated] {
+    for reference in [
+        LaplacianReference::Template,
+        LaplacianReference::Rotated,
+        LaplacianReference::Affine,
+    ] {
         let cfg = FitConfig {
             affine_refinement: 0,
             laplacian_reference: reference,
@@ -54,6 +63,12 @@ fn rotated_coordinates_follow_a_residual_rotation_that_fixed_ones_resist() {
         errors[1] <= 0.85 * errors[0],
         "rotated {:.3} mm vs template {:.3} mm",
         errors[1],
+        errors[0]
+    );
+    assert!(
+        errors[2] <= AFFINE_RATIO * errors[0],
+        "affine {:.3} mm vs template {:.3} mm",
+        errors[2],
         errors[0]
     );
 }

@@ -38,10 +38,17 @@ fn icosphere_fits_an_ellipsoid() {
     }
     assert!(rep.converged);
     // The default solver ("auto") on an image of 0.3M voxels: the direct solver's 17 MB work
-    // space alone exceeds two bytes per voxel, so the hybrid one ran (matrix-free until a level
-    // runs long), and the report says so.
+    // space alone exceeds two bytes per voxel, but the default data term slides
+    // (tangential_weight 0 at α_max), so the exact low-rank solver ran, and the report says so.
     assert!(mask.data().len() < 1_000_000);
-    assert_eq!(rep.config.solver, lapshape::fit::SolveStrategy::Hybrid);
+    assert_eq!(rep.config.solver, lapshape::fit::SolveStrategy::LowRank);
+    // With the paper's point-to-point term it is the hybrid one (matrix-free until a level runs
+    // long).
+    let paper = fit(&template, &mask, &FitConfig::paper(), None, &mut NoObserver).unwrap();
+    assert_eq!(
+        paper.report.config.solver,
+        lapshape::fit::SolveStrategy::Hybrid
+    );
     // Every vertex on the ellipsoid: |q/ax| = 1 within about half a voxel.
     let mut worst = 0.0f64;
     for p in r.fitted.positions() {

@@ -4,7 +4,7 @@
 //! before they are made.
 
 use lapshape::fit::config::FIT_PARAMS;
-use lapshape::fit::{FitConfig, Length};
+use lapshape::fit::{FitConfig, Length, Method};
 use lapshape::glam::{DMat4, DVec3};
 use lapshape::params::{Valid, Value};
 use lapshape::template::{build_template_from_mask, TemplateOptions};
@@ -64,8 +64,10 @@ prop_compose! {
         (rings, t_sampling, t_boundary_max, t_boundary_min, fold_repair_rounds, affine_min_overlap, tangential_weight) in
             (count(), length(), length(), length(), count(), float(), float()),
         crease_relaxation in count(),
+        method in prop_oneof![Just(Method::Lapshape), Just(Method::Paper)],
     ) -> FitConfig {
         FitConfig {
+            method,
             affine_refinement,
             alpha_max,
             alpha_min,

@@ -79,17 +79,33 @@ impl SolveStrategy {
     }
 
     /// The strategy to run for a fit of `n` vertices (Laplacian with `lap_nnz` entries) to an
-    /// image of `voxels` voxels: itself, or for [`SolveStrategy::Auto`] `LowRank` when
-    /// [`SolveStrategy::direct_bytes`] ≤ 2 × `voxels`, else `Hybrid` when it is at most
-    /// [`HYBRID_MAX_BYTES`], else `MatrixFree`.
+    /// image of `voxels` voxels with the point-to-point data term: itself, or for
+    /// [`SolveStrategy::Auto`] `LowRank` when [`SolveStrategy::direct_bytes`] ≤ 2 × `voxels`,
+    /// else `Hybrid` when it is at most [`HYBRID_MAX_BYTES`], else `MatrixFree`.
     pub fn resolve(self, n: usize, lap_nnz: usize, voxels: usize) -> SolveStrategy {
+        self.resolve_for(n, lap_nnz, voxels, false)
+    }
+
+    /// [`SolveStrategy::resolve`] for a fit whose data term slides (`sliding`: tangential
+    /// weight below 1 at α_max): there [`SolveStrategy::Auto`] takes `LowRank` whenever the
+    /// estimate is at most [`HYBRID_MAX_BYTES`]. Each solve of the sliding term runs up to
+    /// `SLIDING_MAX_ITERATIONS` (module `sliding`) conjugate-gradient steps, each with a solve
+    /// of the point-to-point matrix, so the hybrid's matrix-free phase costs several
+    /// matrix-free solves per iteration; measured on the eight VerSe cross-level fits
+    /// (docs/correspondence.md) the exact low-rank solver took 0.70× the hybrid's time, with
+    /// the same peak memory (the hybrid switches to it on the long levels anyway).
+    pub fn resolve_for(
+        self,
+        n: usize,
+        lap_nnz: usize,
+        voxels: usize,
+        sliding: bool,
+    ) -> SolveStrategy {
+        let direct = Self::direct_bytes(n, lap_nnz);
         match self {
-            SolveStrategy::Auto if Self::direct_bytes(n, lap_nnz) <= 2.0 * voxels as f64 => {
-                SolveStrategy::LowRank
-            }
-            SolveStrategy::Auto if Self::direct_bytes(n, lap_nnz) <= HYBRID_MAX_BYTES => {
-                SolveStrategy::Hybrid
-            }
+            SolveStrategy::Auto if direct <= 2.0 * voxels as f64 => SolveStrategy::LowRank,
+            SolveStrategy::Auto if sliding && direct <= HYBRID_MAX_BYTES => SolveStrategy::LowRank,
+            SolveStrategy::Auto if direct <= HYBRID_MAX_BYTES => SolveStrategy::Hybrid,
             SolveStrategy::Auto => SolveStrategy::MatrixFree,
             s => s,
         }
