@@ -423,22 +423,18 @@ mod tests {
         assert_eq!(auto.resolve(n8, 7 * n8, edge - 1), SolveStrategy::Hybrid);
         // With the sliding data term the low-rank solver replaces the hybrid one wherever the
         // estimate is within HYBRID_MAX_BYTES, whatever the image; beyond it, matrix-free.
-        assert_eq!(
-            auto.resolve_for(n8, 7 * n8, edge - 1, true),
-            SolveStrategy::LowRank
-        );
-        assert_eq!(
-            auto.resolve_for(n20, 7 * n20, 3_950_144, true),
-            SolveStrategy::LowRank
-        );
-        assert_eq!(
-            auto.resolve_for(n8, 7 * n8, 10, true),
-            SolveStrategy::LowRank
-        );
-        assert_eq!(
-            auto.resolve_for(n80, 7 * n80, 3_950_144, true),
-            SolveStrategy::MatrixFree
-        );
+        for (n, voxels, want) in [
+            (n8, edge - 1, SolveStrategy::LowRank),
+            (n20, 3_950_144, SolveStrategy::LowRank),
+            (n8, 10, SolveStrategy::LowRank),
+            (n80, 3_950_144, SolveStrategy::MatrixFree),
+        ] {
+            assert_eq!(
+                auto.resolve_for(n, 7 * n, voxels, true),
+                want,
+                "{n} {voxels}"
+            );
+        }
         assert_eq!(
             auto.resolve_for(n80, 7 * n80, 3_950_144, false),
             auto.resolve(n80, 7 * n80, 3_950_144)
