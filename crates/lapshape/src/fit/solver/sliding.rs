@@ -114,7 +114,7 @@ pub(super) fn solve(
     let mut z = p2p.solve(r.clone())?;
     let mut p = z.clone();
     let mut rz = dot(&r, &z);
-    for _ in 0..planes.max_iterations {
+    for k in 0..planes.max_iterations {
         if rz.is_nan() || rz <= 0.0 {
             break;
         }
@@ -128,7 +128,9 @@ pub(super) fn solve(
             x[i] += p[i] * step;
             r[i] -= q[i] * step;
         }
-        if dot(&r, &r) <= limit {
+        // The last step needs no new direction: its preconditioned residual would go unused
+        // (one solve of P fewer per sliding solve, the same result).
+        if dot(&r, &r) <= limit || k + 1 == planes.max_iterations {
             break;
         }
         let z_new = p2p.solve(r.clone())?;
