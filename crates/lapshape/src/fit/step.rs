@@ -9,7 +9,7 @@
 
 use std::time::Instant;
 
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 
 use super::config::{BoundaryFit, LaplacianReference, ResolvedConfig};
 use super::fold_check::{FoldCheck, Resolve};
@@ -137,9 +137,10 @@ pub(super) struct FitStep<'a> {
     /// LᵀL times the placed positions, for [`LaplacianReference::Template`] and
     /// [`LaplacianReference::Affine`].
     template_ltl: Option<Vec<DVec3>>,
-    /// For [`LaplacianReference::Affine`]: the placed positions and the linear part of their
-    /// affine map to the mesh at the start of the current α stage, which maps `template_ltl`.
-    affine: Option<(Vec<DVec3>, DMat3)>,
+    /// For [`LaplacianReference::Affine`]: the placed positions and `template_ltl` mapped by
+    /// the linear part of their affine map to the mesh at the start of the current α stage
+    /// (fixed for the stage, so mapped once per stage).
+    affine: Option<(Vec<DVec3>, Vec<DVec3>)>,
     /// For [`LaplacianReference::Rotated`]: the Laplacian, the placed positions and their
     /// differential coordinates δ⁰.
     rotated: Option<RotatedReference>,
@@ -187,8 +188,10 @@ impl<'a> FitStep<'a> {
             }
             LaplacianReference::Current | LaplacianReference::Rotated => None,
         };
-        let affine = (cfg.laplacian_reference == LaplacianReference::Affine)
-            .then(|| (positions.clone(), DMat3::IDENTITY));
+        let affine = match (&template_ltl, cfg.laplacian_reference) {
+            (Some(t), LaplacianReference::Affine) => Some((positions.clone(), t.clone())),
+            _ => None,
+        };
         let rotated = lap.map(|lap| RotatedReference {
             delta0: lap.apply(&positions),
             reference: positions.clone(),
@@ -272,10 +275,8 @@ impl<'a> FitStep<'a> {
         let ltl_current;
         let ltl_vref: &[DVec3] = match (&self.template_ltl, &self.rotated) {
             // Lᵀ(δ⁰Aᵀ) = (LᵀL V⁰)Aᵀ: the fixed reference's rows mapped by the stage's A.
-            (Some(t), _) if self.affine.is_some() => {
-                let a = self.affine.as_ref().map_or(DMat3::IDENTITY, |(_, a)| *a);
-                ltl_current = map_rows(a, t);
-                &ltl_current
+            (Some(_), _) if self.affine.is_some() => {
+                self.affine.as_ref().map_or(&[][..], |(_, mapped)| mapped)
             }
             (Some(t), _) => t,
             (None, Some(r)) => {
@@ -431,8 +432,8 @@ impl<'a> FitStep<'a> {
     /// forgotten and the affine reference takes the map of the mesh the last stage left.
     pub(super) fn next_stage(&mut self) {
         // [`LaplacianReference::Affine`]: the new stage's map, from the mesh the last one left.
-        if let Some((placed, a)) = self.affine.as_mut() {
-            *a = affine_linear_part(placed, &self.positions);
+        if let (Some((placed, mapped)), Some(t)) = (self.affine.as_mut(), &self.template_ltl) {
+            *mapped = map_rows(affine_linear_part(placed, &self.positions), t);
         }
         self.sys.invalidate();
         self.stage_dropped.iter_mut().for_each(|d| *d = None);
