@@ -68,7 +68,8 @@ read -r n_subjects n_vertices spacing <<<"${WORKFLOW_COHORT:-3 3000 0.5}"
 "$OUTDIR/examples/batch_cohort" "$WORK/cohort" "$n_subjects" "$n_vertices" "$spacing" >/dev/null
 MANIFEST=$WORK/cohort/manifest.csv
 TEMPLATE=$WORK/cohort/template.vtk
-# Template landmarks in both accepted forms: vertex indices and a point snapped to a vertex.
+# Template landmarks in both accepted forms: vertex indices and a point attached to the
+# template's surface (a face and barycentric weights).
 LANDMARKS=$WORK/cohort/landmarks.csv
 nv=$(grep -a -m1 '^POINTS ' "$TEMPLATE" | cut -d' ' -f2)
 printf 'name,index\nfirst,0\nmiddle,%d\nlast,%d\n' $((nv / 2)) $((nv - 1)) > "$LANDMARKS"
@@ -110,8 +111,9 @@ for id in $ids; do
         fi
     done
 done
-# The fitted landmarks are the fitted mesh's vertices: check them against the mesh, and that
-# they are not the template's positions (the fit moved them).
+# The fitted landmarks are the fitted mesh's vertices (vertex landmarks) or the same barycentric
+# weights on the same face of the fitted mesh (the surface point): check them against the mesh,
+# and that they are not the template's positions (the fit moved them).
 checks=$((checks + 1))
 python3 - "$WORK/batch" "$TEMPLATE" $ids <<'PY' || fail=1
 import csv, struct, sys
@@ -128,6 +130,24 @@ def vtk_points(path):
         xs = [float(v) for v in b[line_end + 1:].split()[: 3 * n]]
     return [tuple(xs[3 * k: 3 * k + 3]) for k in range(n)]
 
+def vtk_faces(path):
+    b = open(path, "rb").read()
+    i = b.index(b"POLYGONS ")
+    line_end = b.index(b"\n", i)
+    n, size = (int(v) for v in b[i:line_end].split()[1:3])
+    if b"BINARY" in b[:i]:
+        xs = struct.unpack(f">{size}i", b[line_end + 1: line_end + 1 + 4 * size])
+    else:
+        xs = [int(v) for v in b[line_end + 1:].split()[:size]]
+    return [tuple(xs[4 * k + 1: 4 * k + 4]) for k in range(n)]
+
+def at(pts, faces, r):
+    if not r.get("face"):
+        return pts[int(r["index"])]
+    w = [float(r[k]) for k in ("w0", "w1", "w2")]
+    corners = [pts[v] for v in faces[int(r["face"])]]
+    return tuple(sum(wk * c[axis] for wk, c in zip(w, corners)) for axis in range(3))
+
 out, template, ids = sys.argv[1], sys.argv[2], sys.argv[3:]
 tpl = vtk_points(template)
 for sid in ids:
@@ -135,14 +155,17 @@ for sid in ids:
     rows = list(csv.DictReader(open(f"{out}/{sid}/landmarks.csv", newline="")))
     if [r["name"] for r in rows] != ["first", "middle", "last", "snapped"]:
         sys.exit(f"{sid}: landmark names {[r['name'] for r in rows]}")
+    faces = vtk_faces(f"{out}/{sid}/fit.vtk")
+    if not rows[3].get("face") or any(r.get("face") for r in rows[:3]):
+        sys.exit(f"{sid}: the point landmark should be the one surface point")
     for r in rows:
-        k = int(r["index"])
         got = (float(r["x"]), float(r["y"]), float(r["z"]))
-        if got != pts[k]:
-            sys.exit(f"{sid}: landmark {r['name']} at {got}, fitted vertex {k} at {pts[k]}")
-    if all(pts[int(r["index"])] == tpl[int(r["index"])] for r in rows):
+        want = at(pts, faces, r)
+        if max(abs(a - b) for a, b in zip(got, want)) > 1e-9:
+            sys.exit(f"{sid}: landmark {r['name']} at {got}, its fitted point at {want}")
+    if all(at(pts, faces, r) == at(tpl, faces, r) for r in rows):
         sys.exit(f"{sid}: the landmarks did not move")
-print(f"landmarks = fitted vertices: {len(ids)} subjects")
+print(f"landmarks = fitted vertices and surface point: {len(ids)} subjects")
 PY
 checks=$((checks + 1))
 python3 - "$WORK/smk/results/summary.csv" "$WORK/batch/summary.csv" <<'PY' || fail=1

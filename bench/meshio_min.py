@@ -113,8 +113,10 @@ def write_off(path, verts, faces):
 
 
 def read_landmarks(path):
-    """A landmark CSV (`name,x,y,z` or `name,index,x,y,z`, optional header) as a list of
-    (name, index or None, (x, y, z))."""
+    """A landmark CSV (`name,x,y,z`, `name,index,x,y,z` or the surface-point form
+    `name,index,x,y,z,face,w0,w1,w2`, optional header) as a list of
+    (name, index or None, (x, y, z), site) with site (face, (w0, w1, w2)) for a surface point
+    and None otherwise."""
     out = []
     with open(path) as f:
         for row in f:
@@ -123,9 +125,21 @@ def read_landmarks(path):
                 continue
             c = [x.strip() for x in row.split(",")]
             try:
-                xyz = tuple(float(x) for x in c[-3:])
+                xyz = tuple(float(x) for x in c[-3:]) if len(c) != 9 else tuple(float(x) for x in c[2:5])
             except ValueError:
                 continue  # header line
-            idx = int(c[1]) if len(c) == 5 else None
-            out.append((c[0], idx, xyz))
+            idx = int(c[1]) if len(c) in (5, 9) else None
+            site = None
+            if len(c) == 9 and c[5]:
+                site = (int(c[5]), tuple(float(w) for w in c[6:9]))
+            out.append((c[0], idx, xyz, site))
     return out
+
+
+def landmark_position(verts, faces, idx, site):
+    """A landmark's position on a mesh of the template's connectivity: its surface point's
+    barycentric weights on its face, or its vertex."""
+    if site is None:
+        return verts[idx]
+    face, w = site
+    return sum(wk * verts[v] for wk, v in zip(w, faces[face]))

@@ -341,7 +341,7 @@ def prepare_femur(L, work, plan):
     if not tpl_lm.exists():
         sys.exit(f"{tpl_lm}: the template command wrote no landmark file")
     lms = read_landmarks(tpl_lm)
-    truth = {n: xyz for n, _, xyz in read_landmarks(FEMUR / "VSD002-lm.csv")}
+    truth = {n: xyz for n, _, xyz, _ in read_landmarks(FEMUR / "VSD002-lm.csv")}
     return [
         {
             "case": "VSD001 → VSD002",
@@ -352,7 +352,7 @@ def prepare_femur(L, work, plan):
             "label": None,
             "truth": None,
             "landmarks_csv": tpl_lm,
-            "landmarks": [(n, i) for n, i, _ in lms],
+            "landmarks": [(n, i, site) for n, i, _, site in lms],
             "landmark_truth": truth,
         }
     ]
@@ -391,12 +391,34 @@ def measures(ev, verts, case):
         c = ev["correspondence"]
         m.update(corr_mean=c["mean_mm"], corr_p95=c["p95_mm"], corr_max=c["max_mm"])
     if case.get("landmarks"):
-        errs = {}
-        for name, idx in case["landmarks"]:
-            errs[name] = float(np.linalg.norm(verts[idx] - np.array(case["landmark_truth"][name])))
+        from meshio_min import landmark_position
+
+        faces = template_faces(case["template"])
+        errs, at_vertex = {}, {}
+        for name, idx, site in case["landmarks"]:
+            truth = np.array(case["landmark_truth"][name])
+            p = landmark_position(verts, faces, idx, site)
+            errs[name] = float(np.linalg.norm(p - truth))
+            at_vertex[name] = float(np.linalg.norm(verts[idx] - truth))
         m["lm"] = errs
         m["lm_mean"] = float(np.mean(list(errs.values())))
+        # The same transfer read at each landmark's nearest template vertex (the measure before
+        # landmarks were surface points): the snapping's share of the error.
+        m["lm_vertex_mean"] = float(np.mean(list(at_vertex.values())))
     return m
+
+
+_TEMPLATE_FACES = {}
+
+
+def template_faces(path):
+    """The faces of the template at `path` (read once)."""
+    from meshio_min import read_vtk
+
+    key = str(path)
+    if key not in _TEMPLATE_FACES:
+        _TEMPLATE_FACES[key] = read_vtk(path)[1]
+    return _TEMPLATE_FACES[key]
 
 
 def fit_lapshape(L, case, config, d):
@@ -430,12 +452,13 @@ def fit_lapshape(L, case, config, d):
     ev = evaluate(L, fit, case, d / "eval.json")
     rec.update(measures(ev, verts, case))
     if case.get("landmarks"):
-        # The fit's own landmark output must be the fitted vertices themselves.
-        from meshio_min import read_landmarks
+        # The fit's own landmark output must be the fitted points themselves.
+        from meshio_min import landmark_position, read_landmarks
 
-        for name, idx, xyz in read_landmarks(d / "fit_landmarks.csv"):
-            if max(abs(a - b) for a, b in zip(xyz, verts[idx])) > 1e-6:
-                sys.exit(f"{d}/fit_landmarks.csv: {name} is not at vertex {idx}")
+        for name, idx, xyz, site in read_landmarks(d / "fit_landmarks.csv"):
+            p = landmark_position(verts, faces, idx, site)
+            if max(abs(a - b) for a, b in zip(xyz, p)) > 1e-6:
+                sys.exit(f"{d}/fit_landmarks.csv: {name} is not at its fitted point")
     return rec, (placed, faces)
 
 
@@ -535,6 +558,7 @@ GROUP_METRICS = {
                 ("dice", "Dice", "dice", False),
                 ("sd_mean", "surf. dist. mean mm", "mm", False),
                 ("lm_mean", "landmark err. mean mm", "mm", True),
+                ("lm_vertex_mean", "landmark err. at nearest vertex mm", "mm", False),
                 ("lm_each", "landmark err. A/B/C/D mm", "lm", False),
             ],
         ),
@@ -841,7 +865,8 @@ def show(g, c, name, rec):
 
 CSV_COLUMNS = [
     "group", "case", "detail", "method", "config", "rc", "error", "dice", "sd_mean", "sd_p95",
-    "sd_max", "corr_mean", "corr_p95", "corr_max", "lm_mean", "lm", "self_int", "flipped",
+    "sd_max", "corr_mean", "corr_p95", "corr_max", "lm_mean", "lm_vertex_mean", "lm", "self_int",
+    "flipped",
     "folded", "seconds", "cpu_seconds", "max_rss_mb", "iterations", "converged", "stop_reason",
     "flags",
     "placed_dice", "placed_corr_mean", "placed_lm_mean", "peer_seconds_nricp",

@@ -198,11 +198,7 @@ pub fn template_landmarks(template: &Mesh) -> Result<Vec<Landmark>> {
             .map(|(i, _)| i as u32)
             .ok_or_else(|| Error::invalid_mesh("the template has no vertices"))?;
         if !out.iter().any(|l| l.vertex == v) {
-            out.push(Landmark {
-                name,
-                vertex: v,
-                snap_distance: 0.0,
-            });
+            out.push(Landmark::at_vertex(name, v));
         }
     }
     Ok(out)

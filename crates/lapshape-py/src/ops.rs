@@ -338,7 +338,7 @@ fn fit<'py>(
     let lm = PyDict::new(py);
     if let Some(lms) = &lms {
         for l in lms {
-            let p = result.fitted.positions()[l.vertex as usize];
+            let p = l.position(&result.fitted).py_err()?;
             lm.set_item(&l.name, (p.x, p.y, p.z))?;
         }
     }

@@ -72,6 +72,22 @@ def test_fit_gives_the_cli_vertices_report_and_landmarks(data):
     assert 0.9 < r.dice <= 1.0
 
 
+def test_a_point_landmark_is_a_surface_point_carried_by_its_weights(data):
+    # 0.2 mm out of the centre of face 7 of the sphere: attached to that centre (weights 1/3),
+    # so the fitted landmark is the centre of face 7 of the fitted mesh.
+    v, f, _ = lapshape.read_mesh(data / "sphere.vtk")
+    c = v[f[7]].mean(axis=0)
+    n = np.cross(v[f[7][1]] - v[f[7][0]], v[f[7][2]] - v[f[7][0]])
+    q = c + 0.2 * n / np.linalg.norm(n)
+    r = lapshape.fit(data / "sphere.vtk", data / "coarse" / "label.nii.gz",
+                     landmarks={"mid": tuple(q), "pole": 3})
+    assert np.allclose(r.landmarks["mid"], r.vertices[f[7]].mean(axis=0), atol=1e-9)
+    assert np.array_equal(r.landmarks["pole"], r.vertices[3])
+    snap = {s["name"]: s for s in r.report["landmark_snaps"]}
+    assert snap["mid"]["face"] == 7 and abs(snap["mid"]["distance_mm"] - 0.2) < 1e-9
+    assert "face" not in snap["pole"]
+
+
 def test_save_writes_the_cli_bytes(data, tmp_path):
     r = lapshape.fit(data / "c2.vtk", data / "c2s" / "label.nii.gz")
     r.save(tmp_path / "py.vtk")

@@ -164,9 +164,12 @@ pub fn snap_line(r: &lapshape::fit::FitReport) -> String {
         .iter()
         .map(|s| {
             format!(
-                "{} → vertex {} at {:.3} mm ({:.2} edges){}",
+                "{} → {} at {:.3} mm ({:.2} edges){}",
                 s.name,
-                s.vertex,
+                match s.face {
+                    Some(f) => format!("face {f} (nearest vertex {})", s.vertex),
+                    None => format!("vertex {}", s.vertex),
+                },
                 s.distance_mm,
                 s.distance_edges,
                 s.shares_vertex_with

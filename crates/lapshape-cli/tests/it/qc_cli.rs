@@ -186,7 +186,7 @@ fn fit_batch_and_eval_agree_and_misframed_landmarks_are_refused_or_flagged() {
     ]);
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
-    assert!(err.contains("landmarks snapped: dens → vertex"), "{err}");
+    assert!(err.contains("landmarks snapped: dens → face"), "{err}");
     assert!(
         err.contains("flags: ") && err.contains("landmark_snap"),
         "{err}"

@@ -379,41 +379,52 @@ fn template_landmarks_far_or_shared_are_refused_or_flagged() {
     let snaps = r["landmarks"]["snaps"].as_array().unwrap();
     assert_eq!(snaps.len(), 2);
     for s in snaps {
-        // On the surface: within one edge of a vertex (600 vertices on this torus: ~1.6 mm).
+        // On the surface: attached to a face, well within one edge (600 vertices on this
+        // torus: ~1.6 mm; the template's surface is within a voxel of the analytic torus).
+        assert!(s["face"].as_u64().is_some(), "{s}");
         assert!(s["distance_edges"].as_f64().unwrap() < 1.0, "{s}");
     }
     assert!(out.exists());
 
-    for (lm, name, needle) in [
-        (&framed, "lps", "landmark \"outer\" lies"),
-        (&shared, "shared", "landmarks \"a\" and \"b\" both snap"),
-    ] {
-        let (o, out) = run(lm, &format!("{name}.vtk"), &[]);
-        let err = stderr(&o);
-        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
-        assert!(err.contains(needle), "{name}: {err}");
-        assert!(err.contains("--landmark-snap flag"), "{name}: {err}");
-        assert!(err.contains(lm.to_str().unwrap()), "{name}: {err}");
-        assert!(!out.exists(), "{name}: a refused template is not written");
-        assert!(!dir.path().join(format!("{name}_report.json")).exists());
-        assert!(!dir.path().join(format!("{name}_landmarks.csv")).exists());
+    // Two points 0.09 mm apart that share their nearest vertex stay two surface points (only
+    // two vertex landmarks on one vertex are one point): written, not refused.
+    let (o, out) = run(&shared, "shared.vtk", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.exists());
+    let m = lapshape::io::mesh::read_mesh(&out).unwrap();
+    let rows =
+        lapshape::io::landmarks::read_landmarks(&dir.path().join("shared_landmarks.csv"), &m)
+            .unwrap();
+    let (pa, pb) = (rows[0].position(&m).unwrap(), rows[1].position(&m).unwrap());
+    assert!(rows.iter().all(|l| l.surface.is_some()));
+    assert!((pa - pb).length() > 0.0 && (pa - pb).length() < 0.1);
 
-        let (o, out) = run(
-            lm,
-            &format!("{name}_flag.vtk"),
-            &["--landmark-snap", "flag"],
-        );
-        let err = stderr(&o);
-        assert!(o.status.success(), "{name}: {err}");
-        assert!(
-            err.contains("warning") && err.contains(needle),
-            "{name}: {err}"
-        );
-        assert!(out.exists());
-        let r: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(dir.path().join(format!("{name}_flag_report.json"))).unwrap(),
-        )
-        .unwrap();
-        assert_eq!(r["landmarks"]["suspect"], true, "{name}");
-    }
+    let (lm, name, needle) = (&framed, "lps", "landmark \"outer\" lies");
+    let (o, out) = run(lm, &format!("{name}.vtk"), &[]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+    assert!(err.contains(needle), "{name}: {err}");
+    assert!(err.contains("--landmark-snap flag"), "{name}: {err}");
+    assert!(err.contains(lm.to_str().unwrap()), "{name}: {err}");
+    assert!(!out.exists(), "{name}: a refused template is not written");
+    assert!(!dir.path().join(format!("{name}_report.json")).exists());
+    assert!(!dir.path().join(format!("{name}_landmarks.csv")).exists());
+
+    let (o, out) = run(
+        lm,
+        &format!("{name}_flag.vtk"),
+        &["--landmark-snap", "flag"],
+    );
+    let err = stderr(&o);
+    assert!(o.status.success(), "{name}: {err}");
+    assert!(
+        err.contains("warning") && err.contains(needle),
+        "{name}: {err}"
+    );
+    assert!(out.exists());
+    let r: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join(format!("{name}_flag_report.json"))).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(r["landmarks"]["suspect"], true, "{name}");
 }

@@ -486,8 +486,8 @@ pub const FIT_PARAMS: &[Param<FitConfig>] = &[
     Param { key: "qc.distortion_ratio", meaning: "a face is distorted when its area ratio to the placed template, over the global ratio, is outside [1/k, k]", valid: Valid::Number(Range::above(1.0, 1e6)), get: |c| c.qc.distortion_ratio.into() },
     Param { key: "qc.max_distorted_fraction", meaning: "flag distortion: fraction of distorted faces above this", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.qc.max_distorted_fraction.into() },
     Param { key: "qc.min_dice", meaning: "flag low_dice: Dice (Eq. 6) below this", valid: Valid::Number(Range::closed(0.0, 1.0)), get: |c| c.qc.min_dice.into() },
-    Param { key: "qc.landmark_max_snap_edges", meaning: "a landmark farther than this many mean edge lengths from its nearest vertex is refused (or flagged)", valid: Valid::Number(Range::above(0.0, 1e6)), get: |c| c.qc.landmark_max_snap_edges.into() },
-    Param { key: "qc.landmark_snap", meaning: "a far snap or two landmarks on one vertex: refuse the fit (exit 2) or fit and flag landmark_snap", valid: Valid::Choice(&["refuse", "flag"]), get: |c| word(&c.qc.landmark_snap) },
+    Param { key: "qc.landmark_max_snap_edges", meaning: "a landmark farther than this many mean edge lengths from the template (its vertex, or the surface for a point) is refused (or flagged)", valid: Valid::Number(Range::above(0.0, 1e6)), get: |c| c.qc.landmark_max_snap_edges.into() },
+    Param { key: "qc.landmark_snap", meaning: "a far snap or two vertex landmarks on one vertex: refuse the fit (exit 2) or fit and flag landmark_snap", valid: Valid::Choice(&["refuse", "flag"]), get: |c| word(&c.qc.landmark_snap) },
     Param { key: "init.isotropic", meaning: "moments_scale only: one scale factor from the volume ratio instead of one per principal axis", valid: Valid::Bool, get: |c| match c.init { InitMode::MomentsScale { isotropic } => isotropic.into(), _ => Value::Text("false".into()) } },
 ];
 
@@ -690,7 +690,7 @@ pub struct QcThresholds {
     /// Farthest a landmark given as a point may lie from the vertex it snaps to, in mean edge
     /// lengths of the template, > 0. Default 3.
     pub landmark_max_snap_edges: f64,
-    /// "refuse" (default): a far snap or two landmarks on one vertex is an error; "flag": fit
+    /// "refuse" (default): a far snap or two vertex landmarks on one vertex is an error; "flag": fit
     /// and raise `landmark_snap`.
     pub landmark_snap: SnapPolicy,
 }

@@ -18,7 +18,7 @@
 //! | `low_dice` | Dice (Eq. 6) < `min_dice` (or NaN) | 0.9 |
 //! | `not_converged` | the fit stopped for another reason than convergence (iteration cap, or a stage ended by the fold check: a rejected step, or one of which it held ≥ 5 % of the vertices) | — |
 //! | `placement_ambiguous` | two principal variances nearly equal (II.A) | — |
-//! | `landmark_snap` | with `landmark_snap = "flag"`: a landmark farther than `landmark_max_snap_edges` mean edge lengths from its vertex, or two landmarks on one vertex | 3 |
+//! | `landmark_snap` | with `landmark_snap = "flag"`: a landmark farther than `landmark_max_snap_edges` mean edge lengths from the template (its vertex or surface point), or two vertex landmarks on one vertex | 3 |
 //!
 //! The normalised area ratio of face f is r_f = (A_f / Ā_f) / (Σ A / Σ Ā), with A the fitted and
 //! Ā the placed template's face areas: a uniform scale gives r_f = 1 everywhere.
@@ -133,16 +133,32 @@ pub fn landmark_snaps(landmarks: &[Landmark], template: &Mesh) -> Result<Vec<Lan
             template.n_vertices()
         )));
     }
+    if let Some(l) = landmarks.iter().find(|l| l.position(template).is_err()) {
+        return Err(Error::invalid_input(format!(
+            "landmark \"{}\" refers to face {}, but the template has {} faces",
+            l.name,
+            l.surface.map_or(0, |s| s.face),
+            template.n_faces()
+        )));
+    }
     let edge = mean_edge(template);
     let mut owner: std::collections::BTreeMap<u32, &str> = Default::default();
     Ok(landmarks
         .iter()
         .map(|l| {
-            let shares = owner.get(&l.vertex).map(|n| n.to_string());
-            owner.entry(l.vertex).or_insert(&l.name);
+            // Two vertex landmarks on one vertex are one point; surface points stay distinct.
+            let shares = match l.surface {
+                Some(_) => None,
+                None => {
+                    let s = owner.get(&l.vertex).map(|n| n.to_string());
+                    owner.entry(l.vertex).or_insert(&l.name);
+                    s
+                }
+            };
             LandmarkSnap {
                 name: l.name.clone(),
                 vertex: l.vertex,
+                face: l.surface.map(|s| s.face),
                 distance_mm: l.snap_distance,
                 distance_edges: if edge > 0.0 {
                     l.snap_distance / edge
@@ -162,12 +178,15 @@ pub fn snap_problems(snaps: &[LandmarkSnap], template: &Mesh, limit_edges: f64) 
     let mut problems = Vec::new();
     for s in snaps {
         if s.distance_edges.is_nan() || s.distance_edges > limit_edges {
+            let from = match s.face {
+                Some(f) => format!("the template surface (face {f})"),
+                None => format!("the nearest template vertex ({})", s.vertex),
+            };
             problems.push(format!(
-                "landmark \"{}\" lies {:.3} mm from the nearest template vertex ({}), {:.1} \
-                 mean edge lengths (limit {limit_edges} = {:.3} mm)",
+                "landmark \"{}\" lies {:.3} mm from {from}, {:.1} mean edge lengths (limit \
+                 {limit_edges} = {:.3} mm)",
                 s.name,
                 s.distance_mm,
-                s.vertex,
                 s.distance_edges,
                 limit_edges * edge
             ));

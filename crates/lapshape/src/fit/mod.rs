@@ -94,7 +94,7 @@ pub struct FitResult {
 
 /// Fit `template` to the object of the binary `mask` (voxels > 0) by `config`. `landmarks`
 /// (template vertices) are reported at their fitted positions, with their snap distances
-/// ([`flags::check_landmarks`]: a far snap or two landmarks on one vertex is refused unless
+/// ([`flags::check_landmarks`]: a far snap or two vertex landmarks on one vertex is refused unless
 /// `qc.landmark_snap = "flag"`). The report carries the QC flags ([`flags`]) and warnings about
 /// the template ([`flags::template_warnings`]). Errors: template not a closed manifold
 /// (InvalidMesh), empty mask (InvalidImage), template not overlapping the image after

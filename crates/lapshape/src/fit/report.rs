@@ -155,13 +155,19 @@ impl StopReason {
 pub struct LandmarkSnap {
     /// The landmark's name.
     pub name: String,
-    /// The template vertex it is attached to.
+    /// The template vertex it is attached to (for a surface point: the nearest vertex).
     pub vertex: u32,
-    /// Distance from the given point to that vertex, mm (0 for a landmark given by index).
+    /// For a surface point: the template face it lies on (its weights are in the landmark
+    /// file); absent for a vertex landmark.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub face: Option<u32>,
+    /// Distance from the given point to where it was attached (the vertex, or the surface
+    /// point), mm (0 for a landmark given by index or by face and weights).
     pub distance_mm: f64,
     /// The same in mean edge lengths of the template.
     pub distance_edges: f64,
-    /// The name of an earlier landmark attached to the same vertex, if any.
+    /// The name of an earlier vertex landmark attached to the same vertex, if any (surface
+    /// points are distinct points even when they share a nearest vertex).
     pub shares_vertex_with: Option<String>,
 }
 
@@ -276,7 +282,9 @@ pub(super) fn constraint_counts(constraints: &[ConstraintState]) -> ConstraintCo
     }
 }
 
-/// Every landmark's name, template vertex and position on `fitted` ([`FitReport::landmarks`]).
+/// Every landmark's name, template vertex and position on `fitted` ([`FitReport::landmarks`]:
+/// its surface point, or its vertex). The landmarks were checked against the template, whose
+/// connectivity `fitted` has.
 pub(super) fn fitted_landmarks(
     landmarks: &[Landmark],
     fitted: &Mesh,
@@ -284,11 +292,10 @@ pub(super) fn fitted_landmarks(
     landmarks
         .iter()
         .map(|l| {
-            (
-                l.name.clone(),
-                l.vertex,
-                fitted.positions()[l.vertex as usize].to_array(),
-            )
+            let p = l
+                .position(fitted)
+                .unwrap_or(fitted.positions()[l.vertex as usize]);
+            (l.name.clone(), l.vertex, p.to_array())
         })
         .collect()
 }

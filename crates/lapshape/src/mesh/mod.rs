@@ -12,6 +12,7 @@ pub mod checks;
 pub mod moments;
 pub mod quality;
 pub mod self_intersections;
+pub mod surface_point;
 pub mod topology;
 
 use std::sync::OnceLock;

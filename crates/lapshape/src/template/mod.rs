@@ -223,54 +223,26 @@ pub struct TemplateResult {
     pub mesh: Mesh,
     /// The construction report.
     pub report: TemplateReport,
-    /// Landmarks snapped to template vertices ([`snap_landmarks`]); empty unless attached.
+    /// Landmarks attached to the template's surface ([`snap_landmarks`]); empty unless attached.
     pub landmarks: Vec<Landmark>,
 }
 
 impl TemplateResult {
-    /// Snap named points (world mm) to the nearest template vertices and keep them as landmarks.
+    /// Attach named points (world mm) to the template's surface and keep them as landmarks.
     pub fn attach_landmarks(&mut self, points: &[(String, DVec3)]) -> Result<()> {
         self.landmarks = snap_landmarks(&self.mesh, points)?;
         Ok(())
     }
 }
 
-/// Each named point (world mm) snapped to the nearest vertex of `mesh` (ties: the lower index),
-/// with the snapping distance.
+/// Each named point (world mm) attached to the closest point of `mesh`'s surface
+/// ([`crate::io::landmarks::attach_to_surface`]: a face and barycentric weights, the nearest
+/// vertex, the distance to the surface).
 ///
-/// Errors: [`ErrorKind::InvalidMesh`] for a mesh without vertices,
+/// Errors: [`ErrorKind::InvalidMesh`] for a mesh without faces,
 /// [`ErrorKind::InvalidInput`] for a non-finite point or an empty name.
 pub fn snap_landmarks(mesh: &Mesh, points: &[(String, DVec3)]) -> Result<Vec<Landmark>> {
-    if mesh.n_vertices() == 0 && !points.is_empty() {
-        return Err(Error::invalid_mesh(
-            "the mesh has no vertex to snap landmarks to",
-        ));
-    }
-    points
-        .iter()
-        .map(|(name, p)| {
-            if name.trim().is_empty() {
-                return Err(Error::invalid_input("a landmark has an empty name"));
-            }
-            if !p.is_finite() {
-                return Err(Error::invalid_input(format!(
-                    "landmark \"{name}\" has a non-finite coordinate"
-                )));
-            }
-            let (vi, d) = mesh
-                .positions()
-                .iter()
-                .enumerate()
-                .map(|(i, q)| (i, (*q - *p).length()))
-                .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
-                .expect("checked non-empty above");
-            Ok(Landmark {
-                name: name.clone(),
-                vertex: vi as u32,
-                snap_distance: d,
-            })
-        })
-        .collect()
+    crate::io::landmarks::attach_to_surface(mesh, points)
 }
 
 fn ms(t: Instant) -> f64 {
@@ -618,12 +590,24 @@ mod tests {
     }
 
     #[test]
-    fn landmarks_snap_to_the_nearest_vertex() {
+    fn landmarks_attach_to_the_closest_surface_point() {
         let m = crate::shapes::icosphere(2, 10.0, DVec3::ZERO);
         let target = m.positions()[17];
+        // Radially out of a vertex of a convex mesh: the closest surface point is the vertex.
         let lm = snap_landmarks(&m, &[("a".into(), target * 1.05)]).unwrap();
         assert_eq!(lm[0].vertex, 17);
         assert!((lm[0].snap_distance - 0.5).abs() < 1e-9);
+        assert!((lm[0].position(&m).unwrap() - target).length() < 1e-9);
+        // Out of a face's centre: the centre itself (weights 1/3), nearer than any vertex.
+        let f = m.faces()[5];
+        let c = f.iter().map(|&v| m.positions()[v as usize]).sum::<DVec3>() / 3.0;
+        let n = m.face_area_vectors()[5].normalize();
+        let lm = snap_landmarks(&m, &[("c".into(), c + 0.2 * n)]).unwrap();
+        let sp = lm[0].surface.unwrap();
+        assert_eq!(sp.face, 5);
+        assert!(sp.weights.iter().all(|w| (w - 1.0 / 3.0).abs() < 1e-9));
+        assert!((lm[0].snap_distance - 0.2).abs() < 1e-9);
+        assert!(f.contains(&lm[0].vertex));
         assert!(snap_landmarks(&m, &[("".into(), target)]).is_err());
         assert!(snap_landmarks(&m, &[("b".into(), DVec3::NAN)]).is_err());
     }

@@ -282,9 +282,23 @@ fn misframed_landmarks_are_refused_or_flagged() {
     eprintln!("{msg}");
     assert_eq!(e.kind(), ErrorKind::InvalidInput);
     assert!(msg.contains("\"tip\"") && msg.contains("mm"), "{msg}");
+    assert!(msg.contains("from the template surface"), "{msg}");
     assert!(msg.contains("LPS") && msg.contains("RAS"), "{msg}");
-    assert!(msg.contains("both snap to template vertex"), "{msg}");
     assert!(msg.contains("landmark_snap"), "{msg}");
+    // Two surface points stay two points though they share a nearest vertex; two vertex
+    // landmarks on one vertex are one point and are refused.
+    assert!(!msg.contains("both snap"), "{msg}");
+    let e = check_landmarks(
+        &parse_landmarks("tip,10\nbase,10\n", &template).unwrap(),
+        &template,
+        &Default::default(),
+    )
+    .unwrap_err();
+    assert!(
+        e.message().contains("both snap to template vertex 10"),
+        "{}",
+        e.message()
+    );
 
     // The fit refuses them before any work.
     let mask = mask_of(&template, 0.5);
@@ -306,7 +320,8 @@ fn misframed_landmarks_are_refused_or_flagged() {
     let snaps = &r.report.landmark_snaps;
     assert_eq!(snaps.len(), 2);
     assert!(snaps[0].distance_mm > 100.0, "{snaps:?}");
-    assert_eq!(snaps[1].shares_vertex_with.as_deref(), Some("tip"));
+    assert!(snaps.iter().all(|s| s.face.is_some()), "{snaps:?}");
+    assert_eq!(snaps[1].shares_vertex_with, None);
     assert!(r.report.flags.landmark_snap, "{:?}", r.report.flags);
 }
 
