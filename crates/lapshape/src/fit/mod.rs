@@ -62,8 +62,8 @@ pub use crease::{CreaseRelaxation, CREASE_MAX_SWEEPS};
 pub use flags::{QcFlags, QcThresholds, SnapPolicy};
 pub use fold_check::FORCED_HOLD_FRACTION;
 pub use report::{
-    ConstraintCounts, ConstraintState, EdgeSummary, FitQc, FitReport, IterationRecord,
-    LandmarkSnap, StopReason,
+    AffineSummary, ConstraintCounts, ConstraintState, EdgeSummary, FitQc, FitReport,
+    IterationRecord, LandmarkSnap, StopReason,
 };
 pub use solver::{NormalSystem, SolveStrategy, SolverStats};
 pub use stages::{FitObserver, NoObserver};

@@ -88,6 +88,10 @@ pub fn quality(
         edges_placed: summary(placed, &edges),
         edges_fitted: summary(fitted, &edges),
         relative_sd: relative_sd(fitted, template).to_array(),
+        affine_after_placement: Some(super::report::AffineSummary::between(
+            placed.positions(),
+            fitted.positions(),
+        )),
     })
 }
 

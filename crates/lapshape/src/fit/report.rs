@@ -121,6 +121,39 @@ pub struct FitQc {
     pub edges_fitted: EdgeSummary,
     /// Relative SD of the vertex coordinates along x, y, z (Eq. 7): fitted vs. template.
     pub relative_sd: [f64; 3],
+    /// The global affine part of the deformation: the least-squares affine map from the placed
+    /// template to the fitted mesh ([`crate::laplacian::affine`]), summarised. Absent in
+    /// reports written before the measure existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub affine_after_placement: Option<AffineSummary>,
+}
+
+/// How much global stretch, volume change and rotation a fit made after its placement: the
+/// least-squares affine map A from the placed template to the fitted mesh by its polar
+/// decomposition A = R S ([`crate::laplacian::affine::polar_summary`]). A placement that got
+/// the subject's size and axes right leaves stretch ≈ (1, 1, 1), determinant ≈ 1 and a small
+/// angle; the deformation absorbed what it did not.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AffineSummary {
+    /// Singular values of A, largest first (1 = no stretch along that principal direction).
+    pub stretch: [f64; 3],
+    /// det A: the volume ratio the affine part accounts for (negative: a mirrored fit).
+    pub determinant: f64,
+    /// The rotation angle of R, degrees (absent for a singular map).
+    pub rotation_deg: Option<f64>,
+}
+
+impl AffineSummary {
+    /// The summary of the affine map `placed` → `fitted` (equal vertex counts).
+    pub fn between(placed: &[glam::DVec3], fitted: &[glam::DVec3]) -> AffineSummary {
+        let a = crate::laplacian::affine::affine_linear_part(placed, fitted);
+        let (stretch, determinant, rotation_deg) = crate::laplacian::affine::polar_summary(a);
+        AffineSummary {
+            stretch: stretch.to_array(),
+            determinant,
+            rotation_deg: rotation_deg.is_finite().then_some(rotation_deg),
+        }
+    }
 }
 
 /// Why the fit loop stopped.

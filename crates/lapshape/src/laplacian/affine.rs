@@ -69,6 +69,28 @@ pub fn affine_linear_part(from: &[DVec3], to: &[DVec3]) -> DMat3 {
     }
 }
 
+/// The polar decomposition A = R S of a linear map (R a rotation, S symmetric positive
+/// definite) summarised: the singular values of A (the eigenvalues of S, largest first: the
+/// stretch along its principal directions), det A (the volume ratio) and R's rotation angle in
+/// degrees. S = V diag(σ) Vᵀ from the eigen-decomposition of AᵀA, R = A V diag(1/σ) Vᵀ, and the
+/// angle θ = acos((tr R − 1)/2). For det A < 0 the orthogonal factor is a reflection and its
+/// angle is that of −R's rotation; a singular A (σ₃ = 0) gives angle NaN.
+pub fn polar_summary(a: DMat3) -> (DVec3, f64, f64) {
+    let (vals, v) = crate::align::symmetric_eigen(a.transpose() * a);
+    let sigma = vals.max(DVec3::ZERO).to_array().map(f64::sqrt);
+    let det = a.determinant();
+    if sigma[2] <= 0.0 || !det.is_finite() {
+        return (DVec3::from_array(sigma), det, f64::NAN);
+    }
+    let inv = DMat3::from_diagonal(DVec3::from_array(sigma.map(|x| 1.0 / x)));
+    let mut r = a * v * inv * v.transpose();
+    if det < 0.0 {
+        r = -r;
+    }
+    let c = ((r.x_axis.x + r.y_axis.y + r.z_axis.z - 1.0) / 2.0).clamp(-1.0, 1.0);
+    (DVec3::from_array(sigma), det, c.acos().to_degrees())
+}
+
 /// Each row of `reference` (a per-vertex field such as LᵀL V⁰) mapped by `a`.
 pub fn map_rows(a: DMat3, reference: &[DVec3]) -> Vec<DVec3> {
     reference.iter().map(|&r| a * r).collect()
@@ -91,6 +113,33 @@ mod tests {
             DVec3::new(0.05, -0.2, 1.1),
         );
         (a, DVec3::new(4.0, -7.5, 2.25))
+    }
+
+    #[test]
+    fn polar_summary_gives_a_known_stretch_rotation_and_volume() {
+        // A = R(30° about (1, 1, 0)/√2) · S with S = Q diag(1.3, 1.0, 0.8) Qᵀ, Q another rotation.
+        let r = DMat3::from_axis_angle(DVec3::new(1.0, 1.0, 0.0).normalize(), 30f64.to_radians());
+        let q = DMat3::from_axis_angle(DVec3::new(0.2, -0.5, 1.0).normalize(), 0.7);
+        let s = q * DMat3::from_diagonal(DVec3::new(0.8, 1.3, 1.0)) * q.transpose();
+        let (sigma, det, angle) = polar_summary(r * s);
+        assert!(
+            (sigma - DVec3::new(1.3, 1.0, 0.8)).abs().max_element() < 1e-12,
+            "{sigma}"
+        );
+        assert!((det - 1.3 * 0.8).abs() < 1e-12);
+        assert!((angle - 30.0).abs() < 1e-9, "{angle}");
+        // The identity: no stretch, volume 1, no rotation; a pure scale has no rotation.
+        let (sigma, det, angle) = polar_summary(DMat3::IDENTITY);
+        assert_eq!((sigma, det, angle), (DVec3::ONE, 1.0, 0.0));
+        let (sigma, _, angle) = polar_summary(DMat3::from_diagonal(DVec3::new(2.0, 0.5, 1.0)));
+        assert_eq!(sigma, DVec3::new(2.0, 1.0, 0.5));
+        assert!(angle.abs() < 1e-12);
+        // A mirror: negative determinant; a flattening map: no rotation angle.
+        let (_, det, _) = polar_summary(DMat3::from_diagonal(DVec3::new(-1.0, 1.0, 1.0)));
+        assert_eq!(det, -1.0);
+        let (sigma, _, angle) = polar_summary(DMat3::from_diagonal(DVec3::new(1.0, 1.0, 0.0)));
+        assert_eq!(sigma.z, 0.0);
+        assert!(angle.is_nan());
     }
 
     #[test]

@@ -72,3 +72,48 @@ fn rotated_coordinates_follow_a_residual_rotation_that_fixed_ones_resist() {
         errors[0]
     );
 }
+
+/// The report's `affine_after_placement` against known maps: placed by the centre of mass alone,
+/// a stretched target and a rotated one leave their stretch and their rotation to the
+/// deformation, and the least-squares affine map placed → fitted recovers them.
+#[test]
+fn the_affine_part_of_the_deformation_is_reported_for_known_maps() {
+    let template = c2(1500);
+    let cfg = FitConfig::from_toml_str("affine_refinement = 0\n[init]\nmode = \"com\"\n").unwrap();
+    let cases = [
+        (
+            DVec3::new(1.15, 0.9, 1.0),
+            DVec3::ZERO,
+            [1.15, 1.0, 0.9],
+            0.0,
+        ),
+        (
+            DVec3::ONE,
+            DVec3::new(0.0, 0.0, 12.0),
+            [1.0, 1.0, 1.0],
+            12.0,
+        ),
+    ];
+    for (scale, rotate_deg, stretch, angle) in cases {
+        let spec = SynthSpec {
+            scale,
+            rotate_deg,
+            warp: None,
+            spacing_mm: 0.4,
+        };
+        let target = synthesize(&template, &spec).unwrap();
+        let r = fit(&template, &target.mask, &cfg, None, &mut NoObserver).unwrap();
+        let a = r.report.qc.affine_after_placement.unwrap();
+        eprintln!(
+            "scale {scale} rotate {rotate_deg}: {a:?}, Dice {:.4}",
+            r.report.qc.dice
+        );
+        assert!(r.report.qc.dice > 0.98, "{}", r.report.qc.dice);
+        for (got, want) in a.stretch.iter().zip(stretch) {
+            assert!((got - want).abs() < 0.01, "{a:?}");
+        }
+        let volume: f64 = stretch.iter().product();
+        assert!((a.determinant - volume).abs() < 0.01, "{a:?}");
+        assert!((a.rotation_deg.unwrap() - angle).abs() < 0.5, "{a:?}");
+    }
+}
