@@ -358,6 +358,20 @@ fn qc_table(r: &FitReport) -> String {
             "large_rotation",
         ),
         (
+            "deformation's affine part: stretch, volume, rotation °",
+            q.affine_after_placement.map_or("–".into(), |a| {
+                format!(
+                    "{} / {} / {}, {}, {}",
+                    num(a.stretch[0], 3),
+                    num(a.stretch[1], 3),
+                    num(a.stretch[2], 3),
+                    num(a.determinant, 3),
+                    a.rotation_deg.map_or("–".into(), |d| num(d, 1))
+                )
+            }),
+            "",
+        ),
+        (
             "iterations",
             format!("{} ({})", r.iterations, r.stop_reason.as_str()),
             "not_converged",

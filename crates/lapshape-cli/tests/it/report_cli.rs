@@ -74,6 +74,24 @@ fn fit_batch_and_stats_reports_are_written_and_bad_input_is_refused() {
     );
     let err = ok(d, &["report", "fit_report.json", "-o", "from-json"]);
     assert!(err.contains("fit report: from-json/index.html"), "{err}");
+    // The QC table shows the deformation's affine part of the report: the sphere placed by its
+    // moments with a per-axis scale leaves little to stretch.
+    let rep: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("fit_report.json")).unwrap()).unwrap();
+    let aff = &rep["qc"]["affine_after_placement"];
+    let stretch: Vec<f64> = (0..3)
+        .map(|k| aff["stretch"][k].as_f64().unwrap())
+        .collect();
+    assert!(stretch.iter().all(|s| (s - 1.0).abs() < 0.1), "{aff}");
+    let html = std::fs::read_to_string(d.join("direct/index.html")).unwrap();
+    let row = format!(
+        "<td>{:.3} / {:.3} / {:.3}, {:.3}, ",
+        stretch[0],
+        stretch[1],
+        stretch[2],
+        aff["determinant"].as_f64().unwrap()
+    );
+    assert!(html.contains("affine part: stretch, volume, rotation") && html.contains(&row));
     ok(d, &["report", "fit.vtk", "-o", "from-mesh", "--quiet"]);
     // The three ways give the same page.
     let a = std::fs::read(d.join("direct/index.html")).unwrap();
