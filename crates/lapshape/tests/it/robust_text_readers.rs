@@ -175,19 +175,27 @@ proptest! {
         }
     }
 
-    /// Random landmark lines: accepted landmarks refer to existing vertices.
+    /// Random landmark lines: accepted landmarks refer to existing vertices (and faces).
     #[test]
     fn generated_landmark_lines(lines in prop::collection::vec(prop::collection::vec(prop_oneof![
         (0i64..200).prop_map(|v| v.to_string()),
         (-10.0f64..10.0).prop_map(|v| format!("{v}")),
         prop::sample::select(vec!["a", "\"b\"", "", " ", "nan", "-1", "#", "\"", "1e999", "name", "x"]).prop_map(String::from),
-    ], 0..7), 0..6)) {
+    ], 0..10), 0..6)) {
         let m = mesh();
         let text: String = lines.iter().map(|l| l.join(",") + "\n").collect();
         match parse_landmarks(&text, &m) {
             Ok(lms) => {
                 for l in lms {
                     prop_assert!((l.vertex as usize) < m.n_vertices());
+                    // A surface point (a `name,x,y,z` line or the written nine-field form) is a
+                    // face of the mesh with barycentric weights, so it has a finite position.
+                    if let Some(sp) = l.surface {
+                        prop_assert!((sp.face as usize) < m.n_faces());
+                        prop_assert!(sp.weights.iter().all(|w| *w >= 0.0));
+                        prop_assert!((sp.weights.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+                    }
+                    prop_assert!(l.position(&m).unwrap().is_finite());
                     prop_assert!(l.snap_distance.is_finite() && l.snap_distance >= 0.0);
                     prop_assert!(!l.name.is_empty());
                 }
