@@ -3,7 +3,8 @@
 //! A subject's input hash is SHA-256 (the `sha2` crate) over, in this order, each part framed as
 //! a tag, its length as a little-endian u64 and its bytes:
 //!
-//! 1. `"lapshape-batch-v1"` (the scheme) and the lapshape version;
+//! 1. `"lapshape-batch-v1"` (the scheme), the lapshape version and the outputs generation
+//!    ([`OUTPUTS_GENERATION`]);
 //! 2. the template file's bytes;
 //! 3. the image file's bytes;
 //! 4. the label selector, as text (`label 16`, `nonzero`, `threshold >= 0.5`);
@@ -26,6 +27,15 @@ use crate::error::{Error, ErrorKind, Result};
 
 /// Version of the hash scheme (part of the hashed bytes).
 pub const SCHEME: &str = "lapshape-batch-v1";
+
+/// The generation of what a fit writes for given inputs (part of the hashed bytes), raised
+/// whenever the same template, image, label, configuration and landmark file give different
+/// outputs within one package version, so that a resumed batch refits its done subjects
+/// instead of mixing two kinds of results. A change of a default is already seen by the hash
+/// (the configuration is hashed with its defaults filled in); a change of what a file means is
+/// not. Generation 2: landmarks given as points are template surface points (face and
+/// barycentric weights) instead of their nearest vertices.
+pub const OUTPUTS_GENERATION: &str = "2";
 
 /// Lowercase hex of SHA-256 of `bytes`.
 pub fn sha256_hex(bytes: &[u8]) -> String {
@@ -58,11 +68,12 @@ impl Default for InputHasher {
 }
 
 impl InputHasher {
-    /// A hasher that has absorbed the scheme and the lapshape version.
+    /// A hasher that has absorbed the scheme, the lapshape version and the outputs generation.
     pub fn new() -> Self {
         let mut h = InputHasher { h: Sha256::new() };
         h.part("scheme", SCHEME.as_bytes());
         h.part("version", env!("CARGO_PKG_VERSION").as_bytes());
+        h.part("outputs", OUTPUTS_GENERATION.as_bytes());
         h
     }
 
@@ -148,6 +159,28 @@ mod tests {
             sha256_hex(b"abc"),
             "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
         );
+    }
+
+    #[test]
+    fn a_new_hasher_holds_the_scheme_version_and_outputs_generation_framed() {
+        // The documented encoding, built by hand: tag and bytes, each with its length first.
+        let mut by_hand = Sha256::new();
+        for (tag, bytes) in [
+            ("scheme", SCHEME),
+            ("version", env!("CARGO_PKG_VERSION")),
+            ("outputs", OUTPUTS_GENERATION),
+        ] {
+            for b in [tag.as_bytes(), bytes.as_bytes()] {
+                by_hand.update((b.len() as u64).to_le_bytes());
+                by_hand.update(b);
+            }
+        }
+        let want: String = by_hand
+            .finalize()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        assert_eq!(InputHasher::new().finish(), want);
     }
 
     #[test]
