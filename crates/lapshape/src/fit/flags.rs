@@ -133,11 +133,15 @@ pub fn landmark_snaps(landmarks: &[Landmark], template: &Mesh) -> Result<Vec<Lan
             template.n_vertices()
         )));
     }
-    if let Some(l) = landmarks.iter().find(|l| l.position(template).is_err()) {
+    if let Some((l, face)) = landmarks.iter().find_map(|l| {
+        l.surface
+            .map(|s| s.face)
+            .filter(|&f| f as usize >= template.n_faces())
+            .map(|f| (l, f))
+    }) {
         return Err(Error::invalid_input(format!(
-            "landmark \"{}\" refers to face {}, but the template has {} faces",
+            "landmark \"{}\" refers to face {face}, but the template has {} faces",
             l.name,
-            l.surface.map_or(0, |s| s.face),
             template.n_faces()
         )));
     }

@@ -327,7 +327,7 @@ pub(super) fn fitted_landmarks(
         .map(|l| {
             let p = l
                 .position(fitted)
-                .unwrap_or(fitted.positions()[l.vertex as usize]);
+                .unwrap_or_else(|_| fitted.positions()[l.vertex as usize]);
             (l.name.clone(), l.vertex, p.to_array())
         })
         .collect()

@@ -273,17 +273,15 @@ impl<'a> FitStep<'a> {
         // The search's results are in `s` and `targets` now (peak memory during the solve).
         drop((hits, guard_hits));
         let ltl_current;
-        let ltl_vref: &[DVec3] = match (&self.template_ltl, &self.rotated) {
+        let ltl_vref: &[DVec3] = match (&self.affine, &self.template_ltl, &self.rotated) {
             // Lᵀ(δ⁰Aᵀ) = (LᵀL V⁰)Aᵀ: the fixed reference's rows mapped by the stage's A.
-            (Some(_), _) if self.affine.is_some() => {
-                self.affine.as_ref().map_or(&[][..], |(_, mapped)| mapped)
-            }
-            (Some(t), _) => t,
-            (None, Some(r)) => {
+            (Some((_, mapped)), _, _) => mapped,
+            (None, Some(t), _) => t,
+            (None, None, Some(r)) => {
                 ltl_current = r.ltl_vref(&self.positions);
                 &ltl_current
             }
-            (None, None) => {
+            (None, None, None) => {
                 ltl_current = self.sys.ltl_apply(&self.positions);
                 &ltl_current
             }

@@ -58,6 +58,17 @@ impl SurfacePoint {
     }
 }
 
+/// A parry3d BVH over `mesh`'s triangles for closest-point queries (triangle `i` is face `i`):
+/// the surface the remeshing projects onto, the group template's surface change and
+/// [`closest_surface_points`].
+pub(crate) fn projection_surface(mesh: &Mesh) -> Result<TriMesh> {
+    TriMesh::new(mesh.positions().to_vec(), mesh.faces().to_vec()).map_err(|e| {
+        Error::invalid_mesh(format!(
+            "cannot build the closest-point surface of the mesh: {e}"
+        ))
+    })
+}
+
 /// The closest point of `mesh`'s surface to each of `points`, with its distance, mm.
 ///
 /// Errors: [`crate::ErrorKind::InvalidMesh`] for a mesh without faces (or one parry3d cannot
@@ -77,11 +88,7 @@ pub fn closest_surface_points(mesh: &Mesh, points: &[DVec3]) -> Result<Vec<(Surf
             p.x, p.y, p.z
         )));
     }
-    let tri = TriMesh::new(mesh.positions().to_vec(), mesh.faces().to_vec()).map_err(|e| {
-        Error::invalid_mesh(format!(
-            "cannot index the mesh for closest-point queries: {e}"
-        ))
-    })?;
+    let tri = projection_surface(mesh)?;
     Ok(points
         .iter()
         .map(|&p| {
@@ -144,6 +151,49 @@ mod tests {
         let p = found[0].0.position(&m).unwrap();
         let q = found[0].0.position(&moved).unwrap();
         assert!((q - (DVec3::new(2.0 * p.x, p.y, p.z) + DVec3::X)).length() < 1e-12);
+    }
+
+    #[test]
+    fn closest_points_on_a_genus_three_phantom_beat_every_sampled_surface_point() {
+        // A non-convex surface with holes: points scattered within ±2 mm of it. No sample of any
+        // face (corners, edge midpoints, centroid) is closer than the returned point, and an
+        // interior point's offset is along its face's normal (a second, brute-force check).
+        let m = crate::shapes::phantom::c2(800);
+        let p = m.positions();
+        let normals = m.face_area_vectors();
+        let qs: Vec<DVec3> = (0..40)
+            .map(|k| {
+                let f = m.faces()[(k * 37) % m.n_faces()];
+                let c = f.iter().map(|&v| p[v as usize]).sum::<DVec3>() / 3.0;
+                let n = normals[(k * 37) % m.n_faces()].normalize();
+                c + n * (((k % 9) as f64 - 4.0) * 0.5) + DVec3::new(0.3, -0.2, 0.1) * (k % 3) as f64
+            })
+            .collect();
+        let found = closest_surface_points(&m, &qs).unwrap();
+        for (q, (sp, d)) in qs.iter().zip(&found) {
+            for f in m.faces() {
+                let [a, b, c] = f.map(|v| p[v as usize]);
+                for s in [
+                    a,
+                    b,
+                    c,
+                    (a + b) / 2.0,
+                    (b + c) / 2.0,
+                    (c + a) / 2.0,
+                    (a + b + c) / 3.0,
+                ] {
+                    assert!(*d <= (s - *q).length() + 1e-9, "{q}: {d} > a sample at {s}");
+                }
+            }
+            if sp.weights.iter().all(|w| *w > 1e-6) {
+                let n = normals[sp.face as usize].normalize();
+                let off = *q - sp.position(&m).unwrap();
+                assert!(
+                    off.cross(n).length() <= 1e-9 * (1.0 + off.length()),
+                    "{off} vs {n}"
+                );
+            }
+        }
     }
 
     #[test]

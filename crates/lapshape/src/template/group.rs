@@ -44,7 +44,6 @@ use serde::{Deserialize, Serialize};
 
 use parry3d_f64::query::PointQuery;
 
-use super::remesh::projection_surface;
 use super::{template_from_field, StageQuality, TemplateOptions, TemplateResult};
 use crate::align::{choose, ill_defined_axes, symmetric_eigen, PlacementFrame};
 use crate::error::{Error, Result};
@@ -53,6 +52,7 @@ use crate::image::label::mask_moments;
 use crate::image::Volume;
 use crate::mesh::checks::analyze;
 use crate::mesh::self_intersections::count_self_intersections;
+use crate::mesh::surface_point::projection_surface;
 use crate::mesh::Mesh;
 
 /// How the reference subject is chosen.

@@ -31,6 +31,8 @@
 use glam::DVec3;
 use parry3d_f64::query::PointQuery;
 use parry3d_f64::shape::TriMesh;
+
+use crate::mesh::surface_point::projection_surface;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -480,15 +482,6 @@ impl Work {
 /// L = sqrt(2·A/(√3·K)) (module docs).
 pub fn target_edge_length(area: f64, k: usize) -> f64 {
     (2.0 * area / (3f64.sqrt() * k.max(1) as f64)).sqrt()
-}
-
-/// A parry3d BVH over `mesh` for closest-point queries.
-pub(crate) fn projection_surface(mesh: &Mesh) -> Result<TriMesh> {
-    TriMesh::new(mesh.positions().to_vec(), mesh.faces().to_vec()).map_err(|e| {
-        Error::invalid_mesh(format!(
-            "cannot build the projection surface for remeshing: {e}"
-        ))
-    })
 }
 
 /// Isotropic remeshing of the closed manifold `mesh` to about `opts.target_vertices` vertices,
