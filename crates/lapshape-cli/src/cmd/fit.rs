@@ -128,10 +128,12 @@ pub fn warn_if_stl(out: &Path) {
 }
 
 /// The fit's summary line: stop reason, Dice, symmetric surface distance, self-intersections,
-/// flipped faces, folded edges and the raised QC flags.
+/// flipped faces, folded edges, the placement's rotation, the affine part of the deformation
+/// (stretch, volume ratio and rotation of the least-squares affine map placed → fitted) and the
+/// raised QC flags.
 pub fn summary_line(out: &Path, r: &lapshape::fit::FitReport) -> String {
     format!(
-        "{}: {} after {} iterations ({} factorizations), Dice {:.4}, surface distance (symmetric) mean {:.3} mm / p95 {:.3} mm / max {:.3} mm, {} self-intersecting pairs, {} flipped faces, {} folded edges, placement rotation {:.1}°, {:.2} s; flags: {}",
+        "{}: {} after {} iterations ({} factorizations), Dice {:.4}, surface distance (symmetric) mean {:.3} mm / p95 {:.3} mm / max {:.3} mm, {} self-intersecting pairs, {} flipped faces, {} folded edges, placement rotation {:.1}°{}, {:.2} s; flags: {}",
         out.display(),
         match r.stop_reason {
             lapshape::fit::StopReason::Converged => "converged",
@@ -148,6 +150,7 @@ pub fn summary_line(out: &Path, r: &lapshape::fit::FitReport) -> String {
         r.qc.flipped_faces,
         r.qc.folded_edges,
         r.placement.rotation_angle_deg,
+        affine_part(r.qc.affine_after_placement.as_ref()),
         r.wall_seconds,
         if r.flags.raised.is_empty() {
             "none".to_string()
@@ -155,6 +158,25 @@ pub fn summary_line(out: &Path, r: &lapshape::fit::FitReport) -> String {
             r.flags.raised.join(", ")
         }
     )
+}
+
+/// ", affine part after placement: stretch a/b/c, volume ×d, rotation e°" for the summary line
+/// (empty for a report without the measure; "rotation –" for a singular map).
+fn affine_part(a: Option<&lapshape::fit::AffineSummary>) -> String {
+    match a {
+        None => String::new(),
+        Some(a) => format!(
+            ", affine part after placement: stretch {:.3}/{:.3}/{:.3}, volume ×{:.3}, rotation {}",
+            a.stretch[0],
+            a.stretch[1],
+            a.stretch[2],
+            a.determinant,
+            match a.rotation_deg {
+                Some(d) => format!("{d:.1}°"),
+                None => "–".to_string(),
+            }
+        ),
+    }
 }
 
 /// One line with every landmark's snap distance.

@@ -196,6 +196,18 @@ fn fit_batch_and_eval_agree_and_misframed_landmarks_are_refused_or_flagged() {
             .unwrap();
     assert_eq!(report["flags"]["landmark_snap"], true);
     assert!(report["landmark_snaps"][0]["distance_mm"].as_f64().unwrap() > 100.0);
+    // The summary line prints the report's affine part of the deformation.
+    let affine = &report["qc"]["affine_after_placement"];
+    let num = |v: &serde_json::Value| v.as_f64().unwrap();
+    let expected = format!(
+        "affine part after placement: stretch {:.3}/{:.3}/{:.3}, volume ×{:.3}, rotation {:.1}°",
+        num(&affine["stretch"][0]),
+        num(&affine["stretch"][1]),
+        num(&affine["stretch"][2]),
+        num(&affine["determinant"]),
+        num(&affine["rotation_deg"])
+    );
+    assert!(err.contains(&expected), "{expected} not in {err}");
     assert_eq!(report["stop_reason"], "max_iterations");
     assert_eq!(report["flags"]["not_converged"], true);
 
