@@ -311,3 +311,30 @@ pub fn run(args: Args) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::affine_part;
+    use lapshape::fit::AffineSummary;
+
+    #[test]
+    fn the_affine_part_prints_every_number_and_marks_what_is_missing() {
+        let a = AffineSummary {
+            stretch: [1.15, 0.9984, 0.8994],
+            determinant: 1.0321,
+            rotation_deg: Some(11.951),
+        };
+        assert_eq!(
+            affine_part(Some(&a)),
+            ", affine part after placement: stretch 1.150/0.998/0.899, volume ×1.032, rotation 12.0°"
+        );
+        // A singular map has no rotation angle; a report written before the measure has none.
+        let singular = AffineSummary {
+            stretch: [1.0, 1.0, 0.0],
+            determinant: 0.0,
+            rotation_deg: None,
+        };
+        assert!(affine_part(Some(&singular)).ends_with("volume ×0.000, rotation –"));
+        assert_eq!(affine_part(None), "");
+    }
+}

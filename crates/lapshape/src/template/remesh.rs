@@ -31,13 +31,12 @@
 use glam::DVec3;
 use parry3d_f64::query::PointQuery;
 use parry3d_f64::shape::TriMesh;
-
-use crate::mesh::surface_point::projection_surface;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, ErrorKind, Result};
 use crate::mesh::checks::analyze;
+use crate::mesh::surface_point::projection_surface;
 use crate::mesh::Mesh;
 
 /// Parameters of [`remesh`].
