@@ -107,6 +107,13 @@ pub struct PhantomStudy {
     pub truth: std::path::PathBuf,
     /// Template vertices inside the planted patch.
     pub patch: Vec<bool>,
+    /// Each subject's true surface (`truth/sub-XX.vtk`, in manifest order): the template's
+    /// vertices where that subject has them, in the template's vertex order and world
+    /// coordinates, with point data `planted_normal_mm` (the group difference this subject
+    /// carries: the study's for group `b`, 0 for group `a`) and `variation_normal_mm` (its own
+    /// smooth variation), both along the template's outward normal before the pose. The
+    /// known map of every subject, for `lapshape eval --truth`.
+    pub subject_truths: Vec<std::path::PathBuf>,
 }
 
 /// Valid subjects per group of [`write_phantom_study`].
@@ -165,6 +172,7 @@ impl Default for PhantomStudyOptions {
 /// normals by its own smooth random field (SD `variation_mm`); group `b` adds a smooth bump
 /// (height `bump_mm`, cos² profile of radius `patch_radius_mm`) around the template's most
 /// anterior vertex (largest y); then a random rigid pose. `age` is a covariate with no effect.
+/// Each subject's true surface, in the template's vertex order, goes to `truth/sub-XX.vtk`.
 /// Deterministic for a seed.
 pub fn write_phantom_study(
     dir: &std::path::Path,
@@ -217,6 +225,9 @@ pub fn write_phantom_study(
     let kernel = SmoothKernel::new(&pos, o.variation_fwhm_mm);
     let centroid = pos.iter().sum::<DVec3>() / pos.len() as f64;
     let mut manifest = String::from("id,image,label,group,age\n");
+    let truth_dir = dir.join("truth");
+    std::fs::create_dir_all(&truth_dir).map_err(|e| Error::io(&truth_dir, e))?;
+    let mut subject_truths = Vec::with_capacity(2 * o.per_group);
     for i in 0..2 * o.per_group {
         let group_b = i % 2 == 1;
         let mut rng = subject_rng(o.seed, i);
@@ -235,10 +246,15 @@ pub fn write_phantom_study(
         );
         let age: f64 = rng.random_range(40.0..80.0);
         let rot = glam::DMat3::from_axis_angle(axis, angle);
+        let variation: Vec<f64> = field.iter().map(|f| o.variation_mm * f).collect();
+        let carried: Vec<f64> = if group_b {
+            planted.clone()
+        } else {
+            vec![0.0; pos.len()]
+        };
         let moved: Vec<DVec3> = (0..pos.len())
             .map(|v| {
-                let d = o.variation_mm * field[v] + if group_b { planted[v] } else { 0.0 };
-                let p = pos[v] + d * normals[v];
+                let p = pos[v] + (variation[v] + carried[v]) * normals[v];
                 centroid + rot * (p - centroid) + shift
             })
             .collect();
@@ -248,6 +264,15 @@ pub fn write_phantom_study(
         let id = format!("sub-{:02}", i + 1);
         let name = format!("{id}.nii.gz");
         lapshape::io::image::write_image(&dir.join(&name), &mask)?;
+        let truth_i = truth_dir.join(format!("{id}.vtk"));
+        mesh_io::write_mesh(
+            &truth_i,
+            &mesh,
+            &PointData::default()
+                .with_scalars("planted_normal_mm", carried)
+                .with_scalars("variation_normal_mm", variation),
+        )?;
+        subject_truths.push(truth_i);
         manifest.push_str(&format!(
             "{id},{name},1,{},{age:.1}\n",
             if group_b { "b" } else { "a" }
@@ -263,5 +288,6 @@ pub fn write_phantom_study(
         manifest: manifest_path,
         truth: truth_path,
         patch,
+        subject_truths,
     })
 }

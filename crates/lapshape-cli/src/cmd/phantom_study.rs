@@ -13,7 +13,8 @@ use lapshape_stats::synthetic::{
 /// Arguments of `lapshape phantom-study`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Output folder: template.vtk, manifest.csv, truth.vtk, one sub-XX.nii.gz per subject.
+    /// Output folder: template.vtk, manifest.csv, truth.vtk, one sub-XX.nii.gz per subject and
+    /// its true surface truth/sub-XX.vtk (the template's vertex order).
     #[arg(long, short)]
     pub output: PathBuf,
     #[arg(
@@ -78,13 +79,14 @@ pub fn run(args: Args) -> Result<()> {
         },
     )?;
     eprintln!(
-        "wrote a study of {} subjects in {} (template {}, manifest {}, truth {}: {} patch vertices)",
+        "wrote a study of {} subjects in {} (template {}, manifest {}, truth {}: {} patch vertices; each subject's true surface in {})",
         2 * args.per_group,
         args.output.display(),
         study.template.display(),
         study.manifest.display(),
         study.truth.display(),
-        study.patch.iter().filter(|p| **p).count()
+        study.patch.iter().filter(|p| **p).count(),
+        args.output.join("truth").display()
     );
     Ok(())
 }

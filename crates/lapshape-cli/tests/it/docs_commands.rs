@@ -493,7 +493,7 @@ const TABLE: &[Entry] = &[
         cmd: "lapshape phantom-study -o study",
         check: Check::Run(Run {
             stderr: &["wrote a study of 20 subjects in study"],
-            files: &["study/manifest.csv", "study/template.vtk", "study/truth.vtk", "study/sub-20.nii.gz"],
+            files: &["study/manifest.csv", "study/template.vtk", "study/truth.vtk", "study/sub-20.nii.gz", "study/truth/sub-20.vtk"],
             ..RUN
         }),
     },
@@ -503,6 +503,14 @@ const TABLE: &[Entry] = &[
             setup: small_study,
             stderr: &["batch: 6 ok (0 reused), 0 failed"],
             files: &["fits/summary.csv", "fits/sub-06/fit.vtk"],
+            ..RUN
+        }),
+    },
+    Entry {
+        cmd: "lapshape eval --mesh fits/sub-01/fit.vtk --image study/sub-01.nii.gz --template study/template.vtk --truth study/truth/sub-01.vtk",
+        check: Check::Run(Run {
+            setup: small_study_fitted,
+            stdout: &["\"correspondence\"", "\"mean_mm\"", "\"dice\""],
             ..RUN
         }),
     },

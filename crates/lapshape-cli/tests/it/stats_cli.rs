@@ -304,3 +304,72 @@ fn numeric_options_of_stats_and_phantom_study_show_and_enforce_their_ranges() {
         }
     }
 }
+
+#[test]
+fn phantom_study_writes_every_subjects_true_surface() {
+    // Each subject's truth/sub-XX.vtk is the template moved by that subject's normal offsets
+    // and a rigid pose: distances between vertices are those of template + offset × normal
+    // (a rigid motion keeps them), group b carries the study's planted bump and group a none,
+    // and the surface is the one the subject's image was made from (Dice against it).
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).to_string_lossy().into_owned();
+    ok(&[
+        "phantom-study",
+        "-o",
+        &d("study"),
+        "--per-group",
+        "2",
+        "--seed",
+        "5",
+    ]);
+    let read = |p: &str| {
+        lapshape::io::mesh::read_mesh_with(&dir.path().join(p), &Default::default()).unwrap()
+    };
+    let template = read("study/template.vtk");
+    let truth = read("study/truth.vtk");
+    let planted = truth.point_data.scalar("planted_normal_mm").unwrap();
+    let pos = template.mesh.positions();
+    let normals = template.mesh.vertex_normals();
+    let nv = pos.len();
+    for (i, group_b) in [(1, false), (2, true), (3, false), (4, true)] {
+        let s = read(&format!("study/truth/sub-{i:02}.vtk"));
+        assert_eq!(s.mesh.faces(), template.mesh.faces(), "sub-{i:02}");
+        let carried = s.point_data.scalar("planted_normal_mm").unwrap();
+        let variation = s.point_data.scalar("variation_normal_mm").unwrap();
+        for v in 0..nv {
+            let want = if group_b { planted[v] } else { 0.0 };
+            assert_eq!(carried[v], want, "sub-{i:02} vertex {v}");
+        }
+        let sd = (variation.iter().map(|x| x * x).sum::<f64>() / nv as f64).sqrt();
+        assert!((0.1..0.6).contains(&sd), "sub-{i:02}: variation SD {sd}");
+        let unposed: Vec<glam::DVec3> = (0..nv)
+            .map(|v| pos[v] + (carried[v] + variation[v]) * normals[v])
+            .collect();
+        let moved = s.mesh.positions();
+        let mut moved_at_all = 0.0f64;
+        for v in 0..nv {
+            let w = (v * 7919 + 13) % nv;
+            let (a, b) = (unposed[v].distance(unposed[w]), moved[v].distance(moved[w]));
+            assert!((a - b).abs() < 1e-9, "sub-{i:02}: |{v}-{w}| {a} vs {b}");
+            moved_at_all = moved_at_all.max(moved[v].distance(unposed[v]));
+        }
+        assert!(moved_at_all > 0.1, "sub-{i:02} has a pose");
+        let json = d(&format!("eval{i}.json"));
+        ok(&[
+            "eval",
+            "--mesh",
+            &d(&format!("study/truth/sub-{i:02}.vtk")),
+            "--image",
+            &d(&format!("study/sub-{i:02}.nii.gz")),
+            "--json",
+            &json,
+        ]);
+        let ev: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let dice = ev["dice"].as_f64().unwrap();
+        assert!(
+            dice > 0.995,
+            "sub-{i:02}: Dice {dice} against its own image"
+        );
+    }
+}
