@@ -46,11 +46,14 @@ PLANS = {
         "table1_cases": [1, 2, 3, 4, 5, 6],
         "warp_subjects": 12,
         "verse_labels": [16, 17, 18, 19, 21, 22, 23, 24],
+        # (name, seed, bump mm): two studies with the planted difference, one without.
+        "studies": [("planted-s3", 3, 1.5), ("planted-s4", 4, 1.5), ("null-s5", 5, 0.0)],
     },
     "quick": {
         "table1_cases": [3, 6],
         "warp_subjects": 3,
         "verse_labels": [19, 21],
+        "studies": [("planted-s3", 3, 1.5)],
     },
 }
 C2_VERTICES = 3000
@@ -60,6 +63,12 @@ VERSE_TEMPLATE_LABEL = 20
 VERSE_VERTICES = 7000
 FEMUR_SPACING = 1.0
 FEMUR_VERTICES = 5000
+# The phantom study: the settings of the `lapshape stats` end-to-end test (crates/lapshape-cli/
+# tests/it/stats_cli.rs): 10 subjects per group, `lapshape phantom-study`'s defaults (1,500
+# vertices, 0.5 mm voxels, 7 mm patch), 1,000 permutations.
+STUDY_PER_GROUP = 10
+STUDY_PERMUTATIONS = 1000
+STUDY_ALPHA = 0.05
 
 
 # ---------------------------------------------------------------------------------------------
@@ -358,6 +367,40 @@ def prepare_femur(L, work, plan):
     ]
 
 
+def prepare_study(L, work, plan):
+    """The subjects of every study of the plan, one case each (`study` names its study)."""
+    d = work / "inputs/study"
+    d.mkdir(parents=True)
+    cases = []
+    for name, seed, bump in plan["studies"]:
+        sd = d / name
+        run(
+            [
+                L, "phantom-study", "-o", sd, "--per-group", STUDY_PER_GROUP,
+                "--seed", seed, "--bump", bump,
+            ]
+        )  # fmt: skip
+        with open(sd / "manifest.csv") as f:
+            rows = list(csv.DictReader(f))
+        for r in rows:
+            cases.append(
+                {
+                    "case": f"{name}/{r['id']}",
+                    "slug": f"{name}/{r['id']}",
+                    "detail": f"group {r['group']}",
+                    "template": sd / "template.vtk",
+                    "image": sd / r["image"],
+                    "label": None,
+                    "truth": sd / "truth" / f"{r['id']}.vtk",
+                    "study": name,
+                    "study_dir": sd,
+                    "subject": r["id"],
+                    "bump": bump,
+                }
+            )
+    return cases
+
+
 # ---------------------------------------------------------------------------------------------
 # Fits and measures
 
@@ -497,6 +540,160 @@ def fit_peer(L, case, placed_off, d, steps):
     ev = evaluate(L, out, case, d / "eval.json")
     rec.update(measures(ev, verts, case))
     return rec
+
+
+# ---------------------------------------------------------------------------------------------
+# The phantom study: the fits of each method through `lapshape stats`
+
+
+def study_fit_path(work, g, c, method):
+    """The fitted mesh of case `c` by `method` (as fit_lapshape / fit_peer write it)."""
+    cdir = work / g / c["slug"]
+    return cdir / PEER / "nricp.off" if method == PEER else cdir / method / "fit.vtk"
+
+
+def study_stats(L, work, g, study_cases, method, records):
+    """`lapshape stats` on one study's fits by `method` (the group test on the normal
+    displacement, TFCE with FWE control) and how well it found what was planted."""
+    import numpy as np
+    from meshio_min import read_vtk
+
+    name = study_cases[0]["study"]
+    sd = study_cases[0]["study_dir"]
+    base = work / g / name / "_stats" / method
+    meshes = base / "meshes"
+    meshes.mkdir(parents=True)
+    failed = []
+    for c in study_cases:
+        if method == TRUTH:
+            src, rec = c["truth"], {}
+        else:
+            rec = records.get((g, c["case"], method))
+            src = study_fit_path(work, g, c, method)
+        if rec is None or "error" in rec or not src.exists():
+            failed.append(c["subject"])
+            continue
+        shutil.copyfile(src, meshes / (c["subject"] + src.suffix))
+    out = base / "stats"
+    cmd = [
+        L, "stats", "--meshes", meshes, "--variables", sd / "manifest.csv", "--model", "group",
+        "--permutations", STUDY_PERMUTATIONS, "--seed", 0, "--no-figures", "--quiet", "-o", out,
+    ]  # fmt: skip
+    proc = run_measured(cmd, base / "stats.log")
+    rec = {"command": " ".join(map(str, cmd)), **proc, "excluded": failed}
+    if proc["rc"] != 0:
+        rec["error"] = f"exit {proc['rc']}: {tail(base / 'stats.log')}"
+        return rec
+    with open(out / "group/normal_vertices.csv") as f:
+        rows = list(csv.DictReader(f))
+    p_fwe = np.array([float(r["p_tfce_fwe"]) for r in rows])
+    t = np.array([float(r["t"]) for r in rows])
+    effect = np.array([float(r["effect_mm"]) for r in rows])
+    _, _, truth = read_vtk(sd / "truth.vtk")
+    planted = np.asarray(truth["planted_normal_mm"], dtype=float).ravel()
+    found = p_fwe < STUDY_ALPHA
+    patch = planted > 0
+    rec.update(
+        subjects=len(study_cases) - len(failed),
+        found=int(found.sum()),
+        outside_hit=int((found & ~patch).sum()),
+        wrong_sign=int((found & (t < 0)).sum()),
+        min_p_fwe=float(p_fwe.min()),
+    )
+    if patch.any():
+        core = planted >= 0.5 * planted.max()
+        rec.update(
+            core_n=int(core.sum()),
+            core_hit=int((found & core).sum()),
+            patch_n=int(patch.sum()),
+            patch_hit=int((found & patch).sum()),
+            core_t_mean=float(t[core].mean()),
+            effect_ratio=float(effect[core].mean() / planted[core].mean()),
+        )
+    return rec
+
+
+# The stats row of the subjects' true surfaces (`truth/sub-XX.vtk`) through the same test: what
+# a perfect correspondence would find.
+TRUTH = "truth"
+
+
+STUDY_FIT_KEYS = (
+    "dice", "sd_mean", "corr_mean", "corr_p95", "self_int", "flipped", "folded",
+    "seconds", "cpu_seconds", "max_rss_mb",
+)  # fmt: skip
+
+
+def study_aggregate(g, cases, records, methods):
+    """Per study and method, the mean of its subjects' fit measures (a record like a case's,
+    for group_table; `seconds` and `cpu_seconds` are the study's sums, peak RSS the largest)."""
+    studies, agg = [], {}
+    for c in cases:
+        if not studies or studies[-1]["case"] != c["study"]:
+            bump = c["bump"]
+            detail = f"{bump:g} mm bump in group b" if bump else "no difference planted"
+            studies.append({"case": c["study"], "detail": detail, "members": []})
+        studies[-1]["members"].append(c)
+    for st in studies:
+        for m in methods:
+            recs = [records.get((g, c["case"], m)) for c in st["members"]]
+            ok = [r for r in recs if r is not None and "error" not in r]
+            if not ok:
+                agg[(g, st["case"], m)] = {"error": "every fit failed"}
+                continue
+            a = {}
+            for k in STUDY_FIT_KEYS:
+                xs = [r[k] for r in ok if r.get(k) is not None]
+                if xs:
+                    a[k] = sum(xs) if k in ("seconds", "cpu_seconds") else (
+                        max(xs) if k == "max_rss_mb" else sum(xs) / len(xs)
+                    )
+            pl = [r["placed"]["corr_mean"] for r in ok if "corr_mean" in r.get("placed", {})]
+            if pl:
+                a["placed"] = {"corr_mean": sum(pl) / len(pl)}
+            if any("flags" in r for r in ok):
+                a["flags"] = sorted(
+                    f"{c['subject']} {f}"
+                    for c, r in zip(st["members"], recs)
+                    if r and "error" not in r
+                    for f in r.get("flags", [])
+                )
+            a["failed"] = len(recs) - len(ok)
+            agg[(g, st["case"], m)] = a
+    return studies, agg
+
+
+def study_stats_table(studies, stats, methods):
+    lines = [
+        f"the group test (`lapshape stats`, model `group`, normal displacement, TFCE, "
+        f"{STUDY_PERMUTATIONS} permutations; found: FWE p < {STUDY_ALPHA}; core: planted ≥ half "
+        "its height; `truth`: the subjects' true surfaces, `truth/sub-XX.vtk`, through the same "
+        "test, what an exact correspondence finds):",
+        "",
+        "| study | method | subjects | core vertices found | patch vertices found | found outside the patch | wrong sign | mean t on the core | effect ÷ planted on the core | smallest FWE p | stats s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for st in studies:
+        for m in methods:
+            r = stats.get((st["case"], m))
+            if r is None:
+                continue
+            if "error" in r:
+                lines.append(f"| {st['case']} | {m} | failed: {r['error']} |" + " |" * 8)
+                continue
+            has = "core_n" in r
+            lines.append(
+                "| " + " | ".join([
+                    st["case"], m, str(r["subjects"]),
+                    f"{r['core_hit']} of {r['core_n']}" if has else "–",
+                    f"{r['patch_hit']} of {r['patch_n']}" if has else "–",
+                    str(r["outside_hit"]), str(r["wrong_sign"]),
+                    f"{r['core_t_mean']:.2f}" if has else "–",
+                    f"{r['effect_ratio']:.3f}" if has else "–",
+                    f"{r['min_p_fwe']:.3f}", f"{r['seconds']:.1f}",
+                ]) + " |"
+            )  # fmt: skip
+    return "\n".join(lines) + "\n"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -717,7 +914,7 @@ def parse_args():
     )  # fmt: skip
     ap.add_argument("--no-peer", action="store_true", help="skip trimesh's nricp_amberg")
     ap.add_argument(
-        "--groups", default="table1,table1-paper,warps,verse,femur",
+        "--groups", default="table1,table1-paper,warps,verse,femur,study",
         help="comma-separated groups to run (default: all)",
     )  # fmt: skip
     ap.add_argument("--out", help="results folder (default: bench/results, with --quick bench/results/quick)")
@@ -735,6 +932,7 @@ GROUPS = {
     "warps": ("C2 phantom subjects: scale, rotation and smooth warp", "corr", ("corr_mean", "corr_mean")),
     "verse": ("VerSe verse004: L1 template fitted to the other vertebrae", "verse", (None, None)),
     "femur": ("statismo femurs: VSD001 template fitted to VSD002", "femur", ("lm_mean", "lm_mean")),
+    "study": ("Phantom studies: two groups of ten C2 subjects, fitted and tested", "corr", ("corr_mean", "corr_mean")),
 }
 
 
@@ -772,7 +970,7 @@ def main():
         name, sep, path = v.partition("=")
         if not sep or not name or not Path(path).is_file():
             sys.exit(f"--variant {v!r}: expected NAME=CONFIG.toml with an existing file")
-        if name in ("lapshape", PEER, "placed"):
+        if name in ("lapshape", PEER, "placed", TRUTH):
             sys.exit(f"--variant {v!r}: the name {name!r} is taken")
         variants.append((name, Path(path).resolve()))
     L = find_lapshape(args.lapshape)
@@ -793,6 +991,7 @@ def main():
         "warps": prepare_warps,
         "verse": prepare_verse,
         "femur": prepare_femur,
+        "study": prepare_study,
     }
     inputs = {}
     records = {}
@@ -828,7 +1027,21 @@ def main():
                 show(g, c, PEER, rec)
         names = [n for n, _ in methods] + ([] if args.no_peer else [PEER])
         title, kind, placed_key = GROUPS[g]
-        md = group_table(g, title, GROUP_METRICS[kind], cases, records, names, placed_key, header)
+        if g == "study":
+            studies, agg = study_aggregate(g, cases, records, names)
+            stats = {}
+            for st in studies:
+                for n in names + [TRUTH]:
+                    print(f"[{g}] {st['case']:<20} {n:<10} lapshape stats", flush=True)
+                    r = study_stats(L, work, g, st["members"], n, records)
+                    stats[(st["case"], n)] = r
+                    raw.append({"group": "study-stats", "case": st["case"], "method": n, **r})
+            md = group_table(g, title, GROUP_METRICS[kind], studies, agg, names, placed_key, header)
+            md = md.replace(
+                "| case |", "| study (mean of its subjects; s: the sum) |"
+            ) + "\n" + study_stats_table(studies, stats, names + [TRUTH])
+        else:
+            md = group_table(g, title, GROUP_METRICS[kind], cases, records, names, placed_key, header)
         (out_dir / f"{g}.md").write_text(md)
         for c in cases:
             for n in names:
@@ -871,6 +1084,8 @@ CSV_COLUMNS = [
     "flags",
     "placed_dice", "placed_corr_mean", "placed_lm_mean", "peer_seconds_nricp",
     "peer_seconds_target", "peer_seconds_import", "peer_target_faces",
+    "subjects", "found", "core_hit", "core_n", "patch_hit", "patch_n", "outside_hit",
+    "wrong_sign", "core_t_mean", "effect_ratio", "min_p_fwe",
 ]  # fmt: skip
 
 
