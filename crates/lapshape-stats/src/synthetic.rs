@@ -124,6 +124,8 @@ pub const STUDY_VERTICES_RANGE: lapshape::params::Range =
 /// Valid voxel spacings of [`write_phantom_study`] (mm).
 pub const STUDY_SPACING_RANGE: lapshape::params::Range =
     lapshape::params::Range::closed(0.1, 2.0).unit("mm");
+/// Valid stretches of [`write_phantom_study`] (the largest relative change of an axis).
+pub const STRETCH_RANGE: lapshape::params::Range = lapshape::params::Range::closed(0.0, 0.5);
 /// Valid bump heights of [`write_phantom_study`] (mm, signed: negative is inward).
 pub const BUMP_RANGE: lapshape::params::Range =
     lapshape::params::Range::closed(-3.0, 3.0).unit("mm");
@@ -147,6 +149,10 @@ pub struct PhantomStudyOptions {
     pub variation_fwhm_mm: f64,
     /// Largest rotation of a subject's pose (degrees) and translation (mm).
     pub pose: (f64, f64),
+    /// Largest relative change of each axis of a subject's own stretch: every subject is scaled
+    /// by factors drawn from [1 − s, 1 + s] along three random orthogonal axes through the
+    /// template's centroid, after its normal offsets and before its pose (0: none).
+    pub stretch: f64,
     /// Seed.
     pub seed: u64,
 }
@@ -162,6 +168,7 @@ impl Default for PhantomStudyOptions {
             variation_mm: 0.3,
             variation_fwhm_mm: 10.0,
             pose: (8.0, 2.0),
+            stretch: 0.0,
             seed: 0,
         }
     }
@@ -171,7 +178,8 @@ impl Default for PhantomStudyOptions {
 /// per subject and a batch manifest. Every subject is the template displaced along its outward
 /// normals by its own smooth random field (SD `variation_mm`); group `b` adds a smooth bump
 /// (height `bump_mm`, cos² profile of radius `patch_radius_mm`) around the template's most
-/// anterior vertex (largest y); then a random rigid pose. `age` is a covariate with no effect.
+/// anterior vertex (largest y); then, with `stretch`, a random anisotropic scale; then a
+/// random rigid pose. `age` is a covariate with no effect.
 /// Each subject's true surface, in the template's vertex order, goes to `truth/sub-XX.vtk`.
 /// Deterministic for a seed.
 pub fn write_phantom_study(
@@ -187,6 +195,7 @@ pub fn write_phantom_study(
     STUDY_VERTICES_RANGE.check_count("--vertices", o.template_vertices as u64)?;
     STUDY_SPACING_RANGE.check("--spacing", o.spacing)?;
     BUMP_RANGE.check("--bump", o.bump_mm)?;
+    STRETCH_RANGE.check("--stretch", o.stretch)?;
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let template = lapshape::shapes::phantom::c2(o.template_vertices);
     let pos = template.positions().to_vec();
@@ -246,6 +255,25 @@ pub fn write_phantom_study(
         );
         let age: f64 = rng.random_range(40.0..80.0);
         let rot = glam::DMat3::from_axis_angle(axis, angle);
+        // The stretch is drawn after everything else, so a study without it is the same study.
+        let stretch = if o.stretch > 0.0 {
+            let q = glam::DQuat::from_xyzw(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+            .normalize();
+            let frame = glam::DMat3::from_quat(q);
+            let k = glam::DVec3::new(
+                rng.random_range(1.0 - o.stretch..=1.0 + o.stretch),
+                rng.random_range(1.0 - o.stretch..=1.0 + o.stretch),
+                rng.random_range(1.0 - o.stretch..=1.0 + o.stretch),
+            );
+            frame * glam::DMat3::from_diagonal(k) * frame.transpose()
+        } else {
+            glam::DMat3::IDENTITY
+        };
         let variation: Vec<f64> = field.iter().map(|f| o.variation_mm * f).collect();
         let carried: Vec<f64> = if group_b {
             planted.clone()
@@ -255,7 +283,7 @@ pub fn write_phantom_study(
         let moved: Vec<DVec3> = (0..pos.len())
             .map(|v| {
                 let p = pos[v] + (variation[v] + carried[v]) * normals[v];
-                centroid + rot * (p - centroid) + shift
+                centroid + rot * (stretch * (p - centroid)) + shift
             })
             .collect();
         let mesh = Mesh::new(moved, template.faces().to_vec())?;

@@ -1,13 +1,13 @@
 //! `lapshape phantom-study -o DIR [--per-group N] [--vertices V] [--spacing MM] [--bump MM]
-//! [--seed S]`: a generated two-group study of the C2 phantom with a known group difference,
+//! [--stretch S] [--seed S]`: a generated two-group study of the C2 phantom with a known group difference,
 //! ready for `lapshape batch` and `lapshape stats`.
 
 use std::path::PathBuf;
 
 use anyhow::Result;
 use lapshape_stats::synthetic::{
-    write_phantom_study, PhantomStudyOptions, BUMP_RANGE, PER_GROUP_RANGE, STUDY_SPACING_RANGE,
-    STUDY_VERTICES_RANGE,
+    write_phantom_study, PhantomStudyOptions, BUMP_RANGE, PER_GROUP_RANGE, STRETCH_RANGE,
+    STUDY_SPACING_RANGE, STUDY_VERTICES_RANGE,
 };
 
 /// Arguments of `lapshape phantom-study`.
@@ -46,6 +46,13 @@ pub struct Args {
         help = crate::ranges::help("Height of group b's planted bump along the outward normal.", &BUMP_RANGE)
     )]
     pub bump: f64,
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        value_parser = crate::ranges::real(STRETCH_RANGE, "--stretch"),
+        help = crate::ranges::help("Each subject's own stretch: every axis of three random orthogonal ones scaled by a factor in [1 − s, 1 + s] (0: none).", &STRETCH_RANGE)
+    )]
+    pub stretch: f64,
     /// Seed of the subjects' variation and poses.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -74,6 +81,7 @@ pub fn run(args: Args) -> Result<()> {
             template_vertices: args.vertices,
             spacing: args.spacing,
             bump_mm: args.bump,
+            stretch: args.stretch,
             seed: args.seed,
             ..Default::default()
         },

@@ -233,7 +233,7 @@ fn numeric_options_of_stats_and_phantom_study_show_and_enforce_their_ranges() {
         TFCE_EXPONENT_RANGE,
     };
     use lapshape_stats::synthetic::{
-        BUMP_RANGE, PER_GROUP_RANGE, STUDY_SPACING_RANGE, STUDY_VERTICES_RANGE,
+        BUMP_RANGE, PER_GROUP_RANGE, STRETCH_RANGE, STUDY_SPACING_RANGE, STUDY_VERTICES_RANGE,
     };
     type Range = lapshape::params::Range;
     type Opts = &'static [(&'static str, &'static str, &'static str, Range)];
@@ -263,6 +263,7 @@ fn numeric_options_of_stats_and_phantom_study_show_and_enforce_their_ranges() {
                 ("--vertices", "100", "[500, 50000]", STUDY_VERTICES_RANGE),
                 ("--spacing", "0.01", "[0.1, 2] mm", STUDY_SPACING_RANGE),
                 ("--bump", "-4", "[-3, 3] mm", BUMP_RANGE),
+                ("--stretch", "0.7", "[0, 0.5]", STRETCH_RANGE),
             ],
         ),
     ];
@@ -372,4 +373,87 @@ fn phantom_study_writes_every_subjects_true_surface() {
             "sub-{i:02}: Dice {dice} against its own image"
         );
     }
+}
+
+#[test]
+fn phantom_study_stretch_scales_each_subject_within_its_range() {
+    // With --stretch s every subject is its normal offsets, then a linear map with singular
+    // values in [1 − s, 1 + s], then a rigid pose: every ratio of a distance on its true surface
+    // to the same distance before the map lies in that range, and the ratios spread (the map
+    // is not a rotation). Without --stretch the same seed gives the same images.
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).to_string_lossy().into_owned();
+    for (name, extra) in [("plain", None), ("stretched", Some("0.2"))] {
+        let mut args = vec![
+            "phantom-study".to_string(),
+            "-o".into(),
+            d(name),
+            "--per-group".into(),
+            "2".into(),
+            "--seed".into(),
+            "5".into(),
+        ];
+        if let Some(s) = extra {
+            args.extend(["--stretch".into(), s.into()]);
+        }
+        ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    }
+    let read = |p: &str| {
+        lapshape::io::mesh::read_mesh_with(&dir.path().join(p), &Default::default()).unwrap()
+    };
+    let template = read("plain/template.vtk");
+    let pos = template.mesh.positions();
+    let normals = template.mesh.vertex_normals();
+    let nv = pos.len();
+    let mut spread_any = 0.0f64;
+    for i in 1..=4 {
+        let plain = read(&format!("plain/truth/sub-{i:02}.vtk"));
+        let s = read(&format!("stretched/truth/sub-{i:02}.vtk"));
+        let carried = s.point_data.scalar("planted_normal_mm").unwrap();
+        let variation = s.point_data.scalar("variation_normal_mm").unwrap();
+        assert_eq!(
+            variation,
+            plain.point_data.scalar("variation_normal_mm").unwrap(),
+            "sub-{i:02}: the stretch changes nothing else"
+        );
+        let unposed: Vec<glam::DVec3> = (0..nv)
+            .map(|v| pos[v] + (carried[v] + variation[v]) * normals[v])
+            .collect();
+        let moved = s.mesh.positions();
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for v in 0..nv {
+            let w = (v * 7919 + 13) % nv;
+            let a = unposed[v].distance(unposed[w]);
+            if a < 1.0 {
+                continue;
+            }
+            let r = moved[v].distance(moved[w]) / a;
+            lo = lo.min(r);
+            hi = hi.max(r);
+        }
+        assert!(
+            lo >= 0.8 - 1e-9 && hi <= 1.2 + 1e-9,
+            "sub-{i:02}: ratios {lo}..{hi}"
+        );
+        spread_any = spread_any.max(hi - lo);
+    }
+    assert!(spread_any > 0.05, "the stretch stretches: {spread_any}");
+    assert_eq!(
+        std::fs::read(dir.path().join("plain/sub-03.nii.gz")).unwrap(),
+        {
+            ok(&[
+                "phantom-study",
+                "-o",
+                &d("again"),
+                "--per-group",
+                "2",
+                "--seed",
+                "5",
+                "--stretch",
+                "0",
+            ]);
+            std::fs::read(dir.path().join("again/sub-03.nii.gz")).unwrap()
+        },
+        "--stretch 0 is the study without a stretch"
+    );
 }
