@@ -40,20 +40,34 @@ TABLE1_CASES = [
     ((0.5, 0.7, 0.9), (10.0, 10.0, 0.0)),
 ]
 
+# The phantom study: the settings of the `lapshape stats` end-to-end test (crates/lapshape-cli/
+# tests/it/stats_cli.rs): 10 subjects per group, `lapshape phantom-study`'s defaults (1,500
+# vertices, 0.5 mm voxels, 7 mm patch), 1,000 permutations.
+STUDY_PER_GROUP = 10
+STUDY_PERMUTATIONS = 1000
+STUDY_ALPHA = 0.05
+
 # The two sizes of the run. Spacings in mm.
 PLANS = {
     "full": {
         "table1_cases": [1, 2, 3, 4, 5, 6],
         "warp_subjects": 12,
         "verse_labels": [16, 17, 18, 19, 21, 22, 23, 24],
-        # (name, seed, bump mm): two studies with the planted difference, one without.
-        "studies": [("planted-s3", 3, 1.5), ("planted-s4", 4, 1.5), ("null-s5", 5, 0.0)],
+        # (name, seed, bump mm, stretch, subjects per group, similarity GPA): two studies with
+        # the planted difference, one without, one whose subjects also differ in size and
+        # proportions (twice the subjects, aligned by similarity).
+        "studies": [
+            ("planted-s3", 3, 1.5, 0.0, STUDY_PER_GROUP, False),
+            ("planted-s4", 4, 1.5, 0.0, STUDY_PER_GROUP, False),
+            ("null-s5", 5, 0.0, 0.0, STUDY_PER_GROUP, False),
+            ("stretched-s6", 6, 1.5, 0.1, 2 * STUDY_PER_GROUP, True),
+        ],
     },
     "quick": {
         "table1_cases": [3, 6],
         "warp_subjects": 3,
         "verse_labels": [19, 21],
-        "studies": [("planted-s3", 3, 1.5)],
+        "studies": [("planted-s3", 3, 1.5, 0.0, STUDY_PER_GROUP, False)],
     },
 }
 C2_VERTICES = 3000
@@ -63,12 +77,6 @@ VERSE_TEMPLATE_LABEL = 20
 VERSE_VERTICES = 7000
 FEMUR_SPACING = 1.0
 FEMUR_VERTICES = 5000
-# The phantom study: the settings of the `lapshape stats` end-to-end test (crates/lapshape-cli/
-# tests/it/stats_cli.rs): 10 subjects per group, `lapshape phantom-study`'s defaults (1,500
-# vertices, 0.5 mm voxels, 7 mm patch), 1,000 permutations.
-STUDY_PER_GROUP = 10
-STUDY_PERMUTATIONS = 1000
-STUDY_ALPHA = 0.05
 
 
 # ---------------------------------------------------------------------------------------------
@@ -372,12 +380,12 @@ def prepare_study(L, work, plan):
     d = work / "inputs/study"
     d.mkdir(parents=True)
     cases = []
-    for name, seed, bump in plan["studies"]:
+    for name, seed, bump, stretch, per_group, scale in plan["studies"]:
         sd = d / name
         run(
             [
-                L, "phantom-study", "-o", sd, "--per-group", STUDY_PER_GROUP,
-                "--seed", seed, "--bump", bump,
+                L, "phantom-study", "-o", sd, "--per-group", per_group,
+                "--seed", seed, "--bump", bump, "--stretch", stretch,
             ]
         )  # fmt: skip
         with open(sd / "manifest.csv") as f:
@@ -396,6 +404,8 @@ def prepare_study(L, work, plan):
                     "study_dir": sd,
                     "subject": r["id"],
                     "bump": bump,
+                    "stretch": stretch,
+                    "scale": scale,
                 }
             )
     return cases
@@ -578,7 +588,7 @@ def study_stats(L, work, g, study_cases, method, records):
     cmd = [
         L, "stats", "--meshes", meshes, "--variables", sd / "manifest.csv", "--model", "group",
         "--permutations", STUDY_PERMUTATIONS, "--seed", 0, "--no-figures", "--quiet", "-o", out,
-    ]  # fmt: skip
+    ] + (["--scale"] if study_cases[0]["scale"] else [])  # fmt: skip
     proc = run_measured(cmd, base / "stats.log")
     rec = {"command": " ".join(map(str, cmd)), **proc, "excluded": failed}
     if proc["rc"] != 0:
@@ -632,6 +642,11 @@ def study_aggregate(g, cases, records, methods):
         if not studies or studies[-1]["case"] != c["study"]:
             bump = c["bump"]
             detail = f"{bump:g} mm bump in group b" if bump else "no difference planted"
+            if c["stretch"]:
+                detail += f", stretch {c['stretch']:g}"
+            detail += f", {len([x for x in cases if x['study'] == c['study']])} subjects"
+            if c["scale"]:
+                detail += ", similarity GPA"
             studies.append({"case": c["study"], "detail": detail, "members": []})
         studies[-1]["members"].append(c)
     for st in studies:

@@ -170,7 +170,7 @@ const TABLE: &[Entry] = &[
     Entry {
         cmd: "python3 bench/run.py",
         check: Check::NotRun {
-            reason: "the correspondence benchmark: about 10 minutes, installs trimesh from PyPI into \
+            reason: "the correspondence benchmark: about 12 minutes, installs trimesh from PyPI into \
                      bench/.venv; its results are committed in bench/results/ (bench/README.md)",
         },
     },
