@@ -262,9 +262,13 @@ pub fn write_phantom_study(
                 rng.random_range(-1.0..1.0),
                 rng.random_range(-1.0..1.0),
                 rng.random_range(-1.0..1.0),
-            )
-            .normalize();
-            let frame = glam::DMat3::from_quat(q);
+            );
+            // Any unit quaternion is a frame; a draw too near zero to normalise keeps the axes.
+            let frame = if q.length() > 1e-6 {
+                glam::DMat3::from_quat(q.normalize())
+            } else {
+                glam::DMat3::IDENTITY
+            };
             let k = glam::DVec3::new(
                 rng.random_range(1.0 - o.stretch..=1.0 + o.stretch),
                 rng.random_range(1.0 - o.stretch..=1.0 + o.stretch),

@@ -22,6 +22,21 @@ fn ok(args: &[&str]) {
     );
 }
 
+/// `lapshape phantom-study -o OUT --per-group N --seed S [extra…]`.
+fn phantom_study(out: &str, per_group: &str, seed: &str, extra: &[&str]) {
+    let mut args = vec![
+        "phantom-study",
+        "-o",
+        out,
+        "--per-group",
+        per_group,
+        "--seed",
+        seed,
+    ];
+    args.extend_from_slice(extra);
+    ok(&args);
+}
+
 fn column(csv: &Path, name: &str) -> Vec<f64> {
     let text = std::fs::read_to_string(csv).unwrap();
     let mut lines = text.lines();
@@ -45,15 +60,7 @@ fn column(csv: &Path, name: &str) -> Vec<f64> {
 fn batch_then_stats_finds_the_planted_difference() {
     let dir = tempfile::tempdir().unwrap();
     let d = |p: &str| dir.path().join(p).to_string_lossy().into_owned();
-    ok(&[
-        "phantom-study",
-        "-o",
-        &d("study"),
-        "--per-group",
-        "10",
-        "--seed",
-        "3",
-    ]);
+    phantom_study(&d("study"), "10", "3", &[]);
     ok(&[
         "batch",
         "--manifest",
@@ -314,15 +321,7 @@ fn phantom_study_writes_every_subjects_true_surface() {
     // and the surface is the one the subject's image was made from (Dice against it).
     let dir = tempfile::tempdir().unwrap();
     let d = |p: &str| dir.path().join(p).to_string_lossy().into_owned();
-    ok(&[
-        "phantom-study",
-        "-o",
-        &d("study"),
-        "--per-group",
-        "2",
-        "--seed",
-        "5",
-    ]);
+    phantom_study(&d("study"), "2", "5", &[]);
     let read = |p: &str| {
         lapshape::io::mesh::read_mesh_with(&dir.path().join(p), &Default::default()).unwrap()
     };
@@ -383,21 +382,8 @@ fn phantom_study_stretch_scales_each_subject_within_its_range() {
     // is not a rotation). Without --stretch the same seed gives the same images.
     let dir = tempfile::tempdir().unwrap();
     let d = |p: &str| dir.path().join(p).to_string_lossy().into_owned();
-    for (name, extra) in [("plain", None), ("stretched", Some("0.2"))] {
-        let mut args = vec![
-            "phantom-study".to_string(),
-            "-o".into(),
-            d(name),
-            "--per-group".into(),
-            "2".into(),
-            "--seed".into(),
-            "5".into(),
-        ];
-        if let Some(s) = extra {
-            args.extend(["--stretch".into(), s.into()]);
-        }
-        ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    }
+    phantom_study(&d("plain"), "2", "5", &[]);
+    phantom_study(&d("stretched"), "2", "5", &["--stretch", "0.2"]);
     let read = |p: &str| {
         lapshape::io::mesh::read_mesh_with(&dir.path().join(p), &Default::default()).unwrap()
     };
@@ -441,17 +427,7 @@ fn phantom_study_stretch_scales_each_subject_within_its_range() {
     assert_eq!(
         std::fs::read(dir.path().join("plain/sub-03.nii.gz")).unwrap(),
         {
-            ok(&[
-                "phantom-study",
-                "-o",
-                &d("again"),
-                "--per-group",
-                "2",
-                "--seed",
-                "5",
-                "--stretch",
-                "0",
-            ]);
+            phantom_study(&d("again"), "2", "5", &["--stretch", "0"]);
             std::fs::read(dir.path().join("again/sub-03.nii.gz")).unwrap()
         },
         "--stretch 0 is the study without a stretch"
