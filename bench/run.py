@@ -947,7 +947,7 @@ GROUPS = {
     "warps": ("C2 phantom subjects: scale, rotation and smooth warp", "corr", ("corr_mean", "corr_mean")),
     "verse": ("VerSe verse004: L1 template fitted to the other vertebrae", "verse", (None, None)),
     "femur": ("statismo femurs: VSD001 template fitted to VSD002", "femur", ("lm_mean", "lm_mean")),
-    "study": ("Phantom studies: two groups of ten C2 subjects, fitted and tested", "corr", ("corr_mean", "corr_mean")),
+    "study": ("Phantom studies: two groups of C2 subjects each, fitted and tested", "corr", ("corr_mean", "corr_mean")),
 }
 
 
