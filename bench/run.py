@@ -478,7 +478,7 @@ def fit_lapshape(L, case, config, d):
     from meshio_min import read_vtk
 
     d.mkdir(parents=True)
-    fit = d / "fit.vtk"
+    fit = d / LAPSHAPE_MESH
     cmd = [L, "fit", "--template", case["template"], "--image", case["image"], "-o", fit]
     if case["label"] is not None:
         cmd += ["--label", case["label"]]
@@ -528,7 +528,7 @@ def evaluate_placed(L, case, placed, d):
 
 def fit_peer(L, case, placed_off, d, steps):
     d.mkdir(parents=True)
-    out = d / "nricp.off"
+    out = d / PEER_MESH
     cmd = [
         sys.executable, BENCH / "peer_fit.py", "--source", placed_off,
         "--image", case["image"], "--out", out, "--info", d / "info.json",
@@ -559,14 +559,29 @@ def fit_peer(L, case, placed_off, d, steps):
 def study_fit_path(work, g, c, method):
     """The fitted mesh of case `c` by `method` (as fit_lapshape / fit_peer write it)."""
     cdir = work / g / c["slug"]
-    return cdir / PEER / "nricp.off" if method == PEER else cdir / method / "fit.vtk"
+    return cdir / PEER / PEER_MESH if method == PEER else cdir / method / LAPSHAPE_MESH
+
+
+_STUDY_PLANTED = {}
+
+
+def study_planted(sd):
+    """The planted difference per template vertex of the study in `sd` (its truth.vtk, read
+    once)."""
+    import numpy as np
+    from meshio_min import read_vtk
+
+    key = str(sd)
+    if key not in _STUDY_PLANTED:
+        _, _, truth = read_vtk(sd / "truth.vtk")
+        _STUDY_PLANTED[key] = np.asarray(truth["planted_normal_mm"], dtype=float).ravel()
+    return _STUDY_PLANTED[key]
 
 
 def study_stats(L, work, g, study_cases, method, records):
     """`lapshape stats` on one study's fits by `method` (the group test on the normal
     displacement, TFCE with FWE control) and how well it found what was planted."""
     import numpy as np
-    from meshio_min import read_vtk
 
     name = study_cases[0]["study"]
     sd = study_cases[0]["study_dir"]
@@ -599,8 +614,7 @@ def study_stats(L, work, g, study_cases, method, records):
     p_fwe = np.array([float(r["p_tfce_fwe"]) for r in rows])
     t = np.array([float(r["t"]) for r in rows])
     effect = np.array([float(r["effect_mm"]) for r in rows])
-    _, _, truth = read_vtk(sd / "truth.vtk")
-    planted = np.asarray(truth["planted_normal_mm"], dtype=float).ravel()
+    planted = study_planted(sd)
     found = p_fwe < STUDY_ALPHA
     patch = planted > 0
     rec.update(
@@ -640,15 +654,18 @@ def study_aggregate(g, cases, records, methods):
     studies, agg = [], {}
     for c in cases:
         if not studies or studies[-1]["case"] != c["study"]:
-            bump = c["bump"]
-            detail = f"{bump:g} mm bump in group b" if bump else "no difference planted"
-            if c["stretch"]:
-                detail += f", stretch {c['stretch']:g}"
-            detail += f", {len([x for x in cases if x['study'] == c['study']])} subjects"
-            if c["scale"]:
-                detail += ", similarity GPA"
-            studies.append({"case": c["study"], "detail": detail, "members": []})
+            studies.append({"case": c["study"], "members": []})
         studies[-1]["members"].append(c)
+    for st in studies:
+        c = st["members"][0]
+        bump = c["bump"]
+        detail = f"{bump:g} mm bump in group b" if bump else "no difference planted"
+        if c["stretch"]:
+            detail += f", stretch {c['stretch']:g}"
+        detail += f", {len(st['members'])} subjects"
+        if c["scale"]:
+            detail += ", similarity GPA"
+        st["detail"] = detail
     for st in studies:
         for m in methods:
             recs = [records.get((g, c["case"], m)) for c in st["members"]]
@@ -715,6 +732,10 @@ def study_stats_table(studies, stats, methods):
 # Tables
 
 PEER = "nricp"
+# The fitted mesh each method writes into its case folder (fit_lapshape, fit_peer), which the
+# study's group test reads back.
+LAPSHAPE_MESH = "fit.vtk"
+PEER_MESH = "nricp.off"
 
 
 def fmt(x, kind):
@@ -795,15 +816,15 @@ def mean(xs):
     return sum(xs) / len(xs) if xs else None
 
 
-def group_table(group, title, tables, cases, records, methods, placed_key, header):
-    """Markdown: per table one row per case; per metric a column for each method, and for the
-    ratio metrics a column `X ÷ base` for each other method X; then the mean row (the ratio
-    columns of the mean row are ratios of the means)."""
+def group_table(group, title, tables, cases, records, methods, placed_key, header, rows="case"):
+    """Markdown: per table one row per case (the first column headed `rows`); per metric a
+    column for each method, and for the ratio metrics a column `X ÷ base` for each other method
+    X; then the mean row (the ratio columns of the mean row are ratios of the means)."""
     base = methods[0]
     others = methods[1:]
     lines = [header, "", f"### {title}", ""]
     for sub, metrics in tables:
-        cols = ["case"]
+        cols = [rows]
         for key, label, kind, ratio in metrics:
             for m in methods:
                 cols.append(f"{label} {m}")
@@ -1051,10 +1072,11 @@ def main():
                     r = study_stats(L, work, g, st["members"], n, records)
                     stats[(st["case"], n)] = r
                     raw.append({"group": "study-stats", "case": st["case"], "method": n, **r})
-            md = group_table(g, title, GROUP_METRICS[kind], studies, agg, names, placed_key, header)
-            md = md.replace(
-                "| case |", "| study (mean of its subjects; s: the sum) |"
-            ) + "\n" + study_stats_table(studies, stats, names + [TRUTH])
+            md = group_table(
+                g, title, GROUP_METRICS[kind], studies, agg, names, placed_key, header,
+                rows="study (mean of its subjects; s: the sum)",
+            )  # fmt: skip
+            md += "\n" + study_stats_table(studies, stats, names + [TRUTH])
         else:
             md = group_table(g, title, GROUP_METRICS[kind], cases, records, names, placed_key, header)
         (out_dir / f"{g}.md").write_text(md)

@@ -1,6 +1,6 @@
 //! `lapshape phantom-study -o DIR [--per-group N] [--vertices V] [--spacing MM] [--bump MM]
-//! [--stretch S] [--seed S]`: a generated two-group study of the C2 phantom with a known group difference,
-//! ready for `lapshape batch` and `lapshape stats`.
+//! [--stretch S] [--seed S]`: a generated two-group study of the C2 phantom with a known group
+//! difference, ready for `lapshape batch` and `lapshape stats`.
 
 use std::path::PathBuf;
 
@@ -94,7 +94,12 @@ pub fn run(args: Args) -> Result<()> {
         study.manifest.display(),
         study.truth.display(),
         study.patch.iter().filter(|p| **p).count(),
-        args.output.join("truth").display()
+        study
+            .subject_truths
+            .first()
+            .and_then(|p| p.parent())
+            .unwrap_or(&args.output)
+            .display()
     );
     Ok(())
 }
