@@ -54,10 +54,12 @@ PLANS = {
         "warp_subjects": 12,
         "verse_labels": [16, 17, 18, 19, 21, 22, 23, 24],
         # (name, seed, bump mm, stretch, subjects per group, similarity GPA): two studies with
-        # the planted difference, one without, one whose subjects also differ in size and
-        # proportions (twice the subjects, aligned by similarity).
+        # the planted difference, one with it inward (a dent, as atrophy), one without, one whose
+        # subjects also differ in size and proportions (twice the subjects, aligned by
+        # similarity).
         "studies": [
             ("planted-s3", 3, 1.5, 0.0, STUDY_PER_GROUP, False),
+            ("inward-s3", 3, -1.5, 0.0, STUDY_PER_GROUP, False),
             ("planted-s4", 4, 1.5, 0.0, STUDY_PER_GROUP, False),
             ("null-s5", 5, 0.0, 0.0, STUDY_PER_GROUP, False),
             ("stretched-s6", 6, 1.5, 0.1, 2 * STUDY_PER_GROUP, True),
@@ -616,16 +618,18 @@ def study_stats(L, work, g, study_cases, method, records):
     effect = np.array([float(r["effect_mm"]) for r in rows])
     planted = study_planted(sd)
     found = p_fwe < STUDY_ALPHA
-    patch = planted > 0
+    # Outward or inward: the sign the bump has where it is planted.
+    patch = planted != 0
+    sign = np.sign(planted[patch].sum()) if patch.any() else 1.0
     rec.update(
         subjects=len(study_cases) - len(failed),
         found=int(found.sum()),
         outside_hit=int((found & ~patch).sum()),
-        wrong_sign=int((found & (t < 0)).sum()),
+        wrong_sign=int((found & (t * sign < 0)).sum()),
         min_p_fwe=float(p_fwe.min()),
     )
     if patch.any():
-        core = planted >= 0.5 * planted.max()
+        core = np.abs(planted) >= 0.5 * np.abs(planted).max()
         rec.update(
             core_n=int(core.sum()),
             core_hit=int((found & core).sum()),
@@ -659,7 +663,11 @@ def study_aggregate(g, cases, records, methods):
     for st in studies:
         c = st["members"][0]
         bump = c["bump"]
-        detail = f"{bump:g} mm bump in group b" if bump else "no difference planted"
+        detail = (
+            f"{bump:g} mm bump in group b" if bump > 0
+            else f"{-bump:g} mm dent in group b" if bump < 0
+            else "no difference planted"
+        )  # fmt: skip
         if c["stretch"]:
             detail += f", stretch {c['stretch']:g}"
         detail += f", {len(st['members'])} subjects"

@@ -217,7 +217,8 @@ pub fn write_phantom_study(
             }
         })
         .collect();
-    let patch: Vec<bool> = planted.iter().map(|&x| x > 0.0).collect();
+    // Where anything is planted, outward or inward (a negative bump).
+    let patch: Vec<bool> = planted.iter().map(|&x| x != 0.0).collect();
     let template_path = dir.join("template.vtk");
     mesh_io::write_mesh(&template_path, &template, &PointData::default())?;
     let truth_path = dir.join("truth.vtk");

@@ -433,3 +433,30 @@ fn phantom_study_stretch_scales_each_subject_within_its_range() {
         "--stretch 0 is the study without a stretch"
     );
 }
+
+#[test]
+fn an_inward_bump_is_planted_on_the_same_patch() {
+    // --bump accepts [-3, 3] mm: an inward bump marks the same patch as the outward one of the
+    // same height, with the planted offsets negated (the patch is where anything is planted).
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).to_string_lossy().into_owned();
+    phantom_study(&d("out"), "2", "5", &["--bump", "1.5"]);
+    phantom_study(&d("in"), "2", "5", &["--bump=-1.5"]);
+    let read = |p: &str| {
+        lapshape::io::mesh::read_mesh_with(&dir.path().join(p), &Default::default()).unwrap()
+    };
+    let (outward, inward) = (read("out/truth.vtk"), read("in/truth.vtk"));
+    let patch_out = outward.point_data.scalar("patch").unwrap();
+    let patch_in = inward.point_data.scalar("patch").unwrap();
+    assert!(patch_out.iter().sum::<f64>() > 10.0);
+    assert_eq!(patch_in, patch_out);
+    let (p_out, p_in) = (
+        outward.point_data.scalar("planted_normal_mm").unwrap(),
+        inward.point_data.scalar("planted_normal_mm").unwrap(),
+    );
+    for v in 0..p_out.len() {
+        assert_eq!(p_in[v], -p_out[v], "vertex {v}");
+    }
+    let b_in = read("in/truth/sub-02.vtk");
+    assert_eq!(b_in.point_data.scalar("planted_normal_mm").unwrap(), p_in);
+}
