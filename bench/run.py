@@ -404,6 +404,7 @@ def prepare_study(L, work, plan):
                     "truth": sd / "truth" / f"{r['id']}.vtk",
                     "study": name,
                     "study_dir": sd,
+                    "seed": seed,
                     "subject": r["id"],
                     "bump": bump,
                     "stretch": stretch,
@@ -733,6 +734,73 @@ def study_stats_table(studies, stats, methods):
                     f"{r['min_p_fwe']:.3f}", f"{r['seconds']:.1f}",
                 ]) + " |"
             )  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def study_pairs(work, g, studies):
+    """The studies of the plan that differ only in the bump's sign (the same seed, stretch and
+    group size: the same subjects), as (outward, inward) pairs of their names."""
+    key = {}
+    for st in studies:
+        c = st["members"][0]
+        key[st["case"]] = (c["seed"], c["stretch"], len(st["members"]), c["bump"])
+    pairs = []
+    for a, (seed, stretch, n, bump) in key.items():
+        if bump > 0:
+            for b, kb in key.items():
+                if kb == (seed, stretch, n, -bump):
+                    pairs.append((a, b))
+    return pairs
+
+
+def study_response(work, g, pair, method):
+    """The planted difference's response in one method's group effects: half the difference of
+    the outward and the inward study's per-vertex effects (mm), which cancels what the two
+    share, the subjects' own variation and any chance difference between their groups, and
+    keeps what turns with the bump. On the core, its share of the planted height; outside the
+    patch, how far it spread."""
+    import numpy as np
+
+    effects = []
+    for name in pair:
+        f = work / g / name / "_stats" / method / "stats/group/normal_vertices.csv"
+        if not f.exists():
+            return None
+        with open(f) as fh:
+            effects.append(np.array([float(r["effect_mm"]) for r in csv.DictReader(fh)]))
+    planted = study_planted(work / "inputs/study" / pair[0])
+    response = 0.5 * (effects[0] - effects[1])
+    core = planted >= 0.5 * planted.max()
+    outside = planted == 0
+    return {
+        "core_ratio": float(response[core].mean() / planted[core].mean()),
+        "outside_mean": float(np.abs(response[outside]).mean()),
+        "outside_max": float(np.abs(response[outside]).max()),
+    }
+
+
+def study_pairs_table(work, g, studies, methods):
+    pairs = study_pairs(work, g, studies)
+    if not pairs:
+        return ""
+    lines = [
+        "the planted difference alone (the same subjects with the bump outward and inward: half "
+        "the difference of the two studies' per-vertex group effects, which cancels the "
+        "subjects' own variation and any chance difference between the groups; outside: the "
+        "vertices where nothing was planted, where the truth's share is the alignment's):",
+        "",
+        "| studies | method | response ÷ planted on the core | mean size outside the patch mm | largest outside the patch mm |",
+        "|---|---|---|---|---|",
+    ]
+    for pair in pairs:
+        for m in methods:
+            r = study_response(work, g, pair, m)
+            if r is None:
+                continue
+            lines.append(
+                f"| {pair[0]} / {pair[1]} | {m} | {r['core_ratio']:.3f} | "
+                f"{r['outside_mean']:.4f} | {r['outside_max']:.4f} |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -1085,6 +1153,9 @@ def main():
                 rows="study (mean of its subjects; s: the sum)",
             )  # fmt: skip
             md += "\n" + study_stats_table(studies, stats, names + [TRUTH])
+            pairs_md = study_pairs_table(work, g, studies, names + [TRUTH])
+            if pairs_md:
+                md += "\n" + pairs_md
         else:
             md = group_table(g, title, GROUP_METRICS[kind], cases, records, names, placed_key, header)
         (out_dir / f"{g}.md").write_text(md)
