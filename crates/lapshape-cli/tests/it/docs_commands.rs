@@ -241,6 +241,14 @@ const TABLE: &[Entry] = &[
                      bench/results/candidates/",
         },
     },
+    Entry {
+        cmd: "python3 bench/run.py --no-peer --variant alpha_min05=bench/configs/alpha_min05.toml --out bench/results/alpha-min --work bench/work/alpha-min",
+        check: Check::NotRun {
+            reason: "the benchmark without the peer, the default against a softer end of the \
+                     schedule: a few minutes, installs its venv; its results are committed in \
+                     bench/results/alpha-min/",
+        },
+    },
     // docs/batch.md
     Entry {
         cmd: "lapshape batch --jobs 2 --landmarks",
