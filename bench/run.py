@@ -56,13 +56,15 @@ PLANS = {
         # (name, seed, bump mm, stretch, subjects per group, similarity GPA): two studies with
         # the planted difference, one with it inward (a dent, as atrophy), one without, one whose
         # subjects also differ in size and proportions (twice the subjects, aligned by
-        # similarity).
+        # similarity), and that one inward; each inward study pairs with the outward one of the
+        # same subjects (study_pairs).
         "studies": [
             ("planted-s3", 3, 1.5, 0.0, STUDY_PER_GROUP, False),
             ("inward-s3", 3, -1.5, 0.0, STUDY_PER_GROUP, False),
             ("planted-s4", 4, 1.5, 0.0, STUDY_PER_GROUP, False),
             ("null-s5", 5, 0.0, 0.0, STUDY_PER_GROUP, False),
             ("stretched-s6", 6, 1.5, 0.1, 2 * STUDY_PER_GROUP, True),
+            ("inward-s6", 6, -1.5, 0.1, 2 * STUDY_PER_GROUP, True),
         ],
     },
     "quick": {
