@@ -583,9 +583,17 @@ def study_planted(sd):
     return _STUDY_PLANTED[key]
 
 
+def study_core(planted):
+    """The core of a planted difference: where it reaches half its largest size (either sign)."""
+    import numpy as np
+
+    return np.abs(planted) >= 0.5 * np.abs(planted).max()
+
+
 def study_stats(L, work, g, study_cases, method, records):
     """`lapshape stats` on one study's fits by `method` (the group test on the normal
-    displacement, TFCE with FWE control) and how well it found what was planted."""
+    displacement, TFCE with FWE control) and how well it found what was planted; also the
+    per-vertex group effect (mm), None when the test failed."""
     import numpy as np
 
     name = study_cases[0]["study"]
@@ -613,7 +621,7 @@ def study_stats(L, work, g, study_cases, method, records):
     rec = {"command": " ".join(map(str, cmd)), **proc, "excluded": failed}
     if proc["rc"] != 0:
         rec["error"] = f"exit {proc['rc']}: {tail(base / 'stats.log')}"
-        return rec
+        return rec, None
     with open(out / "group/normal_vertices.csv") as f:
         rows = list(csv.DictReader(f))
     p_fwe = np.array([float(r["p_tfce_fwe"]) for r in rows])
@@ -632,7 +640,7 @@ def study_stats(L, work, g, study_cases, method, records):
         min_p_fwe=float(p_fwe.min()),
     )
     if patch.any():
-        core = np.abs(planted) >= 0.5 * np.abs(planted).max()
+        core = study_core(planted)
         rec.update(
             core_n=int(core.sum()),
             core_hit=int((found & core).sum()),
@@ -641,7 +649,7 @@ def study_stats(L, work, g, study_cases, method, records):
             core_t_mean=float(t[core].mean()),
             effect_ratio=float(effect[core].mean() / planted[core].mean()),
         )
-    return rec
+    return rec, effect
 
 
 # The stats row of the subjects' true surfaces (`truth/sub-XX.vtk`) through the same test: what
@@ -739,7 +747,7 @@ def study_stats_table(studies, stats, methods):
     return "\n".join(lines) + "\n"
 
 
-def study_pairs(work, g, studies):
+def study_pairs(studies):
     """The studies of the plan that differ only in the bump's sign (the same seed, stretch and
     group size: the same subjects), as (outward, inward) pairs of their names."""
     key = {}
@@ -755,24 +763,16 @@ def study_pairs(work, g, studies):
     return pairs
 
 
-def study_response(work, g, pair, method):
+def study_response(outward, inward, planted):
     """The planted difference's response in one method's group effects: half the difference of
     the outward and the inward study's per-vertex effects (mm), which cancels what the two
     share, the subjects' own variation and any chance difference between their groups, and
-    keeps what turns with the bump. On the core, its share of the planted height; outside the
-    patch, how far it spread."""
+    keeps what turns with the bump. On the core, its share of the planted height (`planted`:
+    the outward study's); outside the patch, how far it spread."""
     import numpy as np
 
-    effects = []
-    for name in pair:
-        f = work / g / name / "_stats" / method / "stats/group/normal_vertices.csv"
-        if not f.exists():
-            return None
-        with open(f) as fh:
-            effects.append(np.array([float(r["effect_mm"]) for r in csv.DictReader(fh)]))
-    planted = study_planted(work / "inputs/study" / pair[0])
-    response = 0.5 * (effects[0] - effects[1])
-    core = planted >= 0.5 * planted.max()
+    response = 0.5 * (outward - inward)
+    core = study_core(planted)
     outside = planted == 0
     return {
         "core_ratio": float(response[core].mean() / planted[core].mean()),
@@ -781,8 +781,10 @@ def study_response(work, g, pair, method):
     }
 
 
-def study_pairs_table(work, g, studies, methods):
-    pairs = study_pairs(work, g, studies)
+def study_pairs_table(studies, effects, methods):
+    """The pairs' responses (study_response) from the group effects of study_stats, keyed by
+    (study, method)."""
+    pairs = study_pairs(studies)
     if not pairs:
         return ""
     lines = [
@@ -794,11 +796,13 @@ def study_pairs_table(work, g, studies, methods):
         "| studies | method | response ÷ planted on the core | mean size outside the patch mm | largest outside the patch mm |",
         "|---|---|---|---|---|",
     ]
+    study_dir = {st["case"]: st["members"][0]["study_dir"] for st in studies}
     for pair in pairs:
         for m in methods:
-            r = study_response(work, g, pair, m)
-            if r is None:
+            outward, inward = effects.get((pair[0], m)), effects.get((pair[1], m))
+            if outward is None or inward is None:
                 continue
+            r = study_response(outward, inward, study_planted(study_dir[pair[0]]))
             lines.append(
                 f"| {pair[0]} / {pair[1]} | {m} | {r['core_ratio']:.3f} | "
                 f"{r['outside_mean']:.4f} | {r['outside_max']:.4f} |"
@@ -1143,11 +1147,11 @@ def main():
         title, kind, placed_key = GROUPS[g]
         if g == "study":
             studies, agg = study_aggregate(g, cases, records, names)
-            stats = {}
+            stats, effects = {}, {}
             for st in studies:
                 for n in names + [TRUTH]:
                     print(f"[{g}] {st['case']:<20} {n:<10} lapshape stats", flush=True)
-                    r = study_stats(L, work, g, st["members"], n, records)
+                    r, effects[(st["case"], n)] = study_stats(L, work, g, st["members"], n, records)
                     stats[(st["case"], n)] = r
                     raw.append({"group": "study-stats", "case": st["case"], "method": n, **r})
             md = group_table(
@@ -1155,7 +1159,7 @@ def main():
                 rows="study (mean of its subjects; s: the sum)",
             )  # fmt: skip
             md += "\n" + study_stats_table(studies, stats, names + [TRUTH])
-            pairs_md = study_pairs_table(work, g, studies, names + [TRUTH])
+            pairs_md = study_pairs_table(studies, effects, names + [TRUTH])
             if pairs_md:
                 md += "\n" + pairs_md
         else:

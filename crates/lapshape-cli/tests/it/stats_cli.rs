@@ -460,3 +460,43 @@ fn an_inward_bump_is_planted_on_the_same_patch() {
     let b_in = read("in/truth/sub-02.vtk");
     assert_eq!(b_in.point_data.scalar("planted_normal_mm").unwrap(), p_in);
 }
+
+#[test]
+fn the_bumps_sign_leaves_the_subjects_as_they_are() {
+    // The benchmark pairs a study with its dent (bench/run.py, study_pairs) on the premise that
+    // the sign of --bump changes nothing else: group a's images are the same bytes, and group
+    // b's subjects keep their own variation and differ only by the planted offsets.
+    let dir = tempfile::tempdir().unwrap();
+    let d = |p: &str| dir.path().join(p).to_string_lossy().into_owned();
+    phantom_study(&d("out"), "2", "7", &["--bump", "1.5", "--stretch", "0.1"]);
+    phantom_study(&d("in"), "2", "7", &["--bump=-1.5", "--stretch", "0.1"]);
+    for a in ["sub-01", "sub-03"] {
+        assert_eq!(
+            std::fs::read(dir.path().join(format!("out/{a}.nii.gz"))).unwrap(),
+            std::fs::read(dir.path().join(format!("in/{a}.nii.gz"))).unwrap(),
+            "{a} (group a)"
+        );
+    }
+    let read = |p: &str| {
+        lapshape::io::mesh::read_mesh_with(&dir.path().join(p), &Default::default()).unwrap()
+    };
+    for b in ["sub-02", "sub-04"] {
+        let (o, i) = (
+            read(&format!("out/truth/{b}.vtk")),
+            read(&format!("in/truth/{b}.vtk")),
+        );
+        assert_eq!(
+            o.point_data.scalar("variation_normal_mm").unwrap(),
+            i.point_data.scalar("variation_normal_mm").unwrap(),
+            "{b}: its own variation"
+        );
+        let (po, pi) = (
+            o.point_data.scalar("planted_normal_mm").unwrap(),
+            i.point_data.scalar("planted_normal_mm").unwrap(),
+        );
+        assert!(po.iter().any(|&x| x > 1.0), "{b} carries the bump");
+        for v in 0..po.len() {
+            assert_eq!(pi[v], -po[v], "{b} vertex {v}");
+        }
+    }
+}
