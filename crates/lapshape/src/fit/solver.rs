@@ -744,6 +744,50 @@ mod tests {
     }
 
     #[test]
+    fn low_rank_solves_do_not_depend_on_threads_or_on_the_flip_sets_before() {
+        // Many flips at once (the new columns are computed in parallel) and a cache warmed by
+        // other flip sets (whose inner products were computed in another order): the answer for
+        // one flip set is the same bits on 1 and 2 threads and with a fresh or a warmed cache,
+        // and exact against the dense normal equations.
+        let (lap, vref, vcur, s, c) = torus_problem(1);
+        let n = lap.n();
+        let set = |k: usize| -> Vec<f64> {
+            (0..n)
+                .map(|i| if i % 5 == k || i % 7 == 0 { 1.0 } else { s[i] })
+                .collect()
+        };
+        let (s1, s2, s3) = (set(1), set(2), set(3));
+        let solve_with = |warm: &[&[f64]]| -> (Vec<DVec3>, SolverStats) {
+            let mut sys = NormalSystem::new(&lap, SolveStrategy::LowRank).unwrap();
+            sys.direct_mut().max_new_column_work = f64::INFINITY;
+            let ltlv = sys.ltl_apply(&vref);
+            sys.solve(3.0, &s, &c, &ltlv, &vcur).unwrap();
+            for w in warm {
+                sys.solve(3.0, w, &c, &ltlv, &vcur).unwrap();
+            }
+            let x = sys.solve(3.0, &s3, &c, &ltlv, &vcur).unwrap();
+            (x, sys.stats())
+        };
+        let (p1, p2) = pools();
+        let (fresh1, st) = p1.install(|| solve_with(&[]));
+        let (fresh2, _) = p2.install(|| solve_with(&[]));
+        let (warm2, wst) = p2.install(|| solve_with(&[&s1, &s2]));
+        let (warm1, _) = p1.install(|| solve_with(&[&s2, &s1]));
+        assert_eq!(st.numeric_factorizations, 1);
+        assert_eq!(st.lowrank_solves, 1);
+        assert!(st.lowrank_columns > 8, "{st:?}");
+        assert_eq!((wst.numeric_factorizations, wst.lowrank_solves), (1, 3));
+        assert!(wst.lowrank_columns > st.lowrank_columns, "{wst:?}");
+        assert_eq!(fresh1, fresh2);
+        assert_eq!(fresh1, warm2);
+        assert_eq!(fresh1, warm1);
+        let want = dense_solve(&lap, 3.0, &s3, &c, &vref, &vcur);
+        for (a, b) in fresh1.iter().zip(&want) {
+            assert!((*a - *b).length() < 1e-9, "{a:?} vs {b:?}");
+        }
+    }
+
+    #[test]
     fn hybrid_is_matrix_free_in_a_short_level_and_low_rank_after() {
         let (lap, vref, vcur, s, c) = torus_problem(1);
         let mut hy = NormalSystem::new(&lap, SolveStrategy::Hybrid).unwrap();

@@ -19,6 +19,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use faer::sparse::linalg::cholesky::supernodal::SymbolicSupernodalCholesky;
+use rayon::prelude::*;
 
 /// Forward solve L y = x in place (x in permuted order, three interleaved columns).
 pub(crate) fn forward(sn: &SymbolicSupernodalCholesky<usize>, lv: &[f64], x: &mut [[f64; 3]]) {
@@ -102,10 +103,10 @@ pub(crate) struct LowRank {
     /// Cache slot of each vertex (original index), u32::MAX when not cached.
     slot_of: Vec<u32>,
     cols: Vec<Column>,
-    /// gram[a][b] = w_a · w_b for b ≤ a.
+    /// gram[a][b] = w_a · w_b for b ≤ a, NaN until a solve needs it.
     gram: Vec<Vec<f64>>,
-    /// Dense scratch (n), zero between uses.
-    scratch: Vec<f64>,
+    /// Unknowns (the order of the system).
+    n: usize,
 }
 
 impl LowRank {
@@ -146,7 +147,7 @@ impl LowRank {
             slot_of: vec![u32::MAX; n],
             cols: Vec::new(),
             gram: Vec::new(),
-            scratch: vec![0.0; n],
+            n,
         }
     }
 
@@ -172,80 +173,90 @@ impl LowRank {
         self.cols.len()
     }
 
-    /// The cache slot of vertex `v` (permuted position `p`), computing L⁻¹ e_p if needed.
-    fn slot(
+    /// The cache slots of the vertices `flips` (vertex, d_i), ready for one solve: the columns
+    /// L⁻¹ e_p not cached yet (p = `inv[v]`) are computed — independent sparse forward solves,
+    /// in parallel — and appended in the order of `flips`; then the inner products among these
+    /// slots not known yet are computed, in parallel over the slots. A column's inner products
+    /// are only computed for the flip sets it is solved with (a vertex that flipped back keeps
+    /// its column, but costs no inner products while it stays back). Each product is summed in
+    /// one fixed order (`inner`), so the result does not depend on the number of threads or on
+    /// the order the products were first needed in.
+    fn slots(
         &mut self,
         sn: &SymbolicSupernodalCholesky<usize>,
         lv: &[f64],
-        v: usize,
-        p: usize,
-    ) -> usize {
-        if self.slot_of[v] != u32::MAX {
-            return self.slot_of[v] as usize;
-        }
-        let (beg, end) = (sn.supernode_begin(), sn.supernode_end());
-        let (cpr, cpv, ri) = (sn.col_ptr_for_row_idx(), sn.col_ptr_for_val(), sn.row_idx());
-        let w = &mut self.scratch;
-        w[p] = 1.0;
-        let mut idx = Vec::new();
-        let mut s = self.sup_of[p] as usize;
-        let mut first = p;
-        loop {
-            let (a, nc) = (beg[s], end[s] - beg[s]);
-            let pat = &ri[cpr[s]..cpr[s + 1]];
-            let nr = nc + pat.len();
-            let blk = &lv[cpv[s]..cpv[s + 1]];
-            for c in first - a..nc {
-                let j = a + c;
-                idx.push(j as u32);
-                if w[j] == 0.0 {
-                    continue;
-                }
-                let col = &blk[c * nr..(c + 1) * nr];
-                let v = w[j] / col[c];
-                w[j] = v;
-                for r in c + 1..nc {
-                    w[a + r] -= col[r] * v;
-                }
-                for (k, &row) in pat.iter().enumerate() {
-                    w[row] -= col[nc + k] * v;
-                }
-            }
-            let up = self.parent[s];
-            if up == u32::MAX {
-                break;
-            }
-            s = up as usize;
-            first = beg[s];
-        }
-        let val: Vec<f64> = idx
+        flips: &[(usize, f64)],
+        inv: &[usize],
+    ) -> Vec<usize> {
+        let n = self.n;
+        let new: Vec<(usize, usize)> = flips
             .iter()
-            .map(|&j| std::mem::replace(&mut w[j as usize], 0.0))
+            .filter(|&&(v, _)| self.slot_of[v] == u32::MAX)
+            .map(|&(v, _)| (v, inv[v]))
             .collect();
-        let col = Column { idx, val };
-        // Inner products with every cached column (dense gather through the scratch).
-        for (&j, &x) in col.idx.iter().zip(&col.val) {
-            w[j as usize] = x;
+        if !new.is_empty() {
+            let (sup_of, parent) = (&self.sup_of, &self.parent);
+            let fresh: Vec<Column> = new
+                .par_iter()
+                .map_init(
+                    || vec![0.0f64; n],
+                    |w, &(_, p)| sparse_column(sn, lv, sup_of, parent, w, p),
+                )
+                .collect();
+            for ((v, _), col) in new.into_iter().zip(fresh) {
+                let slot = self.cols.len();
+                self.slot_of[v] = slot as u32;
+                self.cols.push(col);
+                self.gram.push(vec![f64::NAN; slot + 1]);
+            }
         }
-        let mut row = Vec::with_capacity(self.cols.len() + 1);
-        for other in &self.cols {
-            let d: f64 = other
-                .idx
-                .iter()
-                .zip(&other.val)
-                .map(|(&j, &x)| x * w[j as usize])
-                .sum();
-            row.push(d);
+        let slots: Vec<usize> = flips
+            .iter()
+            .map(|&(v, _)| self.slot_of[v] as usize)
+            .collect();
+        // Per slot a, the slots b ≤ a of this set whose product w_a · w_b is not known yet.
+        let mut sorted = slots.clone();
+        sorted.sort_unstable();
+        let missing: Vec<(usize, Vec<usize>)> = sorted
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| {
+                let row = &self.gram[a];
+                let m: Vec<usize> = sorted[..=i]
+                    .iter()
+                    .copied()
+                    .filter(|&b| row[b].is_nan())
+                    .collect();
+                (a, m)
+            })
+            .filter(|(_, m)| !m.is_empty())
+            .collect();
+        if !missing.is_empty() {
+            let cols = &self.cols;
+            let values: Vec<Vec<f64>> = missing
+                .par_iter()
+                .map_init(
+                    || vec![0.0f64; n],
+                    |w, (a, m)| {
+                        let col = &cols[*a];
+                        for (&j, &x) in col.idx.iter().zip(&col.val) {
+                            w[j as usize] = x;
+                        }
+                        let out = m.iter().map(|&b| inner(&cols[b], w)).collect();
+                        for &j in &col.idx {
+                            w[j as usize] = 0.0;
+                        }
+                        out
+                    },
+                )
+                .collect();
+            for ((a, m), vals) in missing.iter().zip(values) {
+                for (&b, v) in m.iter().zip(vals) {
+                    self.gram[*a][b] = v;
+                }
+            }
         }
-        row.push(col.val.iter().map(|x| x * x).sum());
-        for &j in &col.idx {
-            w[j as usize] = 0.0;
-        }
-        let slot = self.cols.len();
-        self.cols.push(col);
-        self.gram.push(row);
-        self.slot_of[v] = slot as u32;
-        slot
+        slots
     }
 
     /// Solve M x = b exactly for M = M_f + Σ d_i e_i eᵢᵀ over `flips` = (vertex, d_i), given the
@@ -265,10 +276,7 @@ impl LowRank {
     ) -> Option<()> {
         let n = x.len();
         let k = flips.len();
-        let slots: Vec<usize> = flips
-            .iter()
-            .map(|&(v, _)| self.slot(sn, lv, v, inv[v]))
-            .collect();
+        let slots = self.slots(sn, lv, flips, inv);
         y.clear();
         y.extend((0..n).map(|p| x[fwd[p]]));
         forward(sn, lv, y);
@@ -312,6 +320,69 @@ impl LowRank {
         }
         Some(())
     }
+}
+
+/// The inner product w_b · w_a of the column `other` (w_b) with the column w_a scattered into
+/// the dense `w`: summed over w_b's entries in their order, as every product of the cache is.
+fn inner(other: &Column, w: &[f64]) -> f64 {
+    other
+        .idx
+        .iter()
+        .zip(&other.val)
+        .map(|(&j, &x)| x * w[j as usize])
+        .sum()
+}
+
+/// Column p of W, L⁻¹ e_p: a sparse forward solve along the supernodal elimination-tree path
+/// from p's supernode (`sup_of`) to the root (`parent`), in the dense scratch `w` (n zeros on
+/// entry and on exit).
+fn sparse_column(
+    sn: &SymbolicSupernodalCholesky<usize>,
+    lv: &[f64],
+    sup_of: &[u32],
+    parent: &[u32],
+    w: &mut [f64],
+    p: usize,
+) -> Column {
+    let (beg, end) = (sn.supernode_begin(), sn.supernode_end());
+    let (cpr, cpv, ri) = (sn.col_ptr_for_row_idx(), sn.col_ptr_for_val(), sn.row_idx());
+    w[p] = 1.0;
+    let mut idx = Vec::new();
+    let mut s = sup_of[p] as usize;
+    let mut first = p;
+    loop {
+        let (a, nc) = (beg[s], end[s] - beg[s]);
+        let pat = &ri[cpr[s]..cpr[s + 1]];
+        let nr = nc + pat.len();
+        let blk = &lv[cpv[s]..cpv[s + 1]];
+        for c in first - a..nc {
+            let j = a + c;
+            idx.push(j as u32);
+            if w[j] == 0.0 {
+                continue;
+            }
+            let col = &blk[c * nr..(c + 1) * nr];
+            let v = w[j] / col[c];
+            w[j] = v;
+            for r in c + 1..nc {
+                w[a + r] -= col[r] * v;
+            }
+            for (k, &row) in pat.iter().enumerate() {
+                w[row] -= col[nc + k] * v;
+            }
+        }
+        let up = parent[s];
+        if up == u32::MAX {
+            break;
+        }
+        s = up as usize;
+        first = beg[s];
+    }
+    let val: Vec<f64> = idx
+        .iter()
+        .map(|&j| std::mem::replace(&mut w[j as usize], 0.0))
+        .collect();
+    Column { idx, val }
 }
 
 /// Gaussian elimination with partial pivoting on the k×k row-major `a`, three right-hand sides.
