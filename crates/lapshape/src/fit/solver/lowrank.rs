@@ -217,19 +217,23 @@ impl LowRank {
         // Per slot a, the slots b ≤ a of this set whose product w_a · w_b is not known yet.
         let mut sorted = slots.clone();
         sorted.sort_unstable();
+        // (The repeated solves of one iteration, with one flip set, find every product known:
+        // a scan, no allocation.)
         let missing: Vec<(usize, Vec<usize>)> = sorted
             .iter()
             .enumerate()
+            .filter(|&(i, &a)| sorted[..=i].iter().any(|&b| self.gram[a][b].is_nan()))
             .map(|(i, &a)| {
                 let row = &self.gram[a];
-                let m: Vec<usize> = sorted[..=i]
-                    .iter()
-                    .copied()
-                    .filter(|&b| row[b].is_nan())
-                    .collect();
-                (a, m)
+                (
+                    a,
+                    sorted[..=i]
+                        .iter()
+                        .copied()
+                        .filter(|&b| row[b].is_nan())
+                        .collect(),
+                )
             })
-            .filter(|(_, m)| !m.is_empty())
             .collect();
         if !missing.is_empty() {
             let cols = &self.cols;
