@@ -444,6 +444,7 @@ def measures(ev, verts, case):
         "self_int": ev["self_intersections"],
         "flipped": ev["flipped_faces"],
         "folded": ev["folded_edges"],
+        "against": ev["face_sides"]["against_target"],
     }
     if ev.get("correspondence"):
         c = ev["correspondence"]
@@ -658,7 +659,7 @@ TRUTH = "truth"
 
 
 STUDY_FIT_KEYS = (
-    "dice", "sd_mean", "corr_mean", "corr_p95", "self_int", "flipped", "folded",
+    "dice", "sd_mean", "corr_mean", "corr_p95", "self_int", "flipped", "folded", "against",
     "seconds", "cpu_seconds", "max_rss_mb",
 )  # fmt: skip
 
@@ -848,6 +849,7 @@ COST = [
     ("self_int", "self-int. pairs", "count", False),
     ("flipped", "flipped faces", "count", False),
     ("folded", "folded edges", "count", False),
+    ("against", "faces against the target", "count", False),
     ("seconds", "s", "s", True),
     ("cpu_seconds", "CPU s", "s", False),
     ("max_rss_mb", "peak RSS MB", "mb", True),
@@ -1202,7 +1204,8 @@ CSV_COLUMNS = [
     "group", "case", "detail", "method", "config", "rc", "error", "dice", "sd_mean", "sd_p95",
     "sd_max", "corr_mean", "corr_p95", "corr_max", "lm_mean", "lm_vertex_mean", "lm", "self_int",
     "flipped",
-    "folded", "seconds", "cpu_seconds", "max_rss_mb", "iterations", "converged", "stop_reason",
+    "folded", "against", "seconds", "cpu_seconds", "max_rss_mb", "iterations", "converged",
+    "stop_reason",
     "flags",
     "placed_dice", "placed_corr_mean", "placed_lm_mean", "peer_seconds_nricp",
     "peer_seconds_target", "peer_seconds_import", "peer_target_faces",

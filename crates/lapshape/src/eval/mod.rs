@@ -1,21 +1,25 @@
 //! Evaluation measures — the single source of the numbers in the paper's Table 2 and of the fit's
 //! quality control: volume overlap (Eq. 6), symmetric surface distance, edge-length statistics,
 //! point-distribution SDs and relative SD (Eq. 7), self-intersections, flipped faces, folded
-//! edges, enclosed volume, and the correspondence error against a ground-truth mesh.
+//! edges, faces against the target, enclosed volume, and the correspondence error against a
+//! ground-truth mesh.
 //!
 //! | measure | function |
 //! |---|---|
 //! | Dice / similarity index (Eq. 6) | [`dice`] |
 //! | symmetric surface distance | [`surface_distance()`] |
 //! | correspondence error | [`correspondence_error`] |
+//! | faces against the target | [`face_sides`] |
 //! | everything at once | [`evaluate`] → [`EvalReport`] |
 
 pub mod correspondence;
 pub mod dice;
+pub mod orientation;
 pub mod surface_distance;
 
 pub use correspondence::{correspondence_error, correspondence_errors, CorrespondenceError};
 pub use dice::{dice, dice_masks, overlap, overlap_masks, Overlap};
+pub use orientation::{face_side_of_each, face_sides, FaceSides, Side};
 pub use surface_distance::{surface_distance, SurfaceDistance};
 
 use serde::Serialize;
@@ -61,6 +65,9 @@ pub struct EvalReport {
     pub folded_edges: usize,
     /// Number of intersecting pairs of non-adjacent triangles.
     pub self_intersections: usize,
+    /// Faces on the mask's boundary and, of those, faces whose outer side is the object's
+    /// ([`face_sides`]: the mask sampled one voxel either side of each face centre).
+    pub face_sides: FaceSides,
     /// Correspondence error against the ground-truth mesh (when given), in mm and in template
     /// mean edge lengths (the template's, or the truth's when no template is given).
     pub correspondence: Option<CorrespondenceError>,
@@ -143,6 +150,7 @@ pub fn evaluate(
         flipped_faces: flipped,
         folded_edges: folded_edges(mesh),
         self_intersections: count_self_intersections(mesh),
+        face_sides: face_sides(mesh, mask),
         correspondence,
     })
 }
