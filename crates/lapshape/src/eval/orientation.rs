@@ -125,6 +125,50 @@ mod tests {
     }
 
     #[test]
+    fn a_genus_3_surface_off_its_mask_by_a_fraction_of_a_voxel_and_a_plate_two_voxels_thin() {
+        // Shapes unlike a sphere: the C2 phantom (genus 3, thin arches) on 0.5 mm voxels, and
+        // its surface moved off the mask as a fit's is — grown and shrunk by 1 % about its
+        // centroid (up to about 0.25 mm, half a voxel) — faces out everywhere it is on the
+        // boundary, and wound backwards faces in on exactly those faces.
+        let c2 = crate::shapes::phantom::c2(6000);
+        let mask = mask_of(&c2, 0.5);
+        let n = c2.n_vertices() as f64;
+        let centre = c2.positions().iter().fold(DVec3::ZERO, |a, &p| a + p) / n;
+        for scale in [0.99, 1.0, 1.01] {
+            let moved: Vec<DVec3> = c2
+                .positions()
+                .iter()
+                .map(|&p| centre + (p - centre) * scale)
+                .collect();
+            let m = Mesh::new(moved, c2.faces().to_vec()).unwrap();
+            let s = face_sides(&m, &mask);
+            assert!(
+                s.on_boundary as f64 >= 0.9 * m.n_faces() as f64,
+                "{scale}: {s:?}"
+            );
+            assert_eq!(s.against_target, 0, "{scale}: {s:?}");
+            let r = face_sides(&reversed(&m), &mask);
+            assert_eq!(
+                (r.on_boundary, r.against_target),
+                (s.on_boundary, s.on_boundary)
+            );
+        }
+        // A plate 1 mm thin on 0.5 mm voxels (two voxels across): its large faces' inner
+        // samples, one voxel deep, are still in the object.
+        let plate = crate::shapes::cuboid(20.0, 16.0, 1.0, DVec3::new(0.1, 0.2, 0.0));
+        let mask = mask_of(&plate, 0.5);
+        let s = face_sides(&plate, &mask);
+        assert_eq!(s.against_target, 0, "{s:?}");
+        // The two large sides (four triangles) are on the boundary.
+        assert!(s.on_boundary >= 4, "{s:?}");
+        let r = face_sides(&reversed(&plate), &mask);
+        assert_eq!(
+            (r.on_boundary, r.against_target),
+            (s.on_boundary, s.on_boundary)
+        );
+    }
+
+    #[test]
     fn faces_away_from_the_object_are_on_neither_side() {
         let mesh = icosphere(3, 10.0, DVec3::ZERO);
         let mask = mask_of(&mesh, 0.5);
